@@ -1,0 +1,14 @@
+"""The ``rtdepth`` command. Each command lives in its own module under ``rtdepth.cli``."""
+
+from .app import app
+
+# Command modules register themselves on import (one line per file).
+# -- command modules --
+# -- end command modules --
+
+
+def main() -> None:
+    app()
+
+
+__all__ = ["app", "main"]

@@ -1,0 +1,93 @@
+"""The one image reader and the one depth reader/writer, shared by every reader and command.
+
+Errors name the file and what was wrong (missing, unreadable/truncated, wrong dtype or channel count).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..utils import atomic_path
+
+PathLike = str | os.PathLike
+
+
+class DataError(ValueError):
+    """A data file is missing or malformed; the message names the file."""
+
+
+def _check_exists(path: Path) -> None:
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+
+
+def read_rgb(path: PathLike) -> np.ndarray:
+    """Read an 8-bit colour image as uint8 ``[H,W,3]`` RGB. Grayscale and RGBA are refused."""
+    path = Path(path)
+    _check_exists(path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(f"{path}: cannot decode image (truncated or not an image)")
+    if img.dtype != np.uint8:
+        raise DataError(f"{path}: RGB image must be 8-bit, got {img.dtype}")
+    if img.ndim != 3 or img.shape[2] != 3:
+        channels = 1 if img.ndim == 2 else img.shape[2]
+        raise DataError(f"{path}: RGB image must have 3 channels, got {channels}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def read_depth_png(path: PathLike, depth_scale: float) -> np.ndarray:
+    """Read a single-channel uint16 depth PNG as float32 metres = value / ``depth_scale`` (0 stays 0)."""
+    raw = read_uint16_png(path, what="depth")
+    return raw.astype(np.float32) / np.float32(depth_scale)
+
+
+def read_uint16_png(path: PathLike, what: str = "image") -> np.ndarray:
+    """Read a single-channel 16-bit PNG (depth, instance ids) as uint16 ``[H,W]``."""
+    path = Path(path)
+    _check_exists(path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(f"{path}: cannot decode {what} PNG (truncated or not an image)")
+    if img.ndim != 2:
+        raise DataError(f"{path}: {what} PNG must be single-channel, got {img.shape[2]} channels")
+    if img.dtype != np.uint16:
+        raise DataError(f"{path}: {what} PNG must be uint16, got {img.dtype}")
+    return img
+
+
+def depth_to_uint16(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """Encode metres as uint16 ``round(depth * scale)``; invalid (<=0, NaN, inf) → 0; saturates at 65535."""
+    depth = np.asarray(depth, dtype=np.float64)
+    valid = np.isfinite(depth) & (depth > 0)
+    out = np.zeros(depth.shape, dtype=np.uint16)
+    out[valid] = np.clip(np.round(depth[valid] * depth_scale), 1, 65535).astype(np.uint16)
+    return out
+
+
+def write_depth_png(path: PathLike, depth: np.ndarray, depth_scale: float) -> None:
+    """Write metres as a uint16 PNG (value = metres × ``depth_scale``), atomically."""
+    write_uint16_png(path, depth_to_uint16(depth, depth_scale))
+
+
+def write_uint16_png(path: PathLike, img: np.ndarray) -> None:
+    """Write a uint16 ``[H,W]`` array as a PNG, atomically."""
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ValueError(f"write_uint16_png expects uint16 [H,W], got {img.dtype} {img.shape}")
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), img):
+            raise DataError(f"{path}: cannot write PNG")
+
+
+def write_rgb(path: PathLike, rgb: np.ndarray) -> None:
+    """Write uint8 ``[H,W,3]`` RGB to PNG/JPEG (by extension), atomically."""
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"write_rgb expects uint8 [H,W,3], got {rgb.dtype} {rgb.shape}")
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+            raise DataError(f"{path}: cannot write image")

@@ -1,0 +1,22 @@
+"""Depth models: registry, building blocks, SPEED, EMTNet, FastDepth, MonoDepth-style, refinement
+plug-ins (RASE-Net) and foundation experts (through ``transformers``)."""
+
+from .base import DepthModel, resize_depth
+from .profile import count_macs, count_parameters
+from .registry import create_model, list_models, load_model, model_tags, register_model
+
+# Model modules register their entry points on import (one line per file).
+# -- model modules --
+# -- end model modules --
+
+__all__ = [
+    "DepthModel",
+    "count_macs",
+    "count_parameters",
+    "create_model",
+    "list_models",
+    "load_model",
+    "model_tags",
+    "register_model",
+    "resize_depth",
+]

@@ -1,0 +1,30 @@
+"""Model statistics: parameter counts and MACs (multiply-accumulates) at a given input size."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
+    """Number of (trainable) parameters; buffers such as BatchNorm statistics are not counted."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad or not trainable_only)
+
+
+@torch.no_grad()
+def count_macs(model: nn.Module, input_size: tuple[int, int], batch: int = 1) -> int:
+    """MACs of one forward pass at ``input_size = (H, W)``, counted from the ATen ops actually executed
+    (convolutions, matmuls, attention) with ``torch.utils.flop_counter``; MACs = FLOPs / 2."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    was_training = model.training
+    model.eval()
+    try:
+        param = next(model.parameters(), None)
+        x = torch.rand(batch, 3, *input_size, device=param.device if param is not None else "cpu")
+        counter = FlopCounterMode(display=False)
+        with counter:
+            model(x)
+        return int(counter.get_total_flops() // 2)
+    finally:
+        model.train(was_training)

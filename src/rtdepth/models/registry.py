@@ -1,0 +1,92 @@
+"""The model registry (timm style): ``@register_model`` entry points, ``create_model``, ``list_models``,
+``load_model``.
+
+An entry point is a function ``name(**config) -> DepthModel`` whose keyword arguments are the model's
+configuration; variants are entry points with different defaults, not copies of code.
+"""
+
+from __future__ import annotations
+
+import difflib
+import fnmatch
+import inspect
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+from .base import CONFIG_NAME, WEIGHTS_NAME, DepthModel, read_model_config
+
+_ENTRY_POINTS: dict[str, Callable[..., DepthModel]] = {}
+_TAGS: dict[str, set[str]] = {}
+
+
+def register_model(fn: Callable[..., DepthModel] | None = None, *, tags: tuple[str, ...] = ("realtime",)):
+    """Register ``fn`` under its function name. Tags: ``realtime`` (exportable) or ``expert``."""
+
+    def wrap(f: Callable[..., DepthModel]) -> Callable[..., DepthModel]:
+        name = f.__name__
+        if name in _ENTRY_POINTS and _ENTRY_POINTS[name] is not f:
+            raise ValueError(f"model {name!r} registered twice")
+        _ENTRY_POINTS[name] = f
+        _TAGS[name] = set(tags)
+        return f
+
+    return wrap(fn) if fn is not None else wrap
+
+
+def list_models(pattern: str = "*", tag: str | None = None) -> list[str]:
+    """Registered model names matching the shell ``pattern`` (and ``tag``, if given), sorted."""
+    return sorted(n for n in _ENTRY_POINTS if fnmatch.fnmatch(n, pattern) and (tag is None or tag in _TAGS[n]))
+
+
+def model_tags(name: str) -> set[str]:
+    return set(_TAGS[_check_name(name)])
+
+
+def _check_name(name: str) -> str:
+    if name not in _ENTRY_POINTS:
+        close = difflib.get_close_matches(name, _ENTRY_POINTS, n=3)
+        hint = f"; did you mean {close}?" if close else ""
+        raise KeyError(f"unknown model {name!r}{hint} (rtdepth models lists them)")
+    return name
+
+
+def create_model(name: str, **config: Any) -> DepthModel:
+    """Build the registered model ``name`` with configuration overrides ``config``."""
+    fn = _ENTRY_POINTS[_check_name(name)]
+    params = inspect.signature(fn).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        unknown = sorted(set(config) - set(params))
+        if unknown:
+            raise ValueError(f"model {name!r} has no option(s) {unknown}; options: {sorted(params)}")
+    model = fn(**config)
+    model.model_name = name
+    model.model_config = dict(config)
+    return model
+
+
+def load_model(path: str | os.PathLike, map_location: str = "cpu") -> DepthModel:
+    """Load a folder written by ``save_pretrained`` (``config.json`` + ``model.safetensors``) exactly."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    cfg = read_model_config(path)
+    name = cfg["rtdepth_model"]
+    if name not in _ENTRY_POINTS:
+        raise ValueError(f"{path / CONFIG_NAME}: model {name!r} is not registered in this rtdepth "
+                         f"(known: {list_models()})")
+    weights = path / WEIGHTS_NAME
+    if not weights.is_file():
+        raise FileNotFoundError(f"{weights}: missing weights file")
+    model = create_model(name, **cfg.get("config", {}))
+    try:
+        state = load_file(str(weights), device=map_location)
+    except Exception as err:  # safetensors raises its own error types for corrupt files
+        raise ValueError(f"{weights}: cannot read safetensors file ({err})") from err
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise ValueError(f"{weights}: weights do not fit model {name!r} with config {cfg.get('config')}: "
+                         f"missing {missing[:5]}{'…' if len(missing) > 5 else ''}, "
+                         f"unexpected {unexpected[:5]}{'…' if len(unexpected) > 5 else ''}")
+    model.eval()
+    return model
