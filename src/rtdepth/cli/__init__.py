@@ -4,6 +4,7 @@ from .app import app
 
 # Command modules register themselves on import (one line per file).
 # -- command modules --
+from . import evaluate, predict, train  # noqa: F401
 # -- end command modules --
 
 

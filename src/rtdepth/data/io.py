@@ -25,6 +25,18 @@ def _check_exists(path: Path) -> None:
         raise DataError(f"{path}: file not found")
 
 
+def _check_jpeg_complete(path: Path) -> None:
+    """OpenCV decodes a truncated JPEG without failing (grey rows, a libjpeg warning): refuse a JPEG whose
+    last KiB holds no end-of-image marker ``FF D9`` (the marker cannot occur inside entropy-coded data)."""
+    with open(path, "rb") as f:
+        if f.read(2) != b"\xff\xd8":
+            return
+        f.seek(0, os.SEEK_END)
+        f.seek(max(0, f.tell() - 1024))
+        if b"\xff\xd9" not in f.read():
+            raise DataError(f"{path}: truncated JPEG (no end-of-image marker)")
+
+
 def read_rgb(path: PathLike) -> np.ndarray:
     """Read an 8-bit colour image as uint8 ``[H,W,3]`` RGB. Grayscale and RGBA are refused."""
     path = Path(path)
@@ -32,6 +44,7 @@ def read_rgb(path: PathLike) -> np.ndarray:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise DataError(f"{path}: cannot decode image (truncated or not an image)")
+    _check_jpeg_complete(path)
     if img.dtype != np.uint8:
         raise DataError(f"{path}: RGB image must be 8-bit, got {img.dtype}")
     if img.ndim != 3 or img.shape[2] != 3:

@@ -15,14 +15,20 @@ def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
 def count_macs(model: nn.Module, input_size: tuple[int, int], batch: int = 1) -> int:
     """MACs of one forward pass at ``input_size = (H, W)``, counted from the ATen ops actually executed
     (convolutions, matmuls, attention) with ``torch.utils.flop_counter``; MACs = FLOPs / 2."""
-    from torch.utils.flop_counter import FlopCounterMode
+    from torch.utils.flop_counter import FlopCounterMode, sdpa_flop_count
+
+    def cpu_sdpa_flop(q_shape, k_shape, v_shape, *args, out_shape=None, **kwargs) -> int:
+        # torch's table lacks the CPU flash kernel that F.scaled_dot_product_attention uses on CPU
+        return sdpa_flop_count(q_shape, k_shape, v_shape)
 
     was_training = model.training
     model.eval()
     try:
         param = next(model.parameters(), None)
         x = torch.rand(batch, 3, *input_size, device=param.device if param is not None else "cpu")
-        counter = FlopCounterMode(display=False)
+        cpu_sdpa = getattr(torch.ops.aten, "_scaled_dot_product_flash_attention_for_cpu", None)
+        mapping = {cpu_sdpa: cpu_sdpa_flop} if cpu_sdpa is not None else None
+        counter = FlopCounterMode(display=False, custom_mapping=mapping)
         with counter:
             model(x)
         return int(counter.get_total_flops() // 2)

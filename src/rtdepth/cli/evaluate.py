@@ -1,0 +1,93 @@
+"""``rtdepth eval MODEL --data KIND:ROOT``: standard and structure-aware metrics under a named protocol."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .app import app
+
+_console = Console(stderr=True)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.4f}"
+    return str(v)
+
+
+def write_per_image_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """One row per image (``name`` first), columns the union of the metric keys, atomically."""
+    from ..utils import atomic_path
+
+    keys: list[str] = ["name"]
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with atomic_path(path) as tmp:
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, keys)
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: r.get(k, "") for k in keys})
+
+
+@app.command("eval")
+def eval_command(
+    model: str = typer.Argument(..., help="model folder (save_pretrained) or training run folder"),
+    data: str = typer.Option(..., "--data", help="KIND:ROOT, e.g. folder:data/synth or kitti:/data/kitti"),
+    split: Optional[str] = typer.Option("test", "--split", help="dataset split ('' for the whole dataset)"),
+    protocol: str = typer.Option("none", "--protocol", help="nyu | kitti_eigen | kitti_kb | none"),
+    align: Optional[str] = typer.Option(None, "--align", help="median | lstsq | scale_shift (default: none)"),
+    json_path: Optional[Path] = typer.Option(None, "--json", help="write the result as JSON"),
+    csv_path: Optional[Path] = typer.Option(None, "--csv", help="write per-image metrics as CSV"),
+    structure: bool = typer.Option(True, "--structure/--no-structure", help="structure-aware metrics"),
+    batch_size: int = typer.Option(4, "--batch-size", min=1),
+    min_depth: Optional[float] = typer.Option(None, "--min-depth", help="override the protocol's range"),
+    max_depth: Optional[float] = typer.Option(None, "--max-depth"),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment."""
+    from ..data.readers import load_dataset, parse_data_spec
+    from ..engine import evaluate, load_any
+    from ..engine.evaluate import ALIGNS, PROTOCOLS
+    from ..utils import write_json_atomic
+
+    if protocol not in PROTOCOLS:
+        _console.print(f"[red]error:[/] --protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+        raise typer.Exit(2)
+    if align not in ALIGNS:
+        _console.print(f"[red]error:[/] --align must be one of median, lstsq, scale_shift, got {align!r}")
+        raise typer.Exit(2)
+    try:
+        net = load_any(model)
+        kind, root = parse_data_spec(data)
+        dataset = load_dataset(kind, root, split=split or None)
+        result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,
+                          min_depth=min_depth, max_depth=max_depth, per_image=csv_path is not None,
+                          progress=progress)
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        _console.print(f"[red]error:[/] {err}")
+        raise typer.Exit(1) from None
+    per_image = result.pop("per_image", None)
+    result = {"model": str(model), "data": data, "split": split or None, **result}
+    title = (f"{Path(model).name} on {data} [{split or 'all'}]: protocol {protocol}, "
+             f"align {align or 'none'}, {result['count']} images")
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    skip = {"model", "data", "split", "protocol", "align", "align_space", "count", "n_empty", "n_valid",
+            "min_depth", "max_depth"}
+    for k, v in result.items():
+        if k not in skip and isinstance(v, (int, float)):
+            table.add_row(k, _fmt(v))
+    Console().print(table)
+    if json_path is not None:
+        write_json_atomic(json_path, result)
+    if csv_path is not None and per_image is not None:
+        write_per_image_csv(csv_path, per_image)

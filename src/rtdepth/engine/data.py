@@ -1,0 +1,172 @@
+"""Training data for the engine: bring samples to the training size, batch them, build the datasets.
+
+:class:`FitDataset` resizes or randomly crops every sample to the training size ``(H, W)``. Its random
+crop is drawn from a generator keyed by ``(seed, epoch, index)`` (``set_epoch`` is forwarded to the
+wrapped dataset, e.g. the augmentation), so an item is a pure function of those three numbers: a resumed
+run and any number of DataLoader workers see exactly the same samples.
+
+Resizing (bilinear image, nearest depth and instances) maps pixel centres, so the intrinsics become
+``fx' = fx·sx``, ``cx' = (cx + ½)·sx − ½`` (likewise y); cropping at ``(x0, y0)`` shifts ``cx' = cx − x0``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.data import Dataset
+
+from ..utils import parse_size
+from .config import DataConfig
+
+STACK_KEYS = ("image", "depth", "instances", "K", "pose")
+
+
+def _sample_name(sample: dict[str, Any]) -> str:
+    return str(sample.get("meta", {}).get("name", "?"))
+
+
+def resize_sample(sample: dict[str, Any], size: tuple[int, int]) -> dict[str, Any]:
+    """Resize a contract sample to ``size = (H, W)``: image bilinear, depth and instances nearest, K scaled."""
+    H, W = sample["image"].shape[-2:]
+    h, w = size
+    if (H, W) == (h, w):
+        return dict(sample)
+    out = dict(sample)
+    out["image"] = F.interpolate(sample["image"][None], size=size, mode="bilinear", align_corners=False,
+                                 antialias=h < H or w < W)[0].clamp_(0.0, 1.0)
+    out["depth"] = F.interpolate(sample["depth"][None], size=size, mode="nearest-exact")[0]
+    if "instances" in sample:
+        ins = sample["instances"][None, None].float()
+        out["instances"] = F.interpolate(ins, size=size, mode="nearest-exact")[0, 0].to(torch.int32)
+    if "K" in sample:
+        sx, sy = w / W, h / H
+        K = sample["K"].clone()
+        K[0, 0] *= sx
+        K[1, 1] *= sy
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+        out["K"] = K
+    return out
+
+
+def crop_sample(sample: dict[str, Any], top: int, left: int, size: tuple[int, int]) -> dict[str, Any]:
+    """Crop ``size = (h, w)`` at ``(top, left)`` from every spatial field; K's principal point is shifted."""
+    H, W = sample["image"].shape[-2:]
+    h, w = size
+    if not (0 <= top and 0 <= left and top + h <= H and left + w <= W):
+        raise ValueError(f"sample {_sample_name(sample)!r}: crop {w}x{h} at (x={left}, y={top}) does not fit "
+                         f"the {W}x{H} image")
+    out = dict(sample)
+    out["image"] = sample["image"][:, top:top + h, left:left + w].contiguous()
+    out["depth"] = sample["depth"][:, top:top + h, left:left + w].contiguous()
+    if "instances" in sample:
+        out["instances"] = sample["instances"][top:top + h, left:left + w].contiguous()
+    if "K" in sample:
+        K = sample["K"].clone()
+        K[0, 2] -= left
+        K[1, 2] -= top
+        out["K"] = K
+    return out
+
+
+class FitDataset(Dataset):
+    """Wrap ``base`` so that every item has spatial size ``size = (H, W)`` (``mode`` ``"resize"`` or ``"crop"``)."""
+
+    def __init__(self, base: Dataset, size: tuple[int, int], mode: str = "resize", seed: int = 0) -> None:
+        if mode not in ("resize", "crop"):
+            raise ValueError(f"FitDataset mode must be 'resize' or 'crop', got {mode!r}")
+        if len(size) != 2 or min(size) <= 0:
+            raise ValueError(f"FitDataset size must be (H, W) with positive sides, got {size}")
+        self.base, self.size, self.mode, self.seed = base, (int(size[0]), int(size[1])), mode, int(seed)
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+        if hasattr(self.base, "set_epoch"):
+            self.base.set_epoch(epoch)
+
+    def __len__(self) -> int:
+        return len(self.base)  # type: ignore[arg-type]
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        sample = self.base[index]
+        if self.mode == "resize":
+            return resize_sample(sample, self.size)
+        H, W = sample["image"].shape[-2:]
+        h, w = self.size
+        if h > H or w > W:
+            raise ValueError(f"sample {_sample_name(sample)!r}: image {W}x{H} is smaller than the crop {w}x{h} "
+                             f"(data.size); use data.fit=resize or a smaller data.size")
+        rng = np.random.default_rng([self.seed, self.epoch, int(index)])
+        top = int(rng.integers(0, H - h + 1))
+        left = int(rng.integers(0, W - w + 1))
+        return crop_sample(sample, top, left, self.size)
+
+
+def collate_samples(batch: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Stack the tensor fields of contract samples; ``meta`` stays a list of dicts (their keys may differ)."""
+    if not batch:
+        raise ValueError("collate_samples: empty batch")
+    out: dict[str, Any] = {}
+    for key in STACK_KEYS:
+        present = [key in s for s in batch]
+        if not any(present):
+            continue
+        if not all(present):
+            continue  # optional field missing in some samples: leave it out of the batch
+        shapes = {tuple(s[key].shape) for s in batch}
+        if len(shapes) > 1:
+            names = [_sample_name(s) for s in batch]
+            raise ValueError(f"cannot batch {key!r} of different shapes {sorted(shapes)} (samples {names}); "
+                             f"set data.size so that training samples share one size")
+        out[key] = torch.stack([s[key] for s in batch])
+    out["meta"] = [dict(s.get("meta", {})) for s in batch]
+    return out
+
+
+def valid_mask(depth: torch.Tensor, meta: Sequence[dict[str, Any]]) -> torch.Tensor:
+    """Pixels with ground truth: ``min_depth ≤ d ≤ max_depth`` of each sample's dataset (and ``d > 0``)."""
+    lo = torch.tensor([float(m.get("min_depth", 0.0)) for m in meta], device=depth.device).view(-1, 1, 1, 1)
+    hi = torch.tensor([float(m.get("max_depth", float("inf"))) for m in meta], device=depth.device).view(-1, 1, 1, 1)
+    return (depth > 0) & (depth >= lo) & (depth <= hi)
+
+
+# --- building datasets from a config -----------------------------------------------------------------
+def prepare_data(cfg: DataConfig, progress: bool = False) -> None:
+    """Render the synthetic dataset into ``cfg.root`` when it does not exist and ``cfg.synthetic`` is set."""
+    root = Path(cfg.root)
+    if root.exists():
+        return
+    if cfg.synthetic is None:
+        raise FileNotFoundError(f"data.root: {root} does not exist (and no data.synthetic block to render it)")
+    from ..data.synthetic import render_dataset
+
+    syn = cfg.synthetic
+    render_dataset(root, scene=syn.scene, sequences=syn.sequences, frames=syn.frames, size=parse_size(syn.size),
+                   seed=syn.seed, split=syn.split, progress=progress)
+
+
+def open_split(cfg: DataConfig, split: str | None) -> Dataset:
+    """``load_dataset(cfg.kind, cfg.root, split, **cfg.options)`` with an error naming the config keys."""
+    from ..data import load_dataset
+
+    try:
+        return load_dataset(cfg.kind, cfg.root, split=split, **cfg.options)
+    except TypeError as err:
+        raise ValueError(f"data.options {cfg.options} do not fit the {cfg.kind!r} reader: {err}") from err
+
+
+def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
+    """The training split, augmented (``cfg.augment``) and fitted to ``size = (H, W)``."""
+    ds: Dataset = open_split(cfg, cfg.train_split)
+    if len(ds) == 0:  # type: ignore[arg-type]
+        raise ValueError(f"data: split {cfg.train_split!r} of {cfg.root} is empty")
+    if cfg.augment:
+        from ..data.augment import AugmentedDataset
+
+        ds = AugmentedDataset(ds, recipe=cfg.augment, mode=cfg.augment_mode, p=cfg.augment_p, seed=seed)
+    return FitDataset(ds, size, mode=cfg.fit, seed=seed)

@@ -1,0 +1,116 @@
+"""Loading a model from anything a user may pass, and batched inference at native size.
+
+:func:`load_any` is the one model loader of ``eval``, ``predict`` and the search: a ``DepthModel``, a model
+folder (``save_pretrained``), or a training run folder (its ``model/``). Other formats register a loader
+by file suffix with :func:`register_loader` (the deploy layer adds ``.onnx``), so that this layer need not
+import the layers below it.
+
+A "model" here is anything with ``input_size = (H, W)`` that maps RGB ``[B,3,H,W]`` in [0, 1] to depth
+``[B,1,h,w]`` when called; :func:`infer_images` resizes each image to the native size (bilinear,
+align_corners=False, as ``DepthModel.predict``), runs one batch, and resizes each prediction back to its
+image's size with :func:`rtdepth.models.resize_depth`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..models import load_model, resize_depth
+from ..models.base import CONFIG_NAME
+
+_LOADERS: dict[str, Callable[[Path], Any]] = {}
+
+
+def register_loader(suffix: str, loader: Callable[[Path], Any]) -> None:
+    """Let :func:`load_any` open files ending in ``suffix`` (e.g. ``".onnx"``) with ``loader(path)``."""
+    if not suffix.startswith("."):
+        raise ValueError(f"suffix must start with '.', got {suffix!r}")
+    _LOADERS[suffix.lower()] = loader
+
+
+def load_any(model_or_path: Any, device: str | torch.device | None = None) -> Any:
+    """Return a ready-to-run model (in eval mode) from a model object, a model folder or a run folder."""
+    if isinstance(model_or_path, nn.Module):
+        model = model_or_path
+    elif callable(model_or_path) and hasattr(model_or_path, "input_size"):
+        return model_or_path  # an already-built runtime (e.g. an ONNX session wrapper)
+    else:
+        path = Path(os.fspath(model_or_path))
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such model folder or file")
+        if path.is_dir():
+            if (path / CONFIG_NAME).is_file():
+                model = load_model(path)
+            elif (path / "model" / CONFIG_NAME).is_file():  # a training run folder
+                model = load_model(path / "model")
+            else:
+                raise FileNotFoundError(f"{path}: neither a model folder ({CONFIG_NAME} + weights) nor a run "
+                                        f"folder with model/{CONFIG_NAME}")
+        else:
+            loader = _LOADERS.get(path.suffix.lower())
+            if loader is None:
+                known = ", ".join(sorted(_LOADERS)) or "none registered"
+                raise ValueError(f"{path}: cannot load a model from a {path.suffix or 'suffix-less'} file "
+                                 f"(model folders are supported; file formats: {known})")
+            return loader(path)
+    if device is not None:
+        model = model.to(device)
+    model.eval()
+    return model
+
+
+def model_device(model: Any) -> torch.device:
+    """The device of a module's parameters (CPU for parameter-less modules and non-module runtimes)."""
+    if isinstance(model, nn.Module):
+        p = next(model.parameters(), None)
+        if p is not None:
+            return p.device
+        b = next(model.buffers(), None)
+        if b is not None:
+            return b.device
+    return torch.device("cpu")
+
+
+def native_size(model: Any) -> tuple[int, int]:
+    size = getattr(model, "input_size", None)
+    if size is None or len(size) != 2:
+        raise ValueError(f"{type(model).__name__}: model declares no input_size (H, W)")
+    return int(size[0]), int(size[1])
+
+
+@torch.no_grad()
+def infer_images(model: Any, images: Sequence[torch.Tensor]) -> list[torch.Tensor]:
+    """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1], in one batch at native size."""
+    if len(images) == 0:
+        return []
+    size = native_size(model)
+    device = model_device(model)
+    xs = []
+    for i, img in enumerate(images):
+        if not isinstance(img, torch.Tensor) or img.ndim != 3 or img.shape[0] != 3:
+            raise ValueError(f"image {i} of the batch must be a [3,H,W] tensor, got "
+                             f"{tuple(img.shape) if isinstance(img, torch.Tensor) else type(img).__name__}")
+        x = img[None].to(device=device, dtype=torch.float32)
+        if tuple(x.shape[-2:]) != size:
+            x = F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+        xs.append(x)
+    batch = torch.cat(xs)
+    if isinstance(model, nn.Module):
+        was_training = model.training
+        model.eval()
+        try:
+            pred = model(batch)
+        finally:
+            model.train(was_training)
+    else:
+        pred = model(batch)
+    pred = torch.as_tensor(pred).float()
+    if pred.ndim != 4 or pred.shape[0] != len(images) or pred.shape[1] != 1:
+        raise ValueError(f"model output must be [B,1,h,w] with B={len(images)}, got {tuple(pred.shape)}")
+    return [resize_depth(pred[i:i + 1], tuple(img.shape[-2:]))[0].cpu() for i, img in enumerate(images)]

@@ -1,0 +1,55 @@
+"""Optimisers and learning-rate schedules from their config sections (see :class:`SchedConfig` for the maths)."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable
+
+import torch
+from torch.optim.lr_scheduler import LambdaLR, LRScheduler, OneCycleLR
+
+from .config import OptimConfig, SchedConfig
+
+
+def build_optimizer(params: Iterable[torch.nn.Parameter], cfg: OptimConfig) -> torch.optim.Optimizer:
+    """Adam (optionally AMSGrad; SPEED), AdamW (decoupled weight decay; EMTNet) or SGD with momentum."""
+    params = [p for p in params if p.requires_grad]
+    if not params:
+        raise ValueError("optim: the model has no trainable parameters")
+    if cfg.name == "adam":
+        return torch.optim.Adam(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay,
+                                amsgrad=cfg.amsgrad)
+    if cfg.name == "adamw":
+        return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay,
+                                 amsgrad=cfg.amsgrad)
+    return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay,
+                           nesterov=cfg.nesterov)
+
+
+def build_scheduler(optimizer: torch.optim.Optimizer, cfg: SchedConfig, total_steps: int,
+                    steps_per_epoch: int) -> LRScheduler | None:
+    """A per-step scheduler over ``total_steps`` optimisation steps (``None`` for a constant lr)."""
+    if total_steps < 1 or steps_per_epoch < 1:
+        raise ValueError(f"sched: need at least one step (total_steps={total_steps}, "
+                         f"steps_per_epoch={steps_per_epoch})")
+    if cfg.name == "none":
+        return None
+    if cfg.name == "onecycle":
+        max_lr = [g["lr"] for g in optimizer.param_groups]
+        return OneCycleLR(optimizer, max_lr=max_lr, total_steps=total_steps, pct_start=cfg.pct_start,
+                          anneal_strategy=cfg.anneal, div_factor=cfg.div_factor,
+                          final_div_factor=cfg.final_div_factor, cycle_momentum=False)
+    base = optimizer.param_groups[0]["lr"]
+    floor = cfg.min_lr / base
+    if cfg.name == "cosine":
+        def factor(step: int) -> float:  # lr_t = min + (lr − min)·½(1 + cos(π t / T))
+            t = min(step, total_steps) / total_steps
+            return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * t))
+    elif cfg.name == "step":
+        def factor(step: int) -> float:  # lr·γ^⌊epoch / step_epochs⌋
+            return cfg.gamma ** ((step // steps_per_epoch) // cfg.step_epochs)
+    else:  # poly
+        def factor(step: int) -> float:  # min + (lr − min)·(1 − t/T)^p
+            t = min(step, total_steps) / total_steps
+            return floor + (1.0 - floor) * (1.0 - t) ** cfg.power
+    return LambdaLR(optimizer, factor)
