@@ -15,7 +15,7 @@ import json
 import os
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from torch.utils.data import Dataset
@@ -75,13 +75,16 @@ def find_list_file(folder: Path, split: str, patterns: Sequence[str], what: str 
     raise DataError(f"{folder}: no {what} for split {split!r} (looked for {names})")
 
 
-def resolve_listed_path(base: Path, text: str) -> Path:
+def resolve_listed_path(base: PathLike, text: str) -> str:
     """A path from a list file: relative to ``base`` (a leading ``/`` is ignored, as in BTS's
-    ``data_path + "./" + path``), unless it is absolute and does not exist under ``base``."""
+    ``data_path + "./" + path``), unless it is absolute and does not exist under ``base``.
+
+    Returned as a string: split files run to tens of thousands of lines, and ``pathlib`` would dominate
+    the index build."""
     if os.path.isabs(text):
-        under = base / text.lstrip("/\\")
-        return under if under.exists() else Path(text)
-    return base / text
+        under = os.path.join(base, text.lstrip("/\\"))
+        return under if os.path.exists(under) else text
+    return os.path.join(base, text)
 
 
 def resolve_option_path(base: Path, value: PathLike) -> Path:
@@ -169,25 +172,6 @@ def crop_arrays(
         K[0, 2] -= left
         K[1, 2] -= top
     return image, depth, instances, K
-
-
-# --------------------------------------------------------------------------------------- meta helpers
-def instance_classes_json(mapping: Mapping[int | str, str]) -> str:
-    """Encode instance id → class name as a JSON object string (ids as decimal keys, sorted).
-
-    Kept as one string so that the default ``collate`` batches samples whose instance sets differ (a
-    dict with different keys per sample would make it fail); read it back with ``instance_classes``.
-    """
-    items = sorted(((int(k), str(v)) for k, v in mapping.items()), key=lambda kv: kv[0])
-    return json.dumps({str(k): v for k, v in items})
-
-
-def instance_classes(meta: Mapping[str, Any]) -> dict[int, str]:
-    """The ``{instance id: class name}`` mapping of a sample's ``meta`` (empty when the reader has none)."""
-    text = meta.get("instance_classes")
-    if not text:
-        return {}
-    return {int(k): v for k, v in json.loads(text).items()}
 
 
 # --------------------------------------------------------------------------------------- base dataset

@@ -25,7 +25,6 @@ from .common import (
     RGBDDataset,
     Transform,
     as_matrix,
-    instance_classes_json,
     load_instances,
     load_rgbd,
     read_json,
@@ -40,8 +39,8 @@ RGB_EXTENSIONS = (".png", ".jpg", ".jpeg")
 class FolderDataset(RGBDDataset):
     """Samples of the folder layout; see the module docstring. ``meta`` carries ``dataset`` (the name in
     dataset.json), ``name``, ``min_depth``, ``max_depth``, ``depth_scale``, ``classes`` and, when the sample
-    has a meta file, ``sequence``, ``frame`` and ``instance_classes`` (a JSON string, see
-    ``common.instance_classes``)."""
+    has a meta file, ``sequence``, ``frame`` and ``instance_classes`` (``{instance id (int): class}``).
+    Per-sample dicts differ in keys: batch with a collate that keeps ``meta`` as a list (the engine's)."""
 
     def __init__(self, root: PathLike, split: str | None = None, *, transform: Transform | None = None) -> None:
         self.root = Path(root)
@@ -117,7 +116,7 @@ class FolderDataset(RGBDDataset):
             if key in info:
                 meta[key] = info[key]
         if "instances" in info:
-            meta["instance_classes"] = instance_classes_json(info["instances"])
+            meta["instance_classes"] = dict(info["instances"])
         return self.make(rgb, depth, name, meta=meta, instances=instances, K=info.get("K"), pose=info.get("pose"))
 
     def sequence_key(self, index: int) -> tuple[str, int] | None:

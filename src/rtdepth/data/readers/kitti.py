@@ -25,6 +25,7 @@ image, depth and K.
 from __future__ import annotations
 
 import logging
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,7 +51,9 @@ from .common import (
 
 log = logging.getLogger(__name__)
 
-SPLIT_PATTERNS = ("{split}.txt", "eigen_{split}_files_with_gt.txt", "eigen_{split}_files.txt", "kitti_eigen_{split}.txt")
+SPLIT_PATTERNS = (
+    "{split}.txt", "eigen_{split}_files_with_gt.txt", "eigen_{split}_files.txt", "kitti_eigen_{split}.txt"
+)
 KB_CROP_HW = (352, 1216)
 CALIB_NAME = "calib_cam_to_cam.txt"
 _CAMERA_RE = re.compile(r"image_0([0-3])")
@@ -60,11 +63,10 @@ _DRIVE_RE = re.compile(r"\d{4}_\d{2}_\d{2}_drive_\d{4}_sync")
 @dataclass(frozen=True)
 class KittiItem:
     name: str
-    image: Path
-    depth: Path | None
+    image: str
+    depth: str | None
     focal: float | None
     camera: int
-    line: str
 
 
 class KittiDataset(RGBDDataset):
@@ -141,19 +143,18 @@ class KittiDataset(RGBDDataset):
             match = _CAMERA_RE.search(image_text)
             items.append(
                 KittiItem(
-                    name=str(Path(image_text.lstrip("/")).with_suffix("").as_posix()),
+                    name=os.path.splitext(image_text.lstrip("/"))[0].replace(os.sep, "/"),
                     image=resolve_listed_path(self.data_path, image_text),
                     depth=resolve_listed_path(self.gt_path, depth_text) if has_depth else None,
                     focal=focal,
                     camera=int(match.group(1)) if match else 2,
-                    line=f"{self.split_file}:{number}",
                 )
             )
         return items, without
 
     # -- intrinsics -------------------------------------------------------------------------------
-    def _calib_file(self, image: Path) -> Path | None:
-        folder = image.parent
+    def _calib_file(self, image: str) -> Path | None:
+        folder = Path(image).parent
         if folder not in self._calib_cache:
             found = None
             for candidate in [folder, *list(folder.parents)[:5]]:

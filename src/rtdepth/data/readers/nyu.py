@@ -20,12 +20,11 @@ get no K (``meta["K_source"] = "none"``).
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
-
-import numpy as np
 
 from ..io import DataError
 from .common import (
@@ -33,7 +32,6 @@ from .common import (
     RGBDDataset,
     Transform,
     check_positive,
-    instance_classes_json,
     load_rgbd,
     parse_float,
     pinhole,
@@ -53,8 +51,8 @@ _RGB_RE = re.compile(r"rgb_(\d+)\.(?:jpg|jpeg|png)$", re.IGNORECASE)
 @dataclass(frozen=True)
 class SyncItem:
     name: str
-    rgb: Path
-    depth: Path
+    rgb: PathLike
+    depth: PathLike
 
 
 class NyuDataset(RGBDDataset):
@@ -126,7 +124,7 @@ class NyuDataset(RGBDDataset):
             if len(fields) == 3:
                 parse_float(fields[2], path, number, "focal")
             rgb_text = fields[0]
-            name = Path(rgb_text.lstrip("/")).with_suffix("").as_posix()
+            name = os.path.splitext(rgb_text.lstrip("/"))[0].replace(os.sep, "/")
             items.append(SyncItem(name, resolve_listed_path(base, rgb_text), resolve_listed_path(base, fields[1])))
         return items
 
@@ -170,9 +168,9 @@ class NyuDataset(RGBDDataset):
             if labels is not None or inst is not None:
                 instances, classes = object_ids(labels, inst)
                 names = self.mat.names
-                meta["instance_classes"] = instance_classes_json(
-                    {k: (names[c - 1] if 0 < c <= len(names) else str(c)) for k, c in classes.items()}
-                )
+                meta["instance_classes"] = {
+                    k: (names[c - 1] if 0 < c <= len(names) else str(c)) for k, c in classes.items()
+                }
         K = NYU_K if rgb.shape[:2] == NYU_SIZE else None
         meta["K_source"] = "nyu_default" if K is not None else "none"
         return self.make(rgb, depth, name, meta=meta, instances=instances, K=K)

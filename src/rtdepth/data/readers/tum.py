@@ -49,6 +49,7 @@ CAMERAS: dict[str, tuple[tuple[float, float, float, float], tuple[float, ...]]] 
     "fr2": ((520.9, 521.0, 325.1, 249.7), (0.2312, -0.7849, -0.0033, -0.0001, 0.9172)),
     "fr3": ((535.4, 539.2, 320.1, 247.6), (0.0, 0.0, 0.0, 0.0, 0.0)),
 }
+GT_FIELDS = ("t", "tx", "ty", "tz", "qx", "qy", "qz", "qw")
 _CAMERA_RE = re.compile(r"(?<![a-z0-9])(?:freiburg|fr)([123])(?![0-9])")
 
 
@@ -57,9 +58,9 @@ class TumFrame:
     sequence: str
     frame: int
     rgb_time: str
-    rgb: Path
+    rgb: str
     depth_time: str
-    depth: Path
+    depth: str
     pose: np.ndarray | None
     pose_source: str
     camera: str | None
@@ -88,7 +89,7 @@ def read_groundtruth(path: Path) -> PoseTable:
     """A TUM ``groundtruth.txt`` (``t tx ty tz qx qy qz qw``) as a ``PoseTable``."""
     rows = []
     for number, fields in read_list_file(path, min_fields=8, max_fields=8, what="TUM groundtruth file"):
-        row = [parse_float(v, path, number, name) for v, name in zip(fields, ("t", "tx", "ty", "tz", "qx", "qy", "qz", "qw"))]
+        row = [parse_float(v, path, number, name) for v, name in zip(fields, GT_FIELDS)]
         if np.linalg.norm(row[4:]) < 1e-12:
             raise DataError(f"{path}:{number}: zero quaternion")
         rows.append(row)
@@ -127,7 +128,7 @@ class TumDataset(RGBDDataset):
             raise ValueError(f"pose must be 'interpolate' or 'nearest', got {pose!r}")
         self.camera = camera
         self.tolerance = check_positive(tolerance, "tolerance")
-        self.pose_tolerance = check_positive(pose_tolerance if pose_tolerance is not None else tolerance, "pose_tolerance")
+        self.pose_tolerance = check_positive(tolerance if pose_tolerance is None else pose_tolerance, "pose_tolerance")
         self.pose_mode = pose
         self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.num_without_pose = 0
