@@ -27,6 +27,7 @@ from rtdepth.data.augment import (
     cutflip_r,
     depth_proposals,
     ensure_instances,
+    fit_to_frame,
     gamma,
     gaussian_noise,
     hflip,
@@ -162,7 +163,7 @@ def test_hflip_exact_and_twice_is_identity(dst):
     assert torch.equal(out["image"], torch.flip(dst["image"], dims=[-1]))
     assert torch.equal(out["depth"], torch.flip(dst["depth"], dims=[-1]))
     assert torch.equal(out["instances"], torch.flip(dst["instances"], dims=[-1]))
-    assert out["K"][0, 2] == pytest.approx(W - 1 - CX + 0.0) and out["K"][0, 0] == FX
+    assert out["K"][0, 0] == FX and out["K"][1, 2] == dst["K"][1, 2]
     assert_same(hflip(out), dst)
     validate_sample(out)
 
@@ -437,6 +438,9 @@ def test_ensure_instances_from_mask_dir_and_proposals(tmp_path, dst):
     out = ensure_instances(s, tmp_path)
     assert out["instances"].dtype == torch.int32 and int((out["instances"] == 7).sum()) == 24
     assert "instances" not in s
+    cv2.imwrite(str(tmp_path / "wide.png"), (m.astype(np.uint16) * 1000))
+    wide = ensure_instances({**s, "meta": {**s["meta"], "name": "wide"}}, tmp_path)
+    assert torch.unique(wide["instances"]).tolist() == [0, 7000]
     prop = ensure_instances(s)
     box = dst["instances"] == 2
     assert torch.equal(prop["instances"] != 0, box)
@@ -497,6 +501,17 @@ def test_random_mode_probability_extremes():
         assert allf[j]["meta"]["augment"] == "hflip"
 
 
+def test_random_mode_uses_a_fixed_order():
+    base = base_dataset(2)
+    a = AugmentedDataset(base, "cutflip_l+flip", mode="random", p=1.0)
+    b = AugmentedDataset(base, "flip+cutflip_l", mode="random", p=1.0)
+    for j in range(2):
+        expected = hflip(cutflip_l(base[j]))  # synthetic first, then geometric, as RANDOM_ORDER says
+        assert_same(a[j], expected)
+        assert_same(b[j], expected)
+        assert not torch.equal(a[j]["image"], cutflip_l(hflip(base[j]))["image"])
+
+
 def test_determinism_epochs_and_workers():
     base = base_dataset(4)
     recipe = "ori+flip+mask+mask_scale+cutflip+rotate+noise+bright"
@@ -540,7 +555,7 @@ def test_cutflip_recipe_draws_a_variant_and_options_are_checked():
     seen = set()
     for e in range(12):
         ds.set_epoch(e)
-        seen.add(ds[0]["meta"]["augment"].split("(")[0][:10])
+        seen.add(ds[0]["meta"]["augment"][:9])
     assert seen == {"cutflip_l", "cutflip_r", "cutflip_d"}
     only_l = AugmentedDataset(base, "cf", mode="expand", cutflip_variants=["l"])
     assert_same(only_l[1], cutflip_l(base[1]))
@@ -554,6 +569,16 @@ def test_cutflip_recipe_draws_a_variant_and_options_are_checked():
         AugmentedDataset(base, "mask_scale", mask_scale_range=(2.0, 1.0))
     with pytest.raises(ValueError, match="needs a second sample"):
         apply_technique("mask", base[0], np.random.default_rng(0))
+
+
+def test_sources_of_another_size_are_centred(dst, src):
+    big = fit_to_frame(src, H + 4, W + 6)  # padded by 2 rows / 3 columns each side
+    assert tuple(big["image"].shape) == (3, H + 4, W + 6)
+    assert torch.equal(big["depth"][:, 2 : 2 + H, 3 : 3 + W], src["depth"]) and (big["depth"][:, :2] == 0).all()
+    assert big["K"][0, 2] == pytest.approx(CX + 3)
+    assert_same(fit_to_frame(big, H, W), src)
+    ds = AugmentedDataset(ListDataset([dst, big]), "mask", mode="expand", stuff_classes=["wall"])
+    assert_same(ds[0], mask(dst, src, stuff=["wall"]))
 
 
 def test_crop_size_option_and_contract():

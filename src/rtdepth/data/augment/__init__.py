@@ -51,6 +51,7 @@ from .recipe import (
     apply_technique,
     canonical_name,
     find_stuff_classes,
+    fit_to_frame,
     option_names,
     parse_recipe,
 )
@@ -74,6 +75,7 @@ __all__ = [
     "depth_proposals",
     "ensure_instances",
     "find_stuff_classes",
+    "fit_to_frame",
     "gamma",
     "gaussian_noise",
     "hflip",

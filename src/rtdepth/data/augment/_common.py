@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 from typing import Any, Mapping
 
+import cv2
 import numpy as np
 import torch
 
@@ -99,14 +100,19 @@ def check_range(value: Any, name: str, *, low: float | None = None) -> tuple[flo
     return a, b
 
 
-def image_hwc(sample: Mapping[str, Any]) -> np.ndarray:
-    """The image as a contiguous float32 NumPy ``[H,W,3]`` array (for OpenCV)."""
-    return np.ascontiguousarray(sample["image"].permute(1, 2, 0).numpy())
+def warp_planes(planes: torch.Tensor, M: np.ndarray, out_hw: tuple[int, int], interpolation: int) -> torch.Tensor:
+    """``cv2.warpAffine`` of each ``[H,W]`` plane of a ``[C,H,W]`` tensor (constant 0 outside).
 
-
-def image_chw(img: np.ndarray) -> torch.Tensor:
-    """Back from ``[H,W,3]`` to a float32 ``[3,H,W]`` tensor clipped to [0, 1]."""
-    return torch.from_numpy(np.ascontiguousarray(np.clip(img, 0.0, 1.0).transpose(2, 0, 1))).float()
+    Warping the planes of the channel-first tensor avoids two full-image transposes.
+    """
+    arr = np.ascontiguousarray(planes.numpy())
+    dsize = (int(out_hw[1]), int(out_hw[0]))
+    out = np.empty((arr.shape[0], dsize[1], dsize[0]), dtype=arr.dtype)
+    for c in range(arr.shape[0]):
+        cv2.warpAffine(
+            arr[c], M, dsize, dst=out[c], flags=interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+        )
+    return torch.from_numpy(out)
 
 
 # -- instance classes -----------------------------------------------------------------------------
@@ -146,12 +152,26 @@ def next_free_id(sample: Mapping[str, Any]) -> int:
     return top + 1
 
 
+def present_ids(ids: np.ndarray, return_counts: bool = False) -> Any:
+    """Sorted distinct values of an integer id map (with their pixel counts if asked).
+
+    Uses a histogram (``np.bincount``) for non-negative ids below 2²⁰, several times faster than
+    ``np.unique`` on a full image; falls back to ``np.unique`` otherwise.
+    """
+    flat = np.asarray(ids).ravel()
+    if flat.size and flat.min() >= 0 and flat.max() < (1 << 20):
+        counts = np.bincount(flat)
+        values = np.flatnonzero(counts)
+        return (values, counts[values]) if return_counts else values
+    return np.unique(flat, return_counts=return_counts)
+
+
 def prune_classes(meta: dict[str, Any], before: np.ndarray, after: np.ndarray) -> None:
     """Drop ``instance_classes`` entries of ids present in ``before`` but entirely gone from ``after``."""
     classes = meta.get("instance_classes")
     if not classes:
         return
-    gone = set(np.unique(before).tolist()) - set(np.unique(after).tolist()) - {0}
+    gone = set(present_ids(before).tolist()) - set(present_ids(after).tolist()) - {0}
     for i in gone:
         classes.pop(i, None)
         classes.pop(str(i), None)

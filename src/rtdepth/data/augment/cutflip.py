@@ -22,6 +22,7 @@ paper's. The pose is unchanged (for CutFlip-D it stays A's).
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ._common import (
@@ -35,6 +36,7 @@ from ._common import (
     copy_sample,
     key_like,
     next_free_id,
+    present_ids,
     prune_classes,
 )
 
@@ -50,12 +52,19 @@ def _check_side(side: str, fn: str) -> str:
 
 def _remap(block: torch.Tensor, first_new: int) -> tuple[torch.Tensor, dict[int, int]]:
     """Give every non-zero id in ``block`` a new id ``first_new, first_new+1, …`` (ascending old id)."""
-    old = [int(v) for v in torch.unique(block).tolist() if v != 0]
+    arr = block.numpy()
+    old = [int(v) for v in present_ids(arr).tolist() if v != 0]
     mapping = {o: first_new + k for k, o in enumerate(old)}
-    out = torch.zeros_like(block)
+    if not old:
+        return block.clone(), mapping
+    if min(old) >= 0 and max(old) < (1 << 20):  # lookup table
+        lut = np.zeros(max(old) + 1, dtype=np.int32)
+        lut[old] = list(mapping.values())
+        return torch.from_numpy(lut[np.clip(arr, 0, None)]), mapping
+    out = np.zeros_like(arr)
     for o, n in mapping.items():
-        out[block == o] = n
-    return out, mapping
+        out[arr == o] = n
+    return torch.from_numpy(out), mapping
 
 
 def _combine(a: Sample, b: Sample, side: str, mirror: bool, note: str) -> Sample:

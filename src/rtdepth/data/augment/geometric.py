@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from ._common import RngLike, Sample, add_note, as_rng, check_range, check_sample, copy_sample, image_chw, image_hwc
+from ._common import RngLike, Sample, add_note, as_rng, check_range, check_sample, copy_sample, warp_planes
 
 
 def warp_affine(
@@ -41,18 +41,12 @@ def warp_affine(
     oh, ow = (H, W) if out_size is None else (int(out_size[0]), int(out_size[1]))
     if oh <= 0 or ow <= 0:
         raise ValueError(f"warp_affine: out_size must be positive (H, W), got {out_size}")
-    dsize = (ow, oh)
     out = copy_sample(sample)
-    border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    img = cv2.warpAffine(image_hwc(sample), M, dsize, flags=cv2.INTER_LINEAR, **border)
-    out["image"] = image_chw(img.reshape(oh, ow, 3))
-    dep = cv2.warpAffine(np.ascontiguousarray(sample["depth"][0].numpy()), M, dsize, flags=cv2.INTER_NEAREST, **border)
-    out["depth"] = torch.from_numpy(np.ascontiguousarray(dep))[None]
+    # bilinear weights are convex and the border is 0, so the image stays in [0, 1] up to rounding
+    out["image"] = warp_planes(sample["image"], M, (oh, ow), cv2.INTER_LINEAR).clamp_(0.0, 1.0)
+    out["depth"] = warp_planes(sample["depth"], M, (oh, ow), cv2.INTER_NEAREST)
     if "instances" in sample:
-        ins = cv2.warpAffine(
-            np.ascontiguousarray(sample["instances"].numpy()), M, dsize, flags=cv2.INTER_NEAREST, **border
-        )
-        out["instances"] = torch.from_numpy(np.ascontiguousarray(ins).astype(np.int32))
+        out["instances"] = warp_planes(sample["instances"][None], M, (oh, ow), cv2.INTER_NEAREST)[0]
     if update_K and "K" in sample:
         A = np.vstack([M, [0.0, 0.0, 1.0]])
         out["K"] = torch.from_numpy((A @ sample["K"].double().numpy()).astype(np.float32))

@@ -44,9 +44,10 @@ from ._common import (
     check_sample,
     class_of,
     copy_sample,
-    image_hwc,
+    warp_planes,
     key_like,
     next_free_id,
+    present_ids,
     prune_classes,
 )
 
@@ -57,7 +58,7 @@ def thing_ids(sample: Sample, stuff: Iterable[str] = (), min_area: int = 1) -> l
     stuff_set = {str(c).lower() for c in stuff}
     ins = sample["instances"].numpy()
     valid = sample["depth"][0].numpy() > 0
-    ids, counts = np.unique(ins, return_counts=True)
+    ids, counts = present_ids(ins, return_counts=True)
     out = []
     for k, n in zip(ids.tolist(), counts.tolist()):
         if k == 0 or n < min_area:
@@ -71,9 +72,12 @@ def thing_ids(sample: Sample, stuff: Iterable[str] = (), min_area: int = 1) -> l
     return out
 
 
-def _placement(box: tuple[int, int, int, int], s: float, H: int, W: int) -> tuple[np.ndarray, float]:
+def _placement(
+    box: tuple[int, int, int, int], s: float, H: int, W: int
+) -> tuple[np.ndarray, float, tuple[slice, slice]]:
     """Forward 2×3 map that scales the box ``(y0, y1, x0, x1)`` (inclusive) by ``s`` about its centre and
-    shifts it to lie inside the ``H×W`` frame; returns ``(M, s_used)``."""
+    shifts it to lie inside the ``H×W`` frame; returns ``(M, s_used, (rows, cols))`` with the slices of the
+    target pixels the scaled box can touch."""
     y0, y1, x0, x1 = box
     h, w = y1 - y0 + 1, x1 - x0 + 1
     s = min(s, H / h, W / w)  # a box larger than the frame cannot be kept inside: shrink to fit
@@ -83,7 +87,9 @@ def _placement(box: tuple[int, int, int, int], s: float, H: int, W: int) -> tupl
     tcx = min(max(cx, -0.5 + hw), W - 0.5 - hw)
     tcy = min(max(cy, -0.5 + hh), H - 0.5 - hh)
     M = np.array([[s, 0.0, tcx - s * cx], [0.0, s, tcy - s * cy]])
-    return M, s
+    rows = slice(max(0, math.floor(tcy - hh)), min(H, math.ceil(tcy + hh) + 1))
+    cols = slice(max(0, math.floor(tcx - hw)), min(W, math.ceil(tcx + hw) + 1))
+    return M, s, (rows, cols)
 
 
 def paste_objects(
@@ -111,7 +117,7 @@ def paste_objects(
     if not all(math.isfinite(s) and s > 0 for s in scales):
         raise ValueError(f"paste_objects: scales must be positive and finite, got {scales}")
     src_ins = src["instances"].numpy()
-    present = set(np.unique(src_ins).tolist())
+    present = set(present_ids(src_ins).tolist())
     missing = [i for i in ids if i == 0 or i not in present]
     if missing:
         raise ValueError(
@@ -124,41 +130,43 @@ def paste_objects(
     depth = dst["depth"][0].clone()
     has_ins = "instances" in dst
     ins = dst["instances"].clone() if has_ins else None
-    src_img = image_hwc(src)
-    src_dep = np.ascontiguousarray(src["depth"][0].numpy())
+    src_dep = src["depth"][0].numpy()
 
-    # resample every object into the target frame first, then composite farthest first
+    # resample every object into its window of the target frame, then composite farthest first
     layers = []
     for k, (obj, s) in enumerate(zip(ids, scales)):
         m = src_ins == obj
-        rows, cols = np.nonzero(m)
-        box = (int(rows.min()), int(rows.max()), int(cols.min()), int(cols.max()))
+        rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+        box = (int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1]))
         if s == 1.0:
-            s_used, m_w, d_w, img_w = 1.0, m, src_dep, src_img
+            s_used, roi = 1.0, (slice(box[0], box[1] + 1), slice(box[2], box[3] + 1))
+            m_w, d_w, img_w = m[roi], src_dep[roi], src["image"][(slice(None), *roi)]
         else:
-            M, s_used = _placement(box, s, H, W)
-            border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-            m_w = cv2.warpAffine(m.astype(np.uint8), M, (W, H), flags=cv2.INTER_NEAREST, **border) > 0
-            d_w = cv2.warpAffine(src_dep, M, (W, H), flags=cv2.INTER_NEAREST, **border) / np.float32(s_used)
-            img_w = cv2.warpAffine(src_img, M, (W, H), flags=cv2.INTER_LINEAR, **border).reshape(H, W, 3)
+            M, s_used, roi = _placement(box, s, H, W)
+            M[:, 2] -= (roi[1].start, roi[0].start)  # into window coordinates
+            size = (roi[0].stop - roi[0].start, roi[1].stop - roi[1].start)
+            m_w = warp_planes(torch.from_numpy(m.view(np.uint8))[None], M, size, cv2.INTER_NEAREST)[0].numpy() > 0
+            d_w = warp_planes(src["depth"], M, size, cv2.INTER_NEAREST)[0].numpy() / np.float32(s_used)
+            img_w = warp_planes(src["image"], M, size, cv2.INTER_LINEAR).clamp_(0.0, 1.0)
         dv = d_w[m_w]
         dv = dv[dv > 0]
         order_depth = float(np.median(dv)) if dv.size else math.inf
-        layers.append((order_depth, k, obj, s_used, m_w, d_w, img_w))
+        layers.append((order_depth, k, obj, s_used, roi, m_w, d_w, img_w))
 
     first_new = next_free_id(dst)
     classes = out["meta"].get("instance_classes")
     notes = []
-    for order_depth, k, obj, s_used, m_w, d_w, img_w in sorted(layers, key=lambda t: (-t[0], t[1])):
+    for order_depth, k, obj, s_used, roi, m_w, d_w, img_w in sorted(layers, key=lambda t: (-t[0], t[1])):
         write = torch.from_numpy(np.ascontiguousarray(m_w))
         d_t = torch.from_numpy(np.ascontiguousarray(d_w, dtype=np.float32))
+        dwin = depth[roi]  # views into the output tensors
         if respect_occlusion:
-            write = write & (d_t > 0) & ((depth == 0) | (d_t < depth))
-        image[:, write] = torch.from_numpy(np.ascontiguousarray(img_w.transpose(2, 0, 1)))[:, write].clamp(0, 1)
-        depth[write] = d_t[write]
+            write = write & (d_t > 0) & ((dwin == 0) | (d_t < dwin))
+        image[(slice(None), *roi)][:, write] = img_w[:, write]
+        dwin[write] = d_t[write]
         new_id = first_new + k
         if has_ins:
-            ins[write] = new_id
+            ins[roi][write] = new_id
             cls = class_of(src["meta"], obj)
             if cls is not None:
                 if classes is None:

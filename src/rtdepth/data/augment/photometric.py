@@ -30,7 +30,7 @@ def gaussian_noise(sample: Sample, std: float, rng: RngLike = None) -> Sample:
     """``image' = clip(image + n, 0, 1)`` with ``n ~ N(0, std²)`` i.i.d. per pixel and channel."""
     check_sample(sample, "gaussian_noise")
     std = _finite(std, "std", "gaussian_noise")
-    noise = as_rng(rng).standard_normal(tuple(sample["image"].shape)).astype(np.float32) * np.float32(std)
+    noise = as_rng(rng).standard_normal(tuple(sample["image"].shape), dtype=np.float32) * np.float32(std)
     out = copy_sample(sample)
     out["image"] = (sample["image"] + torch.from_numpy(noise)).clamp_(0.0, 1.0)
     add_note(out, f"noise({std:.4f})")

@@ -16,7 +16,8 @@ Three sources, in this order (:func:`ensure_instances`):
       pixels at Chebyshev distance 2 … ``margin`` from it, i.e. beyond its own one-pixel edge band) is
       larger than ``(1 + jump)`` × its own median depth;
    d. **edge band**: the component's one-pixel edge band is given back to it: an edge pixel joins when its
-      depth is within the ``jump`` of a 4-neighbour in the component.
+      depth is within the ``jump`` of a 4-neighbour in the component (two growth steps: the band's sides,
+      then its corners).
 
    Limits: an object that touches its support without a depth jump (a box standing on a floor) merges
    with the support into one component, which is then usually rejected (too large or not nearer); thin
@@ -73,6 +74,23 @@ def depth_edges(depth: Any, jump: float = 0.1) -> np.ndarray:
     return edge
 
 
+def _grow(region: np.ndarray, candidates: np.ndarray, logd: np.ndarray, thr: float) -> np.ndarray:
+    """Candidate pixels with a 4-neighbour in ``region`` whose log depth is within ``thr`` of theirs."""
+    add = np.zeros_like(region)
+    for axis in (0, 1):
+        for shift in (1, -1):
+            nb_in = np.zeros_like(region)
+            nb_log = np.zeros_like(logd)
+            src = [slice(None), slice(None)]
+            dst = [slice(None), slice(None)]
+            src[axis] = slice(1, None) if shift == 1 else slice(None, -1)
+            dst[axis] = slice(None, -1) if shift == 1 else slice(1, None)
+            nb_in[tuple(dst)] = region[tuple(src)]
+            nb_log[tuple(dst)] = logd[tuple(src)]
+            add |= candidates & nb_in & (np.abs(logd - nb_log) <= thr)
+    return add
+
+
 def depth_proposals(
     depth: Any,
     *,
@@ -107,28 +125,25 @@ def depth_proposals(
         area = stats[lab, cv2.CC_STAT_AREA]
         if not (lo_px <= area <= hi_px):
             continue
-        comp = labels == lab
+        # work in the component's bounding box grown by the ring width: cost ∝ object size
+        x, y, w, h = (int(stats[lab, c]) for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        r = int(margin) + 1
+        win = (slice(max(0, y - r), min(H, y + h + r)), slice(max(0, x - r), min(W, x + w + r)))
+        comp = labels[win] == lab
         c8 = comp.astype(np.uint8)
         near = cv2.dilate(c8, k3).astype(bool)
-        ring = cv2.dilate(c8, kr).astype(bool) & ~near & valid
+        ring = cv2.dilate(c8, kr).astype(bool) & ~near & valid[win]
         if not ring.any():
             continue
-        own = float(np.median(d[comp]))
-        if not float(np.median(d[ring])) > (1.0 + jump) * own:
+        dw = d[win]
+        own = float(np.median(dw[comp]))
+        if not float(np.median(dw[ring])) > (1.0 + jump) * own:
             continue
-        grown = comp.copy()
-        for axis in (0, 1):
-            for shift in (1, -1):
-                nb_comp = np.zeros_like(comp)
-                nb_log = np.zeros_like(logd)
-                src = [slice(None), slice(None)]
-                dst = [slice(None), slice(None)]
-                src[axis] = slice(1, None) if shift == 1 else slice(None, -1)
-                dst[axis] = slice(None, -1) if shift == 1 else slice(1, None)
-                nb_comp[tuple(dst)] = comp[tuple(src)]
-                nb_log[tuple(dst)] = logd[tuple(src)]
-                grown |= edge & valid & nb_comp & (np.abs(logd - nb_log) <= thr)
-        out[grown & (out == 0)] = next_id
+        grown = comp
+        for _ in range(2):  # the side of the band, then its corners
+            grown = grown | _grow(grown, edge[win] & valid[win], logd[win], thr)
+        ow = out[win]
+        ow[grown & (ow == 0)] = next_id
         next_id += 1
     return torch.from_numpy(out)
 

@@ -33,7 +33,7 @@ import numpy as np
 from torch.utils.data import Dataset
 
 from .cutflip import cutflip_l, cutflip_r, random_cutflip_d
-from .geometric import hflip, random_crop, random_rotate, random_scale, random_translate
+from .geometric import hflip, random_crop, random_rotate, random_scale, random_translate, warp_affine
 from .paste import mask, mask_scale, thing_ids
 from .photometric import random_brightness, random_color, random_gamma, random_noise
 from ._common import Sample, add_note, check_range, copy_sample
@@ -182,8 +182,10 @@ class AugmentOptions:
             set_(name, check_range(getattr(self, name), name, low=low))
         if not (0 <= self.translate_frac <= 1):
             raise ValueError(f"translate_frac must lie in [0, 1], got {self.translate_frac}")
-        if self.max_objects is not None and int(self.max_objects) < 0:
-            raise ValueError(f"max_objects must be >= 0 or None, got {self.max_objects}")
+        if self.max_objects is not None:
+            if int(self.max_objects) < 0:
+                raise ValueError(f"max_objects must be >= 0 or None, got {self.max_objects}")
+            set_("max_objects", int(self.max_objects))
         if not (0 <= self.min_object_area < 1):
             raise ValueError(f"min_object_area is a fraction of the image in [0, 1), got {self.min_object_area}")
         if self.stuff_classes is not None:
@@ -222,12 +224,26 @@ def option_names() -> list[str]:
 SourceFn = Callable[[], Sample]
 
 
+def fit_to_frame(src: Sample, height: int, width: int) -> Sample:
+    """Centre ``src`` in a ``height × width`` frame by an integer shift (crop or invalid padding).
+
+    Used for the second sample of mask / mask_scale / cutflip_d when a dataset's frames differ slightly
+    in size (raw KITTI: 1242×375, 1241×376, 1224×370, …): pixels keep their place relative to the centre.
+    """
+    h, w = src["image"].shape[1:]
+    if (h, w) == (height, width):
+        return src
+    tx, ty = (width - w) // 2, (height - h) // 2
+    return warp_affine(src, np.array([[1.0, 0.0, tx], [0.0, 1.0, ty]]), (height, width))
+
+
 def _draw_things(
-    draw_source: SourceFn, options: AugmentOptions, stuff: Sequence[str], min_area: int
+    draw_source: SourceFn, options: AugmentOptions, stuff: Sequence[str], min_area: int, size: tuple[int, int]
 ) -> Sample | None:
     """Draw up to ``source_tries`` samples until one has a pasteable thing object; ``None`` if none has."""
     for _ in range(int(options.source_tries)):
         src = ensure_instances(draw_source(), options.mask_dir, **options.proposal_options())
+        src = fit_to_frame(src, *size)
         if thing_ids(src, stuff, min_area):
             return src
     return None
@@ -244,7 +260,8 @@ def apply_technique(
     """Apply technique ``name`` (canonical or alias) to ``sample`` with parameters drawn from ``rng``.
 
     ``draw_source()`` returns a second sample of the dataset (needed by mask, mask_scale, cutflip_d and
-    cutflip when it draws D). When no source sample with a thing object is found in ``source_tries``
+    cutflip when it draws D); a source of another size is centred in this frame (:func:`fit_to_frame`).
+    When no source sample with a thing object is found in ``source_tries``
     draws, mask/mask_scale return the sample unchanged and log ``mask(no objects)`` in ``meta['augment']``.
     """
     name = canonical_name(name)
@@ -275,11 +292,11 @@ def apply_technique(
         return cutflip_r(sample)
     if draw_source is None:
         raise ValueError(f"augmentation {name!r} needs a second sample: pass draw_source")
+    H, W = (int(v) for v in sample["image"].shape[1:])
     if name == "cutflip_d":
-        return random_cutflip_d(sample, draw_source(), rng)
-    H, W = sample["image"].shape[1:]
+        return random_cutflip_d(sample, fit_to_frame(draw_source(), H, W), rng)
     min_area = max(1, int(math.ceil(opt.min_object_area * H * W)))
-    src = _draw_things(draw_source, opt, stuff, min_area)
+    src = _draw_things(draw_source, opt, stuff, min_area, (H, W))
     if src is None:
         out = copy_sample(sample)
         add_note(out, f"{name}(no objects)")
@@ -413,6 +430,7 @@ __all__ = [
     "apply_technique",
     "canonical_name",
     "find_stuff_classes",
+    "fit_to_frame",
     "option_names",
     "parse_recipe",
 ]
