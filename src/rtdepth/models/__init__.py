@@ -8,6 +8,8 @@ from .registry import create_model, list_models, load_model, model_tags, registe
 # Model modules register their entry points on import (one line per file).
 # -- model modules --
 from . import speed, fastdepth  # noqa: F401
+from . import emtnet, monodepth  # noqa: F401
+from . import experts  # noqa: F401
 # -- end model modules --
 
 __all__ = [

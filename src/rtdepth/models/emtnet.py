@@ -121,7 +121,7 @@ class GhostModule(nn.Module):
 
 
 class SqueezeExcite(nn.Module):
-    """SE (Hu et al.): ``x · σ(W₂ ReLU(W₁ mean_hw(x)))`` with ``W₁: C → C/r``, r = 4; the gate lies in (0, 1)."""
+    """SE (Hu et al.): ``x · σ(W₂ ReLU(W₁ mean_hw(x)))``, ``W₁: C → C/r`` with r = 4; gate in (0, 1)."""
 
     def __init__(self, channels: int, reduction: int = 4) -> None:
         super().__init__()
@@ -320,6 +320,8 @@ class EMTNet(DepthModel):
             raise ValueError(f"EMTNet: mlp_ratio must be positive, got {mlp_ratio}")
         if attention not in ATTENTIONS:
             raise ValueError(f"EMTNet: attention must be one of {ATTENTIONS}, got {attention!r}")
+        if not isinstance(head_dim, int) or head_dim < 1:
+            raise ValueError(f"EMTNet: head_dim must be a positive integer, got {head_dim!r}")
         for j in (2, 3):
             if widths[j] % head_dim:
                 raise ValueError(f"EMTNet: widths[{j}] = {widths[j]} must be a multiple of head_dim {head_dim}")
@@ -331,7 +333,7 @@ class EMTNet(DepthModel):
         self.embeds = nn.ModuleList([nn.Identity()] + [
             ConvBNAct(widths[j - 1], widths[j], 3, 2, act=None) for j in range(1, 4)])
         self.stages = nn.ModuleList()
-        for j, (kind, dim, n) in enumerate(zip(STAGE_BLOCKS, widths, depths)):
+        for kind, dim, n in zip(STAGE_BLOCKS, widths, depths):
             if kind == "lb":
                 blocks = [LocalBlock(dim, mlp_ratio) for _ in range(n)]
             else:
@@ -375,10 +377,10 @@ class EMTNet(DepthModel):
 def _check_ints(name: str, value: Sequence[int], length: int, minimum: int) -> tuple[int, ...]:
     try:
         out = tuple(int(v) for v in value)
-        ok = len(out) == length and all(o == v for o, v in zip(out, value))
+        ok = len(out) == length and all(o == v and o >= minimum for o, v in zip(out, value))
     except (TypeError, ValueError):
         ok = False
-    if not ok or min(out) < minimum:
+    if not ok:
         raise ValueError(f"EMTNet: {name} must be {length} integers >= {minimum}, got {value!r}")
     return out
 

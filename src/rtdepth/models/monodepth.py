@@ -18,11 +18,11 @@ it as monodepth2 (Godard et al. 2019) does, supervised here:
   scales; here the single head's raw output are the logits, which DepthModel maps with
   min + (max − min)·σ). ``output_stride = 1``.
 
-Parameters: decoder of ResNet-18 3,150,705 (monodepth2's 3,152,724 with four heads, less the three coarse
-heads 289 + 577 + 1,153); ``monodepth`` 14,327,217 in total; ResNet-50 decoder 9,022,577,
-``monodepth_r50`` 32,530,609. Native input 192×640 (monodepth2's KITTI size), range 1e-3–80 m; inputs
-must have sides that are multiples of 32. ImageNet weights from torchvision load with
-:func:`load_resnet_weights`.
+Parameters: for ResNet-18, decoder + head 3,150,705 (monodepth2's 3,152,724 with four heads, less the
+three coarse heads' 289 + 577 + 1,153), ``monodepth`` 14,327,217 in total (8.0 GMACs at 192×640); for
+ResNet-50, decoder + head 9,012,081, ``monodepth_r50`` 32,520,113 (16.5 GMACs). Native input 192×640
+(monodepth2's KITTI size), range 1e-3–80 m; inputs must have sides that are multiples of 32. ImageNet
+weights from torchvision load with :func:`load_resnet_weights`.
 """
 
 from __future__ import annotations
