@@ -46,8 +46,6 @@ from torch import nn
 
 _SQRT_FLOOR = 1e-24
 
-SOBEL_X = ((-1.0, 0.0, 1.0), (-2.0, 0.0, 2.0), (-1.0, 0.0, 1.0))
-
 
 # --- input handling ----------------------------------------------------------------------------------------
 def prepare_inputs(pred: torch.Tensor, target: torch.Tensor, valid_mask: torch.Tensor | None,
@@ -99,10 +97,14 @@ def _sqrt(x: torch.Tensor) -> torch.Tensor:
 
 
 def sobel(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Sobel derivatives ``(∂x, ∂y)`` of ``[B,1,H,W]`` on the interior ``[B,1,H−2,W−2]`` (unscaled kernel,
-    [[-1,0,1],[-2,0,2],[-1,0,1]] and its transpose, as in Hu et al.'s code)."""
-    kx = torch.tensor(SOBEL_X, dtype=x.dtype, device=x.device).view(1, 1, 3, 3)
-    return F.conv2d(x, kx), F.conv2d(x, kx.transpose(2, 3))
+    """Sobel derivatives ``(∂x, ∂y)`` of ``[B,1,H,W]`` on the interior ``[B,1,H−2,W−2]`` (unscaled kernel
+    [[-1,0,1],[-2,0,2],[-1,0,1]] and its transpose, as in Hu et al.'s code), as separable shifted differences
+    (the same numbers as ``conv2d`` with that kernel, several times faster for one channel)."""
+    dx = x[..., 2:] - x[..., :-2]                       # [-1, 0, 1] along columns
+    dy = x[..., 2:, :] - x[..., :-2, :]                 # [-1, 0, 1] along rows
+    gx = dx[..., :-2, :] + 2 * dx[..., 1:-1, :] + dx[..., 2:, :]   # smoothed [1, 2, 1] along rows
+    gy = dy[..., :-2] + 2 * dy[..., 1:-1] + dy[..., 2:]             # smoothed [1, 2, 1] along columns
+    return gx, gy
 
 
 def interior_valid(mask: torch.Tensor) -> torch.Tensor:
@@ -192,11 +194,15 @@ def speed_loss(pred: torch.Tensor, target: torch.Tensor, valid_mask: torch.Tenso
     if bool(inner.any()):
         t = torch.where(mask, target, torch.zeros_like(target))  # invalid pixels only reach non-interior ones
         pdx, pdy = sobel(pred)
-        tdx, tdy = sobel(t)
-        loss = loss + ((pdx - tdx).abs() + (pdy - tdy).abs())[inner].mean()
+        with torch.no_grad():
+            tdx, tdy = sobel(t)
+        n_inner = inner.sum()
+        zero = pred.new_zeros(())
+        grad = (pdx - tdx).abs() + (pdy - tdy).abs()
+        loss = loss + torch.where(inner, grad, zero).sum() / n_inner
         dot = pdx * tdx + pdy * tdy + 1.0
         norm = torch.sqrt((pdx * pdx + pdy * pdy + 1.0) * (tdx * tdx + tdy * tdy + 1.0))
-        loss = loss + (1.0 - dot / norm)[inner].mean()
+        loss = loss + torch.where(inner, 1.0 - dot / norm, zero).sum() / n_inner
     return loss
 
 

@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .align import check_align
-from .depth import DEPTH_KEYS, depth_sums, finalize_depth, merge_depth_sums, prepare_pair
+from .depth import DEPTH_KEYS, as_numpy, depth_sums, finalize_depth, merge_depth_sums, prepare_pair
 from .protocols import Protocol, get_protocol
 from .structure import (STRUCTURE_KEYS, StructureConfig, crop_map, finalize_structure, merge_structure_sums,
                         structure_sums)
@@ -31,17 +31,9 @@ from .structure import (STRUCTURE_KEYS, StructureConfig, crop_map, finalize_stru
 AVERAGES = ("image", "dataset")
 
 
-def _to_numpy(x: Any) -> np.ndarray:
-    if hasattr(x, "detach"):
-        x = x.detach().cpu().numpy()
-    if not isinstance(x, np.ndarray):
-        raise TypeError(f"expected a numpy array or torch tensor, got {type(x).__name__}")
-    return x
-
-
 def _as_batch(x: Any, name: str) -> np.ndarray:
     """``[H,W]`` / ``[1,H,W]`` → ``[1,H,W]``; ``[B,1,H,W]`` → ``[B,H,W]``."""
-    x = _to_numpy(x)
+    x = as_numpy(x, name)
     if x.ndim == 2:
         return x[None]
     if x.ndim == 3 and x.shape[0] == 1:
@@ -51,14 +43,14 @@ def _as_batch(x: Any, name: str) -> np.ndarray:
     raise ValueError(f"{name} must be [H,W], [1,H,W] or a batch [B,1,H,W], got shape {tuple(x.shape)}")
 
 
-def _instances_batch(x: Any, batch: int) -> np.ndarray:
-    x = _to_numpy(x)
+def _map_batch(x: Any, batch: int, name: str) -> np.ndarray:
+    x = as_numpy(x, name)
     if x.ndim == 2:
         x = x[None]
     elif x.ndim == 4 and x.shape[1] == 1:
         x = x[:, 0]
     if x.ndim != 3 or x.shape[0] != batch:
-        raise ValueError(f"instances must be [H,W] or [B,H,W] (or [B,1,H,W]) for a batch of {batch}, "
+        raise ValueError(f"{name} must be [H,W] or [B,H,W] (or [B,1,H,W]) for a batch of {batch}, "
                          f"got shape {tuple(x.shape)}")
     return x
 
@@ -112,13 +104,13 @@ class MetricAccumulator:
         """
         p, g = _as_batch(pred, "pred"), _as_batch(gt, "gt")
         if p.shape != g.shape:
-            raise ValueError(f"pred shape {tuple(_to_numpy(pred).shape)} does not match gt shape "
-                             f"{tuple(_to_numpy(gt).shape)}: resize predictions to the ground truth's resolution "
+            raise ValueError(f"pred shape {tuple(pred.shape)} does not match gt shape "
+                             f"{tuple(gt.shape)}: resize predictions to the ground truth's resolution "
                              f"first (rtdepth.models.resize_depth)")
         batch = p.shape[0]
         names = self._names(name, batch)
-        inst = None if instances is None else _instances_batch(instances, batch)
-        edges = None if gt_edges is None else _instances_batch(gt_edges, batch)
+        inst = None if instances is None else _map_batch(instances, batch, "instances")
+        edges = None if gt_edges is None else _map_batch(gt_edges, batch, "gt_edges")
         for i in range(batch):
             self._update_one(p[i], g[i], None if inst is None else inst[i],
                              None if edges is None else edges[i], names[i])

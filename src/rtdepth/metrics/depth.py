@@ -40,12 +40,19 @@ class EmptyImageError(ValueError):
     """An image has no valid ground-truth pixel (raised only with ``strict=True``)."""
 
 
-def to_numpy_2d(x: Any, name: str) -> np.ndarray:
-    """A NumPy or torch depth map ``[H,W]``, ``[1,H,W]`` or ``[1,1,H,W]`` as float64 ``[H,W]``."""
-    if hasattr(x, "detach"):  # torch.Tensor, without importing torch here
-        x = x.detach().cpu().numpy()
+def as_numpy(x: Any, name: str) -> np.ndarray:
+    """A NumPy array from a NumPy array or a torch tensor (floating tensors as float64, any device/dtype)."""
+    if hasattr(x, "detach") and hasattr(x, "is_floating_point"):  # torch.Tensor, without importing torch here
+        t = x.detach().cpu()
+        x = (t.double() if t.is_floating_point() else t).numpy()
     if not isinstance(x, np.ndarray):
         raise TypeError(f"{name} must be a numpy array or torch tensor, got {type(x).__name__}")
+    return x
+
+
+def to_numpy_2d(x: Any, name: str) -> np.ndarray:
+    """A NumPy or torch depth map ``[H,W]``, ``[1,H,W]`` or ``[1,1,H,W]`` as float64 ``[H,W]``."""
+    x = as_numpy(x, name)
     if x.ndim > 2 and all(s == 1 for s in x.shape[:-2]):
         x = x.reshape(x.shape[-2:])
     if x.ndim != 2:

@@ -79,8 +79,10 @@ def canny(image: np.ndarray, sigma: float = math.sqrt(2.0), low: float = 0.15, h
     g_c = cv2.Sobel(smoothed, cv2.CV_64F, 1, 0, ksize=3, borderType=cv2.BORDER_REFLECT)
     mag = np.hypot(g_r, g_c)
 
-    # non-maximum suppression along the gradient, interpolating between the axial and diagonal neighbours
-    r, c = np.nonzero(erode3(mask) & (mag > 0))
+    # non-maximum suppression along the gradient, interpolating between the axial and diagonal neighbours;
+    # each pixel's test is independent and only pixels with magnitude >= low can become edges, so only those
+    # are tested (the same result as testing every pixel, much faster)
+    r, c = np.nonzero(erode3(mask) & (mag > 0) & (mag >= low))
     gr, gc, m = g_r[r, c], g_c[r, c], mag[r, c]
     ar, ac = np.abs(gr), np.abs(gc)
     row_major = ar >= ac
@@ -97,15 +99,13 @@ def canny(image: np.ndarray, sigma: float = math.sqrt(2.0), low: float = 0.15, h
 
     # hysteresis: 8-connected components of the low mask that touch the high mask
     low_mask = np.zeros(image.shape, np.uint8)
-    sel = m >= low
-    low_mask[r[sel], c[sel]] = 1
+    low_mask[r, c] = 1
     n_labels, labels = cv2.connectedComponents(low_mask, connectivity=8)
     if n_labels <= 1:
         return low_mask.astype(bool)
     strong = m >= high
     good = np.zeros(n_labels, bool)
-    good[np.unique(labels[r[strong], c[strong]])] = True
-    good[0] = False
+    good[np.unique(labels[r[strong], c[strong]])] = True  # strong pixels are low pixels: label 0 stays False
     return good[labels]
 
 

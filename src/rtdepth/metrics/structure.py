@@ -48,7 +48,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .depth import PreparedPair, prepare_pair
+from .depth import PreparedPair, as_numpy, prepare_pair
 from .edges import canny, dilate3, distance_to_edges, erode3
 from .protocols import Protocol
 
@@ -115,9 +115,7 @@ def to_shape(gt: Any) -> tuple[int, int]:
 
 def crop_map(x: Any, box: tuple[int, int, int, int], shape: tuple[int, int], name: str) -> np.ndarray:
     """Crop a per-pixel map (instances, edges) given at the gt's full ``shape`` to the protocol ``box``."""
-    if hasattr(x, "detach"):
-        x = x.detach().cpu().numpy()
-    x = np.asarray(x)
+    x = as_numpy(x, name)
     if x.ndim > 2 and all(s == 1 for s in x.shape[:-2]):
         x = x.reshape(x.shape[-2:])
     if x.shape != shape:
