@@ -48,6 +48,7 @@ def eval_command(
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="write per-image metrics as CSV"),
     structure: bool = typer.Option(True, "--structure/--no-structure", help="structure-aware metrics"),
     batch_size: int = typer.Option(4, "--batch-size", min=1),
+    num_workers: int = typer.Option(0, "--num-workers", min=0, help="DataLoader worker processes"),
     min_depth: Optional[float] = typer.Option(None, "--min-depth", help="override the protocol's range"),
     max_depth: Optional[float] = typer.Option(None, "--max-depth"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
@@ -70,15 +71,17 @@ def eval_command(
         dataset = load_dataset(kind, root, split=split or None)
         result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,
                           min_depth=min_depth, max_depth=max_depth, per_image=csv_path is not None,
-                          progress=progress)
+                          num_workers=num_workers, progress=progress)
     except (FileNotFoundError, ValueError, KeyError) as err:
-        _console.print(f"[red]error:[/] {err}")
+        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
         raise typer.Exit(1) from None
     per_image = result.pop("per_image", None)
     result = {"model": str(model), "data": data, "split": split or None, **result}
     title = (f"{Path(model).name} on {data} [{split or 'all'}]: protocol {protocol}, "
              f"align {align or 'none'}, {result['count']} images")
-    table = Table(title=title)
+    out_console = Console()
+    out_console.print(title, soft_wrap=True, highlight=False, markup=False)
+    table = Table()
     table.add_column("metric")
     table.add_column("value", justify="right")
     skip = {"model", "data", "split", "protocol", "align", "align_space", "count", "n_empty", "n_valid",
@@ -86,7 +89,7 @@ def eval_command(
     for k, v in result.items():
         if k not in skip and isinstance(v, (int, float)):
             table.add_row(k, _fmt(v))
-    Console().print(table)
+    out_console.print(table)
     if json_path is not None:
         write_json_atomic(json_path, result)
     if csv_path is not None and per_image is not None:

@@ -39,7 +39,7 @@ def predict_command(
         result = predict_paths(net, inputs, out, save=save, colormap=colormap, camera=camera,
                                batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress)
     except (FileNotFoundError, ValueError) as err:
-        _console.print(f"[red]error:[/] {err}")
+        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
         raise typer.Exit(2) from None
     _console.print(f"{result['processed']} frame(s) written, {result['skipped']} already done, "
                    f"{result['failed']} failed -> {out}")

@@ -31,13 +31,13 @@ def train_command(
     try:
         cfg = load_config(config, overrides or [])
     except ConfigError as err:
-        _console.print(f"[red]error:[/] {err}")
+        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
         raise typer.Exit(2) from None
     try:
         trainer = Trainer(cfg, resume=resume, progress=progress)
         summary = trainer.train()
     except (FileNotFoundError, FileExistsError, ValueError, KeyError) as err:
-        _console.print(f"[red]error:[/] {err}")
+        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
         raise typer.Exit(1) from None
     finally:
         cleanup()

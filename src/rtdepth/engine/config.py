@@ -65,7 +65,7 @@ class SyntheticConfig(_Section):
     frames: int = Field(8, ge=1)
     size: str = "256x192"
     seed: int = 0
-    split: Any = None
+    split: Literal["train", "val", "test"] | None = None  # None: split by sequence (train / val / test)
 
     @field_validator("size")
     @classmethod
@@ -79,6 +79,8 @@ class DataConfig(_Section):
     ``size`` (WxH) is the training input size; ``None`` means the model's native ``input_size``.
     ``fit="resize"`` resizes every training sample to it (bilinear image, nearest depth/instances, K scaled);
     ``fit="crop"`` takes a random crop of it (the papers' random crops), seeded by (seed, epoch, index).
+    ``augment`` is a recipe such as ``ori+flip+mask+cutflip`` (``rtdepth.data.augment``), ``augment_options``
+    the technique parameters (``rotate_degrees``, ``brightness_range``, …), ``options`` the reader's options.
     Validation images are resized to the model's input by :func:`rtdepth.engine.evaluate`, as at test time.
     """
 
@@ -91,6 +93,7 @@ class DataConfig(_Section):
     augment: str | None = None
     augment_mode: Literal["random", "expand"] = "random"
     augment_p: float = Field(0.5, ge=0.0, le=1.0)
+    augment_options: dict[str, Any] = Field(default_factory=dict)
     options: dict[str, Any] = Field(default_factory=dict)
     synthetic: SyntheticConfig | None = None
 
@@ -156,6 +159,7 @@ class TrainConfig(_Section):
     tensorboard: bool = True
     save_last: bool = True
     drop_last: bool = True
+    find_unused_parameters: bool = False  # DDP: set for models with parameters unused in some steps
 
     @field_validator("device")
     @classmethod

@@ -168,5 +168,9 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
     if cfg.augment:
         from ..data.augment import AugmentedDataset
 
-        ds = AugmentedDataset(ds, recipe=cfg.augment, mode=cfg.augment_mode, p=cfg.augment_p, seed=seed)
+        try:
+            ds = AugmentedDataset(ds, recipe=cfg.augment, mode=cfg.augment_mode, p=cfg.augment_p, seed=seed,
+                                  **cfg.augment_options)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"data.augment / data.augment_options: {err}") from err
     return FitDataset(ds, size, mode=cfg.fit, seed=seed)

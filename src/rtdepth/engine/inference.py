@@ -45,6 +45,8 @@ def load_any(model_or_path: Any, device: str | torch.device | None = None) -> An
         if not path.exists():
             raise FileNotFoundError(f"{path}: no such model folder or file")
         if path.is_dir():
+            if (path / "artifact.json").is_file() and ".json" in _LOADERS:  # a deploy artifact folder
+                return _LOADERS[".json"](path / "artifact.json")
             if (path / CONFIG_NAME).is_file():
                 model = load_model(path)
             elif (path / "model" / CONFIG_NAME).is_file():  # a training run folder

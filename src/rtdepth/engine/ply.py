@@ -65,7 +65,8 @@ def write_ply(path: str | os.PathLike, points: np.ndarray, colors: np.ndarray | 
     if colors is not None:
         colors = np.asarray(colors)
         if colors.shape != points.shape or colors.dtype != np.uint8:
-            raise ValueError(f"colors must be uint8 [N,3] like points {points.shape}, got {colors.dtype} {colors.shape}")
+            raise ValueError(f"colors must be uint8 [N,3] like points {points.shape}, "
+                             f"got {colors.dtype} {colors.shape}")
         fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
         header += ["property uchar red", "property uchar green", "property uchar blue"]
     header.append("end_header")

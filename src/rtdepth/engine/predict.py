@@ -61,11 +61,13 @@ class Camera:
     assumed: bool = False
 
     def K(self, width: int, height: int) -> np.ndarray:
-        if self.fx is not None:
-            return np.array([[self.fx, 0.0, (width - 1) / 2.0 if self.cx is None else self.cx],
-                             [0.0, self.fx if self.fy is None else self.fy, (height - 1) / 2.0 if self.cy is None else self.cy],
-                             [0.0, 0.0, 1.0]])
-        return intrinsics_from_fov(width, height, self.fov if self.fov is not None else DEFAULT_FOV)
+        """The 3×3 intrinsics for an image of ``width × height`` pixels."""
+        if self.fx is None:
+            return intrinsics_from_fov(width, height, self.fov if self.fov is not None else DEFAULT_FOV)
+        fy = self.fx if self.fy is None else self.fy
+        cx = (width - 1) / 2.0 if self.cx is None else self.cx
+        cy = (height - 1) / 2.0 if self.cy is None else self.cy
+        return np.array([[self.fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
     def describe(self) -> dict[str, Any]:
         if self.fx is not None:
@@ -147,7 +149,11 @@ def _frame_count(path: Path) -> int:
         cap.release()
 
 
-def iter_frames(sources: Sequence[Source]) -> Iterator[tuple[Source, str, int | None, np.ndarray | None, str | None]]:
+#: (source, frame name, frame index or None, uint8 RGB or None, error or None)
+Frame = tuple[Source, str, int | None, np.ndarray | None, str | None]
+
+
+def iter_frames(sources: Sequence[Source]) -> Iterator[Frame]:
     """Yield ``(source, name, frame_index, rgb uint8 [H,W,3] or None, error or None)`` for every frame."""
     for src in sources:
         if src.kind == "image":
@@ -167,7 +173,8 @@ def iter_frames(sources: Sequence[Source]) -> Iterator[tuple[Source, str, int | 
                 if not ok:
                     break
                 if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
-                    yield src, f"{src.name}_{index:06d}", index, None, f"{src.path}: frame {index} is not a colour frame"
+                    yield (src, f"{src.name}_{index:06d}", index, None,
+                           f"{src.path}: frame {index} is not a colour frame")
                 else:
                     yield src, f"{src.name}_{index:06d}", index, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
                 index += 1

@@ -139,7 +139,7 @@ class CsvLog:
 class Trainer:
     """Train ``cfg.model`` on ``cfg.data`` as configured; see the module docstring for what it writes."""
 
-    def __init__(self, cfg: RunConfig, *, resume: bool = False, progress: bool = True) -> None:
+    def __init__(self, cfg: RunConfig, *, resume: bool = False, progress: bool = True, verbose: bool = True) -> None:
         self.cfg = cfg
         t = cfg.train
         want_cuda = t.device.startswith("cuda") or (t.device == "auto" and torch.cuda.is_available())
@@ -148,6 +148,7 @@ class Trainer:
         if self.device.type == "cuda":
             torch.cuda.set_device(self.device)
         self.progress = progress and self.dist.is_main
+        self.verbose = verbose and self.dist.is_main  # one summary line per epoch
         self.out = Path(cfg.out)
         ckpt = self.out / CHECKPOINT_NAME
         if resume and not ckpt.is_file():
@@ -194,8 +195,9 @@ class Trainer:
             self.loss_fn = create_loss(cfg.loss.name, **cfg.loss.options).to(self.device)
         except (KeyError, ValueError, TypeError) as err:
             raise ValueError(f"loss: {err}") from err
-        self.net = (DistributedDataParallel(self.model, device_ids=[self.device.index]
-                                            if self.device.type == "cuda" else None)
+        self.net = (DistributedDataParallel(self.model,
+                                            device_ids=[self.device.index] if self.device.type == "cuda" else None,
+                                            find_unused_parameters=t.find_unused_parameters)
                     if self.dist.enabled else self.model)
         self.optimizer = build_optimizer(self.model.parameters(), cfg.optim)
         self.scheduler = build_scheduler(self.optimizer, cfg.sched, t.epochs * self.steps_per_epoch,
@@ -328,8 +330,8 @@ class Trainer:
             e = self.cfg.eval
             metrics = evaluate(self.model, self.val_set, protocol=e.protocol, align=e.align, structure=e.structure,
                                batch_size=e.batch_size or max(1, self.cfg.train.batch_size // self.dist.world_size),
-                               min_depth=e.min_depth, max_depth=e.max_depth, progress=self.progress,
-                               description=f"val {self.epoch}")
+                               min_depth=e.min_depth, max_depth=e.max_depth, num_workers=self.cfg.train.num_workers,
+                               progress=self.progress, description=f"val {self.epoch}")
         metrics = broadcast_object(metrics)
         self.last_metrics = metrics
         return metrics
@@ -437,10 +439,10 @@ class Trainer:
                         self._tb.add_scalar(f"val/{k}", float(metrics[k]), self.step)
             shown = [k for k in ("abs_rel", "rmse", "d1", self.best.metric) if k in metrics]
             text += "  " + "  ".join(f"{k} {float(metrics[k]):.4f}" for k in dict.fromkeys(shown))
-            text += f"  [{metrics.get('protocol', 'none')}]" + ("  [green]best[/]" if improved else "")
+            text += f"  \\[{metrics.get('protocol', 'none')}]" + ("  [green]best[/]" if improved else "")
         if self._csv is not None:
             self._csv.write(row)
-        if self.progress or self.dist.is_main:
+        if self.verbose:
             console.print(text)
 
     def _summary(self) -> dict[str, Any]:

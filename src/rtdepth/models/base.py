@@ -118,7 +118,7 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         """
         if image.ndim == 3:
             image = image[None]
-        self.check_input(image)
+        DepthModel.check_input(self, image)  # shape only: a subclass's size rule applies after the resize
         H, W = image.shape[-2:]
         was_training = self.training
         self.eval()

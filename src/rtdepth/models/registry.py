@@ -62,6 +62,9 @@ def create_model(name: str, **config: Any) -> DepthModel:
     model = fn(**config)
     model.model_name = name
     model.model_config = dict(config)
+    resolve = getattr(model, "resolved_config", None)  # a model may make its config self-contained (experts)
+    if callable(resolve):
+        model.model_config = dict(resolve(model.model_config))
     return model
 
 
@@ -83,7 +86,12 @@ def load_model(path: str | os.PathLike, map_location: str = "cpu") -> DepthModel
         state = load_file(str(weights), device=map_location)
     except Exception as err:  # safetensors raises its own error types for corrupt files
         raise ValueError(f"{weights}: cannot read safetensors file ({err})") from err
-    missing, unexpected = model.load_state_dict(state, strict=False)
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as err:  # shape mismatches raise even with strict=False
+        detail = " ".join(str(err).split("\n")[1:3]).strip()
+        raise ValueError(f"{weights}: weights do not fit model {name!r} with config {cfg.get('config')}: "
+                         f"{detail}") from err
     if missing or unexpected:
         raise ValueError(f"{weights}: weights do not fit model {name!r} with config {cfg.get('config')}: "
                          f"missing {missing[:5]}{'…' if len(missing) > 5 else ''}, "

@@ -1,0 +1,168 @@
+"""Prediction: images, folders and videos in; colour PNG, 16-bit PNG, .npy, PLY out; bad files skipped; resumable."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from rtdepth.cli import app
+from rtdepth.data.io import read_depth_png, read_rgb, write_rgb
+from rtdepth.engine import load_any, make_camera, predict_paths
+from rtdepth.engine.colormap import colorize
+from rtdepth.engine.ply import depth_to_points, intrinsics_from_fov, read_ply, write_ply
+from rtdepth.models import create_model
+from test_engine_support import scene, tiny_model  # noqa: F401  (fixture)
+
+pytestmark = pytest.mark.usefixtures("tiny_model")
+
+
+@pytest.fixture()
+def model_dir(tmp_path, tiny_model):
+    torch.manual_seed(0)
+    create_model("engine_tiny", input_size=(24, 32)).save_pretrained(tmp_path / "model")
+    return tmp_path / "model"
+
+
+def _inputs(tmp_path):
+    rng = np.random.default_rng(0)
+    write_rgb(tmp_path / "in" / "a.png", scene(rng, (30, 40))[0])
+    write_rgb(tmp_path / "in" / "b.jpg", scene(rng, (24, 32))[0])
+    write_rgb(tmp_path / "folder" / "x.png", scene(rng, (24, 32))[0])
+    write_rgb(tmp_path / "folder" / "sub" / "y.png", scene(rng, (48, 64))[0])
+    (tmp_path / "folder" / "notes.txt").write_text("not an image")
+    (tmp_path / "in" / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 10)
+    video = tmp_path / "in" / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 5.0, (32, 24))
+    assert writer.isOpened()
+    for i in range(3):
+        writer.write(cv2.cvtColor(scene(rng, (24, 32))[0], cv2.COLOR_RGB2BGR))
+    writer.release()
+    return [tmp_path / "in" / "a.png", tmp_path / "in" / "b.jpg", tmp_path / "in" / "broken.png",
+            tmp_path / "folder", video, tmp_path / "in" / "missing.png"]
+
+
+def test_predict_images_folder_video_and_skips_bad_files(tmp_path, model_dir):
+    model = load_any(model_dir)
+    out = tmp_path / "out"
+    res = predict_paths(model, _inputs(tmp_path), out, save=("color", "png16", "npy", "ply"), batch_size=2,
+                        progress=False)
+    names = ["a", "b", "x", "sub/y", "clip_000000", "clip_000001", "clip_000002"]
+    assert (res["processed"], res["skipped"], res["failed"]) == (7, 0, 2)
+    assert any("broken.png" in e and "cannot decode" in e for e in res["errors"])
+    assert any("missing.png" in e for e in res["errors"])
+    for n in names:
+        for suffix in ("_color.png", "_depth.png", ".npy", ".ply"):
+            assert (out / f"{n}{suffix}").is_file(), n + suffix
+    # the outputs agree with each other and with model.predict at the image's own resolution
+    rgb = read_rgb(tmp_path / "in" / "a.png")
+    depth = np.load(out / "a.npy")
+    expected = model.predict(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255)[0, 0].numpy()
+    assert depth.shape == (30, 40) and np.allclose(depth, expected, atol=1e-5)
+    mm = read_depth_png(out / "a_depth.png", 1000.0)
+    assert np.abs(mm - depth).max() <= 0.0005 + 1e-6  # millimetre rounding
+    assert read_rgb(out / "a_color.png").shape == (30, 40, 3)
+    xyz, cols = read_ply(out / "a.ply")
+    assert xyz.shape == (30 * 40, 3) and np.allclose(xyz[:, 2], depth.ravel(), atol=1e-6)
+    assert np.array_equal(cols, rgb.reshape(-1, 3))
+    assert np.load(out / "sub" / "y.npy").shape == (48, 64)
+    manifest = json.loads((out / "predictions.json").read_text())
+    assert sorted(f["name"] for f in manifest["frames"]) == sorted(names)
+    assert manifest["intrinsics"]["source"] == "assumed" and manifest["intrinsics"]["horizontal_fov_deg"] == 60
+    clip = next(f for f in manifest["frames"] if f["name"] == "clip_000001")
+    assert clip["frame"] == 1 and clip["files"]["npy"] == "clip_000001.npy"
+
+
+def test_predict_is_resumable_and_overwrite_recomputes(tmp_path, model_dir):
+    model = load_any(model_dir)
+    inputs = [tmp_path / "folder"]
+    _inputs(tmp_path)
+    out = tmp_path / "out"
+    first = predict_paths(model, inputs, out, save=("npy",), progress=False)
+    assert first["processed"] == 2
+    (out / "x.npy").unlink()
+    stamp = (out / "sub" / "y.npy").stat().st_mtime_ns
+    again = predict_paths(model, inputs, out, save=("npy",), progress=False)
+    assert (again["processed"], again["skipped"]) == (1, 1)  # only the missing output is recomputed
+    assert (out / "sub" / "y.npy").stat().st_mtime_ns == stamp
+    assert len(json.loads((out / "predictions.json").read_text())["frames"]) == 2
+    forced = predict_paths(model, inputs, out, save=("npy",), overwrite=True, progress=False)
+    assert (forced["processed"], forced["skipped"]) == (2, 0)
+
+
+def test_ply_round_trip_and_back_projection(tmp_path):
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(50, 3)).astype(np.float32)
+    cols = rng.integers(0, 256, (50, 3), dtype=np.uint8)
+    write_ply(tmp_path / "c.ply", pts, cols)
+    raw = (tmp_path / "c.ply").read_bytes()
+    header = raw[: raw.index(b"end_header")].decode()
+    assert "format binary_little_endian 1.0" in header and "element vertex 50" in header
+    assert "property uchar red" in header and len(raw) - raw.index(b"end_header\n") - 11 == 50 * 15
+    xyz, rgb = read_ply(tmp_path / "c.ply")
+    assert np.array_equal(xyz, pts) and np.array_equal(rgb, cols)
+    write_ply(tmp_path / "p.ply", pts)
+    assert read_ply(tmp_path / "p.ply")[1] is None
+    # back-projection by hand: K with f = 10, c = (2, 1)
+    K = np.array([[10.0, 0, 2.0], [0, 10.0, 1.0], [0, 0, 1]])
+    depth = np.zeros((3, 5), np.float32)
+    depth[1, 2] = 4.0   # the principal point → on the optical axis
+    depth[2, 4] = 5.0   # u − cx = 2, v − cy = 1 → X = 2·5/10 = 1, Y = 1·5/10 = 0.5
+    points, _ = depth_to_points(depth, K)
+    assert points.tolist() == [[0.0, 0.0, 4.0], [1.0, 0.5, 5.0]]  # zeros (invalid) are dropped
+    K60 = intrinsics_from_fov(640, 480, 60.0)
+    assert K60[0, 0] == pytest.approx(320 / math.tan(math.radians(30))) and K60[0, 2] == 319.5
+    with pytest.raises(ValueError, match="not a PLY file"):
+        (tmp_path / "bad.ply").write_bytes(b"hello")
+        read_ply(tmp_path / "bad.ply")
+
+
+def test_colorize_near_is_hot_and_invalid_is_black():
+    depth = np.array([[1.0, 5.0, 9.0, 0.0]], np.float32)
+    gray = colorize(depth, "gray", vmin=1.0, vmax=9.0)
+    assert gray[0, :, 0].tolist() == [255, 128, 0, 0]
+    turbo = colorize(depth, "turbo", vmin=1.0, vmax=9.0)
+    assert turbo[0, 0, 0] > turbo[0, 0, 2] and turbo[0, 2, 2] > turbo[0, 2, 0]  # near red, far blue
+    assert turbo[0, 3].tolist() == [0, 0, 0]
+    for cmap in ("plasma", "magma"):
+        assert colorize(depth, cmap).shape == (1, 4, 3)
+    with pytest.raises(ValueError, match="colormap must be one of"):
+        colorize(depth, "jet")
+
+
+def test_camera_options():
+    cam = make_camera(fx=100.0, cy=10.0)
+    K = cam.K(64, 48)
+    assert K[0, 0] == K[1, 1] == 100.0 and K[0, 2] == 31.5 and K[1, 2] == 10.0
+    assert cam.describe()["source"] == "given"
+    assert make_camera().assumed and make_camera(fov=90.0).K(100, 50)[0, 0] == pytest.approx(50.0)
+    with pytest.raises(ValueError, match="need --fx"):
+        make_camera(cx=3.0)
+    with pytest.raises(ValueError, match="not both"):
+        make_camera(fx=1.0, fov=60.0)
+
+
+def test_predict_command(tmp_path, model_dir):
+    _inputs(tmp_path)
+    runner = CliRunner()
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["predict", str(model_dir), str(tmp_path / "in" / "a.png"),
+                              str(tmp_path / "in" / "broken.png"), "--out", str(out), "--save", "png16,ply",
+                              "--fx", "50", "--colormap", "magma", "--no-progress"], terminal_width=200)
+    assert res.exit_code == 0, res.output
+    assert "1 frame(s) written" in res.output and "1 failed" in res.output and "cannot decode" in res.output
+    assert (out / "a_depth.png").is_file() and (out / "a.ply").is_file() and not (out / "a_color.png").exists()
+    manifest = json.loads((out / "predictions.json").read_text())
+    assert manifest["intrinsics"] == {"source": "given", "fx": 50.0, "fy": 50.0, "cx": "image centre",
+                                      "cy": "image centre"}
+    res = runner.invoke(app, ["predict", str(model_dir), str(tmp_path / "in" / "broken.png"), "--out", str(out),
+                              "--no-progress"])
+    assert res.exit_code == 1  # nothing could be processed
+    res = runner.invoke(app, ["predict", str(model_dir), str(tmp_path / "in" / "a.png"), "--out", str(out),
+                              "--save", "png16,exr"])
+    assert res.exit_code == 2 and "unknown output(s) ['exr']" in res.output

@@ -1,0 +1,218 @@
+"""Training: the loop learns, the run folder, exact resume, best-checkpoint selection, the ``train`` command."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from rtdepth.cli import app
+from rtdepth.engine import BestTracker, Trainer, evaluate, load_any, load_config
+from rtdepth.engine.data import open_split
+from test_engine_support import tiny_model, write_folder_dataset  # noqa: F401  (fixture)
+
+pytestmark = pytest.mark.usefixtures("tiny_model")
+
+BASE = ["model.name=engine_tiny", "loss.name=l1", "optim.lr=1e-2", "train.batch_size=2", "train.num_workers=0",
+        "train.log_every=1", "train.tensorboard=false", "sched.name=none"]
+
+
+@pytest.fixture(scope="module")
+def tiny_root(tmp_path_factory) -> Path:
+    return write_folder_dataset(tmp_path_factory.mktemp("data") / "tiny", n_train=8, n_val=3)
+
+
+def _cfg(root: Path, out: Path, *extra: str):
+    return load_config(None, [*BASE, f"data.root={root}", f"out={out}", *extra])
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@torch.no_grad()
+def _train_set_loss(trainer: Trainer) -> float:
+    """Mean loss of the current weights over the training samples (eval mode, fixed order)."""
+    trainer.model.eval()
+    total = 0.0
+    for i in range(len(trainer.train_set)):
+        s = trainer.train_set[i]
+        total += float(trainer.loss_fn(trainer.model(s["image"][None]), s["depth"][None], s["depth"][None] > 0))
+    trainer.model.train()
+    return total / len(trainer.train_set)
+
+
+def test_one_epoch_learns_and_writes_the_run_folder(tiny_root, tmp_path):
+    out = tmp_path / "run"
+    cfg = _cfg(tiny_root, out, "train.epochs=1", "train.batch_size=1", "train.tensorboard=true",
+               "model.options.max_depth=40")  # starts near 20 m, far from the 1-9 m scenes
+    trainer = Trainer(cfg, progress=False)
+    before = _train_set_loss(trainer)
+    summary = trainer.train()
+    losses = trainer.step_losses
+    assert len(losses) == 8
+    after = _train_set_loss(trainer)
+    assert after < 0.7 * before  # eight steps reduce the loss on the training set
+    for name in ("config.yaml", "log.csv", "checkpoint.pt", "metrics.json", "model/config.json",
+                 "model/model.safetensors", "last/model.safetensors"):
+        assert (out / name).is_file(), name
+    assert any((out / "tb").iterdir())  # TensorBoard events (tensorboard is installed here)
+    assert load_config(out / "config.yaml") == cfg
+    rows = _rows(out / "log.csv")
+    train_rows = [r for r in rows if r["phase"] == "train"]
+    assert [int(r["step"]) for r in train_rows] == list(range(1, 9))
+    assert [float(r["loss"]) for r in train_rows] == pytest.approx(losses, rel=1e-7)
+    val = [r for r in rows if r["phase"] == "val"]
+    assert len(val) == 1 and float(val[0]["val_abs_rel"]) == pytest.approx(summary["best"]["value"], rel=1e-7)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["best"]["epoch"] == 1 and metrics["steps"] == 8 and metrics["samples_seen"] == 8
+    assert metrics["samples_per_s"] > 0 and metrics["train_time_s"] > 0 and metrics["protocol"] == "none"
+    # the saved best model reproduces the logged validation metrics
+    again = evaluate(load_any(out / "model"), open_split(cfg.data, "val"), progress=False)
+    assert again["abs_rel"] == pytest.approx(metrics["best"]["value"], rel=1e-6)
+    assert again["d1"] == pytest.approx(metrics["final"]["metrics"]["d1"], rel=1e-6)
+
+
+def test_resume_continues_exactly(tiny_root, tmp_path):
+    # dropout (torch RNG), augmentation and random crops (keyed by seed, epoch, index), a OneCycle schedule
+    # and AMSGrad state must all continue exactly for the curves to agree
+    extra = ["train.epochs=2", "model.options.dropout=0.2", "data.augment=ori+flip+brightness",
+             "data.size=24x16", "data.fit=crop", "sched.name=onecycle", "optim.amsgrad=true", "train.seed=5"]
+    full = Trainer(_cfg(tiny_root, tmp_path / "full", *extra), progress=False)
+    full.train()
+    first = Trainer(_cfg(tiny_root, tmp_path / "cut", *extra), progress=False)
+    first.train(stop_after_epoch=1)
+    assert not (tmp_path / "cut" / "metrics.json").exists()
+    second = Trainer(_cfg(tiny_root, tmp_path / "cut", *extra), resume=True, progress=False)
+    assert (second.epoch, second.step) == (1, 4)
+    second.train()
+    assert len(full.step_losses) == 8
+    assert first.step_losses + second.step_losses == full.step_losses  # bit-exact on CPU
+    a = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # the log of the resumed run is the log of the uninterrupted one
+    strip = lambda rows: [(r["step"], r["phase"], r["loss"], r["lr"], r["val_abs_rel"]) for r in rows]  # noqa: E731
+    assert strip(_rows(tmp_path / "cut" / "log.csv")) == strip(_rows(tmp_path / "full" / "log.csv"))
+    m_full = json.loads((tmp_path / "full" / "metrics.json").read_text())
+    m_cut = json.loads((tmp_path / "cut" / "metrics.json").read_text())
+    assert m_cut["best"] == m_full["best"] and m_cut["steps"] == 8
+
+
+def test_run_folder_guards(tiny_root, tmp_path):
+    cfg = _cfg(tiny_root, tmp_path / "run", "train.epochs=1")
+    with pytest.raises(FileNotFoundError, match="--resume: no .*checkpoint.pt"):
+        Trainer(cfg, resume=True, progress=False)
+    Trainer(cfg, progress=False).train()
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        Trainer(cfg, progress=False)
+    with pytest.raises(FileNotFoundError, match="data.root: .*does not exist"):
+        Trainer(_cfg(tmp_path / "missing", tmp_path / "r2"), progress=False)
+    with pytest.raises(ValueError, match="model: .*unknown model 'nope'"):
+        Trainer(_cfg(tiny_root, tmp_path / "r3", "model.name=nope"), progress=False)
+
+
+def test_best_tracker_min_max_and_ties():
+    t = BestTracker("abs_rel", "min")
+    seq = [0.5, 0.2, 0.3, 0.2, float("nan"), 0.25]
+    assert [t.update(i + 1, {"abs_rel": v}) for i, v in enumerate(seq)] == [True, True, False, False, False, False]
+    assert (t.epoch, t.value) == (2, 0.2)
+    u = BestTracker("d1", "max")
+    assert [u.update(i + 1, {"d1": v}) for i, v in enumerate([0.1, 0.7, 0.6, 0.8])] == [True, True, False, True]
+    assert u.epoch == 4
+    with pytest.raises(KeyError, match="'rmse' is not among the validation metrics"):
+        BestTracker("rmse").update(1, {"abs_rel": 0.1})
+
+
+def test_best_checkpoint_is_the_best_epochs_weights(tiny_root, tmp_path, monkeypatch):
+    """Feed a sequence of validation metrics; model/ must hold the weights of the epoch with the lowest one."""
+    sequence = iter([0.5, 0.2, 0.3, 0.25])
+    snapshots = {}
+
+    def fake_validate(self):
+        snapshots[self.epoch] = {k: v.clone() for k, v in self.model.state_dict().items()}
+        self.last_metrics = {"abs_rel": next(sequence), "d1": 0.5}
+        return self.last_metrics
+
+    monkeypatch.setattr(Trainer, "validate", fake_validate)
+    out = tmp_path / "run"
+    trainer = Trainer(_cfg(tiny_root, out, "train.epochs=4"), progress=False)
+    summary = trainer.train()
+    assert summary["best"]["epoch"] == 2 and summary["best"]["value"] == 0.2
+    best = load_any(out / "model").state_dict()
+    assert all(torch.equal(best[k], snapshots[2][k]) for k in best)
+    assert not all(torch.equal(best[k], snapshots[4][k]) for k in best)
+    last = load_any(out / "last").state_dict()
+    assert all(torch.equal(last[k], snapshots[4][k]) for k in last)
+
+
+def test_train_command_with_overrides_and_config_errors(tiny_root, tmp_path):
+    cfg_file = tmp_path / "tiny.yaml"
+    cfg_file.write_text("model: {name: engine_tiny}\nloss: {name: l1}\n"
+                        "train: {epochs: 1, batch_size: 4, num_workers: 0, tensorboard: false}\n")
+    runner = CliRunner()
+    out = tmp_path / "run"
+    res = runner.invoke(app, ["train", str(cfg_file), f"data.root={tiny_root}", f"out={out}", "optim.lr=1e-3",
+                              "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert (out / "model" / "config.json").is_file()
+    assert load_config(out / "config.yaml").optim.lr == 1e-3
+    res = runner.invoke(app, ["train", str(cfg_file), f"data.root={tiny_root}", f"out={out}", "--resume",
+                              "--no-progress"])
+    assert res.exit_code == 0, res.output  # nothing left to do: already at train.epochs
+    res = runner.invoke(app, ["train", str(cfg_file), "optim.lr=fast"])
+    assert res.exit_code == 2 and "optim.lr: input should be a valid number" in res.output
+    res = runner.invoke(app, ["train", str(cfg_file), f"data.root={tiny_root}", f"out={out}", "--no-progress"])
+    assert res.exit_code == 1 and "already holds a run" in res.output
+
+
+def test_synthetic_data_is_rendered_when_root_is_missing(tmp_path):
+    root = tmp_path / "synth"
+    cfg = load_config(None, [*BASE, f"data.root={root}", f"out={tmp_path / 'run'}", "train.epochs=1",
+                             "data.synthetic.sequences=3", "data.synthetic.frames=2", "data.synthetic.size=32x24"])
+    summary = Trainer(cfg, progress=False).train()
+    assert (root / "dataset.json").is_file() and len((root / "train.txt").read_text().split()) == 2
+    assert summary["best"]["epoch"] == 1 and summary["final"]["metrics"]["count"] == 2  # the val sequence
+
+
+SYNTH_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*_synth.yaml"))
+
+
+@pytest.mark.parametrize("path", SYNTH_CONFIGS, ids=[p.stem for p in SYNTH_CONFIGS])
+def test_shipped_synthetic_configs_run_one_step(path, tmp_path):
+    """Each ready config builds its real model, loss, optimiser, schedule and data, and takes a step."""
+    cfg = load_config(path, [f"data.root={tmp_path / 'data'}", f"out={tmp_path / 'run'}", "train.epochs=1",
+                             "train.max_steps_per_epoch=1", "train.batch_size=2", "train.num_workers=0",
+                             "train.tensorboard=false", "data.synthetic.sequences=3", "data.synthetic.frames=1"])
+    trainer = Trainer(cfg, progress=False)
+    summary = trainer.train()
+    assert len(trainer.step_losses) == 1 and math.isfinite(trainer.step_losses[0])
+    assert summary["final"]["metrics"]["count"] == 1 and (tmp_path / "run" / "model" / "config.json").is_file()
+
+
+def test_cpu_bf16_autocast(tiny_root, tmp_path):
+    trainer = Trainer(_cfg(tiny_root, tmp_path / "run", "train.epochs=1", "train.cpu_bf16=true"), progress=False)
+    assert trainer.amp_dtype is torch.bfloat16 and not trainer.scaler.is_enabled()
+    trainer.train()
+    assert all(math.isfinite(v) for v in trainer.step_losses)
+    assert next(trainer.model.parameters()).dtype == torch.float32  # master weights stay fp32
+
+
+def test_grad_scaler_unscales_before_clipping(tiny_root, tmp_path):
+    """The float16 path's GradScaler (a power-of-two scale) with clipping must give the unscaled update."""
+    extra = ["train.epochs=1", "train.grad_clip=0.01", "data.val_split=null", "optim.name=sgd", "optim.lr=1.0"]
+    plain = Trainer(_cfg(tiny_root, tmp_path / "a", *extra), progress=False)
+    plain.train()
+    scaled = Trainer(_cfg(tiny_root, tmp_path / "b", *extra), progress=False)
+    scaled.scaler = torch.amp.GradScaler("cpu", init_scale=2.0**12, enabled=True)
+    scaled.train()
+    assert scaled.scaler.get_scale() == 2.0**12  # no overflow, no skipped step
+    assert scaled.step_losses == pytest.approx(plain.step_losses, rel=1e-6)
+    for k, v in plain.model.state_dict().items():
+        torch.testing.assert_close(scaled.model.state_dict()[k], v, rtol=1e-5, atol=1e-7)
