@@ -4,7 +4,12 @@ from .app import app
 
 # Command modules register themselves on import (one line per file).
 # -- command modules --
+from . import synth  # noqa: F401
 from . import evaluate, predict, train  # noqa: F401
+from . import models  # noqa: F401
+from . import bench, export  # noqa: F401
+from . import rms  # noqa: F401
+from . import demo  # noqa: F401
 # -- end command modules --
 
 
