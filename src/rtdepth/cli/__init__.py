@@ -8,6 +8,7 @@ from . import synth  # noqa: F401
 from . import evaluate, predict, train  # noqa: F401
 from . import models  # noqa: F401
 from . import bench, export  # noqa: F401
+from . import compress  # noqa: F401
 from . import rms  # noqa: F401
 from . import demo  # noqa: F401
 # -- end command modules --

@@ -182,19 +182,25 @@ def albedo(table: MaterialTable, mat: np.ndarray, u: np.ndarray, v: np.ndarray) 
     v = np.asarray(v, dtype=np.float32)
     if not (mat.shape == u.shape == v.shape and mat.ndim == 1):
         raise ValueError(f"albedo expects equal 1-D mat, u, v; got {mat.shape}, {u.shape}, {v.shape}")
-    out = np.empty((mat.size, 3), dtype=np.float32)
+    f = np.zeros(mat.size, dtype=np.float32)
+    bright = np.ones(mat.size, dtype=np.float32)
     pat = table.pattern[mat]
-    for p in np.unique(pat):
+    present = np.bincount(pat, minlength=len(PATTERN_NAMES))
+    for p in np.nonzero(present)[0]:
+        if p == SOLID:
+            continue
+        if present[p] == mat.size:
+            f, b = _blend(mat, table, u, v, int(p))
+            if b is not None:
+                bright = b
+            continue
         idx = np.nonzero(pat == p)[0]
-        m = mat[idx]
-        uu, vv = u[idx], v[idx]
-        f, bright = _blend(m, table, uu, vv, int(p))
-        c0, c1 = table.c0[m], table.c1[m]
-        col = c0 + (c1 - c0) * f[:, None]
-        g = table.grain[m]
-        n = noise(uu * TEXELS_PER_METRE, vv * TEXELS_PER_METRE)
-        mod = 1.0 - g + 2.0 * g * n
-        if bright is not None:
-            mod = mod * bright
-        out[idx] = col * mod[:, None]
-    return out
+        fp, bp = _blend(mat[idx], table, u[idx], v[idx], int(p))
+        f[idx] = fp
+        if bp is not None:
+            bright[idx] = bp
+    g = table.grain[mat]
+    n = noise(u * TEXELS_PER_METRE, v * TEXELS_PER_METRE)
+    mod = (1.0 - g + 2.0 * g * n) * bright
+    c0 = table.c0[mat]
+    return (c0 + (table.c1[mat] - c0) * f[:, None]) * mod[:, None]

@@ -1,0 +1,105 @@
+"""In-memory rendering of one camera sequence: ``render_sequence`` yields ``Frame`` objects."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import numpy as np
+
+from .camera import intrinsics
+from .render import Renderer
+from .scenes import SCENES, Scene, make_scene
+
+MIN_SIZE, MAX_SIZE = 8, 4096
+
+
+@dataclass
+class Frame:
+    """One rendered frame: uint8 RGB (H, W, 3), float32 z-depth in metres (0 = invalid), uint16 instance ids
+    (0 = background), intrinsics ``K`` (3, 3), camera-to-world ``pose`` (4, 4, OpenCV camera axes), and the
+    class of each instance id visible in the frame."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    instances: np.ndarray
+    K: np.ndarray
+    pose: np.ndarray
+    instance_classes: dict[int, str] = field(default_factory=dict)
+    scene: str = "indoor"
+    sequence: int = 0
+    index: int = 0
+
+    @property
+    def name(self) -> str:
+        return sample_name(self.scene, self.sequence, self.index)
+
+
+def sample_name(scene: str, sequence: int, frame: int) -> str:
+    """``{scene}_s{sequence:03d}_f{frame:04d}``."""
+    return f"{scene}_s{sequence:03d}_f{frame:04d}"
+
+
+def check_size(size) -> tuple[int, int]:
+    """Validate an ``(H, W)`` size: two integers in [8, 4096]."""
+    try:
+        H, W = size
+        ok = all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in (H, W))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"size must be (height, width) as two integers, got {size!r}")
+    if not (MIN_SIZE <= H <= MAX_SIZE and MIN_SIZE <= W <= MAX_SIZE):
+        raise ValueError(f"size (height, width) = ({H}, {W}) must lie in [{MIN_SIZE}, {MAX_SIZE}] per side")
+    return int(H), int(W)
+
+
+def check_int(name: str, value, minimum: int) -> int:
+    """``value`` as an ``int`` if it is an integer (not a bool) ``>= minimum``; else a ``ValueError`` naming it."""
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+class SequenceRenderer:
+    """Scene ``sequence`` of ``seed`` with its camera path; ``frame(i)`` renders frame ``i`` on its own
+    (frames do not depend on each other, so a sequence can be resumed anywhere)."""
+
+    def __init__(self, scene: str, frames: int, size: tuple[int, int], seed: int, sequence: int = 0):
+        if scene not in SCENES:
+            raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
+        self.kind = scene
+        self.frames = check_int("frames", frames, 1)
+        self.size = check_size(size)
+        self.seed = check_int("seed", seed, 0)
+        self.sequence = check_int("sequence", sequence, 0)
+        self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames)
+        self.K = intrinsics(self.size, self.scene.fx_over_width)
+        self.renderer = Renderer(self.scene, self.K, self.size)
+
+    def pose(self, i: int) -> np.ndarray:
+        return self.scene.path.pose(i)
+
+    def frame(self, i: int) -> Frame:
+        if not 0 <= i < self.frames:
+            raise IndexError(f"frame {i} outside [0, {self.frames})")
+        pose = self.pose(i)
+        out = self.renderer.render(pose)
+        ids = np.unique(out.instances)
+        classes = {int(k): self.scene.instance_classes[int(k)] for k in ids if k != 0}
+        return Frame(out.rgb, out.depth, out.instances, self.K.copy(), pose, classes, self.kind, self.sequence, i)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i in range(self.frames):
+            yield self.frame(i)
+
+
+def render_sequence(
+    scene: str = "indoor", frames: int = 8, size: tuple[int, int] = (192, 256), seed: int = 0, sequence: int = 0
+) -> Iterator[Frame]:
+    """Render ``frames`` frames of a camera moving smoothly through scene ``sequence`` of ``seed``.
+
+    Deterministic: the same arguments give identical frames; scenes of different seeds (or sequences) are
+    drawn independently.
+    """
+    return iter(SequenceRenderer(scene, frames, size, seed, sequence))
