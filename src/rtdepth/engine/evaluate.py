@@ -30,6 +30,18 @@ def _first_meta(dataset: Dataset) -> dict[str, Any]:
     return dict(dataset[0].get("meta", {}))
 
 
+def thing_instances(instances: torch.Tensor, meta: dict[str, Any], stuff: Sequence[str]) -> torch.Tensor:
+    """Instance ids with *stuff* segments (walls, floor, road… as the dataset lists them) set to 0, so that
+    the structure metrics' foreground is made of objects only. Unchanged when nothing is known of classes."""
+    classes = meta.get("instance_classes") or {}
+    stuff_ids = [int(i) for i, c in classes.items() if c in set(stuff)]
+    if not stuff_ids:
+        return instances
+    out = instances.clone()
+    out[torch.isin(out, torch.tensor(stuff_ids, dtype=out.dtype))] = 0
+    return out
+
+
 def evaluate(
     model: Any,
     dataset: Dataset,
@@ -55,6 +67,7 @@ def evaluate(
     the named protocols use their presets unless ``min_depth``/``max_depth`` are given. ``align_space``
     defaults to ``"disparity"`` for models declaring ``output_kind = "relative_inverse"``, else ``"depth"``.
     """
+    from ..data.augment import find_stuff_classes
     from ..metrics import MetricAccumulator
 
     if protocol not in PROTOCOLS:
@@ -81,6 +94,7 @@ def evaluate(
     if max_depth is not None:
         acc_kwargs["max_depth"] = float(max_depth)
     acc = MetricAccumulator(**acc_kwargs)
+    stuff = find_stuff_classes(dataset) if structure else ()
 
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=num_workers,
                         collate_fn=_as_list)
@@ -91,6 +105,8 @@ def evaluate(
             for s, pred in zip(samples, preds):
                 gt = s["depth"]
                 ins = s.get("instances")
+                if ins is not None and stuff:
+                    ins = thing_instances(ins, s.get("meta", {}), stuff)
                 acc.update(pred[None], gt[None].float(), instances=None if ins is None else ins[None],
                            name=str(s.get("meta", {}).get("name", f"#{acc.count}")))
             bar.advance(task, len(samples))
