@@ -39,6 +39,17 @@ def test_validation_errors_name_the_key(override, message):
     assert message in str(info.value)
 
 
+def test_best_mode_direction_check_knows_which_metrics_are_distances():
+    """dbe_acc / dbe_comp are boundary distances in pixels (lower is better): minimising them is valid,
+    maximising the edge F1 or δ1 is required."""
+    for metric in ("abs_rel", "rmse", "dbe_acc", "dbe_comp", "grad_mae"):
+        assert load_config(None, [f"train.best_metric={metric}"]).train.best_mode == "min"
+    for metric in ("d1", "d2", "d3", "fg_d1", "edge_acc"):
+        with pytest.raises(ConfigError, match=f"{metric} is higher-is-better"):
+            load_config(None, [f"train.best_metric={metric}"])
+        assert load_config(None, [f"train.best_metric={metric}", "train.best_mode=max"]).train.best_mode == "max"
+
+
 def test_file_errors_name_the_file(tmp_path):
     with pytest.raises(ConfigError, match="nope.yaml: config file not found"):
         load_config(tmp_path / "nope.yaml")

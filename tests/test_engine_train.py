@@ -14,6 +14,8 @@ from typer.testing import CliRunner
 from rtdepth.cli import app
 from rtdepth.engine import BestTracker, Trainer, evaluate, load_any, load_config
 from rtdepth.engine.data import open_split
+from rtdepth.losses import LOSSES
+from rtdepth.utils import parse_size
 from test_engine_support import tiny_model, write_folder_dataset  # noqa: F401  (fixture)
 
 pytestmark = pytest.mark.usefixtures("tiny_model")
@@ -186,11 +188,19 @@ SYNTH_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*
 
 @pytest.mark.parametrize("path", SYNTH_CONFIGS, ids=[p.stem for p in SYNTH_CONFIGS])
 def test_shipped_synthetic_configs_run_one_step(path, tmp_path):
-    """Each ready config builds its real model, loss, optimiser, schedule and data, and takes a step."""
+    """Each ready config builds its real model, loss, optimiser, schedule and data, and takes a step.
+
+    The shipped file must validate as it is and train at its model's native size; the step itself runs on
+    96x64 renders (``data.size``) so that the four configs take seconds: the model is built as shipped and
+    validation still resizes to its native input."""
+    shipped = load_config(path)
     cfg = load_config(path, [f"data.root={tmp_path / 'data'}", f"out={tmp_path / 'run'}", "train.epochs=1",
                              "train.max_steps_per_epoch=1", "train.batch_size=2", "train.num_workers=0",
-                             "train.tensorboard=false", "data.synthetic.sequences=3", "data.synthetic.frames=1"])
-    trainer = Trainer(cfg, progress=False)
+                             "train.tensorboard=false", "train.save_last=false", "data.synthetic.sequences=3",
+                             "data.synthetic.frames=1", "data.synthetic.size=96x64", "data.size=96x64"])
+    trainer = Trainer(cfg, progress=False, verbose=False)
+    assert parse_size(shipped.data.size) == trainer.model.input_size
+    assert isinstance(trainer.loss_fn, LOSSES[shipped.loss.name])
     summary = trainer.train()
     assert len(trainer.step_losses) == 1 and math.isfinite(trainer.step_losses[0])
     assert summary["final"]["metrics"]["count"] == 1 and (tmp_path / "run" / "model" / "config.json").is_file()

@@ -342,6 +342,35 @@ def test_simam_adds_no_onnx_nodes(name):
         assert len(_onnx_nodes(build(name, refine=["seu"]), size)) > len(plain)
 
 
+def test_shared_input_checks_name_the_model_and_the_problem():
+    from rtdepth.models import resize_depth
+    from rtdepth.models.refine import check_refine
+
+    # input_multiple: one rule, checked on input_size at construction and on every forward input
+    for name in ("speed", "fastdepth", "emtnet_s", "monodepth"):
+        assert create_model(name).input_multiple == 32
+    with pytest.raises(ValueError, match=r"MonoDepth: input_size must have H and W divisible by 32.*96×100"):
+        create_model("monodepth", input_size=(96, 100))
+    with pytest.raises(ValueError, match=r"speed: input_size \(H, W\) must be 2 integers >= 1, got \(96\.5, 128\)"):
+        create_model("speed", input_size=(96.5, 128))  # int() would silently truncate to 96
+    assert create_model("speed", input_size=(96.0, 128.0)).input_size == (96, 128)
+    # predict resizes first, so an odd-sized image is fine there (the rule applies to the resized input)
+    model = create_model("speed_96x128").eval()
+    assert model.predict(torch.rand(1, 3, 50, 70)).shape == (1, 1, 50, 70)
+    # the one depth resize refuses what it cannot resize
+    with pytest.raises(ValueError, match=r"resize_depth: depth must be a \[B,C,h,w\] tensor, got \(4, 5\)"):
+        resize_depth(torch.rand(4, 5), (8, 10))
+    with pytest.raises(ValueError, match=r"resize_depth: size \(H, W\) must be 2 integers >= 1"):
+        resize_depth(torch.rand(1, 1, 4, 5), (0, 10))
+    # refine: a single name is one plug-in (a YAML override `refine=seu` gives a string), not three letters
+    assert check_refine("seu") == ("seu",) and check_refine(["simam", "seu"]) == ("simam", "seu")
+    assert build(TINY, refine="seu").refine == ("seu",)
+    with pytest.raises(ValueError, match=r"unknown refine plug-in\(s\) \['sue'\]"):
+        check_refine("sue")
+    with pytest.raises(ValueError, match="beta_mode must be 'relative' or 'absolute'"):
+        SEU(beta_mode="metres")
+
+
 # --- the `rtdepth models` command ---------------------------------------------------------------------------
 
 def test_models_command_table_and_json(tmp_path):

@@ -218,6 +218,42 @@ def test_list_file_errors_name_file_and_line(tmp_path):
         read_list_file(path, min_fields=2, max_fields=3)
 
 
+def test_shared_reader_helpers(tmp_path):
+    from rtdepth.data.io import depth_to_uint16, read_depth_png, read_id_png, write_depth_png
+    from rtdepth.data.readers.common import check_root, first_list_file, listed_name, option_file
+
+    assert listed_name("/2011_09_26/drive/image_02/data/0000000069.png") == "2011_09_26/drive/image_02/data/0000000069"
+    assert listed_name("scene/rgb_00045.jpg") == "scene/rgb_00045"
+    (tmp_path / "eigen_test_files.txt").write_text("x\n")
+    assert first_list_file(tmp_path, "test", ("{split}.txt", "eigen_{split}_files.txt")) == tmp_path / "eigen_test_files.txt"
+    assert first_list_file(tmp_path, "train", ("{split}.txt",)) is None
+    assert option_file(tmp_path, "eigen_test_files.txt", "split file") == tmp_path / "eigen_test_files.txt"
+    with pytest.raises(DataError, match=r"nope\.txt: KITTI split file not found"):
+        option_file(tmp_path, "nope.txt", "KITTI split file")
+    with pytest.raises(DataError, match="missing: DIML root folder not found"):
+        check_root(tmp_path / "missing", "DIML root folder")
+    assert check_root(tmp_path / "eigen_test_files.txt", "NYU root", folder=False).is_file()
+    # depth scale: written and read back in millimetres; a zero or negative scale is refused, not a division by 0
+    depth = np.array([[0.0, 1.234], [65.535, np.nan]], np.float32)
+    write_depth_png(tmp_path / "d.png", depth, 1000.0)
+    np.testing.assert_allclose(read_depth_png(tmp_path / "d.png", 1000.0), [[0.0, 1.234], [65.535, 0.0]], atol=1e-6)
+    for bad in (0.0, -256.0, float("nan")):
+        with pytest.raises(ValueError, match="depth_scale"):
+            read_depth_png(tmp_path / "d.png", bad)
+        with pytest.raises(ValueError, match="depth_scale"):
+            depth_to_uint16(depth, bad)
+    # instance ids: uint8 and uint16 masks read as int32; other dtypes name the file
+    ids = np.array([[0, 3], [255, 7]], np.uint8)
+    cv2.imwrite(str(tmp_path / "m8.png"), ids)
+    cv2.imwrite(str(tmp_path / "m16.png"), ids.astype(np.uint16) * 257)
+    assert read_id_png(tmp_path / "m8.png").dtype == np.int32
+    np.testing.assert_array_equal(read_id_png(tmp_path / "m8.png"), ids)
+    np.testing.assert_array_equal(read_id_png(tmp_path / "m16.png"), ids.astype(np.int32) * 257)
+    cv2.imwrite(str(tmp_path / "rgb.png"), np.zeros((2, 2, 3), np.uint8))
+    with pytest.raises(DataError, match=r"rgb\.png: instance mask PNG must be single-channel"):
+        read_id_png(tmp_path / "rgb.png")
+
+
 # ----------------------------------------------------------------------------------------- KITTI
 P2 = np.array([[721.5377, 0, 609.5593, 44.85728], [0, 721.5377, 172.854, 0.2163791], [0, 0, 1, 0.002745884]])
 P3 = np.array([[721.5377, 0, 609.5593, -339.5242], [0, 721.5377, 172.854, 2.199936], [0, 0, 1, 0.002729905]])

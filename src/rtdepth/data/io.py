@@ -53,28 +53,50 @@ def read_rgb(path: PathLike) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
+def _check_scale(depth_scale: float) -> float:
+    scale = float(depth_scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"depth_scale (PNG value per metre) must be a positive number, got {depth_scale!r}")
+    return scale
+
+
 def read_depth_png(path: PathLike, depth_scale: float) -> np.ndarray:
     """Read a single-channel uint16 depth PNG as float32 metres = value / ``depth_scale`` (0 stays 0)."""
+    depth_scale = _check_scale(depth_scale)
     raw = read_uint16_png(path, what="depth")
     return raw.astype(np.float32) / np.float32(depth_scale)
 
 
 def read_uint16_png(path: PathLike, what: str = "image") -> np.ndarray:
     """Read a single-channel 16-bit PNG (depth, instance ids) as uint16 ``[H,W]``."""
+    return _read_single_channel(path, what, (np.uint16,))
+
+
+def read_id_png(path: PathLike, what: str = "instance mask") -> np.ndarray:
+    """Read a single-channel uint8 or uint16 id PNG (instance masks, 0 = background) as int32 ``[H,W]``."""
+    return _read_single_channel(path, what, (np.uint8, np.uint16), missing=f"{what} not found").astype(np.int32)
+
+
+def _read_single_channel(path: PathLike, what: str, dtypes: tuple[type, ...], missing: str = "file not found"
+                         ) -> np.ndarray:
+    """Decode a single-channel PNG of one of ``dtypes``; errors name the file and ``what`` it should hold."""
     path = Path(path)
-    _check_exists(path)
+    if not path.is_file():
+        raise DataError(f"{path}: {missing}")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise DataError(f"{path}: cannot decode {what} PNG (truncated or not an image)")
     if img.ndim != 2:
         raise DataError(f"{path}: {what} PNG must be single-channel, got {img.shape[2]} channels")
-    if img.dtype != np.uint16:
-        raise DataError(f"{path}: {what} PNG must be uint16, got {img.dtype}")
+    if img.dtype not in dtypes:
+        want = " or ".join(np.dtype(d).name for d in dtypes)
+        raise DataError(f"{path}: {what} PNG must be {want}, got {img.dtype}")
     return img
 
 
 def depth_to_uint16(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     """Encode metres as uint16 ``round(depth * scale)``; invalid (<=0, NaN, inf) → 0; saturates at 65535."""
+    depth_scale = _check_scale(depth_scale)
     depth = np.asarray(depth, dtype=np.float64)
     valid = np.isfinite(depth) & (depth > 0)
     out = np.zeros(depth.shape, dtype=np.uint16)

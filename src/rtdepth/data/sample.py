@@ -117,3 +117,32 @@ def validate_sample(sample: dict[str, Any]) -> None:
     missing = [k for k in REQUIRED_META if k not in meta]
     if missing:
         raise ValueError(f"meta lacks {missing}")
+
+
+def sample_name(sample: dict[str, Any]) -> str:
+    """``meta["name"]`` of a sample, ``"?"`` when it has none (for error messages)."""
+    meta = sample.get("meta")
+    return str(meta.get("name", "?")) if isinstance(meta, dict) else "?"
+
+
+def crop_sample(sample: dict[str, Any], top: int, left: int, size: tuple[int, int]) -> dict[str, Any]:
+    """Crop ``size = (h, w)`` at ``(top, left)`` from image, depth and instances (exact slices); the principal
+    point shifts, ``cx' = cx − left``, ``cy' = cy − top`` (focal lengths unchanged). Other keys (pose, meta)
+    are shared with the input, which is not modified. A window outside the image is a ``ValueError``."""
+    H, W = sample["image"].shape[-2:]
+    h, w = int(size[0]), int(size[1])
+    top, left = int(top), int(left)
+    if not (h > 0 and w > 0 and 0 <= top and 0 <= left and top + h <= H and left + w <= W):
+        raise ValueError(f"sample {sample_name(sample)!r}: crop {w}x{h} at (x={left}, y={top}) does not fit "
+                         f"the {W}x{H} image")
+    out = dict(sample)
+    out["image"] = sample["image"][:, top:top + h, left:left + w].contiguous()
+    out["depth"] = sample["depth"][:, top:top + h, left:left + w].contiguous()
+    if "instances" in sample:
+        out["instances"] = sample["instances"][top:top + h, left:left + w].contiguous()
+    if "K" in sample:
+        K = sample["K"].clone()
+        K[0, 2] -= left
+        K[1, 2] -= top
+        out["K"] = K
+    return out

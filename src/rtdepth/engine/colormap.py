@@ -11,6 +11,20 @@ import cv2
 import numpy as np
 
 COLORMAPS = {"turbo": cv2.COLORMAP_TURBO, "plasma": cv2.COLORMAP_PLASMA, "magma": cv2.COLORMAP_MAGMA, "gray": None}
+#: maps used internally besides the depth choices above (the error pictures of :mod:`.visualize`)
+_EXTRA_MAPS = {"inferno": cv2.COLORMAP_INFERNO}
+
+
+def apply_colormap(t: np.ndarray, colormap: str) -> np.ndarray:
+    """uint8 RGB ``[H,W,3]`` of values ``t`` in [0, 1] (clipped) through ``colormap`` (0 → its first colour)."""
+    table = {**COLORMAPS, **_EXTRA_MAPS}
+    if colormap not in table:
+        raise ValueError(f"colormap must be one of {sorted(table)}, got {colormap!r}")
+    gray = np.round(np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+    cmap = table[colormap]
+    if cmap is None:
+        return np.repeat(gray[..., None], 3, axis=2)
+    return cv2.cvtColor(cv2.applyColorMap(gray, cmap), cv2.COLOR_BGR2RGB)
 
 
 def colorize(depth: np.ndarray, colormap: str = "turbo", vmin: float | None = None,
@@ -30,12 +44,6 @@ def colorize(depth: np.ndarray, colormap: str = "turbo", vmin: float | None = No
     hi = float(hi if vmax is None else vmax)
     if hi <= lo:
         hi = lo + 1e-6
-    t = np.clip((hi - np.where(valid, depth, hi)) / (hi - lo), 0.0, 1.0)
-    gray = np.round(t * 255.0).astype(np.uint8)
-    cmap = COLORMAPS[colormap]
-    if cmap is None:
-        rgb = np.repeat(gray[..., None], 3, axis=2)
-    else:
-        rgb = cv2.cvtColor(cv2.applyColorMap(gray, cmap), cv2.COLOR_BGR2RGB)
+    rgb = apply_colormap((hi - np.where(valid, depth, hi)) / (hi - lo), colormap)
     rgb[~valid] = 0
     return rgb

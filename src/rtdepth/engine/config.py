@@ -36,6 +36,10 @@ _Loader.add_implicit_resolver(
 )
 
 
+#: validation metrics for which a larger value is better (``train.best_mode`` must be ``max``)
+HIGHER_IS_BETTER = ("d1", "d2", "d3", "fg_d1", "edge_acc")
+
+
 class ConfigError(ValueError):
     """A configuration file or override is malformed; the message names the file and the key."""
 
@@ -190,9 +194,10 @@ class RunConfig(_Section):
 
     @model_validator(mode="after")
     def _best_metric_direction(self) -> "RunConfig":
-        # δ accuracies are "higher is better"; a config asking to minimise them is almost surely a mistake
+        # δ accuracies and the edge F1 are "higher is better"; a config asking to minimise them is almost surely
+        # a mistake (dbe_acc / dbe_comp are distances in pixels: lower is better, like the errors)
         m = self.train.best_metric
-        if m in ("d1", "d2", "d3", "fg_d1", "edge_acc", "dbe_acc") and self.train.best_mode == "min":
+        if m in HIGHER_IS_BETTER and self.train.best_mode == "min":
             raise ValueError(f"train.best_mode: {m} is higher-is-better; set train.best_mode=max")
         return self
 

@@ -19,20 +19,22 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
+from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
 from .config import DataConfig
+
+__all__ = ["FitDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_split", "prepare_data",
+           "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
 
 
-def _sample_name(sample: dict[str, Any]) -> str:
-    return str(sample.get("meta", {}).get("name", "?"))
-
-
 def resize_sample(sample: dict[str, Any], size: tuple[int, int]) -> dict[str, Any]:
     """Resize a contract sample to ``size = (H, W)``: image bilinear, depth and instances nearest, K scaled."""
+    if len(size) != 2 or int(size[0]) <= 0 or int(size[1]) <= 0:
+        raise ValueError(f"resize_sample: size must be (H, W) with positive sides, got {size}")
     H, W = sample["image"].shape[-2:]
-    h, w = size
+    h, w = size = (int(size[0]), int(size[1]))
     if (H, W) == (h, w):
         return dict(sample)
     out = dict(sample)
@@ -49,26 +51,6 @@ def resize_sample(sample: dict[str, Any], size: tuple[int, int]) -> dict[str, An
         K[1, 1] *= sy
         K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
-        out["K"] = K
-    return out
-
-
-def crop_sample(sample: dict[str, Any], top: int, left: int, size: tuple[int, int]) -> dict[str, Any]:
-    """Crop ``size = (h, w)`` at ``(top, left)`` from every spatial field; K's principal point is shifted."""
-    H, W = sample["image"].shape[-2:]
-    h, w = size
-    if not (0 <= top and 0 <= left and top + h <= H and left + w <= W):
-        raise ValueError(f"sample {_sample_name(sample)!r}: crop {w}x{h} at (x={left}, y={top}) does not fit "
-                         f"the {W}x{H} image")
-    out = dict(sample)
-    out["image"] = sample["image"][:, top:top + h, left:left + w].contiguous()
-    out["depth"] = sample["depth"][:, top:top + h, left:left + w].contiguous()
-    if "instances" in sample:
-        out["instances"] = sample["instances"][top:top + h, left:left + w].contiguous()
-    if "K" in sample:
-        K = sample["K"].clone()
-        K[0, 2] -= left
-        K[1, 2] -= top
         out["K"] = K
     return out
 
@@ -99,7 +81,7 @@ class FitDataset(Dataset):
         H, W = sample["image"].shape[-2:]
         h, w = self.size
         if h > H or w > W:
-            raise ValueError(f"sample {_sample_name(sample)!r}: image {W}x{H} is smaller than the crop {w}x{h} "
+            raise ValueError(f"sample {sample_name(sample)!r}: image {W}x{H} is smaller than the crop {w}x{h} "
                              f"(data.size); use data.fit=resize or a smaller data.size")
         rng = np.random.default_rng([self.seed, self.epoch, int(index)])
         top = int(rng.integers(0, H - h + 1))
@@ -120,7 +102,7 @@ def collate_samples(batch: Sequence[dict[str, Any]]) -> dict[str, Any]:
             continue  # optional field missing in some samples: leave it out of the batch
         shapes = {tuple(s[key].shape) for s in batch}
         if len(shapes) > 1:
-            names = [_sample_name(s) for s in batch]
+            names = [sample_name(s) for s in batch]
             raise ValueError(f"cannot batch {key!r} of different shapes {sorted(shapes)} (samples {names}); "
                              f"set data.size so that training samples share one size")
         out[key] = torch.stack([s[key] for s in batch])
@@ -130,6 +112,9 @@ def collate_samples(batch: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 def valid_mask(depth: torch.Tensor, meta: Sequence[dict[str, Any]]) -> torch.Tensor:
     """Pixels with ground truth: ``min_depth ≤ d ≤ max_depth`` of each sample's dataset (and ``d > 0``)."""
+    if depth.ndim != 4 or depth.shape[0] != len(meta):
+        raise ValueError(f"valid_mask: depth must be [B,1,H,W] with one meta dict per sample, got depth "
+                         f"{tuple(depth.shape)} and {len(meta)} meta dict(s)")
     lo = torch.tensor([float(m.get("min_depth", 0.0)) for m in meta], device=depth.device).view(-1, 1, 1, 1)
     hi = torch.tensor([float(m.get("max_depth", float("inf"))) for m in meta], device=depth.device).view(-1, 1, 1, 1)
     return (depth > 0) & (depth >= lo) & (depth <= hi)

@@ -13,11 +13,12 @@ from typing import Any, Sequence
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from ..metrics import ALIGN_METHODS, PROTOCOLS as _PROTOCOL_TABLE, MetricAccumulator
 from .inference import infer_images
 from .progress import make_progress
 
-PROTOCOLS = ("none", "nyu", "kitti_eigen", "kitti_kb")
-ALIGNS = (None, "median", "lstsq", "scale_shift")
+PROTOCOLS = tuple(_PROTOCOL_TABLE)
+ALIGNS = (None, *ALIGN_METHODS)
 
 
 def _as_list(batch: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -68,8 +69,6 @@ def evaluate(
     defaults to ``"disparity"`` for models declaring ``output_kind = "relative_inverse"``, else ``"depth"``.
     """
     from ..data.augment import find_stuff_classes
-    from ..metrics import MetricAccumulator
-
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be one of {list(PROTOCOLS)}, got {protocol!r}")
     if align not in ALIGNS:

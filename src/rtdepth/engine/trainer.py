@@ -30,6 +30,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
+from ..metrics import DEPTH_KEYS, STRUCTURE_KEYS
 from ..utils import atomic_path, parse_size, seed_everything, write_json_atomic
 from .config import RunConfig, config_to_dict, save_config
 from .data import build_train_dataset, collate_samples, open_split, prepare_data, valid_mask
@@ -40,8 +41,8 @@ from .progress import console, make_progress
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CHECKPOINT_FORMAT = 1
-BASE_METRICS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "silog", "mae", "d1", "d2", "d3")
-STRUCTURE_METRICS = ("fg_d1", "edge_acc", "grad_mae", "edge_mae", "high_err_rate", "dbe_acc", "dbe_comp")
+BASE_METRICS = DEPTH_KEYS  # the validation metrics logged to log.csv (val_<key>)
+STRUCTURE_METRICS = STRUCTURE_KEYS
 
 
 class BestTracker:

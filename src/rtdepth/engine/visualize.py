@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .colormap import colorize
+from .colormap import apply_colormap, colorize
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
@@ -21,8 +21,7 @@ def error_map(pred: np.ndarray, gt: np.ndarray, max_rel: float = 0.5) -> np.ndar
     valid = np.isfinite(gt) & (gt > 0)
     rel = np.zeros(gt.shape, dtype=np.float64)
     rel[valid] = np.abs(pred[valid] - gt[valid]) / gt[valid]
-    gray = np.round(np.clip(rel / max_rel, 0, 1) * 255).astype(np.uint8)
-    rgb = cv2.cvtColor(cv2.applyColorMap(gray, cv2.COLORMAP_INFERNO), cv2.COLOR_BGR2RGB)
+    rgb = apply_colormap(rel / max_rel, "inferno")
     rgb[~valid] = (20, 20, 80)
     return rgb
 

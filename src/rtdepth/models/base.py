@@ -33,11 +33,38 @@ WEIGHTS_NAME = "model.safetensors"
 FORMAT_VERSION = 1
 
 
+def check_int_tuple(owner: str, name: str, value: Any, length: int, minimum: int = 1) -> tuple[int, ...]:
+    """``value`` as a tuple of ``length`` integers ``>= minimum``; else ``ValueError`` naming ``owner`` and ``name``.
+
+    Integral floats (``32.0``) are accepted, fractional ones (``32.5``) and strings are not."""
+    try:
+        out = tuple(int(v) for v in value)
+        ok = len(out) == length and all(o == v and o >= minimum for o, v in zip(out, value))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{owner}: {name} must be {length} integers >= {minimum}, got {value!r}")
+    return out
+
+
+def check_divisible(owner: str, what: str, size: Sequence[int], multiple: int) -> None:
+    """Raise ``ValueError`` naming ``owner`` and ``what`` unless both sides of ``size = (H, W)`` divide by
+    ``multiple`` (the total downsampling of a network with skip connections)."""
+    h, w = int(size[0]), int(size[1])
+    if h <= 0 or w <= 0 or h % multiple or w % multiple:
+        raise ValueError(f"{owner}: {what} must have H and W divisible by {multiple} (sides multiples of "
+                         f"{multiple}: the network downsamples by {multiple}), got H×W = {h}×{w}")
+
+
 def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Resize depth ``[B,1,h,w]`` to ``size = (H, W)`` bilinearly (align_corners=False).
 
     The one resize of predictions used by every command (predict, eval, the runtimes)."""
-    if tuple(depth.shape[-2:]) == tuple(size):
+    if not isinstance(depth, torch.Tensor) or depth.ndim != 4:
+        got = tuple(depth.shape) if isinstance(depth, torch.Tensor) else type(depth).__name__
+        raise ValueError(f"resize_depth: depth must be a [B,C,h,w] tensor, got {got}")
+    size = check_int_tuple("resize_depth", "size (H, W)", size, 2, 1)  # type: ignore[assignment]
+    if tuple(depth.shape[-2:]) == size:
         return depth
     return F.interpolate(depth, size=size, mode="bilinear", align_corners=False)
 
@@ -47,6 +74,8 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
 
     #: "metric" (metres) or "relative_inverse" (affine-invariant inverse depth, e.g. relative experts)
     output_kind: str = "metric"
+    #: input sides must be multiples of this (checked on ``input_size`` and on every ``forward`` input)
+    input_multiple: int = 1
 
     def __init__(
         self,
@@ -64,9 +93,10 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         super().__init__()
         if not 0 < min_depth < max_depth:
             raise ValueError(f"need 0 < min_depth < max_depth, got min_depth={min_depth}, max_depth={max_depth}")
-        if len(input_size) != 2 or min(input_size) <= 0:
-            raise ValueError(f"input_size must be (H, W) with positive sides, got {input_size}")
-        self.input_size = (int(input_size[0]), int(input_size[1]))
+        owner = type(self).__name__
+        self.input_size = check_int_tuple(owner, "input_size (H, W)", input_size, 2, 1)  # type: ignore[assignment]
+        if self.input_multiple > 1:
+            check_divisible(owner, "input_size", self.input_size, self.input_multiple)
         self.output_stride = int(output_stride)
         self.min_depth = float(min_depth)
         self.max_depth = float(max_depth)
@@ -96,11 +126,18 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
     def logits_to_depth(self, z: torch.Tensor) -> torch.Tensor:
         return self.min_depth + (self.max_depth - self.min_depth) * torch.sigmoid(z)
 
-    def check_input(self, image: torch.Tensor) -> None:
+    def check_rgb(self, image: torch.Tensor) -> None:
+        """Raise unless ``image`` is a tensor ``[B,3,H,W]`` (any size)."""
         if not isinstance(image, torch.Tensor):
             raise TypeError(f"{self.model_name}: image must be a torch.Tensor, got {type(image).__name__}")
         if image.ndim != 4 or image.shape[1] != 3:
             raise ValueError(f"{self.model_name}: image must be [B,3,H,W] RGB, got shape {tuple(image.shape)}")
+
+    def check_input(self, image: torch.Tensor) -> None:
+        """Raise unless ``image`` is ``[B,3,H,W]`` with H and W multiples of ``input_multiple``."""
+        self.check_rgb(image)
+        if self.input_multiple > 1:
+            check_divisible(self.model_name, "image", tuple(image.shape[-2:]), self.input_multiple)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         self.check_input(image)
@@ -118,7 +155,7 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         """
         if image.ndim == 3:
             image = image[None]
-        DepthModel.check_input(self, image)  # shape only: a subclass's size rule applies after the resize
+        self.check_rgb(image)  # shape only: the size rule (input_multiple) applies after the resize
         H, W = image.shape[-2:]
         was_training = self.training
         self.eval()

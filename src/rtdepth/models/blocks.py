@@ -151,6 +151,14 @@ def _conv_layers(module: nn.Module):
     return (m for m in module.modules() if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)))
 
 
+def _init_bn_(module: nn.Module) -> None:
+    """BatchNorm γ = 1, β = 0 (both frameworks' defaults)."""
+    for m in module.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            nn.init.ones_(m.weight)
+            nn.init.zeros_(m.bias)
+
+
 @torch.no_grad()
 def init_keras_(module: nn.Module) -> nn.Module:
     """Keras defaults: Glorot-uniform kernels ``U(±√(6/(fan_in+fan_out)))``, zero biases, BN γ=1, β=0.
@@ -161,10 +169,7 @@ def init_keras_(module: nn.Module) -> nn.Module:
         nn.init.xavier_uniform_(m.weight)
         if m.bias is not None:
             nn.init.zeros_(m.bias)
-    for m in module.modules():
-        if isinstance(m, nn.BatchNorm2d):
-            nn.init.ones_(m.weight)
-            nn.init.zeros_(m.bias)
+    _init_bn_(module)
     return module
 
 
@@ -178,10 +183,7 @@ def init_he_fan_out_(module: nn.Module) -> nn.Module:
         m.weight.normal_(0.0, math.sqrt(2.0 / n))
         if m.bias is not None:
             nn.init.zeros_(m.bias)
-    for m in module.modules():
-        if isinstance(m, nn.BatchNorm2d):
-            nn.init.ones_(m.weight)
-            nn.init.zeros_(m.bias)
+    _init_bn_(module)
     return module
 
 
@@ -190,12 +192,3 @@ def count_bn_statistics(module: nn.Module) -> int:
     "non-trainable params"."""
     return sum(m.running_mean.numel() + m.running_var.numel() for m in module.modules()
                if isinstance(m, nn.modules.batchnorm._BatchNorm) and m.running_mean is not None)
-
-
-def check_divisible_input(name: str, size: tuple[int, int], multiple: int, what: str) -> None:
-    """Raise ``ValueError`` naming ``name`` and ``what`` unless both sides of ``size = (H, W)`` divide by
-    ``multiple``."""
-    h, w = int(size[0]), int(size[1])
-    if h <= 0 or w <= 0 or h % multiple or w % multiple:
-        raise ValueError(f"{name}: {what} must have H and W divisible by {multiple} (the network has "
-                         f"{int(math.log2(multiple))} stride-2 stages and skip connections), got H×W = {h}×{w}")

@@ -75,7 +75,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .base import DepthModel
+from .base import DepthModel, check_int_tuple
 from .registry import register_model
 
 STAGE_BLOCKS = ("lb", "lb", "mtb", "mtb")
@@ -296,6 +296,8 @@ class FusionBlock(nn.Module):
 class EMTNet(DepthModel):
     """EMTNet (see the module docstring): RGB ``[B,3,H,W]`` → depth ``[B,1,H/4,W/4]``; H, W multiples of 32."""
 
+    input_multiple = 32  # a stride-4 stem and three stride-2 embeddings
+
     def __init__(
         self,
         *,
@@ -310,10 +312,8 @@ class EMTNet(DepthModel):
         max_depth: float = 80.0,
         refine: Sequence[str] = (),
     ) -> None:
-        widths, depths = _check_ints("widths", widths, 4, 1), _check_ints("depths", depths, 4, 1)
-        input_size = _check_ints("input_size", input_size, 2, 1)
-        if any(s % 32 for s in input_size):
-            raise ValueError(f"EMTNet: input_size {input_size} (H, W) must have sides that are multiples of 32")
+        widths = check_int_tuple("EMTNet", "widths", widths, 4)
+        depths = check_int_tuple("EMTNet", "depths", depths, 4)
         if decoder_width < 2 or decoder_width % 2:
             raise ValueError(f"EMTNet: decoder_width must be an even integer >= 2, got {decoder_width}")
         if mlp_ratio <= 0:
@@ -327,7 +327,7 @@ class EMTNet(DepthModel):
                 raise ValueError(f"EMTNet: widths[{j}] = {widths[j]} must be a multiple of head_dim {head_dim}")
         if widths[0] < 2:
             raise ValueError(f"EMTNet: widths[0] must be >= 2 (the stem halves it), got {widths[0]}")
-        super().__init__(input_size=tuple(input_size), output_stride=4, min_depth=min_depth,
+        super().__init__(input_size=input_size, output_stride=4, min_depth=min_depth,
                          max_depth=max_depth, refine=refine)
         self.stem = nn.Sequential(ConvBNAct(3, widths[0] // 2, 3, 2), ConvBNAct(widths[0] // 2, widths[0], 3, 2))
         self.embeds = nn.ModuleList([nn.Identity()] + [
@@ -362,27 +362,12 @@ class EMTNet(DepthModel):
         return feats
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2:]
-        if h % 32 or w % 32:
-            raise ValueError(f"EMTNet: input height and width must be multiples of 32, got {h}x{w} (HxW) "
-                             f"from image shape {tuple(x.shape)}")
         feats = self.encode(x)
         r = [proj(f) for proj, f in zip(self.reassemble, feats)]
         y = self.fusion[3](r[3])
         for j in (2, 1, 0):
             y = self.fusion[j](r[j], y)
         return self.head(self.pre_head(y))
-
-
-def _check_ints(name: str, value: Sequence[int], length: int, minimum: int) -> tuple[int, ...]:
-    try:
-        out = tuple(int(v) for v in value)
-        ok = len(out) == length and all(o == v and o >= minimum for o, v in zip(out, value))
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"EMTNet: {name} must be {length} integers >= {minimum}, got {value!r}")
-    return out
 
 
 def _init_weights(m: nn.Module) -> None:

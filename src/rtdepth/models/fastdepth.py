@@ -26,8 +26,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .base import DepthModel
-from .blocks import ConvBNAct, DepthwiseSeparable, check_divisible_input, init_he_fan_out_, make_bn
+from .base import DepthModel, check_int_tuple
+from .blocks import ConvBNAct, DepthwiseSeparable, init_he_fan_out_, make_bn
 from .profile import count_parameters
 from .registry import register_model
 
@@ -86,12 +86,11 @@ class NNConv5Decoder(nn.Module):
 class FastDepth(DepthModel):
     """FastDepth: ``[B,3,H,W]`` RGB → depth ``[B,1,H,W]`` (H, W divisible by 32)."""
 
+    input_multiple = 32  # five stride-2 stages with skip connections
+
     def __init__(self, *, input_size: Sequence[int] = (224, 224), min_depth: float = 0.1,
                  max_depth: float = 10.0, refine: Sequence[str] = ()) -> None:
-        input_size = tuple(int(s) for s in input_size)
-        if len(input_size) != 2:
-            raise ValueError(f"fastdepth: input_size must be (H, W), got {input_size}")
-        check_divisible_input("fastdepth", input_size, 32, "input_size")
+        input_size = check_int_tuple("fastdepth", "input_size (H, W)", input_size, 2)
         super().__init__(input_size=input_size, output_stride=1, min_depth=min_depth, max_depth=max_depth,
                          refine=refine)
         self.encoder = MobileNetV1Encoder()
@@ -99,10 +98,6 @@ class FastDepth(DepthModel):
         init_he_fan_out_(self.encoder)
         init_he_fan_out_(self.decoder)
         self.init_pre_head(self.decoder.out_channels)
-
-    def check_input(self, image: torch.Tensor) -> None:
-        super().check_input(image)
-        check_divisible_input(self.model_name, tuple(image.shape[-2:]), 32, "image")
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
         features, skips = self.encoder(x)

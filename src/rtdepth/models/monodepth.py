@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .base import DepthModel
+from .base import DepthModel, check_int_tuple
 from .registry import register_model
 from .resnet import RESNET_LAYERS, ResNetEncoder, load_resnet_weights
 
@@ -88,6 +88,8 @@ class MonoDepthDecoder(nn.Module):
 class MonoDepth(DepthModel):
     """ResNet encoder + monodepth2 decoder + one full-resolution head (see the module docstring)."""
 
+    input_multiple = 32  # the ResNet's five stride-2 stages, with skips
+
     def __init__(
         self,
         *,
@@ -100,11 +102,8 @@ class MonoDepth(DepthModel):
     ) -> None:
         if num_layers not in RESNET_LAYERS:
             raise ValueError(f"MonoDepth: num_layers must be one of {sorted(RESNET_LAYERS)}, got {num_layers!r}")
-        dec = _ints("decoder_channels", decoder_channels, 5)
-        size = _ints("input_size", input_size, 2)
-        if any(s % 32 for s in size):
-            raise ValueError(f"MonoDepth: input_size {size} (H, W) must have sides that are multiples of 32")
-        super().__init__(input_size=size, output_stride=1, min_depth=min_depth, max_depth=max_depth,
+        dec = check_int_tuple("MonoDepth", "decoder_channels", decoder_channels, 5)
+        super().__init__(input_size=input_size, output_stride=1, min_depth=min_depth, max_depth=max_depth,
                          refine=refine)
         self.encoder = ResNetEncoder(num_layers)
         self.decoder = MonoDepthDecoder(self.encoder.num_ch_enc, dec)
@@ -112,22 +111,7 @@ class MonoDepth(DepthModel):
         self.head = Conv3x3(dec[0], 1)
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2:]
-        if h % 32 or w % 32:
-            raise ValueError(f"MonoDepth: input height and width must be multiples of 32, got {h}x{w} (HxW) "
-                             f"from image shape {tuple(x.shape)}")
         return self.head(self.pre_head(self.decoder(self.encoder(x))))
-
-
-def _ints(name: str, value: Sequence[int], length: int) -> tuple[int, ...]:
-    try:
-        out = tuple(int(v) for v in value)
-        ok = len(out) == length and all(o == v and o > 0 for o, v in zip(out, value))
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"MonoDepth: {name} must be {length} positive integers, got {value!r}")
-    return out
 
 
 @register_model

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .base import check_int_tuple
+
 
 def count_parameters(module: nn.Module, trainable_only: bool = True) -> int:
     """Number of (trainable) parameters; buffers such as BatchNorm statistics are not counted."""
@@ -16,6 +18,10 @@ def count_macs(model: nn.Module, input_size: tuple[int, int], batch: int = 1) ->
     """MACs of one forward pass at ``input_size = (H, W)``, counted from the ATen ops actually executed
     (convolutions, matmuls, attention) with ``torch.utils.flop_counter``; MACs = FLOPs / 2."""
     from torch.utils.flop_counter import FlopCounterMode, sdpa_flop_count
+
+    input_size = check_int_tuple("count_macs", "input_size (H, W)", input_size, 2, 1)  # type: ignore[assignment]
+    if int(batch) < 1:
+        raise ValueError(f"count_macs: batch must be >= 1, got {batch}")
 
     def cpu_sdpa_flop(q_shape, k_shape, v_shape, *args, out_shape=None, **kwargs) -> int:
         # torch's table lacks the CPU flash kernel that F.scaled_dot_product_attention uses on CPU

@@ -97,15 +97,22 @@ class SEU(nn.Module):
             raise ValueError(f"tau must lie in (0, 1), got {tau}")
         if beta < 0:
             raise ValueError(f"beta must be >= 0, got {beta}")
+        if beta_mode not in ("relative", "absolute"):
+            raise ValueError(f"beta_mode must be 'relative' or 'absolute', got {beta_mode!r}")
         self.tau, self.beta, self.beta_mode = tau, beta, beta_mode
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
         return seu(depth, self.tau, self.beta, self.beta_mode)
 
 
-def check_refine(refine: Sequence[str]) -> tuple[str, ...]:
-    """Validate a ``refine=[...]`` config value."""
-    refine = tuple(refine)
+def check_refine(refine: Sequence[str] | str) -> tuple[str, ...]:
+    """Validate a ``refine=[...]`` config value (a single name such as ``"seu"`` is one plug-in)."""
+    if isinstance(refine, str):
+        refine = (refine,) if refine else ()
+    try:
+        refine = tuple(refine)
+    except TypeError:
+        raise TypeError(f"refine must be a list of plug-in names, got {type(refine).__name__}") from None
     bad = [r for r in refine if r not in REFINE_CHOICES]
     if bad:
         raise ValueError(f"unknown refine plug-in(s) {bad}; choose from {list(REFINE_CHOICES)}")

@@ -49,8 +49,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .base import DepthModel
-from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, check_divisible_input, conv3x3,
+from .base import DepthModel, check_int_tuple
+from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, conv3x3,
                      count_bn_statistics, hpo2, init_keras_)
 from .profile import count_parameters
 from .registry import register_model
@@ -220,13 +220,12 @@ class SpeedDecoder(nn.Module):
 class SPEED(DepthModel):
     """SPEED depth network (see module docstring): ``[B,3,H,W]`` RGB → depth ``[B,1,H/4,W/4]``."""
 
+    input_multiple = 32  # five stride-2 stages with skip connections
+
     def __init__(self, *, input_size: Sequence[int] = (192, 256), min_depth: float = 0.1,
                  max_depth: float = 10.0, refine: Sequence[str] = (), width: float = 1.0,
                  pyramid_conv: str = "separable", bn_momentum: float = 0.1) -> None:
-        input_size = tuple(int(s) for s in input_size)
-        if len(input_size) != 2:
-            raise ValueError(f"speed: input_size must be (H, W), got {input_size}")
-        check_divisible_input("speed", input_size, 32, "input_size")
+        input_size = check_int_tuple("speed", "input_size (H, W)", input_size, 2)
         if not 0.0 < width <= 4.0:
             raise ValueError(f"speed: width must lie in (0, 4], got {width}")
         if pyramid_conv not in PYRAMID_CONVS:
@@ -246,10 +245,6 @@ class SPEED(DepthModel):
     def dspp(self) -> DSPP:
         """The encoder's DSPP layer (a part of ``encoder``, exposed for inspection)."""
         return self.encoder.dspp
-
-    def check_input(self, image: torch.Tensor) -> None:
-        super().check_input(image)
-        check_divisible_input(self.model_name, tuple(image.shape[-2:]), 32, "image")
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
         features, skips = self.encoder(x)

@@ -14,10 +14,12 @@ mirrors ``cx`` (see :func:`hflip`).
 from __future__ import annotations
 
 import math
+
 import cv2
 import numpy as np
 import torch
 
+from ..sample import crop_sample
 from ._common import RngLike, Sample, add_note, as_rng, check_range, check_sample, copy_sample, warp_planes
 
 
@@ -147,8 +149,7 @@ def crop(sample: Sample, top: int, left: int, height: int, width: int) -> Sample
             f"crop: window top={top}, left={left}, height={height}, width={width} does not fit in the "
             f"{H}x{W} (HxW) sample {sample['meta'].get('name', '?')!r}"
         )
-    M = np.array([[1.0, 0.0, -left], [0.0, 1.0, -top]])
-    out = warp_affine(sample, M, (height, width))
+    out = crop_sample(copy_sample(sample), top, left, (height, width))  # exact slices, same K as warp_affine
     add_note(out, f"crop({top},{left},{height},{width})")
     return out
 

@@ -30,7 +30,6 @@ things.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -40,7 +39,8 @@ import cv2
 import numpy as np
 import torch
 
-from ..io import DataError
+from ..io import DataError, read_id_png
+from ..readers.common import read_json
 from ._common import Sample, add_note, check_sample, copy_sample
 
 
@@ -149,18 +149,9 @@ def depth_proposals(
 
 
 def read_instance_png(path: str | os.PathLike) -> np.ndarray:
-    """Read a single-channel uint8 or uint16 id PNG as int32 ``[H,W]`` (0 = background)."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: instance mask not found")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise DataError(f"{path}: cannot decode instance mask PNG (truncated or not an image)")
-    if img.ndim != 2:
-        raise DataError(f"{path}: instance mask must be single-channel, got {img.shape[2]} channels")
-    if img.dtype not in (np.uint8, np.uint16):
-        raise DataError(f"{path}: instance mask must be uint8 or uint16, got {img.dtype}")
-    return img.astype(np.int32)
+    """Read a single-channel uint8 or uint16 id PNG as int32 ``[H,W]`` (0 = background); see
+    :func:`rtdepth.data.io.read_id_png`."""
+    return read_id_png(path, "instance mask")
 
 
 def ensure_instances(sample: Sample, mask_dir: str | os.PathLike | None = None, **proposal_options: Any) -> Sample:
@@ -194,10 +185,7 @@ def read_stuff_classes(root: str | os.PathLike) -> tuple[str, ...]:
     path = Path(root) / "dataset.json"
     if not path.is_file():
         return ()
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DataError(f"{path}: cannot parse JSON ({exc})") from None
+    info = read_json(path, "dataset.json")
     stuff = info.get("stuff", []) if isinstance(info, dict) else []
     if not isinstance(stuff, list) or not all(isinstance(s, str) for s in stuff):
         raise DataError(f"{path}: 'stuff' must be a list of class names, got {stuff!r}")

@@ -65,13 +65,21 @@ def parse_float(text: str, path: PathLike, line: int, field: str) -> float:
         raise DataError(f"{path}:{line}: {field} {text!r} is not a number") from None
 
 
-def find_list_file(folder: Path, split: str, patterns: Sequence[str], what: str = "split file") -> Path:
-    """The first ``folder / pattern.format(split=split)`` that exists, else a ``DataError`` listing them."""
-    tried = [folder / p.format(split=split) for p in patterns]
-    for path in tried:
+def first_list_file(folder: Path, split: str, patterns: Sequence[str]) -> Path | None:
+    """The first ``folder / pattern.format(split=split)`` that is a file, or ``None``."""
+    for pattern in patterns:
+        path = folder / pattern.format(split=split)
         if path.is_file():
             return path
-    names = ", ".join(p.name for p in tried)
+    return None
+
+
+def find_list_file(folder: Path, split: str, patterns: Sequence[str], what: str = "split file") -> Path:
+    """The first ``folder / pattern.format(split=split)`` that exists, else a ``DataError`` listing them."""
+    path = first_list_file(folder, split, patterns)
+    if path is not None:
+        return path
+    names = ", ".join(p.format(split=split) for p in patterns)
     raise DataError(f"{folder}: no {what} for split {split!r} (looked for {names})")
 
 
@@ -94,6 +102,28 @@ def resolve_option_path(base: Path, value: PathLike) -> Path:
     if path.is_absolute():
         return path
     return base / path if (base / path).exists() else path
+
+
+def option_file(base: Path, value: PathLike, what: str) -> Path:
+    """:func:`resolve_option_path` for an option naming a file that must exist (``DataError`` naming it)."""
+    path = resolve_option_path(base, value)
+    if not path.is_file():
+        raise DataError(f"{path}: {what} not found")
+    return path
+
+
+def listed_name(text: str) -> str:
+    """The sample name of a path listed in a split file: without extension and leading ``/``, with ``/``
+    separators (``"/a/b/0001.png"`` → ``"a/b/0001"``)."""
+    return os.path.splitext(text.lstrip("/"))[0].replace(os.sep, "/")
+
+
+def check_root(root: PathLike, what: str, *, folder: bool = True) -> Path:
+    """``Path(root)``, which must be a folder (``folder=True``) or at least exist; else ``DataError``."""
+    path = Path(root)
+    if not (path.is_dir() if folder else path.exists()):
+        raise DataError(f"{path}: {what} not found")
+    return path
 
 
 def read_json(path: PathLike, what: str = "JSON file") -> Any:
@@ -180,17 +210,21 @@ class RGBDDataset(Dataset, ABC):
 
     Subclasses set ``dataset_name``, ``min_depth``, ``max_depth`` and ``items``, implement ``load``, and may
     override ``sequence_key`` (``(sequence, frame)`` of an item) to enable ``sequences``/``frames_of``.
+    ``depth_scale`` (depth PNG value per metre), when given, is checked positive and kept as ``self.depth_scale``.
     """
 
     dataset_name: str = "rgbd"
 
-    def __init__(self, *, transform: Transform | None = None, min_depth: float, max_depth: float) -> None:
+    def __init__(self, *, transform: Transform | None = None, min_depth: float, max_depth: float,
+                 depth_scale: float | None = None) -> None:
         if transform is not None and not callable(transform):
             raise TypeError(f"transform must be callable on a sample dict, got {type(transform).__name__}")
         check_depth_range(min_depth, max_depth)
         self.transform = transform
         self.min_depth = float(min_depth)
         self.max_depth = float(max_depth)
+        if depth_scale is not None:
+            self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.items: list[Any] = []
         self._sequence_table: dict[str, list[int]] | None = None
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..io import DataError
-from .common import PathLike, RGBDDataset, Transform, check_positive, load_rgbd
+from .common import PathLike, RGBDDataset, Transform, check_root, load_rgbd
 
 SPLITS = ("train", "test")
 RESOLUTIONS = ("HR", "LR")
@@ -52,15 +52,12 @@ class DimlDataset(RGBDDataset):
         max_depth: float = 10.0,
         transform: Transform | None = None,
     ) -> None:
-        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth)
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DataError(f"{self.root}: DIML root folder not found")
+        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth, depth_scale=depth_scale)
+        self.root = check_root(root, "DIML root folder")
         if resolution not in RESOLUTIONS:
             raise ValueError(f"resolution must be one of {RESOLUTIONS}, got {resolution!r}")
         self.resolution = resolution
         self.depth_folder = depth_folder
-        self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.split = split
         self.items = [item for label, folder in self._scene_roots(split) for item in self._scan(folder, label)]
         if not self.items:

@@ -25,6 +25,7 @@ from .common import (
     RGBDDataset,
     Transform,
     as_matrix,
+    check_root,
     load_instances,
     load_rgbd,
     read_json,
@@ -43,13 +44,11 @@ class FolderDataset(RGBDDataset):
     Per-sample dicts differ in keys: batch with a collate that keeps ``meta`` as a list (the engine's)."""
 
     def __init__(self, root: PathLike, split: str | None = None, *, transform: Transform | None = None) -> None:
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DataError(f"{self.root}: dataset folder not found")
+        self.root = check_root(root, "dataset folder")
         info = _read_dataset_json(self.root / "dataset.json")
-        super().__init__(transform=transform, min_depth=info["min_depth"], max_depth=info["max_depth"])
+        super().__init__(transform=transform, min_depth=info["min_depth"], max_depth=info["max_depth"],
+                         depth_scale=info["depth_scale"])
         self.dataset_name = info["name"]
-        self.depth_scale: float = info["depth_scale"]
         self.classes: list[str] = info["classes"]
         self.split = split
         self.items = self._index(split)

@@ -25,7 +25,6 @@ image, depth and K.
 from __future__ import annotations
 
 import logging
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,10 +37,11 @@ from .common import (
     PathLike,
     RGBDDataset,
     Transform,
-    check_positive,
     crop_arrays,
     find_list_file,
+    listed_name,
     load_rgbd,
+    option_file,
     parse_float,
     pinhole,
     read_list_file,
@@ -89,7 +89,7 @@ class KittiDataset(RGBDDataset):
         max_depth: float = 80.0,
         transform: Transform | None = None,
     ) -> None:
-        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth)
+        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth, depth_scale=depth_scale)
         root = Path(root)
         if root.is_file():
             base, found = root.parent, root
@@ -101,7 +101,6 @@ class KittiDataset(RGBDDataset):
         self.split_file = self._find_split_file(base, split, split_file, found)
         self.data_path = resolve_option_path(base, data_path) if data_path is not None else base
         self.gt_path = resolve_option_path(base, gt_path) if gt_path is not None else base
-        self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.kb_crop = bool(kb_crop)
         self.require_depth = bool(require_depth)
         self._calib_cache: dict[Path, Path | None] = {}
@@ -113,10 +112,7 @@ class KittiDataset(RGBDDataset):
     @staticmethod
     def _find_split_file(base: Path, split: str | None, split_file: PathLike | None, found: Path | None) -> Path:
         if split_file is not None:
-            path = resolve_option_path(base, split_file)
-            if not path.is_file():
-                raise DataError(f"{path}: KITTI split file not found")
-            return path
+            return option_file(base, split_file, "KITTI split file")
         if found is not None:
             return found
         if split is not None:
@@ -143,7 +139,7 @@ class KittiDataset(RGBDDataset):
             match = _CAMERA_RE.search(image_text)
             items.append(
                 KittiItem(
-                    name=os.path.splitext(image_text.lstrip("/"))[0].replace(os.sep, "/"),
+                    name=listed_name(image_text),
                     image=resolve_listed_path(self.data_path, image_text),
                     depth=resolve_listed_path(self.gt_path, depth_text) if has_depth else None,
                     focal=focal,

@@ -20,7 +20,6 @@ get no K (``meta["K_source"] = "none"``).
 
 from __future__ import annotations
 
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,8 +30,11 @@ from .common import (
     PathLike,
     RGBDDataset,
     Transform,
-    check_positive,
+    check_root,
+    first_list_file,
+    listed_name,
     load_rgbd,
+    option_file,
     parse_float,
     pinhole,
     read_list_file,
@@ -76,13 +78,10 @@ class NyuDataset(RGBDDataset):
         max_depth: float = 10.0,
         transform: Transform | None = None,
     ) -> None:
-        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth)
-        self.root = Path(root)
-        if not self.root.exists():
-            raise DataError(f"{self.root}: NYU root not found")
+        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth, depth_scale=depth_scale)
+        self.root = check_root(root, "NYU root", folder=False)
         if layout not in ("auto", "sync", "mat"):
             raise ValueError(f"layout must be 'auto', 'sync' or 'mat', got {layout!r}")
-        self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.split = split
         mat = self._find_mat(mat_file) if layout != "sync" else None
         if layout == "mat" and mat is None:
@@ -103,15 +102,11 @@ class NyuDataset(RGBDDataset):
             raise DataError(f"{self.root}: NYU sync root must be a folder")
         base = resolve_option_path(self.root, data_path) if data_path is not None else self.root
         if split_file is not None:
-            path = resolve_option_path(self.root, split_file)
-            if not path.is_file():
-                raise DataError(f"{path}: NYU split file not found")
-            return self._listed(path, base)
+            return self._listed(option_file(self.root, split_file, "NYU split file"), base)
         if split is not None:
-            for pattern in SPLIT_PATTERNS:
-                path = self.root / pattern.format(split=split)
-                if path.is_file():
-                    return self._listed(path, base)
+            path = first_list_file(self.root, split, SPLIT_PATTERNS)
+            if path is not None:
+                return self._listed(path, base)
             if (self.root / split).is_dir():
                 return _discover_pairs(self.root / split, prefix=f"{split}/")
             tried = ", ".join(p.format(split=split) for p in SPLIT_PATTERNS)
@@ -123,9 +118,8 @@ class NyuDataset(RGBDDataset):
         for number, fields in read_list_file(path, min_fields=2, max_fields=3, what="NYU split file"):
             if len(fields) == 3:
                 parse_float(fields[2], path, number, "focal")
-            rgb_text = fields[0]
-            name = os.path.splitext(rgb_text.lstrip("/"))[0].replace(os.sep, "/")
-            items.append(SyncItem(name, resolve_listed_path(base, rgb_text), resolve_listed_path(base, fields[1])))
+            items.append(SyncItem(listed_name(fields[0]), resolve_listed_path(base, fields[0]),
+                                  resolve_listed_path(base, fields[1])))
         return items
 
     # -- labelled .mat ----------------------------------------------------------------------------

@@ -34,6 +34,7 @@ from .common import (
     RGBDDataset,
     Transform,
     check_positive,
+    check_root,
     load_rgbd,
     parse_float,
     pinhole,
@@ -118,10 +119,8 @@ class TumDataset(RGBDDataset):
         max_depth: float = 10.0,
         transform: Transform | None = None,
     ) -> None:
-        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth)
-        self.root = Path(root)
-        if not self.root.is_dir():
-            raise DataError(f"{self.root}: TUM root folder not found")
+        super().__init__(transform=transform, min_depth=min_depth, max_depth=max_depth, depth_scale=depth_scale)
+        self.root = check_root(root, "TUM root folder")
         if camera is not None:
             camera = _normalise_camera(camera)
         if pose not in ("interpolate", "nearest"):
@@ -130,7 +129,6 @@ class TumDataset(RGBDDataset):
         self.tolerance = check_positive(tolerance, "tolerance")
         self.pose_tolerance = check_positive(tolerance if pose_tolerance is None else pose_tolerance, "pose_tolerance")
         self.pose_mode = pose
-        self.depth_scale = check_positive(depth_scale, "depth_scale")
         self.num_without_pose = 0
         self.items: list[TumFrame] = []
         for seq_dir in self._sequence_dirs(split):
