@@ -1,0 +1,82 @@
+"""Deploy: artifacts, ONNX export (verified on real samples), one runtime for PyTorch and ONNX Runtime,
+the benchmark harness, and compression (FP16, INT8, pruning; ``compress``/``quantize``/``prune``).
+
+Imports are lazy (PEP 562 ``__getattr__``) so that ``import rtdepth.deploy`` works without ``onnx`` or
+``onnxruntime`` installed; the error comes when a function that needs them is used. Importing this package
+registers the ``.onnx`` loader of :func:`rtdepth.engine.load_any`, so ``eval``/``predict`` accept ONNX files
+and artifact folders.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# public name -> submodule
+_NAMES = {
+    "ArtifactError": "artifact",
+    "ArtifactInfo": "artifact",
+    "read_artifact": "artifact",
+    "write_artifact": "artifact",
+    "write_sidecar": "artifact",
+    "ExportReport": "export",
+    "ExportError": "export",
+    "export_onnx": "export",
+    "verification_samples": "export",
+    "verify_onnx": "export",
+    "Verification": "export",
+    "Runtime": "runtime",
+    "TorchRuntime": "runtime",
+    "OnnxRuntime": "runtime",
+    "RuntimeConfigError": "runtime",
+    "load_runtime": "runtime",
+    "available_providers": "runtime",
+    "BenchResult": "bench",
+    "benchmark": "bench",
+    "benchmark_subprocess": "bench",
+    "onnx_macs": "bench",
+    "gemm_roof": "bench",
+}
+# the compression engineer's modules: their public names (``__all__``) are re-exported when they exist
+_OPTIONAL_MODULES = ("compress", "quantize", "prune", "sparse")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _NAMES:
+        module = importlib.import_module(f"{__name__}.{_NAMES[name]}")
+        return getattr(module, name)
+    for mod_name in _OPTIONAL_MODULES:
+        try:
+            module = importlib.import_module(f"{__name__}.{mod_name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{__name__}.{mod_name}":
+                raise
+            continue
+        if name in getattr(module, "__all__", ()):
+            return getattr(module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_NAMES))
+
+
+def _register_engine_loaders() -> None:
+    """Let ``rtdepth.engine.load_any`` open ``.onnx`` files and artifact folders through the runtime."""
+    try:
+        from ..engine.inference import register_loader
+    except ImportError:  # engine layer absent: nothing to register
+        return
+
+    def _load(path: Any) -> Any:
+        from .runtime import load_runtime
+
+        return load_runtime(path)
+
+    register_loader(".onnx", _load)
+    register_loader(".json", _load)  # artifact.json / model.onnx.json given directly
+
+
+_register_engine_loaders()
+
+__all__ = sorted(_NAMES)
