@@ -1,8 +1,9 @@
 """The compression table of docs/BENCHMARKS.md: every scheme × model — REL before/after, size on disk (dense and
 sparse), parameters, MACs, and ONNX Runtime latency at 1 and 2 threads — measured in one run.
 
-    python benchmarks/compress_table.py --models speed=runs/speed/model,fastdepth=runs/fastdepth/model \\
-        --finetune-data folder:data/synth_indoor --finetune-split train
+    python benchmarks/compress_table.py \\
+        --models speed=runs/ship_speed_indoor/model,fastdepth=runs/ship_fastdepth_indoor/model \\
+        --finetune-data folder:data/ship_indoor --finetune-split train    # about 40 min on 2 busy cores
 
 How it measures:
 
@@ -190,65 +191,97 @@ def profile(paths: dict[str, str], runs: int = 30) -> dict:
 
 
 def render_findings(results: dict, threads: list[int]) -> list[str]:
-    """Findings computed from the measurements (ratios quoted from the tables above)."""
+    """Findings computed from the measurements (every number is quoted from the results)."""
     lines = ["### Findings", ""]
+    models = results["models"]
 
     def lat(row: dict, t: int) -> float | None:
         return row.get("latency", {}).get(str(t), {}).get("p50_ms")
 
-    for model, rows in results["models"].items():
-        sch = rows["schemes"]
-        fp32 = sch.get("fp32", {})
+    def get(model: str, label: str) -> dict | None:
+        r = models[model]["schemes"].get(label)
+        return None if r is None or "error" in r else r
+
+    for model, rows in models.items():
+        fp32 = get(model, "fp32") or {}
         parts = []
-        for label in ("int8", "fp16", "sprune:0.3", "sprune:0.5 +ft"):
-            r = sch.get(label)
-            if not r or "error" in r or lat(fp32, 1) is None or lat(r, 1) is None:
+        for label in ("int8", "fp16", "sprune:0.3", "sprune:0.3+int8 +ft", "sprune:0.5 +ft"):
+            r = get(model, label)
+            if r is None or lat(fp32, 1) is None or lat(r, 1) is None:
                 continue
             ratios = ", ".join(f"×{lat(fp32, t) / lat(r, t):.2f} at {t} thread{'s' if t > 1 else ''}"
                                for t in threads if lat(r, t) and lat(fp32, t))
             size = r["size_bytes"] / fp32["size_bytes"]
             parts.append(f"`{label}` {ratios} (REL {r['rel_change']:+.1%}, size ×{size:.2f})")
         if parts:
-            lines.append(f"- **{model}** vs fp32 ONNX: " + "; ".join(parts) + ".")
+            lines.append(f"- **{model}**, speed-up over the fp32 ONNX model: " + "; ".join(parts) + ".")
     prof = results.get("profile")
     if prof:
         g = prof["gemm"]
         lines.append(f"- The INT8 engine itself is fast: a 1024³ GEMM takes {g['fp32']['ms']:.1f} ms in fp32 (MatMul, "
                      f"{g['fp32']['gops']:.0f} GFLOP/s) and {g['u8s8']['ms']:.1f} ms in u8×s8 (MatMulInteger, "
-                     f"{g['u8s8']['gops']:.0f} GOP/s: AMX-INT8), one thread.")
+                     f"{g['u8s8']['gops']:.0f} GOP/s, AMX-INT8), one thread: "
+                     f"×{g['fp32']['ms'] / g['u8s8']['ms']:.0f}.")
         ops = prof["ops"]
         if "fp32" in ops and "int8" in ops:
             f, q = ops["fp32"], ops["int8"]
+            pairs = [("dense convolutions", f.get("Conv dense", 0), q.get("QLinearConv dense", 0)),
+                     ("depthwise convolutions", f.get("Conv depthwise", 0), q.get("QLinearConv depthwise", 0)),
+                     ("transposed convolutions (no INT8 kernel in ORT's CPU provider: fp32 behind "
+                      "DequantizeLinear)", f.get("ConvTranspose", 0), q.get("ConvTranspose", 0)),
+                     ("average pooling", f.get("AveragePool", 0), q.get("QLinearAveragePool", 0)),
+                     ("concatenations", f.get("Concat", 0), q.get("QLinearConcat", 0))]
+            extra = q.get("QuantizeLinear", 0) + q.get("DequantizeLinear", 0) + q.get("Transpose", 0)
+            tot_f, tot_q = sum(f.values()), sum(q.values())
+            first = next(iter(models))
             lines.append(
-                f"- Where SPEED's time goes (ORT profiler, 1 thread, ms per frame; fp32 → int8): dense convolutions "
-                f"{f.get('Conv dense', 0):.1f} → {q.get('QLinearConv dense', 0):.1f}, depthwise convolutions "
-                f"{f.get('Conv depthwise', 0):.1f} → {q.get('QLinearConv depthwise', 0):.1f}, transposed "
-                f"convolutions "
-                f"(no INT8 kernel in ORT's CPU provider: they stay fp32 behind DequantizeLinear) "
-                f"{f.get('ConvTranspose', 0):.1f} → {q.get('ConvTranspose', 0):.1f}, Quantize/DequantizeLinear "
-                f"{q.get('QuantizeLinear', 0) + q.get('DequantizeLinear', 0):.1f}, layout Transposes "
-                f"{q.get('Transpose', 0):.1f}, pooling {f.get('AveragePool', 0):.1f} → "
-                f"{q.get('QLinearAveragePool', 0):.1f}. SPEED is a mobile network of depthwise-separable blocks at "
-                f"0.42 GMACs: the dense (GEMM) part halves, but MLAS's fp32 NCHWc depthwise kernels beat its INT8 "
-                f"ones, so the 2× goal is not reached.")
-    lines += [
+                f"- Where {first}'s time goes (ORT's per-node profiler, 1 thread, ms per frame, fp32 → int8; total "
+                f"{tot_f:.1f} → {tot_q:.1f}): " + ", ".join(f"{n} {a:.1f} → {b:.1f}" for n, a, b in pairs)
+                + f"; Quantize/DequantizeLinear and layout Transposes add {extra:.1f}. Only the dense (GEMM) part "
+                f"gains; a network of depthwise-separable blocks at 0.42 GMACs spends the rest in operators that "
+                f"INT8 does not speed up, so the ≥ 2× goal for SPEED is not reached.")
+    lines.append(
         "- fp16 on ONNX Runtime's CPU provider halves the file but is slower than fp32: ORT has no fp16 kernels "
         "for most of these operators and runs them in fp32 between inserted Casts. The PyTorch fp16 folder "
         "(`--format torch`) is stored in half precision and loaded into an fp32 model by `load_model`, so its "
-        "latency is PyTorch eager fp32 (not comparable with the ONNX rows).",
+        "latency is PyTorch eager fp32 (not comparable with the ONNX rows).")
+    prune = []
+    for model in models:
+        vals = [get(model, f"prune:{r}") for r in ("0.05", "0.1", "0.15")]
+        if all(vals):
+            prune.append(f"{model} " + " / ".join(f"{v['rel_change']:+.1%}" for v in vals))
+    lines.append(
         "- Unstructured (magnitude) pruning changes neither latency nor the dense file; only the sparse file "
         "shrinks (bit mask + non-zeros: a tensor is stored sparsely above 1/32 sparsity in fp32, 1/16 in fp16). "
-        "Up to R = 0.15 REL stays within 2 % without fine-tuning, as in the RMS paper's Table 5.",
-        "- Structured pruning really removes channels (parameters and MACs shrink) but only pays in latency when "
-        "the channel counts stay multiples of 16 (ORT's AVX-512 NCHWc blocking; `round_to`, default 16), and it "
-        "costs REL that a 2-epoch fine-tune only partly recovers. `+ft` rows also train the model further on its "
-        "training split, so a fine-tuned row can beat the source model's REL.",
-        "- Two threads are slower than one here: the second core is busy with other jobs (the CPU time per call "
-        "shows the extra work of the second thread waiting and spinning).",
-        "- Entropy calibration lowers REL on SPEED but moves the predictions by ~6 % (*dev*): it clips the "
-        "activations and shifts the output, it does not keep the fp32 model. Percentile keeps REL and the "
-        "predictions closest and is the default; MinMax is next.",
-        ""]
+        "REL change without fine-tuning at R = 0.05 / 0.1 / 0.15: " + "; ".join(prune)
+        + " (the RMS paper's IEBins, Table 5: +0.2 % / +4.5 % / +10.6 %).")
+    lines.append(
+        "- Structured pruning really removes channels (parameters and MACs shrink) but pays in latency only when "
+        "the channel counts stay multiples of 16 (ORT's AVX-512 NCHWc blocking; `round_to`, default 16 — compare "
+        "the *unaligned* rows), and it costs REL that a 2-epoch fine-tune only partly recovers. `+ft` rows also "
+        "train the model further on its training split, so a fine-tuned row can beat the source model's REL "
+        "(these models are not trained to convergence).")
+    cal = []
+    for model in models:
+        rows = [(m, get(model, lab)) for m, lab in (("percentile", "int8"), ("minmax", "int8:minmax"),
+                                                     ("entropy", "int8:entropy"))]
+        if all(r for _, r in rows):
+            cal.append(f"{model}: " + ", ".join(f"{m} ΔREL {r['rel_change']:+.1%} dev {r['deviation']:.2%}"
+                                               for m, r in rows))
+    if cal:
+        lines.append("- Calibration methods (" + "; ".join(cal) + "). Entropy moves the predictions most: it clips "
+                     "activation ranges and shifts the output, whichever way that moves REL. Percentile is the "
+                     "default: on SPEED it keeps REL and the predictions closest; MinMax is a close second.")
+    two = []
+    for model in models:
+        fp32 = get(model, "fp32") or {}
+        if lat(fp32, 1) and lat(fp32, 2):
+            two.append(f"{model} fp32 {lat(fp32, 1):.1f} → {lat(fp32, 2):.1f} ms")
+    if two:
+        lines.append("- One → two threads: " + "; ".join(two) + ". The machine is shared: when the second core is "
+                     "busy, two threads are slower than one (the CPU time per call shows the second thread "
+                     "waiting and spinning); the 2-thread columns depend on that load.")
+    lines.append("")
     return lines
 
 
@@ -274,6 +307,10 @@ def render_table(results: dict, threads: list[int], args: argparse.Namespace) ->
              "`+ft` = fine-tuned between "
              f"pruning steps ({args.finetune_epochs:g} epochs of `{args.finetune_data}`"
              f"{' [' + args.finetune_split + ']' if args.finetune_split else ''}, SigLoss, Adam 1e-4).", ""]
+    sources = ", ".join(f"{m} `{r['source']}` (REL {r['schemes']['fp32']['rel_before']:.3f})"
+                        for m, r in results["models"].items() if "rel_before" in r["schemes"].get("fp32", {}))
+    lines += [f"Trained source models and their fp32 REL on this test set: {sources}. A weakly trained model (high "
+              f"REL) shows larger and noisier REL changes than a converged one would.", ""]
     for model, rows in results["models"].items():
         lines += [f"### {model} ({rows['source']}, {rows['input']})", ""]
         head = "| scheme | format | REL before | REL after | ΔREL | dev | size MB | sparse MB | params | GMACs |"
@@ -320,14 +357,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--profile-worker", help=argparse.SUPPRESS)
-    ap.add_argument("--models", default="speed=runs/speed_synth/model,fastdepth=runs/fastdepth_synth/model",
+    ap.add_argument("--models", default="speed=src/rtdepth/assets/models/speed_synth_indoor,"
+                                        "fastdepth=runs/ship_fastdepth_indoor/model",
                     help="NAME=MODEL_FOLDER,… (trained weights; random weights make REL meaningless)")
     ap.add_argument("--schemes", default=",".join(SCHEMES), help=f"labels from {list(SCHEMES)}")
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--block", type=int, default=5, help="timed calls per artifact per round")
     ap.add_argument("--warmup", type=int, default=10)
-    ap.add_argument("--finetune-data", default="folder:data/synth_indoor")
+    ap.add_argument("--finetune-data", default="folder:data/ship_indoor")
     ap.add_argument("--finetune-split", default="train")
     ap.add_argument("--finetune-epochs", type=float, default=2.0)
     ap.add_argument("--work", default="runs/compress_table", help="artifact folders")

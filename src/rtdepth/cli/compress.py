@@ -81,6 +81,7 @@ def compress_command(
     table.add_row("REL (abs_rel)", f"{report.rel_before:.4f}", f"{report.rel_after:.4f} ({report.rel_change:+.1%})")
     table.add_row("d1", f"{report.metrics_before.get('d1', float('nan')):.4f}",
                   f"{report.metrics_after.get('d1', float('nan')):.4f}")
+    table.add_row("deviation from source", "", f"{report.deviation:.2%}")
     table.add_row("size", _mb(report.size_before_bytes), _mb(report.size_bytes))
     if report.sparse_size_bytes is not None:
         table.add_row("size, sparse file", "", _mb(report.sparse_size_bytes))

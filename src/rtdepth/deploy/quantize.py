@@ -12,11 +12,12 @@ not faster (measured in ``docs/BENCHMARKS.md``).
 :func:`calibration_reader`. Weights are ``QInt8`` per output channel (symmetric), activations ``QUInt8``
 (asymmetric) by default: u8 × s8 is the operand pair of the VNNI instruction (``vpdpbusd``) and of AMX-INT8
 ``tdpbusd``, and ORT's x86 QLinearConv kernels run it natively, whereas s8 × s8 takes a slower path (measured:
-SPEED 192×256, 1 thread, 6.4 ms u8s8 vs 21 ms s8s8). Activation ranges come from Percentile (default: the 99.999th
-percentile of |x|), MinMax or Entropy calibration (:func:`calibrate_ranges`). The depth head — the last
-convolution and everything after it (the logits → depth mapping ``min + (max − min)·σ(z)``) — is kept in float by
-default: an 8-bit depth has a step of (max − min)/255 ≈ 4 cm over 0.1–10 m (40 % of a 10 cm depth), and these
-nodes cost nothing (``exclude="none"`` quantises them; its effect is in ``docs/BENCHMARKS.md``).
+SPEED 192×256, 1 thread: u8s8 11.0 ms, s8s8 15.1 ms, fp32 13.6 ms; docs/BENCHMARKS.md). Activation ranges come
+from Percentile (default: the 99.999th percentile of |x|), MinMax or Entropy calibration
+(:func:`calibrate_ranges`). The depth head — the last convolution and everything after it (the logits → depth
+mapping ``min + (max − min)·σ(z)``) — is kept in float by default: an 8-bit depth has a step of (max − min)/255 ≈
+4 cm over 0.1–10 m (40 % of a 10 cm depth), and these nodes cost nothing (``exclude="none"`` quantises them; its
+effect is in ``docs/BENCHMARKS.md``).
 """
 
 from __future__ import annotations
