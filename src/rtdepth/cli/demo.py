@@ -11,7 +11,7 @@ from rich.table import Table
 
 from .app import app
 
-METRICS = ("abs_rel", "rmse", "silog", "d1", "d2", "fg_d1", "edge_acc", "grad_mae")
+METRICS = ("abs_rel", "sq_rel", "rmse", "silog", "d1", "d2", "fg_d1", "grad_mae")
 
 
 @app.command()
