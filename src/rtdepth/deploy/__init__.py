@@ -37,7 +37,8 @@ _NAMES = {
     "onnx_macs": "bench",
     "gemm_roof": "bench",
 }
-# the compression engineer's modules: their public names (``__all__``) are re-exported when they exist
+# compression modules: their public names (``__all__``) are re-exported when they exist, except a name
+# equal to a module's (use ``rtdepth.deploy.compress.compress`` for the function)
 _OPTIONAL_MODULES = ("compress", "quantize", "prune", "sparse")
 
 
@@ -52,7 +53,9 @@ def __getattr__(name: str) -> Any:
             if err.name != f"{__name__}.{mod_name}":
                 raise
             continue
-        if name in getattr(module, "__all__", ()):
+        # a name that is also a submodule (``compress``) always means the submodule: Python binds the
+        # submodule over the package attribute on import, so re-exporting the function would be unstable
+        if name in getattr(module, "__all__", ()) and name not in _OPTIONAL_MODULES:
             return getattr(module, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
