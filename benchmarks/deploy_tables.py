@@ -24,7 +24,8 @@ How it measures (see ``rtdepth.deploy.bench`` for the harness):
   Runtime's own per-node profiler, one thread.
 
 The tables replace the text between ``<!-- deploy:begin -->`` and ``<!-- deploy:end -->`` in ``--out``;
-everything else in that file is kept. Raw results go to ``--json``.
+everything else in that file is kept, and so is the hand-written "What limits SPEED" part of the section
+unless ``--analysis FILE`` replaces it. Raw results go to ``--json`` (if given).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def _lively(model: Any, images: list) -> Any:
     return model.eval()
 
 
-def build_artifacts(name: str, work: Path, calib: int, log) -> dict[str, Any]:
+def build_artifacts(name: str, work: Path, calib: int, log, calib_expert: int = 2) -> dict[str, Any]:
     """Model folder + ONNX fp32/fp16/INT8 for ``name`` under ``work/name``; returns what was built."""
     import numpy as np
     import torch
@@ -108,18 +109,31 @@ def build_artifacts(name: str, work: Path, calib: int, log) -> dict[str, Any]:
         except Exception as err:
             info["notes"].append(f"fp16 conversion failed: {type(err).__name__}: {err}")
     try:
-        from rtdepth.deploy.quantize import quantize_int8
+        from rtdepth.deploy.quantize import quantize_int8  # noqa: F401
     except ImportError as err:
         info["notes"].append(f"int8: rtdepth.deploy.quantize.quantize_int8 not available ({err})")
+        return info
+    n_cal = calib if name != DA_NAME else min(calib, calib_expert)
+    if n_cal < 1:
+        info["notes"].append("INT8 not built (--calib-expert 0)")
+        return info
+    t = time.perf_counter()
+    np.save(out / "calib.npy", np.stack([f.numpy() for f in frames[:n_cal]]).astype(np.float32))
+    # in its own process: ONNX Runtime's calibrator keeps every intermediate output of every frame, and a
+    # ViT at 518² with 16 frames needed more than 23 GB here (killed by the OOM killer)
+    code = ("import numpy as np; from rtdepth.deploy.quantize import quantize_int8; "
+            f"quantize_int8({str(out / 'fp32.onnx')!r}, {str(out / 'int8.onnx')!r}, "
+            f"np.load({str(out / 'calib.npy')!r}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if proc.returncode == 0:
+        info["targets"]["onnx_int8"] = str(out / "int8.onnx")
+        log(f"  {name}: INT8 ({n_cal} calibration frames, {time.perf_counter() - t:.0f} s)")
+        if n_cal != calib:
+            info["notes"].append(f"INT8 calibrated on {n_cal} frames (not {calib}): calibration memory")
     else:
-        t = time.perf_counter()
-        try:
-            images = np.stack([f.numpy() for f in frames[:calib]]).astype(np.float32)
-            quantize_int8(out / "fp32.onnx", out / "int8.onnx", images)
-            info["targets"]["onnx_int8"] = str(out / "int8.onnx")
-            log(f"  {name}: INT8 ({calib} calibration frames, {time.perf_counter() - t:.0f} s)")
-        except Exception as err:
-            info["notes"].append(f"INT8 quantisation failed: {type(err).__name__}: {err}")
+        why = "killed (out of memory?)" if proc.returncode < 0 else (proc.stderr.strip().splitlines() or ["?"])[-1]
+        info["notes"].append(f"INT8 quantisation with {n_cal} calibration frames failed: {why}")
+        log(f"  {name}: INT8 FAILED: {why}")
     return info
 
 
@@ -288,13 +302,19 @@ def render(results: dict[str, Any]) -> str:
          f"{meta['load_start']} / {meta.get('load_end', 'n/a')}"
          + (" — **the machine was shared while measuring: absolute numbers are noisy; ratios within a row "
             "(measured interleaved in one process) are the reliable part. Re-measure on an idle machine.**"
-            if meta.get("shared", True) else "."), "",
+            if meta.get("shared", True) else ".")
+         + (" Per model, the start of the run that measured it (1/5/15-min load): " + "; ".join(
+             f"{n} {m['measured']['date'][11:16]} ({m['measured']['load']})"
+             for n, m in results["models"].items() if "measured" in m) + "." if meta.get("earlier_runs") else ""),
+         "",
          f"Batch 1, native input size, random weights (latency does not depend on them). Cells: median [p90] in "
          f"ms over {meta['runs']} calls (fewer for slow models: about {meta['budget_s']:.0f} s per cell, at "
          f"least {meta['min_runs']}), measured interleaved in {meta['rounds']} rounds in one fresh process per "
          f"model × thread count. *Best PyTorch fp32* is the fastest of channels_last, frozen TorchScript "
-         f"(`jit`: trace + freeze + optimize_for_inference, channels_last) and torch.compile (where measured); "
-         f"*PyTorch bf16* the faster of eager and frozen TorchScript under CPU bf16 autocast. ONNX Runtime: CPU "
+         f"(`jit`: trace + freeze, channels_last; `optimize_for_inference` measured slower and is not used) and torch.compile (where measured); "
+         f"*PyTorch bf16* the faster of eager and frozen TorchScript under CPU bf16 autocast (AMX). Torch at 2 threads "
+         f"on oversubscribed cores collapses (OpenMP barriers wait for a descheduled thread: seconds per call); "
+         f"ONNX Runtime's own pool degrades gracefully. ONNX Runtime: CPU "
          f"provider, ORT_ENABLE_ALL; fp16 and INT8 (QDQ, static, calibrated on {meta['calib']} rendered frames) "
          f"from `rtdepth.deploy.quantize`.", ""]
     L += ["### Latency (ms)", "",
@@ -396,9 +416,26 @@ def render(results: dict[str, Any]) -> str:
     if notes:
         L += ["", "### Not measured", ""] + notes
     if results.get("analysis"):
-        L += ["", "### What limits SPEED", "", results["analysis"]]
+        L += ["", ANALYSIS_HEAD, "", results["analysis"]]
     L += ["", END]
     return "\n".join(L)
+
+
+ANALYSIS_HEAD = "### What limits SPEED"
+
+
+def previous_analysis(path: Path) -> str | None:
+    """The hand-written 'What limits SPEED' text of the section already in ``path`` (kept by a re-run
+    without ``--analysis``)."""
+    if not path.is_file():
+        return None
+    text = path.read_text()
+    if BEGIN not in text or END not in text:
+        return None
+    section = text.split(BEGIN, 1)[1].split(END, 1)[0]
+    if ANALYSIS_HEAD not in section:
+        return None
+    return section.split(ANALYSIS_HEAD, 1)[1].strip() or None
 
 
 def write_section(path: Path, section: str) -> None:
@@ -432,13 +469,18 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=10)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--calib", type=int, default=16, help="INT8 calibration frames")
+    ap.add_argument("--calib-expert", type=int, default=2, help=f"INT8 calibration frames for {DA_NAME} "
+                                                                "(calibration memory grows with frames)")
+    ap.add_argument("--merge", action="store_true", help="keep the models of an existing --json, "
+                                                         "replacing those measured now")
     ap.add_argument("--compile", default="speed", help="models to also run with torch.compile (comma list; "
                                                        "'' for none): compiling takes minutes each")
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-memory processes")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--work", default=None, help="artifact folder (default: a temporary one)")
     ap.add_argument("--out", default=str(REPO / "docs" / "BENCHMARKS.md"))
-    ap.add_argument("--json", default=str(REPO / "benchmarks" / "results" / "deploy_tables.json"))
+    ap.add_argument("--json", default=None, help="also write the raw results here (written after each model, "
+                                                 "so an interrupted run keeps what it measured)")
     ap.add_argument("--analysis", default=None, help="a markdown file of conclusions to include under "
                                                      "'What limits SPEED'")
     ap.add_argument("--from-json", default=None, help="re-render --out from a results JSON of an earlier run "
@@ -452,6 +494,8 @@ def main() -> None:
         results = json.loads(Path(args.from_json).read_text())
         if args.analysis:
             results["analysis"] = Path(args.analysis).read_text().strip()
+        elif not results.get("analysis"):
+            results["analysis"] = previous_analysis(Path(args.out))
         write_section(Path(args.out), render(results))
         print(f"wrote {args.out}", file=sys.stderr)
         return
@@ -471,6 +515,13 @@ def main() -> None:
         "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), **host, "threads": threads,
         "runs": args.runs, "min_runs": args.min_runs, "budget_s": args.budget_s, "rounds": args.rounds,
         "calib": args.calib, "load_start": load_start}, "models": {}}
+    if args.merge and not args.json:
+        ap.error("--merge needs --json (the results file to merge into)")
+    if args.merge and Path(args.json).is_file():
+        old = json.loads(Path(args.json).read_text())
+        results["models"] = old.get("models", {})
+        results["meta"]["earlier_runs"] = old["meta"].get("earlier_runs", []) + [
+            {k: old["meta"].get(k) for k in ("date", "load_start", "load_end")}]
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -482,14 +533,15 @@ def main() -> None:
             log(f"{name}: building artifacts …")
             torch.set_num_threads(max(threads))
             try:
-                info = build_artifacts(name, work, args.calib, log)
+                info = build_artifacts(name, work, args.calib, log, args.calib_expert)
             except Exception as err:
                 log(f"{name}: FAILED to build: {err}\n{traceback.format_exc()}")
                 continue
             from rtdepth.deploy import read_artifact
 
             info["sizes"] = {k: read_artifact(v).size_bytes for k, v in info["targets"].items()}
-            entry: dict[str, Any] = {"info": info, "latency": {}, "memory": {}}
+            entry: dict[str, Any] = {"info": info, "latency": {}, "memory": {}, "measured": {
+                "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "load": _load()}}
             cfgs = configurations(info, compile_models)
             for t in threads:
                 log(f"{name}: latency, {t} thread(s), {len(cfgs)} configurations interleaved …")
@@ -514,17 +566,24 @@ def main() -> None:
                 log("speed: profiling …")
                 entry["profile"] = profile_speed(info, "jit" if bm in (None, "compile") else bm)
             results["models"][name] = entry
-            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.json).write_text(json.dumps(results, indent=1))
+            if args.json:
+                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+                Path(args.json).write_text(json.dumps(results, indent=1))
     load_end = _load()
     results["meta"]["load_end"] = load_end
     # before anything of ours ran: a 1-minute load above 0.5 means other work shared the cores
     results["meta"]["shared"] = load_start == "n/a" or float(load_start.split()[0]) > 0.5
     if args.analysis:
         results["analysis"] = Path(args.analysis).read_text().strip()
-    Path(args.json).write_text(json.dumps(results, indent=1))
+    else:
+        old = previous_analysis(Path(args.out))
+        if old:  # the conclusions of an earlier run, kept until rewritten (they quote that run's numbers)
+            note = "*(Written for an earlier run; update it for the numbers above.)*\n\n"
+            results["analysis"] = old if old.startswith("*(Written") else note + old
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
     write_section(Path(args.out), render(results))
-    log(f"wrote {args.out} and {args.json}")
+    log(f"wrote {args.out}" + (f" and {args.json}" if args.json else ""))
 
 
 if __name__ == "__main__":
