@@ -76,7 +76,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .base import DepthModel, check_int_tuple
-from .registry import register_model
+from .registry import Variant, register_variants
 
 STAGE_BLOCKS = ("lb", "lb", "mtb", "mtb")
 ATTENTIONS = ("mosa", "sa")
@@ -378,35 +378,14 @@ def _init_weights(m: nn.Module) -> None:
             nn.init.zeros_(m.bias)
 
 
-# --- registered variants (data, not code) ------------------------------------------------------------
-@register_model
-def emtnet(widths: Sequence[int] = (40, 80, 160, 320), depths: Sequence[int] = (4, 4, 12, 6),
-           decoder_width: int = 128, mlp_ratio: float = 4.0, head_dim: int = 32,
-           input_size: Sequence[int] = KITTI_CROP, min_depth: float = 1e-3, max_depth: float = 80.0,
-           refine: Sequence[str] = ()) -> EMTNet:
-    """EMTNet with MoSA (16.72 M parameters), KITTI crop 320×1056, 1e-3–80 m, output at 1/4."""
-    return EMTNet(widths=widths, depths=depths, decoder_width=decoder_width, mlp_ratio=mlp_ratio,
-                  head_dim=head_dim, attention="mosa", input_size=input_size, min_depth=min_depth,
-                  max_depth=max_depth, refine=refine)
-
-
-@register_model
-def emtnet_sa(widths: Sequence[int] = (40, 80, 160, 320), depths: Sequence[int] = (4, 4, 12, 6),
-              decoder_width: int = 128, mlp_ratio: float = 4.0, head_dim: int = 32,
-              input_size: Sequence[int] = KITTI_CROP, min_depth: float = 1e-3, max_depth: float = 80.0,
-              refine: Sequence[str] = ()) -> EMTNet:
-    """The MTB ablation: EMTNet with standard multi-head self-attention instead of MoSA (18.97 M parameters)."""
-    return EMTNet(widths=widths, depths=depths, decoder_width=decoder_width, mlp_ratio=mlp_ratio,
-                  head_dim=head_dim, attention="sa", input_size=input_size, min_depth=min_depth,
-                  max_depth=max_depth, refine=refine)
-
-
-@register_model
-def emtnet_s(widths: Sequence[int] = (24, 48, 96, 192), depths: Sequence[int] = (4, 4, 12, 6),
-             decoder_width: int = 64, mlp_ratio: float = 4.0, head_dim: int = 32,
-             input_size: Sequence[int] = (192, 640), min_depth: float = 1e-3, max_depth: float = 80.0,
-             refine: Sequence[str] = ()) -> EMTNet:
-    """Narrow EMTNet for the CPU: widths (24, 48, 96, 192), decoder 64, KITTI 192×640 input (5.7 M params)."""
-    return EMTNet(widths=widths, depths=depths, decoder_width=decoder_width, mlp_ratio=mlp_ratio,
-                  head_dim=head_dim, attention="mosa", input_size=input_size, min_depth=min_depth,
-                  max_depth=max_depth, refine=refine)
+# --- registered variants (data, not code): the defaults that differ from ``EMTNet``'s --------------------
+VARIANTS = {
+    "emtnet": Variant("EMTNet with MoSA (16.72 M parameters), KITTI crop 320×1056, 1e-3–80 m, output at 1/4.",
+                      fixed={"attention": "mosa"}),
+    "emtnet_sa": Variant("The MTB ablation: EMTNet with standard multi-head self-attention instead of MoSA "
+                         "(18.97 M parameters).", fixed={"attention": "sa"}),
+    "emtnet_s": Variant("Narrow EMTNet for the CPU: widths (24, 48, 96, 192), decoder 64, KITTI 192×640 input "
+                        "(5.7 M params).", fixed={"attention": "mosa"},
+                        defaults={"widths": (24, 48, 96, 192), "decoder_width": 64, "input_size": (192, 640)}),
+}
+register_variants(EMTNet, VARIANTS)

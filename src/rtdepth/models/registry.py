@@ -2,7 +2,9 @@
 ``load_model``.
 
 An entry point is a function ``name(**config) -> DepthModel`` whose keyword arguments are the model's
-configuration; variants are entry points with different defaults, not copies of code.
+configuration. Variants are data, not copies of code: :func:`register_variants` takes a builder and a table
+of :class:`Variant` rows (the defaults that differ, the arguments a variant fixes, a one-line description) and
+registers one entry point per row, whose signature is the builder's keyword arguments with the row's defaults.
 """
 
 from __future__ import annotations
@@ -11,8 +13,9 @@ import difflib
 import fnmatch
 import inspect
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 from .base import CONFIG_NAME, WEIGHTS_NAME, DepthModel, read_model_config
 
@@ -32,6 +35,53 @@ def register_model(fn: Callable[..., DepthModel] | None = None, *, tags: tuple[s
         return f
 
     return wrap(fn) if fn is not None else wrap
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One registered variant of a builder: ``doc`` (its one-line description), ``defaults`` (the options whose
+    default differs from the builder's) and ``fixed`` (arguments the variant sets and does not expose)."""
+
+    doc: str
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+
+
+def variant_entry_point(name: str, builder: Callable[..., DepthModel], variant: Variant,
+                        module: str | None = None) -> Callable[..., DepthModel]:
+    """The entry point ``name(**options)`` of ``variant``: ``builder(**fixed, **defaults, **options)``.
+
+    Its signature lists the builder's keyword arguments minus the fixed ones, with the variant's defaults, so
+    that ``create_model`` checks options and ``rtdepth models`` shows them as for a hand-written entry point.
+    """
+    built = inspect.signature(builder)
+    keywords = [p for p in built.parameters.values() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    unknown = sorted((set(variant.defaults) | set(variant.fixed)) - {p.name for p in keywords})
+    if unknown or set(variant.defaults) & set(variant.fixed):
+        raise TypeError(f"variant {name!r}: {getattr(builder, '__qualname__', builder)} has no argument(s) "
+                        f"{unknown}, or an argument is both a default and fixed")
+    params = [p.replace(kind=p.KEYWORD_ONLY, default=variant.defaults.get(p.name, p.default))
+              for p in keywords if p.name not in variant.fixed]
+    signature = inspect.Signature(params)
+
+    def entry_point(**options: Any) -> DepthModel:
+        bound = signature.bind(**options)
+        bound.apply_defaults()
+        return builder(**variant.fixed, **bound.arguments)
+
+    entry_point.__name__ = entry_point.__qualname__ = name
+    entry_point.__doc__ = variant.doc
+    entry_point.__signature__ = signature  # type: ignore[attr-defined]
+    entry_point.__module__ = module or builder.__module__
+    return entry_point
+
+
+def register_variants(builder: Callable[..., DepthModel], variants: Mapping[str, Variant], *,
+                      tags: tuple[str, ...] = ("realtime",), module: str | None = None) -> None:
+    """Register one entry point per row of ``variants`` (name → :class:`Variant`), timm's
+    ``generate_default_cfgs`` for rtdepth: the table is the configuration, the builder the only code."""
+    for name, variant in variants.items():
+        register_model(variant_entry_point(name, builder, variant, module), tags=tags)
 
 
 def list_models(pattern: str = "*", tag: str | None = None) -> list[str]:

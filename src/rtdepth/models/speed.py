@@ -53,7 +53,7 @@ from .base import DepthModel, check_int_tuple
 from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, conv3x3,
                      count_bn_statistics, hpo2, init_keras_)
 from .profile import count_parameters
-from .registry import register_model
+from .registry import Variant, register_variants
 
 PYRAMID_BINS = (2, 4, 6, 8)
 PYRAMID_CONVS = ("separable", "standard")
@@ -260,37 +260,14 @@ class SPEED(DepthModel):
                 "pre_head": n(self.pre_head), "total": n(self)}
 
 
-# --- entry points (their keyword arguments are the configuration) ---------------------------------------
-@register_model
-def speed(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-          refine: Sequence[str] = (), width: float = 1.0, pyramid_conv: str = "separable",
-          bn_momentum: float = 0.1) -> SPEED:
-    """SPEED (2.66 M trainable parameters, 0.42 GMACs): 192×256 → 48×64, NYU range 0.1–10 m."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_spp(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-              refine: Sequence[str] = (), width: float = 1.0, bn_momentum: float = 0.1) -> SPEED:
-    """SPEED_Plite, the paper's SPP ablation: ordinary 3×3 convs inside DSPP and MDSPP (4.79 M parameters)."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv="standard", bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_96x128(input_size: Sequence[int] = (96, 128), min_depth: float = 0.1, max_depth: float = 10.0,
-                 refine: Sequence[str] = (), width: float = 1.0, pyramid_conv: str = "separable",
-                 bn_momentum: float = 0.1) -> SPEED:
-    """SPEED at native 96×128 input → 24×32 depth (same weights shape as ``speed``, ¼ of the compute)."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_050(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-              refine: Sequence[str] = (), width: float = 0.5, pyramid_conv: str = "separable",
-              bn_momentum: float = 0.1) -> SPEED:
-    """SPEED with MobileNet width multiplier α = 0.5 (the reference encoder's ``alpha``): 192×256 → 48×64."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
+# --- registered variants (data, not code): the defaults that differ from ``SPEED``'s ----------------------
+VARIANTS = {
+    "speed": Variant("SPEED (2.66 M trainable parameters, 0.42 GMACs): 192×256 → 48×64, NYU range 0.1–10 m."),
+    "speed_spp": Variant("SPEED_Plite, the paper's SPP ablation: ordinary 3×3 convs inside DSPP and MDSPP "
+                         "(4.79 M parameters).", fixed={"pyramid_conv": "standard"}),
+    "speed_96x128": Variant("SPEED at native 96×128 input → 24×32 depth (same weights shape as ``speed``, ¼ of "
+                            "the compute).", defaults={"input_size": (96, 128)}),
+    "speed_050": Variant("SPEED with MobileNet width multiplier α = 0.5 (the reference encoder's ``alpha``): "
+                         "192×256 → 48×64.", defaults={"width": 0.5}),
+}
+register_variants(SPEED, VARIANTS)
