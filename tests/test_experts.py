@@ -21,7 +21,8 @@ import torch
 
 from rtdepth.models import create_model, list_models, load_model
 from rtdepth.models.experts import (FAMILIES, VARIANTS, Preprocess, postprocess_depth, preprocess_image,
-                                    processor_size, reference_hf_config, tiny_hf_config, zoe_padding)
+                                    processor_size, reference_hf_config, zoe_padding)
+from experts_fixtures import tiny_hf_config
 from rtdepth.models.refine import NoEffectSimAM, seu
 
 IMAGENET_MEAN = [0.485, 0.456, 0.406]
@@ -69,7 +70,7 @@ def grey_levels(a: torch.Tensor, b: torch.Tensor, std) -> torch.Tensor:
 def test_tiny_expert_shape_kind_and_range(tf, name):
     v = VARIANTS[name]
     torch.manual_seed(0)
-    model = create_model(name, weights=None, tiny=True).eval()
+    model = create_model(name, weights=None, hf_config=tiny_hf_config(name)).eval()
     assert model.output_kind == v.output_kind and model.output_stride == 1
     x = to_tensor(smooth_image(48, 64)).repeat(2, 1, 1, 1)
     with torch.no_grad():
@@ -297,17 +298,17 @@ def test_incomplete_checkpoint_is_refused(tf, tmp_path):
 
 def test_bad_options_are_clear_errors(tf, tmp_path):
     with pytest.raises(ValueError, match="not both"):
-        create_model("dpt_large", weights=str(tmp_path), tiny=True)
+        create_model("dpt_large", weights=str(tmp_path), hf_config=tiny_hf_config("dpt_large"))
     with pytest.raises(ValueError, match="cannot build 'dpt_large'"):
         create_model("dpt_large", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"))
     with pytest.raises(ValueError, match=r"unknown field\(s\) \['sise'\]"):
-        create_model("dpt_large", weights=None, tiny=True, preprocess={"sise": 3})
+        create_model("dpt_large", weights=None, hf_config=tiny_hf_config("dpt_large"), preprocess={"sise": 3})
     with pytest.raises(ValueError, match="resample must be one of"):
         Preprocess(10, 10, False, 1, "nearest", False, False, False, (0, 0, 0), (1, 1, 1))
     with pytest.raises(ValueError, match="simam.*not supported for zoedepth"):
-        create_model("zoedepth_nyu", weights=None, tiny=True, refine=["simam"])
+        create_model("zoedepth_nyu", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"), refine=["simam"])
     with pytest.raises(ValueError, match="too small for ZoeDepth"):
-        create_model("zoedepth_nyu", weights=None, tiny=True)(torch.rand(1, 3, 4, 40))
+        create_model("zoedepth_nyu", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"))(torch.rand(1, 3, 4, 40))
 
 
 def test_transformers_is_optional():
@@ -315,7 +316,7 @@ def test_transformers_is_optional():
     code = ("import sys; sys.modules['transformers'] = None\n"
             "import rtdepth.models as m\n"
             "assert 'dpt_large' in m.list_models(tag='expert')\n"
-            "try:\n    m.create_model('dpt_large', weights=None, tiny=True)\n"
+            "try:\n    m.create_model('dpt_large', weights=None)\n"
             "except ImportError as e:\n    print('ERR', e)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -346,7 +347,7 @@ def test_save_load_round_trip_rebuilds_offline_from_the_stored_config(tf, tmp_pa
 
 
 def test_predict_keeps_the_input_size_without_pre_resizing(tf):
-    model = create_model("dpt_hybrid", weights=None, tiny=True)
+    model = create_model("dpt_hybrid", weights=None, hf_config=tiny_hf_config("dpt_hybrid"))
     img = to_tensor(smooth_image(40, 100))[0]
     out = model.predict(img)
     assert out.shape == (1, 1, 40, 100)
@@ -360,8 +361,8 @@ def test_predict_keeps_the_input_size_without_pre_resizing(tf):
                                   "zoedepth_kitti"])
 def test_seu_on_experts(tf, name):
     torch.manual_seed(0)
-    base = create_model(name, weights=None, tiny=True).eval()
-    refined = create_model(name, weights=None, tiny=True, refine=["seu"]).eval()
+    base = create_model(name, weights=None, hf_config=tiny_hf_config(name)).eval()
+    refined = create_model(name, weights=None, hf_config=tiny_hf_config(name), refine=["seu"]).eval()
     refined.load_state_dict(base.state_dict())
     x = to_tensor(smooth_image(48, 64))
     with torch.no_grad():
@@ -378,9 +379,9 @@ def test_seu_on_experts(tf, name):
 @pytest.mark.parametrize("name", ["depth_anything_v2_small", "dpt_large"])
 def test_simam_on_experts_is_identity_at_eval_and_trains(tf, name):
     torch.manual_seed(0)
-    with_simam = create_model(name, weights=None, tiny=True, refine=["simam"])
+    with_simam = create_model(name, weights=None, hf_config=tiny_hf_config(name), refine=["simam"])
     assert isinstance(with_simam.pre_head, NoEffectSimAM)
-    plain = create_model(name, weights=None, tiny=True)
+    plain = create_model(name, weights=None, hf_config=tiny_hf_config(name))
     missing, unexpected = plain.load_state_dict(with_simam.state_dict(), strict=False)
     assert missing == [] and unexpected == ["pre_head.alpha"]
     x = to_tensor(smooth_image(40, 56))

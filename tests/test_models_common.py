@@ -57,7 +57,8 @@ def _tiny_registered(monkeypatch):
 def _experts_deduplicated() -> set[str]:
     """Experts whose tiny test configuration repeats another's (DA-V2 base/large = small at tiny size)."""
     try:
-        from rtdepth.models.experts import VARIANTS, tiny_hf_config
+        from experts_fixtures import tiny_hf_config
+        from rtdepth.models.experts import VARIANTS
     except ImportError:
         return set()
     seen, dup = set(), set()
@@ -107,11 +108,12 @@ def _build(name: str, **cfg) -> DepthModel:
     torch.manual_seed(0)
     if _is_expert(name):
         pytest.importorskip("transformers", reason="experts need transformers (rtdepth[hf])")
+        from experts_fixtures import tiny_hf_config
         from rtdepth.models.experts import VARIANTS
 
         v = VARIANTS[name]
         prep = EXPERT_PREPROCESS.get(v.family, {"height": 64, "width": 64} if v.arch == "large" else None)
-        return create_model(name, weights=None, tiny=True, preprocess=prep, **cfg)
+        return create_model(name, weights=None, hf_config=tiny_hf_config(name), preprocess=prep, **cfg)
     return create_model(name, **cfg)
 
 

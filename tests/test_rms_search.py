@@ -272,9 +272,12 @@ def test_a_relative_expert_is_evaluated_as_is_with_alignment(tmp_path):
     pytest.importorskip("transformers")
     from rtdepth.engine import load_any
 
+    from experts_fixtures import tiny_hf_config
+
+    tiny = json.dumps({"weights": None, "hf_config": tiny_hf_config("depth_anything_v2_small")})  # JSON is YAML
     cfg = load_search_config(preset="micro", overrides=[
         "candidates=[{name: depth_anything_v2_small, train: false, align: scale_shift, "
-        "options: {weights: null, tiny: true}}]"])
+        f"options: {tiny}}}]"])
     s = RMSSearch(cfg, tmp_path / "e", progress=False)
     s.prepare_data()
     p = s.eval_trial(cfg.candidates[0])
@@ -284,7 +287,7 @@ def test_a_relative_expert_is_evaluated_as_is_with_alignment(tmp_path):
     model = load_any(s.store.dir(p.hash) / rec["model"])  # saved self-contained: rebuilt offline
     assert model.output_kind == "relative_inverse"
     no_align = RMSSearch(load_search_config(preset="micro", overrides=[
-        "candidates=[{name: depth_anything_v2_small, train: false, options: {weights: null, tiny: true}}]"]),
+        f"candidates=[{{name: depth_anything_v2_small, train: false, options: {tiny}}}]"]),
         tmp_path / "e", progress=False)
     no_align._data_ident = s._data_ident
     bad = run_job(no_align._job(no_align.eval_trial(no_align.cfg.candidates[0])))
