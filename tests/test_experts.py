@@ -268,11 +268,66 @@ def test_missing_weights_folder_says_where_to_put_them(tf, tmp_path):
 
 
 def test_offline_hub_id_gives_the_clear_error(tf, monkeypatch):
+    import time
+
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    start = time.perf_counter()
     with pytest.raises(FileNotFoundError) as err:
         create_model("zoedepth_nyu_kitti")  # weights="default": the official hub id, not cached here
+    assert time.perf_counter() - start < 10  # HF_HUB_OFFLINE is honoured without asking any server
     msg = str(err.value)
     assert "Intel/zoedepth-nyu-kitti" in msg and "HF_HUB_OFFLINE=1" in msg and "--local-dir" in msg
+
+
+_OFFLINE_SCRIPT = """
+import json, sys, time
+import torch
+torch.set_num_threads(1)
+import transformers
+transformers.DPTForDepthEstimation, transformers.ZoeDepthForDepthEstimation  # import first: time the loading only
+from rtdepth.models import create_model
+out = {}
+t = time.perf_counter()
+try:
+    create_model("zoedepth_nyu")  # its hub id is not in the cache
+    out["uncached"] = "loaded"
+except FileNotFoundError as err:
+    out["uncached"] = str(err)
+out["uncached_s"] = time.perf_counter() - t
+t = time.perf_counter()
+model = create_model("dpt_large")  # its hub id is in the cache: loaded from there
+out["cached_s"] = time.perf_counter() - t
+out["cached_source"] = model.source
+print(json.dumps(out))
+"""
+
+
+def test_unreachable_hub_falls_back_to_the_cache_at_once(tf, tmp_path):
+    """Issue 9, item 7: without network a hub id used to wait for the client's retries (~28 s with a failing
+    DNS, minutes with a silent server). Now one bounded probe decides: an uncached id fails at once with the
+    clear error, a cached one loads from the cache. The hub here is a socket that accepts and never answers."""
+    import os
+    import socket
+
+    snapshot = tmp_path / "hub" / "models--Intel--dpt-large" / "snapshots" / ("0" * 40)
+    _save_tiny_hf(tf, "dpt_large", snapshot)
+    (snapshot.parents[1] / "refs").mkdir()
+    (snapshot.parents[1] / "refs" / "main").write_text("0" * 40)
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(16)
+        env = {k: v for k, v in os.environ.items() if k != "HF_HUB_OFFLINE"}
+        env.update(HF_ENDPOINT=f"http://127.0.0.1:{silent.getsockname()[1]}", HF_HUB_CACHE=str(tmp_path / "hub"),
+                   HF_HOME=str(tmp_path / "home"), HF_HUB_DISABLE_TELEMETRY="1")
+        res = subprocess.run([sys.executable, "-c", _OFFLINE_SCRIPT], capture_output=True, text=True, env=env,
+                             timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert "cannot be reached" in out["uncached"] and "not in the Hugging Face cache" in out["uncached"]
+    assert "Intel/zoedepth-nyu" in out["uncached"] and "--local-dir" in out["uncached"]
+    assert out["cached_source"] == "Intel/dpt-large"
+    # the probe waits at most 3 s; the bound is generous for a loaded machine, far below the client's retries
+    assert out["uncached_s"] < 15 and out["cached_s"] < 15, out
 
 
 def test_wrong_checkpoint_kind_is_refused(tf, tmp_path):

@@ -50,11 +50,10 @@ def _missing_weights_error(name: str, source: str, reason: str) -> FileNotFoundE
 
 
 def load_pretrained(name: str, source: str) -> tuple[nn.Module, dict[str, Any] | None, str]:
-    """``(hf_model, preprocessor_config or None, source)`` from a local folder or a hub id."""
-    tf = require_transformers()
+    """``(hf_model, preprocessor_config or None, source)`` from a local folder or a hub id (from the Hugging Face
+    cache only when the hub cannot be reached: :func:`~rtdepth.models.experts.hub.hub_offline_reason`)."""
     v = VARIANTS[name]
     fam = FAMILIES[v.family]
-    config_cls, model_cls = getattr(tf, fam.config_class), getattr(tf, fam.model_class)
     path = Path(source).expanduser()
     if path.is_dir():
         if not (path / "config.json").is_file():
@@ -69,9 +68,15 @@ def load_pretrained(name: str, source: str) -> tuple[nn.Module, dict[str, Any] |
     else:
         where = f"hub:{source}"
     location = str(path) if path.is_dir() else source
-    # a hub id without a reachable hub: the Hugging Face cache only, decided at once (no client retries)
+    # a hub id without a reachable hub: the Hugging Face cache only, decided at once (no client retries), and
+    # an uncached id fails before transformers is even imported
     offline = None if path.is_dir() else hub_offline_reason()
     local = {"local_files_only": True} if offline is not None else {}
+    if offline is not None and not _in_cache(source):
+        raise _missing_weights_error(name, source, f"no such folder; {offline} and {source!r} is not in the "
+                                                   f"Hugging Face cache")
+    tf = require_transformers()
+    config_cls, model_cls = getattr(tf, fam.config_class), getattr(tf, fam.model_class)
     try:  # the raw config.json first: from_pretrained would silently convert another model_type
         raw, _ = config_cls.get_config_dict(location, **local)
     except (OSError, ValueError) as err:
@@ -94,6 +99,15 @@ def load_pretrained(name: str, source: str) -> tuple[nn.Module, dict[str, Any] |
         raise ValueError(f"{where}: the weights do not fit the config: missing {missing[:5]}, "
                          f"mismatched {[m[0] if isinstance(m, tuple) else m for m in list(mismatched)[:5]]}")
     return hf_model, _read_processor_config(path if path.is_dir() else None, source, offline is not None), source
+
+
+def _in_cache(repo_id: str) -> bool:
+    """Whether the Hugging Face cache holds ``repo_id``'s ``config.json`` (asks no server)."""
+    try:
+        from huggingface_hub import try_to_load_from_cache
+    except ImportError:
+        return False
+    return isinstance(try_to_load_from_cache(repo_id, "config.json"), str)
 
 
 def _read_processor_config(path: Path | None, source: str, cache_only: bool = False) -> dict[str, Any] | None:
