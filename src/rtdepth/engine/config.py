@@ -15,37 +15,21 @@ Overrides are ``dotted.key=value`` strings; the value is parsed as YAML (``3`` â
 from __future__ import annotations
 
 import os
-import re
-from pathlib import Path
 from typing import Any, Literal, Sequence
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from ..utils import parse_size, write_bytes_atomic
+from ..config import (ConfigError, Section, apply_overrides, config_to_dict, parse_override, read_yaml, save_yaml,
+                      validate)
+from ..utils import parse_size
 
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e-4`` as a float (YAML 1.2; PyYAML's 1.1 rules need ``1.0e-4``)."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*\.?[0-9_]*|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."),
-)
+__all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "ModelConfig", "OptimConfig", "RunConfig",
+           "SchedConfig", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict", "load_config",
+           "parse_override", "read_yaml", "save_config", "validate_config"]
 
 
 #: validation metrics for which a larger value is better (``train.best_mode`` must be ``max``)
 HIGHER_IS_BETTER = ("d1", "d2", "d3", "fg_d1", "edge_acc")
-
-
-class ConfigError(ValueError):
-    """A configuration file or override is malformed; the message names the file and the key."""
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
 def _check_size(value: str | None) -> str | None:
@@ -54,14 +38,14 @@ def _check_size(value: str | None) -> str | None:
     return value
 
 
-class ModelConfig(_Section):
+class ModelConfig(Section):
     """``create_model(name, **options)``."""
 
     name: str = "speed"
     options: dict[str, Any] = Field(default_factory=dict)
 
 
-class SyntheticConfig(_Section):
+class SyntheticConfig(Section):
     """Arguments of ``rtdepth.data.synthetic.render_dataset`` used when ``data.root`` does not exist."""
 
     scene: Literal["indoor", "outdoor"] = "indoor"
@@ -77,7 +61,7 @@ class SyntheticConfig(_Section):
         return _check_size(v)
 
 
-class DataConfig(_Section):
+class DataConfig(Section):
     """Which dataset, which splits, how samples are brought to the training size, and augmentation.
 
     ``size`` (WxH) is the training input size; ``None`` means the model's native ``input_size``.
@@ -107,14 +91,14 @@ class DataConfig(_Section):
         return _check_size(v)
 
 
-class LossConfig(_Section):
+class LossConfig(Section):
     """``create_loss(name, **options)``."""
 
     name: str = "speed"
     options: dict[str, Any] = Field(default_factory=dict)
 
 
-class OptimConfig(_Section):
+class OptimConfig(Section):
     name: Literal["adam", "adamw", "sgd"] = "adam"
     lr: float = Field(1e-4, gt=0.0)
     weight_decay: float = Field(0.0, ge=0.0)
@@ -124,7 +108,7 @@ class OptimConfig(_Section):
     nesterov: bool = False
 
 
-class SchedConfig(_Section):
+class SchedConfig(Section):
     """Learning-rate schedule, stepped once per optimisation step.
 
     - ``onecycle``: warm-up from lr/div_factor to lr over ``pct_start`` of the steps, then cosine annealing
@@ -145,7 +129,7 @@ class SchedConfig(_Section):
     power: float = Field(0.9, gt=0.0)
 
 
-class TrainConfig(_Section):
+class TrainConfig(Section):
     epochs: int = Field(25, ge=1)
     batch_size: int = Field(16, ge=1)  # global: divided across DDP processes
     num_workers: int = Field(2, ge=0)
@@ -173,7 +157,7 @@ class TrainConfig(_Section):
         return v
 
 
-class EvalConfig(_Section):
+class EvalConfig(Section):
     protocol: Literal["none", "nyu", "kitti_eigen", "kitti_kb"] = "none"
     align: Literal["median", "lstsq", "scale_shift"] | None = None
     structure: bool = False
@@ -182,7 +166,7 @@ class EvalConfig(_Section):
     max_depth: float | None = Field(None, gt=0.0)
 
 
-class RunConfig(_Section):
+class RunConfig(Section):
     model: ModelConfig = Field(default_factory=ModelConfig)
     data: DataConfig = Field(default_factory=DataConfig)
     loss: LossConfig = Field(default_factory=LossConfig)
@@ -202,90 +186,19 @@ class RunConfig(_Section):
         return self
 
 
-# --- errors ------------------------------------------------------------------------------------------
-def _format_errors(err: ValidationError) -> str:
-    lines = []
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
-        msg = msg[0].lower() + msg[1:] if msg else msg
-        lines.append(f"{key}: {msg}")
-    return "; ".join(lines)
-
-
+# --- validation and files ----------------------------------------------------------------------------
 def validate_config(data: dict[str, Any], source: str = "config") -> RunConfig:
     """Validate a plain dict into a :class:`RunConfig`; errors name ``source`` and each offending key."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(data).__name__}")
-    try:
-        return RunConfig.model_validate(data)
-    except ValidationError as err:
-        raise ConfigError(f"{source}: {_format_errors(err)}") from None
-
-
-# --- overrides ---------------------------------------------------------------------------------------
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """``"train.lr=3e-4"`` â†’ ``(["train", "lr"], 0.0003)``; the value is parsed as YAML."""
-    if "=" not in text:
-        raise ConfigError(f"override {text!r} is not of the form dotted.key=value")
-    key, raw = text.split("=", 1)
-    parts = key.strip().split(".")
-    if not all(p.strip() for p in parts):
-        raise ConfigError(f"override {text!r}: empty key component in {key!r}")
-    try:
-        value = yaml.load(raw, Loader=_Loader) if raw.strip() else ""
-    except yaml.YAMLError as err:
-        raise ConfigError(f"override {text!r}: value is not valid YAML ({err})") from None
-    return [p.strip() for p in parts], value
-
-
-def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Return a copy of ``data`` with each ``dotted.key=value`` override applied (creating sub-mappings)."""
-    import copy
-
-    out = copy.deepcopy(data)
-    for text in overrides:
-        parts, value = parse_override(text)
-        node = out
-        for i, p in enumerate(parts[:-1]):
-            child = node.get(p)
-            if child is None:
-                child = node[p] = {}
-            elif not isinstance(child, dict):
-                where = ".".join(parts[: i + 1])
-                raise ConfigError(f"override {text!r}: {where} is a value ({child!r}), not a section")
-            node = child
-        node[parts[-1]] = value
-    return out
-
-
-# --- files -------------------------------------------------------------------------------------------
-def read_yaml(path: str | os.PathLike) -> dict[str, Any]:
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    try:
-        data = yaml.load(path.read_text(), Loader=_Loader)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({err})") from None
-    return {} if data is None else data
+    return validate(RunConfig, data, source)
 
 
 def load_config(path: str | os.PathLike | None, overrides: Sequence[str] = ()) -> RunConfig:
     """Read a YAML config (or start from the defaults when ``path`` is None), apply overrides, validate."""
     data = read_yaml(path) if path is not None else {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping of sections")
     data = apply_overrides(data, overrides)
     return validate_config(data, source=str(path) if path is not None else "config")
 
 
-def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
-    """The resolved config as plain Python (tuples as lists), ready for YAML or JSON."""
-    return cfg.model_dump(mode="json")
-
-
 def save_config(cfg: RunConfig, path: str | os.PathLike) -> None:
     """Write the resolved config as YAML, atomically."""
-    text = yaml.safe_dump(config_to_dict(cfg), sort_keys=False, default_flow_style=None)
-    write_bytes_atomic(path, text.encode())
+    save_yaml(cfg, path)

@@ -16,23 +16,15 @@ threshold τ; ``budgets.size_mb`` adds an optional cap on the artifact's size in
 
 from __future__ import annotations
 
-import copy
 import os
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from ..engine.config import (
-    ConfigError,
-    OptimConfig,
-    SchedConfig,
-    SyntheticConfig,
-    _format_errors,
-    _Loader,
-    apply_overrides,
-)
+from ..config import (ConfigError, Section, apply_overrides, config_to_dict, deep_merge, format_errors, read_yaml,
+                      validate)
+from ..engine.config import OptimConfig, SchedConfig, SyntheticConfig
 from ..utils import parse_size
 from .trials import canonical_json
 
@@ -48,6 +40,7 @@ __all__ = [
     "TargetConfig",
     "TrainingConfig",
     "check_scheme",
+    "config_to_dict",
     "list_presets",
     "load_search_config",
     "preset_dict",
@@ -55,10 +48,6 @@ __all__ = [
 ]
 
 PRESET_DIR = Path(__file__).with_name("presets")
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
 def check_scheme(text: str) -> str:
@@ -70,7 +59,7 @@ def check_scheme(text: str) -> str:
     return format_scheme(parse_scheme(text))
 
 
-class CandidateConfig(_Section):
+class CandidateConfig(Section):
     """A base model B: ``create_model(name, **options)``, optionally starting from ``pretrained`` weights.
 
     ``train: false`` evaluates the model as it is (a foundation expert, or weights trained elsewhere), with
@@ -112,7 +101,7 @@ class CandidateConfig(_Section):
         return self.label or self.name
 
 
-class SearchDataConfig(_Section):
+class SearchDataConfig(Section):
     """The data every trial trains and validates on.
 
     ``root: null`` means ``OUT/data``, rendered from ``synthetic`` (``rtdepth.data.synthetic.render_dataset``)
@@ -160,7 +149,7 @@ _BUDGET_KEYS = ("epochs", "batch_size", "max_steps_per_epoch", "num_workers", "d
                 "cpu_bf16", "optim", "sched")
 
 
-class TrainingConfig(_Section):
+class TrainingConfig(Section):
     """The training budget shared by every training trial (defaults: the paper's 20 epochs, batch 4).
 
     ``max_steps_per_epoch`` caps the steps of an epoch (an expanded recipe has more samples than the original).
@@ -193,14 +182,14 @@ class TrainingConfig(_Section):
             try:
                 self.for_step(step)
             except ValidationError as err:
-                raise ValueError(f"training.{step}: {_format_errors(err)}") from None
+                raise ValueError(f"training.{step}: {format_errors(err)}") from None
         return self
 
     def for_step(self, step: str) -> "TrainingConfig":
         """The budget of ``step`` (``"step1"`` or ``"step2"``): the shared keys with that step's overrides."""
         base = self.model_dump(mode="json", exclude={"step1", "step2"})
         over = getattr(self, step) or {}
-        merged = _deep_merge(base, over)
+        merged = deep_merge(base, over)
         return TrainingConfig.model_validate(merged)
 
     def budget_dict(self, step: str) -> dict[str, Any]:
@@ -208,7 +197,7 @@ class TrainingConfig(_Section):
         return self.for_step(step).model_dump(mode="json", exclude={"step1", "step2"})
 
 
-class LossSpec(_Section):
+class LossSpec(Section):
     """A loss function L: ``create_loss(name, **options)``; ``label`` names it in tables (SigL, BerhuL, …)."""
 
     name: str
@@ -229,7 +218,7 @@ class LossSpec(_Section):
         return self.label or self.name
 
 
-class BudgetConfig(_Section):
+class BudgetConfig(Section):
     """γ (REL threshold, steps 1 and 3), τ (latency threshold in ms, step 3), optional size cap (MB, step 3).
 
     ``tau_ms: null`` or ``size_mb: null`` means no such budget, and is reported as such.
@@ -240,7 +229,7 @@ class BudgetConfig(_Section):
     size_mb: float | None = Field(None, gt=0.0)
 
 
-class TargetConfig(_Section):
+class TargetConfig(Section):
     """Where latency is measured: ``backend`` ``torch`` (eager), ``jit`` (TorchScript, frozen) or
     ``onnxruntime``; ``threads`` intra-op threads; ``runs``/``warmup`` timed and untimed runs (batch 1);
     ``provider`` the ONNX Runtime execution provider (or ``cuda`` for PyTorch); ``fresh_process`` measures each
@@ -254,7 +243,7 @@ class TargetConfig(_Section):
     fresh_process: bool = False
 
 
-class EvalSpec(_Section):
+class EvalSpec(Section):
     """How REL is measured on the validation split (``rtdepth.engine.evaluate``)."""
 
     protocol: Literal["none", "nyu", "kitti_eigen", "kitti_kb"] = "none"
@@ -263,7 +252,7 @@ class EvalSpec(_Section):
     max_depth: float | None = Field(None, gt=0.0)
 
 
-class FinetuneConfig(_Section):
+class FinetuneConfig(Section):
     """Fine-tuning between pruning steps (``rtdepth.deploy.compress.Finetune``) on the training split."""
 
     epochs: float = Field(1.0, ge=0.0)
@@ -272,7 +261,7 @@ class FinetuneConfig(_Section):
     loss: str = "sig"
 
 
-class CompressionSettings(_Section):
+class CompressionSettings(Section):
     """Step 3's inputs beside the schemes: ``calib_samples`` INT8 calibration images from ``calib_split``;
     ``finetune`` to recover accuracy after pruning (``null``: prune without fine-tuning, as the paper)."""
 
@@ -281,7 +270,7 @@ class CompressionSettings(_Section):
     finetune: FinetuneConfig | None = None
 
 
-class ExecutorConfig(_Section):
+class ExecutorConfig(Section):
     """Where training and compression trials run: ``local`` (in this process, one at a time), ``process``
     (a spawn process pool of ``workers``, default CPUs / threads), ``ray`` (a Ray cluster at ``address``;
     ``null`` starts a local one). ``threads`` is the torch thread count of each trial (``null``: the process's
@@ -299,7 +288,7 @@ class ExecutorConfig(_Section):
         return self
 
 
-class SearchConfig(_Section):
+class SearchConfig(Section):
     """The whole search (see the module docstring)."""
 
     name: str = "rms"
@@ -374,59 +363,30 @@ class SearchConfig(_Section):
 
 
 # --- loading -----------------------------------------------------------------------------------------------
-def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    """``over`` merged into a copy of ``base``: mappings recursively, every other value replaced."""
-    out = copy.deepcopy(dict(base))
-    for k, v in over.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
-
-
 def list_presets() -> list[str]:
     """Names of the packaged presets (``src/rtdepth/rms/presets/*.yaml``)."""
     return sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
-
-
-def _read_yaml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise ConfigError(f"{path}: {what} not found")
-    try:
-        data = yaml.load(path.read_text(), Loader=_Loader)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({err})") from None
-    data = {} if data is None else data
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping of sections, got {type(data).__name__}")
-    return data
 
 
 def preset_dict(name: str) -> dict[str, Any]:
     """The raw mapping of preset ``name`` (a preset may itself start from another with ``preset:``)."""
     if name not in list_presets():
         raise ConfigError(f"unknown preset {name!r}; choose one of {list_presets()}")
-    data = _read_yaml(PRESET_DIR / f"{name}.yaml", "preset")
+    data = read_yaml(PRESET_DIR / f"{name}.yaml", "preset")
     parent = data.pop("preset", None)
     if parent is not None:
         if parent == name:
             raise ConfigError(f"preset {name!r} names itself as its preset")
-        data = _deep_merge(preset_dict(parent), data)
+        data = deep_merge(preset_dict(parent), data)
     return data
 
 
 def validate_search_config(data: Mapping[str, Any], source: str = "search config") -> SearchConfig:
     """Validate a plain mapping (``preset:`` already resolved) into a :class:`SearchConfig`; errors name
     ``source`` and each offending key."""
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(data).__name__}")
-    if "preset" in data:
+    if isinstance(data, Mapping) and "preset" in data:
         raise ConfigError(f"{source}: 'preset' must be resolved first (use load_search_config)")
-    try:
-        return SearchConfig.model_validate(dict(data))
-    except ValidationError as err:
-        raise ConfigError(f"{source}: {_format_errors(err)}") from None
+    return validate(SearchConfig, data, source)
 
 
 def load_search_config(path: str | os.PathLike | None = None, *, preset: str | None = None,
@@ -438,17 +398,12 @@ def load_search_config(path: str | os.PathLike | None = None, *, preset: str | N
     data: dict[str, Any] = {}
     source = f"preset {preset!r}" if path is None else str(path)
     if path is not None:
-        data = _read_yaml(Path(path), "search config")
+        data = read_yaml(path, "search config")
     file_preset = data.pop("preset", None)
     if preset is not None and file_preset is not None and preset != file_preset:
         raise ConfigError(f"{path}: names preset {file_preset!r} but {preset!r} was asked for; choose one")
     name = preset or file_preset
     if name is not None:
-        data = _deep_merge(preset_dict(name), data)
+        data = deep_merge(preset_dict(name), data)
     data = apply_overrides(data, overrides)
     return validate_search_config(data, source=source)
-
-
-def config_dict(cfg: SearchConfig) -> dict[str, Any]:
-    """The resolved config as plain JSON values (what ``OUT/search.yaml`` holds)."""
-    return cfg.model_dump(mode="json")

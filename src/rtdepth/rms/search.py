@@ -45,7 +45,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .. import __version__
 from ..utils import write_bytes_atomic, write_json_atomic
-from .config import CandidateConfig, LossSpec, SearchConfig, config_dict
+from .config import CandidateConfig, LossSpec, SearchConfig, config_to_dict
 from .executors import Executor, make_executor
 from .jobs import artifact_format, machine_fingerprint, run_job
 from .steps import Option, Selection, select_base, select_compression, select_recipe
@@ -509,7 +509,7 @@ class RMSSearch:
         lock = _lock(self.out)
         try:
             write_bytes_atomic(self.out / "search.yaml",
-                               yaml.safe_dump(config_dict(self.cfg), sort_keys=False).encode())
+                               yaml.safe_dump(config_to_dict(self.cfg), sort_keys=False).encode())
             self.prepare_data()
             try:
                 s1 = self.step1()
@@ -556,7 +556,7 @@ class RMSSearch:
             "budgets": self.cfg.budgets.model_dump(mode="json"), "target": self.cfg.target.model_dump(mode="json"),
             "machine": self._machine, "eval": self._eval_dict(), "data": self._data_ident,
             "choice": choice, "steps": {"1": s1, "2": s2, "3": s3},
-            "trials": dict(self.stats), "wall_s": wall, "config": config_dict(self.cfg),
+            "trials": dict(self.stats), "wall_s": wall, "config": config_to_dict(self.cfg),
         }
 
 
