@@ -133,8 +133,9 @@ class SeparableConv2d(nn.Module):
         return self.pw(self.dw(x))
 
 
-def conv3x3(in_channels: int, out_channels: int, bias: bool, separable: bool) -> nn.Module:
-    """A stride-1 "same" 3×3 convolution: Keras-style separable, or an ordinary dense ``Conv2d``."""
+def same_conv3x3(in_channels: int, out_channels: int, bias: bool, separable: bool) -> nn.Module:
+    """A stride-1 "same" 3×3 convolution: Keras-style separable, or an ordinary dense ``Conv2d`` (SPEED's
+    pyramid branches; not torchvision's bias-free strided ``conv3x3`` of :mod:`rtdepth.models.resnet`)."""
     if separable:
         return SeparableConv2d(in_channels, out_channels, 3, bias=bias)
     return nn.Conv2d(in_channels, out_channels, 3, 1, 1, bias=bias)

@@ -84,11 +84,12 @@ KITTI_CROP = (320, 1056)
 
 
 # --- generic blocks ----------------------------------------------------------------------------------
-class ConvBNAct(nn.Sequential):
-    """``Conv2d(k, stride, groups, no bias) → BatchNorm2d → act`` ("Conv_B,G" in the paper); act may be None."""
+class ConvBN(nn.Sequential):
+    """``Conv2d(k, stride, groups, padding k//2, no bias) → BatchNorm2d [→ act]``: the paper's "Conv_B", and with
+    ``act=nn.GELU`` its "Conv_B,G". (Not :class:`rtdepth.models.blocks.ConvBNAct`, MobileNet's TF-padded layer.)"""
 
     def __init__(self, cin: int, cout: int, kernel_size: int = 1, stride: int = 1, groups: int = 1,
-                 act: type[nn.Module] | None = nn.GELU) -> None:
+                 act: type[nn.Module] | None = None) -> None:
         layers: list[nn.Module] = [
             nn.Conv2d(cin, cout, kernel_size, stride, kernel_size // 2, groups=groups, bias=False),
             nn.BatchNorm2d(cout),
@@ -111,8 +112,8 @@ class GhostModule(nn.Module):
             raise ValueError(f"GhostModule needs positive channels, got cin={cin}, cout={cout}")
         self.cout = cout
         self.init_channels = math.ceil(cout / 2)
-        self.primary = ConvBNAct(cin, self.init_channels, 1)
-        self.cheap = ConvBNAct(self.init_channels, self.init_channels, 3, groups=self.init_channels)
+        self.primary = ConvBN(cin, self.init_channels, 1, act=nn.GELU)
+        self.cheap = ConvBN(self.init_channels, self.init_channels, 3, groups=self.init_channels, act=nn.GELU)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         p = self.primary(x)
@@ -146,7 +147,7 @@ class LocalBlock(nn.Module):
         super().__init__()
         hidden = int(dim * mlp_ratio)
         self.pool = nn.AvgPool2d(3, stride=1, padding=1, count_include_pad=False)
-        self.mlp = nn.Sequential(ConvBNAct(dim, hidden, 1), ConvBNAct(hidden, dim, 1, act=None))
+        self.mlp = nn.Sequential(ConvBN(dim, hidden, 1, act=nn.GELU), ConvBN(hidden, dim, 1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         i = self.pool(x) + x
@@ -186,8 +187,8 @@ class MoSA(nn.Module):
         if dim % head_dim:
             raise ValueError(f"MoSA: channels {dim} must be a multiple of head_dim {head_dim}")
         self.heads = dim // head_dim
-        self.v = ConvBNAct(dim, dim, 1, act=None)                     # the one shared projection F^v
-        self.dw = ConvBNAct(dim, dim, 3, groups=dim, act=None)        # depthwise branch on V
+        self.v = ConvBN(dim, dim, 1)                # the one shared projection F^v
+        self.dw = ConvBN(dim, dim, 3, groups=dim)   # depthwise branch on V
         self.proj = GhostModule(dim, dim)
 
     def qkv(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -329,9 +330,10 @@ class EMTNet(DepthModel):
             raise ValueError(f"EMTNet: widths[0] must be >= 2 (the stem halves it), got {widths[0]}")
         super().__init__(input_size=input_size, output_stride=4, min_depth=min_depth,
                          max_depth=max_depth, refine=refine)
-        self.stem = nn.Sequential(ConvBNAct(3, widths[0] // 2, 3, 2), ConvBNAct(widths[0] // 2, widths[0], 3, 2))
+        self.stem = nn.Sequential(ConvBN(3, widths[0] // 2, 3, 2, act=nn.GELU),
+                                  ConvBN(widths[0] // 2, widths[0], 3, 2, act=nn.GELU))
         self.embeds = nn.ModuleList([nn.Identity()] + [
-            ConvBNAct(widths[j - 1], widths[j], 3, 2, act=None) for j in range(1, 4)])
+            ConvBN(widths[j - 1], widths[j], 3, 2) for j in range(1, 4)])
         self.stages = nn.ModuleList()
         for kind, dim, n in zip(STAGE_BLOCKS, widths, depths):
             if kind == "lb":

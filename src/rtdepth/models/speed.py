@@ -50,7 +50,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .base import DepthModel, check_int_tuple
-from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, conv3x3,
+from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, same_conv3x3,
                      count_bn_statistics, hpo2, init_keras_)
 from .profile import count_parameters
 from .registry import Variant, register_variants
@@ -108,7 +108,7 @@ class DSPP(nn.Module):
         super().__init__()
         self.bins = tuple(int(b) for b in bins)
         self.branch_channels = channels // 4 if branch_channels is None else branch_channels
-        self.branches = nn.ModuleList(conv3x3(channels, self.branch_channels, bias=True, separable=separable)
+        self.branches = nn.ModuleList(same_conv3x3(channels, self.branch_channels, bias=True, separable=separable)
                                       for _ in self.bins)
         self.out_channels = channels + len(self.bins) * self.branch_channels
 
@@ -127,9 +127,9 @@ class MDSPP(nn.Module):
             raise ValueError(f"MDSPP mixes exactly four branches (even, odd pairs), got bins {tuple(bins)}")
         self.bins = tuple(int(b) for b in bins)
         q, h = filters // 4, filters // 2
-        self.branches = nn.ModuleList(conv3x3(channels, q, bias=False, separable=separable) for _ in self.bins)
-        self.even = conv3x3(2 * q, h, bias=False, separable=separable)
-        self.odd = conv3x3(2 * q, h, bias=False, separable=separable)
+        self.branches = nn.ModuleList(same_conv3x3(channels, q, bias=False, separable=separable) for _ in self.bins)
+        self.even = same_conv3x3(2 * q, h, bias=False, separable=separable)
+        self.odd = same_conv3x3(2 * q, h, bias=False, separable=separable)
         self.out_channels = 2 * h + channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -41,7 +41,7 @@ from .photometric import (
     random_gamma,
     random_noise,
 )
-from .proposals import depth_edges, depth_proposals, ensure_instances, read_instance_png, read_stuff_classes
+from .proposals import depth_jumps, depth_proposals, ensure_instances, read_instance_png, read_stuff_classes
 from .recipe import (
     ALIASES,
     RANDOM_ORDER,
@@ -71,7 +71,7 @@ __all__ = [
     "cutflip_d",
     "cutflip_l",
     "cutflip_r",
-    "depth_edges",
+    "depth_jumps",
     "depth_proposals",
     "ensure_instances",
     "find_stuff_classes",

@@ -54,10 +54,12 @@ def _depth_2d(depth: Any) -> np.ndarray:
     return np.where(np.isfinite(d) & (d > 0), d, 0.0)
 
 
-def depth_edges(depth: Any, jump: float = 0.1) -> np.ndarray:
-    """Boolean ``[H,W]`` map of pixels on a relative depth jump ``> jump`` (or next to invalid depth)."""
+def depth_jumps(depth: Any, jump: float = 0.1) -> np.ndarray:
+    """Boolean ``[H,W]`` map of pixels on a relative depth jump ``> jump`` (or next to invalid depth): a
+    neighbour pair with ``|log d_a − log d_b| > log(1 + jump)`` marks both pixels. (Not the iBims-1 Canny edges
+    of :func:`rtdepth.metrics.depth_edges`, which the structure metrics use.)"""
     if not (math.isfinite(jump) and jump > 0):
-        raise ValueError(f"depth_edges: jump must be a positive number, got {jump}")
+        raise ValueError(f"depth_jumps: jump must be a positive number, got {jump}")
     d = _depth_2d(depth)
     valid = d > 0
     logd = np.log(np.where(valid, d, 1.0))
@@ -112,7 +114,7 @@ def depth_proposals(
     d = _depth_2d(depth)
     H, W = d.shape
     valid = d > 0
-    edge = depth_edges(d, jump)
+    edge = depth_jumps(d, jump)
     logd = np.log(np.where(valid, d, 1.0))
     thr = math.log1p(jump)
     n, labels, stats, _ = cv2.connectedComponentsWithStats((valid & ~edge).astype(np.uint8), connectivity=4)
@@ -192,4 +194,4 @@ def read_stuff_classes(root: str | os.PathLike) -> tuple[str, ...]:
     return tuple(stuff)
 
 
-__all__ = ["depth_edges", "depth_proposals", "ensure_instances", "read_instance_png", "read_stuff_classes"]
+__all__ = ["depth_jumps", "depth_proposals", "ensure_instances", "read_instance_png", "read_stuff_classes"]
