@@ -15,16 +15,16 @@ Overrides are ``dotted.key=value`` strings; the value is parsed as YAML (``3`` â
 from __future__ import annotations
 
 import os
-from typing import Any, Literal, Sequence
+from typing import Annotated, Any, Literal, Sequence
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
 from ..config import (ConfigError, Section, apply_overrides, config_to_dict, parse_override, read_yaml, save_yaml,
                       validate)
 from ..utils import parse_size
 
 __all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "ModelConfig", "OptimConfig", "RunConfig",
-           "SchedConfig", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict", "load_config",
+           "SchedConfig", "SizeText", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict", "load_config",
            "parse_override", "read_yaml", "save_config", "validate_config"]
 
 
@@ -32,10 +32,13 @@ __all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "ModelConfig
 HIGHER_IS_BETTER = ("d1", "d2", "d3", "fg_d1", "edge_acc")
 
 
-def _check_size(value: str | None) -> str | None:
-    if value is not None:
-        parse_size(value)  # raises ValueError with the offending text
+def _check_size(value: str) -> str:
+    parse_size(value)  # raises ValueError with the offending text
     return value
+
+
+#: an image size ``WxH`` such as ``256x192``, checked when the config is validated
+SizeText = Annotated[str, AfterValidator(_check_size)]
 
 
 class ModelConfig(Section):
@@ -51,14 +54,9 @@ class SyntheticConfig(Section):
     scene: Literal["indoor", "outdoor"] = "indoor"
     sequences: int = Field(1, ge=1)
     frames: int = Field(8, ge=1)
-    size: str = "256x192"
+    size: SizeText = "256x192"
     seed: int = 0
     split: Literal["train", "val", "test"] | None = None  # None: split by sequence (train / val / test)
-
-    @field_validator("size")
-    @classmethod
-    def _size(cls, v: str) -> str:
-        return _check_size(v)
 
 
 class DataConfig(Section):
@@ -76,7 +74,7 @@ class DataConfig(Section):
     root: str = "data/synth_indoor"
     train_split: str | None = "train"
     val_split: str | None = "val"
-    size: str | None = None
+    size: SizeText | None = None
     fit: Literal["resize", "crop"] = "resize"
     augment: str | None = None
     augment_mode: Literal["random", "expand"] = "random"
@@ -84,11 +82,6 @@ class DataConfig(Section):
     augment_options: dict[str, Any] = Field(default_factory=dict)
     options: dict[str, Any] = Field(default_factory=dict)
     synthetic: SyntheticConfig | None = None
-
-    @field_validator("size")
-    @classmethod
-    def _size(cls, v: str | None) -> str | None:
-        return _check_size(v)
 
 
 class LossConfig(Section):

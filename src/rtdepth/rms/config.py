@@ -24,8 +24,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from ..config import (ConfigError, Section, apply_overrides, config_to_dict, deep_merge, format_errors, read_yaml,
                       validate)
-from ..engine.config import OptimConfig, SchedConfig, SyntheticConfig
-from ..utils import parse_size
+from ..engine.config import OptimConfig, SchedConfig, SizeText, SyntheticConfig
 from .trials import canonical_json
 
 __all__ = [
@@ -114,18 +113,11 @@ class SearchDataConfig(Section):
     root: str | None = None
     train_split: str = "train"
     val_split: str = "val"
-    size: str | None = None
+    size: SizeText | None = None
     fit: Literal["resize", "crop"] = "resize"
     options: dict[str, Any] = Field(default_factory=dict)
     augment_options: dict[str, Any] = Field(default_factory=dict)
     synthetic: SyntheticConfig | None = None
-
-    @field_validator("size")
-    @classmethod
-    def _size(cls, v: str | None) -> str | None:
-        if v is not None:
-            parse_size(v)
-        return v
 
     @field_validator("kind")
     @classmethod
