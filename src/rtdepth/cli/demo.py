@@ -6,10 +6,10 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from .app import app
+from .console import fail, out as stdout
 
 METRICS = ("abs_rel", "sq_rel", "rmse", "silog", "d1", "d2", "fg_d1", "grad_mae")
 
@@ -28,9 +28,11 @@ def demo(
     from ..engine.demo import run_demo
     from ..utils import parse_size
 
-    console = Console(width=110)
-    res = run_demo(out, model=model, scene=scene, sequences=sequences, frames=frames, size=parse_size(size),
-                   seed=seed)
+    try:
+        res = run_demo(out, model=model, scene=scene, sequences=sequences, frames=frames, size=parse_size(size),
+                       seed=seed)
+    except (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError) as e:
+        fail(e)
     table = Table(title=f"{res['samples']} synthetic {scene} test images (seed {seed}), protocol none, "
                         f"per-image mean")
     table.add_column("predictor")
@@ -41,10 +43,10 @@ def demo(
         rows.append((res["model"]["name"], res["model"]["metrics"]))
     for label, m in rows:
         table.add_row(label, *(f"{m[k]:.3f}" for k in METRICS))
-    console.print(table)
-    console.print(f"baseline constant = {res['baseline']['name']} ({res['baseline']['value_source']})")
+    stdout.print(table, width=110)
+    stdout.print(f"baseline constant = {res['baseline']['name']} ({res['baseline']['value_source']})")
     if res["model"] is None:
-        console.print("[yellow]no shipped model in this checkout: only the baseline was evaluated[/]")
+        stdout.print("[yellow]no shipped model in this checkout: only the baseline was evaluated[/]")
     else:
-        console.print(f"pictures (RGB | ground truth | prediction | error): {res['pictures']}")
-    console.print(f"metrics: {out / 'metrics.json'}")
+        stdout.print(f"pictures (RGB | ground truth | prediction | error): {res['pictures']}")
+    stdout.print(f"metrics: {out / 'metrics.json'}")

@@ -15,13 +15,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from .app import app
-
-_console = Console()
-_err = Console(stderr=True)
+from .console import EXIT_SOME_FAILED, err, fail, info, out
 
 
 def _build(name: str, device: str | None) -> Any:
@@ -106,11 +103,10 @@ def models_command(
 
     names = list_models(pattern, tag=tag)
     if not names:
-        _err.print(f"[red]error:[/] no registered model matches {pattern!r}"
-                   + (f" with tag {tag!r}" if tag else "") + f"; models: {', '.join(list_models())}")
-        raise typer.Exit(1)
+        fail(f"no registered model matches {pattern!r}" + (f" with tag {tag!r}" if tag else "")
+             + f"; models: {', '.join(list_models())}", EXIT_SOME_FAILED)
     rows = []
-    with _err.status("building models on the meta device…"):
+    with err.status("building models on the meta device…"):
         for name in names:
             rows.append(describe_model(name, macs=macs, slow_macs=slow_macs))
     table = Table(title=f"rtdepth models ({len(rows)})")
@@ -122,8 +118,8 @@ def models_command(
         table.add_row(r["name"], ",".join(r["tags"]), _fmt_count(r["params"], 1e6, 3), _fmt_count(r["macs"], 1e9, 3),
                       r["input_size"] or "–", str(r["output_stride"] or "–"), _fmt_range(r),
                       r["output_kind"] or "–", r["note"])
-    _console.print(table)
+    out.print(table)
     if json_path is not None:
         write_json_atomic(json_path, {"models": rows, "macs_note": "MACs of one forward pass at the native "
                                       "input size, batch 1 (torch.utils.flop_counter, MACs = FLOPs / 2)"})
-        _err.print(f"wrote {json_path}")
+        info(f"wrote {json_path}")

@@ -6,11 +6,9 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
-from rich.console import Console
 
 from .app import app
-
-_console = Console(stderr=True)
+from .console import EXIT_SOME_FAILED, err, fail
 
 
 def _split_args(args: list[str]) -> tuple[Optional[str], list[str]]:
@@ -51,12 +49,11 @@ def rms_command(
         for name in rcfg.list_presets():
             data = rcfg.preset_dict(name)
             b = data.get("budgets", {})
-            _console.print(f"{name:16s} gamma={b.get('gamma')} tau_ms={b.get('tau_ms')} size_mb={b.get('size_mb')} "
-                           f"backend={data.get('target', {}).get('backend', 'torch')}", highlight=False)
+            err.print(f"{name:16s} gamma={b.get('gamma')} tau_ms={b.get('tau_ms')} size_mb={b.get('size_mb')} "
+                      f"backend={data.get('target', {}).get('backend', 'torch')}", highlight=False)
         return
     if out is None:
-        _console.print("[red]error:[/] --out DIR is required")
-        raise typer.Exit(2)
+        fail("--out DIR is required")
     config, overrides = _split_args(list(args or []))
     for flag, key, value in (("--executor", "executor.kind", executor), ("--address", "executor.address", address),
                              ("--workers", "executor.workers", workers), ("--threads", "executor.threads", threads)):
@@ -64,25 +61,23 @@ def rms_command(
             overrides.append(f"{key}={value}")
     try:
         cfg = rcfg.load_search_config(config, preset=preset, overrides=overrides)
-    except rcfg.ConfigError as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, highlight=False)
-        raise typer.Exit(2) from None
+    except rcfg.ConfigError as e:
+        fail(e)
 
     from ..rms.search import SearchError, run_search
 
     try:
-        result = run_search(cfg, out, progress=progress, console=_console)
-    except (SearchError, ImportError, FileNotFoundError, ValueError) as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, highlight=False)
-        raise typer.Exit(1) from None
+        result = run_search(cfg, out, progress=progress, console=err)
+    except (SearchError, ImportError, FileNotFoundError, ValueError) as e:
+        fail(e, EXIT_SOME_FAILED)
     ch = result["choice"]
     state = "[green]feasible[/]" if ch["feasible"] else f"[yellow]INFEASIBLE ({', '.join(ch['infeasible_steps'])})[/]"
     lat = "–" if ch["latency_ms"] is None else f"{ch['latency_ms']:.2f} ms"
     rel = "–" if ch["rel"] is None else f"{ch['rel']:.4f}"
     size = "–" if ch["size_bytes"] is None else f"{ch['size_bytes'] / 1e6:.2f} MB"
-    _console.print(f"B* = {ch['B*']}, D* = {ch['D*']}, L* = {ch['L*']}, Q* = {ch['Q*']}: REL {rel}, latency {lat}, "
-                   f"size {size} - {state}", highlight=False)
+    err.print(f"B* = {ch['B*']}, D* = {ch['D*']}, L* = {ch['L*']}, Q* = {ch['Q*']}: REL {rel}, latency {lat}, "
+              f"size {size} - {state}", highlight=False)
     t = result["trials"]
-    _console.print(f"{t['run']} trial(s) run, {t['cached']} cached, {t['failed']} failed in {result['wall_s']:.1f} s; "
-                   f"report: {Path(out) / 'report.html'}, artifact: "
-                   f"{Path(out) / ch['artifact'] if ch['artifact'] else 'none'}", highlight=False)
+    err.print(f"{t['run']} trial(s) run, {t['cached']} cached, {t['failed']} failed in {result['wall_s']:.1f} s; "
+              f"report: {Path(out) / 'report.html'}, artifact: "
+              f"{Path(out) / ch['artifact'] if ch['artifact'] else 'none'}", highlight=False)

@@ -7,12 +7,10 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 
 from ..utils import parse_size
 from .app import app
-
-_err = Console(stderr=True)
+from .console import fail, out as stdout
 
 
 @app.command()
@@ -39,9 +37,8 @@ def synth(
                               split=split, progress=progress, resume=resume)
         elapsed = time.perf_counter() - t0
     except (ValueError, FileExistsError) as e:
-        _err.print(f"[red]error:[/red] {e}", soft_wrap=True, highlight=False)
-        raise typer.Exit(code=2) from e
+        fail(e)
     total = sequences * frames
-    Console().print(f"wrote {total} frames ({sequences} x {frames}, {scene}, {size}) to {root} "
-                  f"in {elapsed:.1f} s = {total / max(elapsed, 1e-9):.1f} frames/s (rendering and writing)",
+    stdout.print(f"wrote {total} frames ({sequences} x {frames}, {scene}, {size}) to {root} "
+                 f"in {elapsed:.1f} s = {total / max(elapsed, 1e-9):.1f} frames/s (rendering and writing)",
                     soft_wrap=True, highlight=False, markup=False)
