@@ -7,9 +7,16 @@ names the key (``train.lr: extra inputs are not permitted``), and so is an ill-t
 lr 1e-4, β = (0.9, 0.999), batch 16, 25 epochs, 192×256 input).
 
 Overrides are ``dotted.key=value`` strings; the value is parsed as YAML (``3`` → int, ``[a, b]`` → list,
-``null`` → None, ``/x`` → string)::
+``null`` → None, ``/x`` → string). ``load_config(path, overrides)`` reads a file first; without one it starts
+from the defaults:
 
-    cfg = load_config("configs/speed_synth.yaml", ["train.epochs=3", "model.name=fastdepth"])
+>>> cfg = load_config(None, ["train.epochs=3", "model.name=fastdepth", "optim.lr=3e-4"])
+>>> cfg.train.epochs, cfg.model.name, cfg.optim.lr, cfg.train.batch_size
+(3, 'fastdepth', 0.0003, 16)
+>>> load_config(None, ["train.epochz=3"])
+Traceback (most recent call last):
+    ...
+rtdepth.config.ConfigError: config: train.epochz: extra inputs are not permitted
 """
 
 from __future__ import annotations

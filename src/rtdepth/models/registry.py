@@ -5,6 +5,15 @@ An entry point is a function ``name(**config) -> DepthModel`` whose keyword argu
 configuration. Variants are data, not copies of code: :func:`register_variants` takes a builder and a table
 of :class:`Variant` rows (the defaults that differ, the arguments a variant fixes, a one-line description) and
 registers one entry point per row, whose signature is the builder's keyword arguments with the row's defaults.
+
+>>> from rtdepth.models import count_parameters, create_model, list_models
+>>> list_models("speed*")
+['speed', 'speed_050', 'speed_96x128', 'speed_spp']
+>>> model = create_model("speed_050", max_depth=20.0)  # the variant's defaults, one override
+>>> count_parameters(model), model.input_size, model.max_depth
+(683177, (192, 256), 20.0)
+>>> model.model_config  # what config.json stores: the overrides only
+{'max_depth': 20.0}
 """
 
 from __future__ import annotations

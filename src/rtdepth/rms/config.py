@@ -4,9 +4,11 @@ A search is described by one :class:`SearchConfig`; every section forbids unknow
 that names the key (``budgets.gama: extra inputs are not permitted``). A YAML file may start from a packaged
 preset (``preset: quick``, see :mod:`rtdepth.rms.presets`): the file's keys are merged over the preset's
 (mappings recursively, lists and values replaced), then ``dotted.key=value`` overrides are applied, then the
-result is validated::
+result is validated:
 
-    cfg = load_search_config(preset="quick", overrides=["budgets.gamma=0.2", "executor.kind=process"])
+>>> cfg = load_search_config(preset="quick", overrides=["budgets.gamma=0.2", "executor.kind=process"])
+>>> cfg.budgets.gamma, cfg.executor.kind
+(0.2, 'process')
 
 The fields follow the paper's notation (§5.2, Table 2): ``candidates`` are the base models B, ``recipes`` the
 datasets D (augmentation recipes such as ``ori+flip+mask+cutflip``), ``losses`` the loss functions L,
