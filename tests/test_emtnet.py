@@ -57,6 +57,7 @@ def test_output_at_quarter_resolution_and_in_range(emt, size):
 def test_native_configs():
     m = create_model("emtnet_s")
     assert m.input_size == (192, 640) and (m.min_depth, m.max_depth) == (1e-3, 80.0)
+    assert count_parameters(m) == 5_732_461  # as docs/MODELS.md and the module docstring state
     assert create_model("emtnet").input_size == (320, 1056)  # the paper's KITTI crop
 
 

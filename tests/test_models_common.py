@@ -407,3 +407,26 @@ def test_models_command_describes_experts_without_weights():
     assert "random weights" in info["note"] and info["input_size"] == "518x518"
     nk = describe_model("zoedepth_nyu_kitti")  # data-dependent routing: cannot run on the meta device
     assert nk["macs"] is None and "--slow-macs" in nk["note"] and nk["params"] == 345_073_307
+
+
+def test_documented_parameter_counts_are_the_models():
+    """Every row of docs/MODELS.md's real-time table states the model's exact trainable parameter count."""
+    import re
+    from pathlib import Path
+
+    from rtdepth.models import count_parameters
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "MODELS.md"
+    if not doc.is_file():
+        pytest.skip("docs/MODELS.md is not in this checkout")
+    rows = dict(re.findall(r"^\| `(\w+)` \|[^|]*\| ([\d,]+) \|", doc.read_text(), flags=re.M))
+    assert {"speed", "speed_050", "emtnet_s", "emtnet"} <= set(rows)
+    assert set(rows) <= set(list_models(tag="realtime"))
+    for name, text in rows.items():
+        try:
+            with torch.device("meta"):  # shapes only: the count does not depend on weight values
+                model = create_model(name)
+        except Exception:  # a model whose construction needs real tensors
+            model = create_model(name)
+        assert count_parameters(model) == int(text.replace(",", "")), name
+

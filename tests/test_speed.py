@@ -290,7 +290,7 @@ def test_width_variant():
         y = model(torch.rand(1, 3, 192, 256))
     assert y.shape == (1, 1, 48, 64)
     assert model.encoder.out_channels == 128 and model.dspp.branch_channels == 64
-    assert model.parameter_breakdown()["total"] < 0.3 * 2_658_129
+    assert model.parameter_breakdown()["total"] == 683_177  # as docs/MODELS.md states
 
 
 def test_list_config_accepted():
