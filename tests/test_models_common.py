@@ -165,12 +165,44 @@ def test_backward_gives_finite_gradients(name):
         if p.grad is not None:
             assert torch.isfinite(p.grad).all(), n
     if _is_expert(name):
-        # transformers models carry parameters a depth forward never uses (DINOv2's mask token, ZoeDepth's
-        # domain classifier whose argmax routing is not differentiable, the route not taken)
-        assert len(missing) < len(params) / 2, missing
-    else:
-        assert not missing, f"parameters without gradient (unused in forward?): {missing[:10]}"
-        assert any(p.grad.abs().sum() > 0 for _, p in params)
+        missing = _expected_unused_expert_parameters(name, missing)
+    assert not missing, f"parameters without gradient (unused in forward?): {missing[:10]}"
+    assert any(p.grad.abs().sum() > 0 for _, p in params if p.grad is not None)
+
+
+#: parameters of the transformers models that a depth forward never reaches, by family, with the reason
+_UNUSED_BY_DEPTH = {
+    # DPT-style fusion (every family): the deepest fusion block has no skip feature, so its first residual
+    # unit is never called (the reference DPT's refinenet4.resConfUnit1 likewise)
+    "*": r"hf\.neck\.fusion_stage\.layers\.0\.residual_layer1\.",
+    # DINOv2's mask token replaces masked patches in self-supervised pre-training only
+    "depth_anything": r"hf\.backbone\.embeddings\.mask_token$",
+    # the ViT's final LayerNorm: the DPT neck reads intermediate layers, not the last normalised one
+    "dpt": r"hf\.dpt\.layernorm\.",
+}
+# ZoeDepth-NK: the domain classifier (its argmax routing is not differentiable), the relative-depth output that
+# the multi-domain head does not read, and every head of the domain the batch was not routed to
+_ZOE_NK_UNUSED = r"hf\.(relative_head\.conv3|metric_head\.(patch_transformer|mlp_classifier))\."
+_ZOE_NK_DOMAIN = r"hf\.metric_head\.(seed_bin_regressors|attractors|conditional_log_binomial)\.(\w+)\."
+
+
+def _expected_unused_expert_parameters(name: str, missing: list[str]) -> list[str]:
+    """The parameters in ``missing`` that should have had a gradient: ``missing`` without the ones a depth forward
+    cannot reach (:data:`_UNUSED_BY_DEPTH`, ZoeDepth-NK's routing), each of which must really be missing."""
+    import re
+
+    from rtdepth.models.experts import VARIANTS
+
+    family = VARIANTS[name].family
+    patterns = [_UNUSED_BY_DEPTH["*"]] + ([_UNUSED_BY_DEPTH[family]] if family in _UNUSED_BY_DEPTH else [])
+    if name == "zoedepth_nyu_kitti":
+        patterns.append(_ZOE_NK_UNUSED)
+        domains = {m.group(2) for n in missing if (m := re.match(_ZOE_NK_DOMAIN, n))}
+        assert len(domains) == 1, f"exactly one domain's heads go without gradient, got {sorted(domains)}"
+        patterns.append(_ZOE_NK_DOMAIN.replace(r"(\w+)", re.escape(domains.pop())))
+    for pattern in patterns:  # each exception names parameters that exist and really get no gradient
+        assert any(re.match(pattern, n) for n in missing), f"{pattern} matched nothing: the exception is stale"
+    return [n for n in missing if not any(re.match(pattern, n) for pattern in patterns)]
 
 
 @pytest.mark.parametrize("name", ALL)
