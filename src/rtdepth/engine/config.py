@@ -31,8 +31,8 @@ from ..config import (ConfigError, Section, apply_overrides, config_to_dict, par
 from ..utils import parse_size
 
 __all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "ModelConfig", "OptimConfig", "RunConfig",
-           "SchedConfig", "SizeText", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict", "load_config",
-           "parse_override", "read_yaml", "save_config", "validate_config"]
+           "SchedConfig", "SizeText", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict",
+           "load_config", "parse_override", "read_yaml", "save_config", "validate_config"]
 
 
 #: validation metrics for which a larger value is better (``train.best_mode`` must be ``max``)

@@ -47,21 +47,22 @@ ZoeDepth refuses it (its metric head reads every decoder level, there is no sing
 Loading
 -------
 ``create_model("depth_anything_v2_small")`` loads the official hub weights (needs internet or the Hugging Face
-cache: without a reachable hub, or with ``HF_HUB_OFFLINE`` set, only the cache is read, decided in a few seconds,
-see :mod:`~rtdepth.models.experts.hub`); ``weights="path/to/folder"`` a local copy (``config.json``, ``model.safetensors`` or
-``pytorch_model.bin``, ``preprocessor_config.json``); a missing folder or an offline hub gives an error saying where
-to put them. ``weights=None`` builds the architecture with random weights (latency and MACs do not depend on
-weight values): from ``hf_config`` (a transformers config dict; the tests use tiny ones) or from the published
-architecture (parameter counts checked: DA-V2 S/B/L 24.8 M / 97.5 M / 335.3 M, DPT-Large
-343.0 M, DPT-Hybrid 122.4 M, ZoeDepth-NK 345.1 M). After construction the expert resolves its configuration
-(``resolved_config``): the full transformers config dict and the preprocessing are stored in ``model_config``, so
-``save_pretrained`` / ``load_model`` rebuild it offline. ``transformers`` is an optional extra
-(``pip install rtdepth[hf]``); it is imported only when an expert is built.
+cache; without a reachable hub, or with ``HF_HUB_OFFLINE`` set, only the cache is read, decided within seconds:
+:mod:`~rtdepth.models.experts.hub`); ``weights="path/to/folder"`` a local copy (``config.json``,
+``model.safetensors`` or ``pytorch_model.bin``, ``preprocessor_config.json``); a missing folder or an uncached hub
+id without network gives an error saying where to put them. ``weights=None`` builds the architecture with random
+weights (latency and MACs do not depend on weight values): from ``hf_config`` (a transformers config dict; the
+tests use tiny ones) or from the published architecture (parameter counts checked: DA-V2 S/B/L 24.8 M / 97.5 M /
+335.3 M, DPT-Large 343.0 M, DPT-Hybrid 122.4 M, ZoeDepth-NK 345.1 M). After construction the expert resolves its
+configuration (``resolved_config``): the full transformers config dict and the preprocessing are stored in
+``model_config``, so ``save_pretrained`` / ``load_model`` rebuild it offline. ``transformers`` is an optional
+extra (``pip install rtdepth[hf]``); it is imported only when an expert is built.
 
-Modules: :mod:`~rtdepth.models.experts.preprocess` (the processors in torch), :mod:`~rtdepth.models.experts.variants`
-(families, variants, reference architectures), :mod:`~rtdepth.models.experts.loading` (folders, hub ids, the cache),
-:mod:`~rtdepth.models.experts.hub` (is the hub reachable), :mod:`~rtdepth.models.experts.model` (``HFDepthExpert``,
-``create_expert``). Every variant is one row of ``VARIANTS``, registered in a loop.
+Modules: :mod:`~rtdepth.models.experts.preprocess` (the processors in torch),
+:mod:`~rtdepth.models.experts.variants` (families, variants, reference architectures),
+:mod:`~rtdepth.models.experts.loading` (folders, hub ids, the cache), :mod:`~rtdepth.models.experts.hub` (is the
+hub reachable), :mod:`~rtdepth.models.experts.model` (``HFDepthExpert``, ``create_expert``). Every variant is one
+row of ``VARIANTS``, registered in a loop.
 """
 
 from __future__ import annotations

@@ -134,6 +134,7 @@ def reference_hf_config(name: str) -> dict[str, Any]:
 
 
 def variant(name: str) -> ExpertVariant:
+    """The :class:`ExpertVariant` row of ``name``; an unknown name is a ``KeyError`` listing the experts."""
     if name not in VARIANTS:
         raise KeyError(f"unknown expert {name!r}; experts: {sorted(VARIANTS)}")
     return VARIANTS[name]
