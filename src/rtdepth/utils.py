@@ -1,4 +1,4 @@
-"""Small helpers shared by every layer: atomic file writes, seeding, size parsing."""
+"""Small helpers shared by every layer: atomic file writes, reading a JSON object, seeding, size parsing."""
 
 from __future__ import annotations
 
@@ -49,6 +49,18 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> None:
     """Write ``obj`` as JSON to ``path`` atomically (keys kept in insertion order)."""
     write_bytes_atomic(path, (json.dumps(obj, indent=indent) + "\n").encode())
+
+
+def read_json_object(path: str | os.PathLike, error: type[Exception] = ValueError) -> dict[str, Any]:
+    """The JSON object in file ``path``; invalid JSON or another top-level type raises ``error`` naming the file."""
+    path = Path(path)
+    try:
+        obj = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise error(f"{path}: not valid JSON ({err})") from err
+    if not isinstance(obj, dict):
+        raise error(f"{path}: expected a JSON object, got {type(obj).__name__}")
+    return obj
 
 
 def seed_everything(seed: int) -> None:

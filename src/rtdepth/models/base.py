@@ -13,7 +13,6 @@ RASE-Net are switched on through ``refine=[...]``: ``"simam"`` inserts NoEffectS
 
 from __future__ import annotations
 
-import json
 import os
 from abc import ABCMeta, abstractmethod
 from pathlib import Path
@@ -23,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..utils import atomic_path, write_json_atomic
+from ..utils import atomic_path, read_json_object, write_json_atomic
 from .refine import SEU, NoEffectSimAM, check_refine
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -199,10 +198,7 @@ def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:
     cfg_path = directory / CONFIG_NAME
     if not cfg_path.is_file():
         raise FileNotFoundError(f"{cfg_path}: missing; is {directory} a folder written by save_pretrained?")
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{cfg_path}: not valid JSON ({err})") from err
-    if not isinstance(cfg, dict) or "rtdepth_model" not in cfg or not isinstance(cfg.get("config", {}), dict):
+    cfg = read_json_object(cfg_path)
+    if "rtdepth_model" not in cfg or not isinstance(cfg.get("config", {}), dict):
         raise ValueError(f"{cfg_path}: not an rtdepth model config (needs 'rtdepth_model' and a 'config' object)")
     return cfg

@@ -4,7 +4,6 @@ when the hub cannot be reached), or a config dict with random weights; errors sa
 from __future__ import annotations
 
 import copy
-import json
 import re
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from ...utils import read_json_object
 from .hub import hub_offline_reason, offline_flag
 from .preprocess import PREPROCESSOR_NAME
 from .variants import FAMILIES, VARIANTS
@@ -123,13 +123,7 @@ def _read_processor_config(path: Path | None, source: str, cache_only: bool = Fa
             file = Path(hf_hub_download(source, PREPROCESSOR_NAME, local_files_only=cache_only))
         except Exception:  # offline / not in the repo: the variant's documented defaults apply
             return None
-    try:
-        cfg = json.loads(file.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{file}: not valid JSON ({err})") from err
-    if not isinstance(cfg, dict):
-        raise ValueError(f"{file}: expected a JSON object")
-    return cfg
+    return read_json_object(file)
 
 
 def _check_hf_config(name: str, cfg: dict[str, Any], where: str) -> None:
