@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from .app import app
-from .console import EXIT_SOME_FAILED, err, fail
+from .console import EXIT_SOME_FAILED, err, fail, out as stdout
 
 
 def _split_args(args: list[str]) -> tuple[Optional[str], list[str]]:
@@ -49,8 +49,8 @@ def rms_command(
         for name in rcfg.list_presets():
             data = rcfg.preset_dict(name)
             b = data.get("budgets", {})
-            err.print(f"{name:16s} gamma={b.get('gamma')} tau_ms={b.get('tau_ms')} size_mb={b.get('size_mb')} "
-                      f"backend={data.get('target', {}).get('backend', 'torch')}", highlight=False)
+            stdout.print(f"{name:16s} gamma={b.get('gamma')} tau_ms={b.get('tau_ms')} size_mb={b.get('size_mb')} "
+                         f"backend={data.get('target', {}).get('backend', 'torch')}", highlight=False)
         return
     if out is None:
         fail("--out DIR is required")
@@ -75,9 +75,9 @@ def rms_command(
     lat = "–" if ch["latency_ms"] is None else f"{ch['latency_ms']:.2f} ms"
     rel = "–" if ch["rel"] is None else f"{ch['rel']:.4f}"
     size = "–" if ch["size_bytes"] is None else f"{ch['size_bytes'] / 1e6:.2f} MB"
-    err.print(f"B* = {ch['B*']}, D* = {ch['D*']}, L* = {ch['L*']}, Q* = {ch['Q*']}: REL {rel}, latency {lat}, "
-              f"size {size} - {state}", highlight=False)
+    stdout.print(f"B* = {ch['B*']}, D* = {ch['D*']}, L* = {ch['L*']}, Q* = {ch['Q*']}: REL {rel}, latency {lat}, "
+                 f"size {size} - {state}", highlight=False)
     t = result["trials"]
-    err.print(f"{t['run']} trial(s) run, {t['cached']} cached, {t['failed']} failed in {result['wall_s']:.1f} s; "
-              f"report: {Path(out) / 'report.html'}, artifact: "
-              f"{Path(out) / ch['artifact'] if ch['artifact'] else 'none'}", highlight=False)
+    stdout.print(f"{t['run']} trial(s) run, {t['cached']} cached, {t['failed']} failed in {result['wall_s']:.1f} s; "
+                 f"report: {Path(out) / 'report.html'}, artifact: "
+                 f"{Path(out) / ch['artifact'] if ch['artifact'] else 'none'}", highlight=False)
