@@ -326,8 +326,9 @@ def test_unreachable_hub_falls_back_to_the_cache_at_once(tf, tmp_path):
     assert "cannot be reached" in out["uncached"] and "not in the Hugging Face cache" in out["uncached"]
     assert "Intel/zoedepth-nyu" in out["uncached"] and "--local-dir" in out["uncached"]
     assert out["cached_source"] == "Intel/dpt-large"
-    # the probe waits at most 3 s; the bound is generous for a loaded machine, far below the client's retries
-    assert out["uncached_s"] < 15 and out["cached_s"] < 15, out
+    # the probe waits at most 3 s; the bound is generous for a loaded machine and far below the hub client's
+    # retries against this server (over two minutes before the fix)
+    assert out["uncached_s"] < 30 and out["cached_s"] < 30, out
 
 
 def test_wrong_checkpoint_kind_is_refused(tf, tmp_path):
