@@ -462,3 +462,21 @@ def test_documented_parameter_counts_are_the_models():
             model = create_model(name)
         assert count_parameters(model) == int(text.replace(",", "")), name
 
+
+
+def test_variant_tables_register_the_builders_signature_with_the_rows_defaults():
+    """register_variants: options = the builder's keyword arguments with the row's defaults; fixed ones hidden."""
+    from rtdepth.models.registry import Variant, variant_entry_point
+
+    fn = variant_entry_point("tiny_half", TinyNet, Variant("half width", defaults={"width": 4}, fixed={"seu_tau": 0.7}))
+    params = inspect.signature(fn).parameters
+    assert list(params) == ["width", "refine", "seu_beta"] and params["width"].default == 4
+    assert fn.__name__ == "tiny_half" and fn.__doc__ == "half width"
+    model = fn(refine=["seu"])
+    assert model.stem[0].out_channels == 4 and model.post.tau == 0.7
+    with pytest.raises(TypeError):
+        fn(seu_tau=0.1)  # a fixed argument is not an option
+    with pytest.raises(TypeError, match="has no argument"):
+        variant_entry_point("bad", TinyNet, Variant("typo", defaults={"widht": 4}))
+    with pytest.raises(ValueError, match=r"no option\(s\) \['pyramid_conv'\]"):
+        create_model("speed_spp", pyramid_conv="separable")  # speed_spp fixes its pyramid convs
