@@ -53,7 +53,7 @@ def _train_set_loss(trainer: Trainer) -> float:
 def test_one_epoch_learns_and_writes_the_run_folder(tiny_root, tmp_path):
     out = tmp_path / "run"
     cfg = _cfg(tiny_root, out, "train.epochs=1", "train.batch_size=1", "train.tensorboard=true",
-               "model.options.max_depth=40")  # starts near 20 m, far from the 1-9 m scenes
+               "model.options.max_depth=40", "model.init_depth=20.0")  # starts far from the 1-9 m scenes
     trainer = Trainer(cfg, progress=False)
     before = _train_set_loss(trainer)
     summary = trainer.train()

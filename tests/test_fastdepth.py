@@ -24,12 +24,13 @@ def test_registered_and_native_config(model):
 
 
 def test_parameter_counts_exact(model):
-    assert model.parameter_breakdown() == {"encoder": 3_206_976, "decoder": 753_954, "pre_head": 0,
-                                           "total": 3_960_930}
+    # the paper's 3,960,930 (decoder 753,954) less the head BN's γ/β plus the head conv's bias
+    assert model.parameter_breakdown() == {"encoder": 3_206_976, "decoder": 753_953, "pre_head": 0,
+                                           "total": 3_960_929}
     # by hand: stem 3·3·3·32 + BN(32) γ/β; first decoder block dw 5×5·1024 + BN + pw 1024·512 + BN; head
     assert sum(p.numel() for p in model.encoder.layers[0].parameters()) == 864 + 64
     assert sum(p.numel() for p in model.decoder.blocks[0].parameters()) == 25 * 1024 + 2048 + 1024 * 512 + 1024
-    assert sum(p.numel() for p in model.decoder.head.parameters()) == 32 + 2
+    assert sum(p.numel() for p in model.decoder.head.parameters()) == 32 + 1
 
 
 def test_macs_at_224(model):
@@ -78,9 +79,33 @@ def test_head_has_no_relu_so_depth_can_go_below_midpoint():
     torch.manual_seed(0)
     net = create_model("fastdepth", input_size=(64, 64), min_depth=1.0, max_depth=80.0).eval()
     with torch.no_grad():
-        net.decoder.head[1].bias.fill_(-4.0)  # BN shift → negative logits everywhere
+        net.decoder.head[0].bias.fill_(-4.0)  # negative logits everywhere
         y = net(torch.rand(1, 3, 64, 64))
     assert y.max() < (1.0 + 80.0) / 2 and y.min() >= 1.0
+
+
+def test_head_has_no_batchnorm_so_the_output_is_not_normalised_per_batch():
+    """With BN on the logit, a batch of near scenes and one of far scenes got the same mean logit in training.
+    Without it, a sample's prediction does not depend on the other samples of its batch."""
+    net = create_model("fastdepth", input_size=(64, 64)).train()
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.decoder.head.modules())
+    torch.manual_seed(0)
+    x = torch.rand(4, 3, 64, 64)
+    with torch.no_grad():
+        alone = net.decoder.head(torch.ones(1, 32, 4, 4))
+        batch = net.decoder.head(torch.cat([torch.ones(1, 32, 4, 4), 5 * torch.ones(3, 32, 4, 4)]))
+        assert torch.equal(alone[0], batch[0])
+        assert net(x).shape == (4, 1, 64, 64)
+
+
+def test_initial_output_is_the_range_median():
+    """The head bias starts at the logit of √(d_min·d_max) (log-sigmoid map); head weights are small (fan-in)."""
+    torch.manual_seed(0)
+    net = create_model("fastdepth", input_size=(64, 64), min_depth=0.5, max_depth=80.0).eval()
+    with torch.no_grad():
+        y = net(torch.rand(2, 3, 64, 64))
+    median = float(y.median())
+    assert abs(median / (0.5 * 80.0) ** 0.5 - 1) < 0.5, median
 
 
 def test_simam_adds_alpha_only_and_is_identity_at_eval():

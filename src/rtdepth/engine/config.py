@@ -55,10 +55,25 @@ def _check_size(value: str | None) -> str | None:
 
 
 class ModelConfig(_Section):
-    """``create_model(name, **options)``."""
+    """``create_model(name, **options)``, optionally starting from a trained model.
+
+    ``init``: a model folder or a run folder to fine-tune (``rtdepth.engine.finetune``): ``name`` defaults to
+    the source's, ``options`` are the source's with these on top; the output range must stay the source's.
+    ``init_depth`` (without ``init``): the head's bias starts so that the network outputs the training set's
+    median depth (``data``), the range's median (``range``) or this many metres.
+    """
 
     name: str = "speed"
     options: dict[str, Any] = Field(default_factory=dict)
+    init: str | None = None
+    init_depth: Literal["data", "range"] | float = "data"
+
+    @field_validator("init_depth")
+    @classmethod
+    def _init_depth(cls, v: Any) -> Any:
+        if isinstance(v, float) and not v > 0:
+            raise ValueError(f"must be data, range or a positive depth in metres, got {v}")
+        return v
 
 
 class SyntheticConfig(_Section):
@@ -152,9 +167,11 @@ class TrainConfig(_Section):
     grad_clip: float | None = Field(None, gt=0.0)
     amp: bool = True  # mixed precision on CUDA (autocast + GradScaler for float16)
     amp_dtype: Literal["float16", "bfloat16"] = "float16"
-    cpu_bf16: bool = False  # bfloat16 autocast on CPU
+    cpu_bf16: bool = False  # bfloat16 autocast on CPU (AMX / AVX-512 bf16)
+    channels_last: bool = False  # NHWC memory format for the model and the input batches
     seed: int = 0
     val_every: int = Field(1, ge=1)
+    val_at_start: bool | None = None  # validate before the first step (epoch 0); None: when model.init is set
     best_metric: str = "abs_rel"
     best_mode: Literal["min", "max"] = "min"
     log_every: int = Field(10, ge=1)

@@ -36,6 +36,7 @@ from .config import RunConfig, config_to_dict, save_config
 from .data import build_train_dataset, collate_samples, open_split, prepare_data, valid_mask
 from .distributed import DistInfo, all_reduce_mean, barrier, broadcast_object, init_distributed
 from .evaluate import evaluate
+from .finetune import init_model_spec, load_init_weights, median_depth
 from .optim import build_optimizer, build_scheduler
 from .progress import console, make_progress
 
@@ -165,12 +166,28 @@ class Trainer:
         barrier()
         from ..models import create_model
 
+        init_folder = None
+        if cfg.model.init is not None:  # fine-tuning: the source's architecture, its options under the config's
+            name = cfg.model.name if "name" in cfg.model.model_fields_set else None
+            init_folder, name, options = init_model_spec(cfg.model.init, name, cfg.model.options)
+            cfg.model.name, cfg.model.options = name, options  # config.yaml records the resolved model
         try:
             self.model = create_model(cfg.model.name, **cfg.model.options).to(self.device)
         except (KeyError, ValueError, TypeError) as err:
             raise ValueError(f"model: {err}") from err
         size = parse_size(cfg.data.size) if cfg.data.size else self.model.input_size
         self.train_set = build_train_dataset(cfg.data, size, seed=t.seed)
+        self.init_depth: float | None = None
+        if not resume:
+            if init_folder is not None:
+                load_init_weights(self.model, init_folder)
+            elif cfg.model.init_depth != "range":
+                d0 = (median_depth(open_split(cfg.data, cfg.data.train_split)) if cfg.model.init_depth == "data"
+                      else float(cfg.model.init_depth))
+                self.init_depth = d0
+                self.model.init_output(d0)
+        if t.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
         self.val_set = open_split(cfg.data, cfg.data.val_split) if cfg.data.val_split else None
         if t.batch_size % self.dist.world_size:
             raise ValueError(f"train.batch_size={t.batch_size} is not divisible by the {self.dist.world_size} "
@@ -234,6 +251,14 @@ class Trainer:
         if self.dist.is_main:
             self._open_logs()
         try:
+            val_at_start = cfg.train.val_at_start if cfg.train.val_at_start is not None else cfg.model.init is not None
+            if val_at_start and self.epoch == 0 and self.val_set is not None and not self.resumed:
+                metrics = self.validate()  # epoch 0: the starting weights (the source model's when fine-tuning)
+                improved = self.best.update(0, metrics)
+                if self.dist.is_main:
+                    self._end_of_epoch_log(float("nan"), metrics, improved)
+                    if improved:
+                        self.model.save_pretrained(self.out / "model")
             for epoch in range(self.epoch, cfg.train.epochs):
                 mean_loss = self.train_epoch(epoch)
                 self.epoch = epoch + 1
@@ -300,6 +325,8 @@ class Trainer:
     def train_step(self, batch: dict[str, Any]) -> float:
         """Forward, masked loss, backward (scaled), clip, optimiser and scheduler step; returns the loss."""
         image = batch["image"].to(self.device, non_blocking=True)
+        if self.cfg.train.channels_last:
+            image = image.contiguous(memory_format=torch.channels_last)
         depth = batch["depth"].to(self.device, non_blocking=True)
         mask = valid_mask(depth, batch["meta"])
         with torch.autocast(self.device.type, dtype=self.amp_dtype or torch.float32,
@@ -455,6 +482,7 @@ class Trainer:
             "train_time_s": self.train_time, "samples_seen": self.samples_seen,
             "samples_per_s": self.samples_seen / self.train_time if self.train_time > 0 else None,
             "world_size": self.dist.world_size, "device": str(self.device),
+            "init": self.cfg.model.init, "init_depth": self.init_depth,
         }
 
 

@@ -2,18 +2,28 @@
 
 Contract: ``forward(image)`` takes raw RGB in [0, 1], ``[B,3,H,W]``; normalisation happens inside, so an
 exported model takes raw RGB. It returns metric depth ``[B,1,h,w]`` in ``[min_depth, max_depth]``, where
-``h = H / output_stride``. The network's last layer gives logits z, mapped to depth by
+``h = H / output_stride``. The network's last layer (a conv to one channel, no normalisation after it) gives
+a logit z, mapped to depth by the model's ``depth_map`` (a config option of every real-time model):
 
-    depth = min_depth + (max_depth − min_depth) · σ(z)
+* ``log_sigmoid`` (default): ``d = exp(log d_min + (log d_max − log d_min)·σ(z))`` — uniform in log depth, so
+  a unit of z is the same *relative* change at 0.5 m and at 80 m (∂log d/∂z = L·σ(1−σ), L = log(d_max/d_min));
+* ``sigmoid`` (the first rtdepth releases; configs without ``depth_map`` load with it):
+  ``d = d_min + (d_max − d_min)·σ(z)`` — uniform in metres, so near depths get a vanishing share of z's range
+  (for 0.5–80 m, all of 0.5–5 m lies in σ ∈ [0, 0.057]);
+* ``linear``: ``d = clamp(z, d_min, d_max)`` — SPEED's paper head (a linear 3×3 conv regressing metres).
 
-so depth is positive and bounded by construction (smooth, export-friendly). Refinement plug-ins from
-RASE-Net are switched on through ``refine=[...]``: ``"simam"`` inserts NoEffectSimAM before the head
-(subclasses call ``self.pre_head(features)``), ``"seu"`` applies the SEU to the output depth.
+The head's bias b starts at the inverse map of an initial depth d₀ (:func:`depth_to_logit`), so that the
+untrained network outputs ≈ d₀ everywhere: by default the range's median in the map's own space (√(d_min·d_max)
+for ``log_sigmoid``, (d_min + d_max)/2 for ``sigmoid``); :meth:`DepthModel.init_output` sets another d₀ (the
+trainer uses the training set's median depth). Refinement plug-ins from RASE-Net are switched on through
+``refine=[...]``: ``"simam"`` inserts NoEffectSimAM before the head (subclasses call
+``self.pre_head(features)``), ``"seu"`` applies the SEU to the output depth.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from abc import ABCMeta, abstractmethod
 from pathlib import Path
@@ -30,7 +40,49 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"
-FORMAT_VERSION = 1
+#: 2: ``config.depth_map`` is always written; version-1 folders (no ``depth_map``) used ``sigmoid``
+FORMAT_VERSION = 2
+DEPTH_MAPS = ("log_sigmoid", "sigmoid", "linear")
+DEFAULT_DEPTH_MAP = "log_sigmoid"
+LEGACY_DEPTH_MAP = "sigmoid"
+
+
+def check_depth_map(kind: str) -> str:
+    if kind not in DEPTH_MAPS:
+        raise ValueError(f"depth_map must be one of {list(DEPTH_MAPS)}, got {kind!r}")
+    return kind
+
+
+def logits_to_depth(z: torch.Tensor, min_depth: float, max_depth: float, kind: str = DEFAULT_DEPTH_MAP
+                    ) -> torch.Tensor:
+    """Map logits ``z`` to depth in ``[min_depth, max_depth]`` by ``kind`` (see the module docstring)."""
+    if kind == "log_sigmoid":
+        lo = math.log(min_depth)
+        return torch.exp(lo + (math.log(max_depth) - lo) * torch.sigmoid(z))
+    if kind == "sigmoid":
+        return min_depth + (max_depth - min_depth) * torch.sigmoid(z)
+    if kind == "linear":
+        return z.clamp(min_depth, max_depth)
+    raise ValueError(f"depth_map must be one of {list(DEPTH_MAPS)}, got {kind!r}")
+
+
+def depth_to_logit(depth: float, min_depth: float, max_depth: float, kind: str = DEFAULT_DEPTH_MAP) -> float:
+    """The logit z with ``logits_to_depth(z) = depth`` (``depth`` clipped 0.1 % inside the range first)."""
+    check_depth_map(kind)
+    if kind == "linear":
+        return float(min(max(depth, min_depth), max_depth))
+    if kind == "log_sigmoid":
+        t = (math.log(depth) - math.log(min_depth)) / (math.log(max_depth) - math.log(min_depth))
+    else:
+        t = (depth - min_depth) / (max_depth - min_depth)
+    t = min(max(t, 1e-3), 1 - 1e-3)
+    return math.log(t / (1 - t))
+
+
+def range_median(min_depth: float, max_depth: float, kind: str = DEFAULT_DEPTH_MAP) -> float:
+    """The depth at the middle of the map's own scale: √(d_min·d_max) for ``log_sigmoid``, else the mean."""
+    check_depth_map(kind)
+    return math.sqrt(min_depth * max_depth) if kind == "log_sigmoid" else 0.5 * (min_depth + max_depth)
 
 
 def check_int_tuple(owner: str, name: str, value: Any, length: int, minimum: int = 1) -> tuple[int, ...]:
@@ -69,7 +121,16 @@ def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return F.interpolate(depth, size=size, mode="bilinear", align_corners=False)
 
 
-class DepthModel(nn.Module, metaclass=ABCMeta):
+class _DepthModelMeta(ABCMeta):
+    """Calls ``_after_init`` once the subclass's ``__init__`` has built the head (to initialise its bias)."""
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        obj = super().__call__(*args, **kwargs)
+        obj._after_init()
+        return obj
+
+
+class DepthModel(nn.Module, metaclass=_DepthModelMeta):
     """Base class: normalisation, logits→depth mapping, refine plug-ins, save/load, ``predict``."""
 
     #: "metric" (metres) or "relative_inverse" (affine-invariant inverse depth, e.g. relative experts)
@@ -103,6 +164,8 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         self.refine = check_refine(refine)
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
+        #: logits → depth (``log_sigmoid``, ``sigmoid`` or ``linear``); set through the registry's ``depth_map``
+        self.depth_map: str = DEFAULT_DEPTH_MAP
         self.pre_head: nn.Module = nn.Identity()
         self.post: nn.Module | None = SEU(seu_tau, seu_beta) if "seu" in self.refine else None
         # set by the registry (create_model) so that save_pretrained can write the config
@@ -115,6 +178,44 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         if "simam" in self.refine:
             self.pre_head = NoEffectSimAM(channels)
 
+    def maps_logits(self) -> bool:
+        """Whether ``forward`` is this class's (logits → ``depth_map``); experts with their own output say no."""
+        return type(self).forward is DepthModel.forward
+
+    def _after_init(self) -> None:
+        if self.maps_logits():
+            self.init_output()
+
+    def output_conv(self) -> nn.Conv2d | None:
+        """The layer that produces the logit: the last registered ``Conv2d`` with one output channel."""
+        last = None
+        for module in self.modules():
+            if isinstance(module, nn.Conv2d) and module.out_channels == 1:
+                last = module
+        return last
+
+    @torch.no_grad()
+    def init_output(self, depth: float | None = None) -> float | None:
+        """Set the head's bias so that a zero head input gives ``depth`` metres (default: the range's median
+        in the map's own scale, :func:`range_median`); returns the bias, or None when the head has no bias."""
+        conv = self.output_conv() if self.maps_logits() else None
+        if conv is None or conv.bias is None:
+            return None
+        if depth is None and self.depth_map != "linear":
+            bias = 0.0  # σ(0) = ½: the range's median in the map's scale, exactly
+        else:
+            depth = range_median(self.min_depth, self.max_depth, self.depth_map) if depth is None else depth
+            if not depth > 0:
+                raise ValueError(f"{self.model_name}: initial depth must be positive metres, got {depth}")
+            bias = depth_to_logit(float(depth), self.min_depth, self.max_depth, self.depth_map)
+        conv.bias.fill_(bias)
+        return bias
+
+    def set_depth_map(self, kind: str) -> None:
+        """Use the logits→depth map ``kind`` and re-initialise the head's bias for it (before training)."""
+        self.depth_map = check_depth_map(kind)
+        self.init_output()
+
     @abstractmethod
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
         """Map normalised RGB ``[B,3,H,W]`` to depth logits ``[B,1,h,w]``. Subclasses implement this."""
@@ -124,7 +225,7 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         return (image - self.mean) / self.std
 
     def logits_to_depth(self, z: torch.Tensor) -> torch.Tensor:
-        return self.min_depth + (self.max_depth - self.min_depth) * torch.sigmoid(z)
+        return logits_to_depth(z, self.min_depth, self.max_depth, self.depth_map)
 
     def check_rgb(self, image: torch.Tensor) -> None:
         """Raise unless ``image`` is a tensor ``[B,3,H,W]`` (any size)."""
@@ -187,7 +288,7 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
 
     def extra_repr(self) -> str:
         return (f"input_size={self.input_size}, output_stride={self.output_stride}, "
-                f"depth_range=[{self.min_depth}, {self.max_depth}], refine={list(self.refine)}")
+                f"depth_range=[{self.min_depth}, {self.max_depth}], depth_map={self.depth_map}, refine={list(self.refine)}")
 
 
 def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:
@@ -205,4 +306,21 @@ def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:
         raise ValueError(f"{cfg_path}: not valid JSON ({err})") from err
     if not isinstance(cfg, dict) or "rtdepth_model" not in cfg or not isinstance(cfg.get("config", {}), dict):
         raise ValueError(f"{cfg_path}: not an rtdepth model config (needs 'rtdepth_model' and a 'config' object)")
+    return upgrade_model_config(cfg)
+
+
+def upgrade_model_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Bring a ``config.json`` of an older format to this one, behaviour unchanged: a version-1 real-time model
+    (no ``depth_map`` recorded) mapped logits with ``sigmoid``, so that is written into its options."""
+    version = int(cfg.get("format_version", 1))
+    options = cfg.get("config", {})
+    if version < 2 and "depth_map" not in options:
+        from .registry import model_tags  # here, not at the top: the registry imports this module
+
+        try:
+            realtime = "realtime" in model_tags(str(cfg["rtdepth_model"]))
+        except KeyError:
+            realtime = False  # an unregistered model: load_model names it
+        if realtime:
+            cfg = {**cfg, "config": {**options, "depth_map": LEGACY_DEPTH_MAP}}
     return cfg

@@ -5,16 +5,24 @@ Encoder — MobileNet v1 (width 1), ReLU6, PyTorch symmetric padding, BatchNorm 
   64, 128↓, 128, 256↓, 256, 512↓, 512×5, 1024↓, 1024  → 1024 channels at 1/32.
 Decoder — NNConv5: five blocks ``depthwise 5×5 → BN → ReLU → pointwise → BN → ReLU → nearest ×2`` with
 channels 1024 → 512 → 256 → 128 → 64 → 32; after upsampling, decoder blocks 2, 3, 4 add the outputs of
-encoder layers 5 (256 ch, 1/8), 3 (128 ch, 1/4) and 1 (64 ch, 1/2). Head: conv 1×1 → 1 (no bias) → BN.
+encoder layers 5 (256 ch, 1/8), 3 (128 ch, 1/4) and 1 (64 ch, 1/2). Head: conv 1×1 → 1 with bias.
 Output at full input resolution.
 
-Parameters: 3,960,930 = encoder 3,206,976 + decoder 753,954 (γ/β of every BatchNorm counted, running
-statistics not); 0.737 GMACs at 224×224 (the tests check both).
+Parameters: 3,960,929 = encoder 3,206,976 + decoder 753,953 (γ/β of every BatchNorm counted, running
+statistics not); the paper's 3,960,930 less its head BatchNorm's γ/β (2) plus the head conv's bias (1);
+0.737 GMACs at 224×224 (the tests check both).
 
-Deviation (documented on purpose): the original head ends in ``BN → ReLU`` and regresses depth directly.
-Here the head's output is the logit z of ``DepthModel`` (depth = min + (max − min)·σ(z)); a ReLU before the
-sigmoid would force z ≥ 0, i.e. depth ≥ the middle of the range, so the final ReLU is dropped. The
-parameter count is unchanged (ReLU has none) and the sigmoid mapping already keeps depth positive.
+Deviation (documented on purpose): the original head is ``conv 1×1 (no bias) → BN → ReLU`` and regresses
+depth directly. Here the head's output is the logit z of ``DepthModel`` (its ``depth_map``), and
+
+* the final ReLU is dropped: it would force z ≥ 0, i.e. depth ≥ the middle of the range;
+* the final BatchNorm is dropped and the conv gets a bias: a BatchNorm on the single output channel normalises
+  the prediction itself — in training every batch's mean logit is forced to β whatever the scene, in eval the
+  running statistics of earlier batches are used instead — so the network cannot express a batch whose depth is
+  mostly near or mostly far, and the train/eval outputs disagree (measured in docs/MODELS.md). Without the BN
+  the He fan-out initialisation (n = 1 for a 1×1 conv to one channel: std √2) would make the initial logits
+  large, so the head conv keeps PyTorch's default fan-in initialisation (U(±1/√32)) and its bias starts at the
+  logit of the initial depth (``DepthModel.init_output``).
 Weights start from FastDepth's He-normal initialisation (no ImageNet weights can be downloaded here).
 """
 
@@ -27,7 +35,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .base import DepthModel, check_int_tuple
-from .blocks import ConvBNAct, DepthwiseSeparable, init_he_fan_out_, make_bn
+from .blocks import ConvBNAct, DepthwiseSeparable, init_he_fan_out_
 from .profile import count_parameters
 from .registry import register_model
 
@@ -65,7 +73,7 @@ class MobileNetV1Encoder(nn.Module):
 
 class NNConv5Decoder(nn.Module):
     """Five ``[dw 5×5 + BN + ReLU → pw + BN + ReLU → nearest ×2]`` blocks with additive skips; ``forward``
-    returns the head's input (32 ch, full resolution), ``head`` is ``conv 1×1 → BN`` (the logit)."""
+    returns the head's input (32 ch, full resolution), ``head`` is ``conv 1×1`` with bias (the logit; no BN)."""
 
     def __init__(self, channels: Sequence[int] = DECODER_CHANNELS, bn_eps: float = 1e-5) -> None:
         super().__init__()
@@ -73,7 +81,7 @@ class NNConv5Decoder(nn.Module):
             DepthwiseSeparable(cin, cout, 1, 5, padding="symmetric", act="relu", bn_eps=bn_eps)
             for cin, cout in zip(channels[:-1], channels[1:]))
         self.out_channels = channels[-1]
-        self.head = nn.Sequential(nn.Conv2d(self.out_channels, 1, 1, bias=False), make_bn(1, bn_eps))
+        self.head = nn.Sequential(nn.Conv2d(self.out_channels, 1, 1, bias=True))
 
     def forward(self, x: torch.Tensor, skips: dict[int, torch.Tensor]) -> torch.Tensor:
         for i, block in enumerate(self.blocks, start=1):
@@ -97,6 +105,7 @@ class FastDepth(DepthModel):
         self.decoder = NNConv5Decoder()
         init_he_fan_out_(self.encoder)
         init_he_fan_out_(self.decoder)
+        self.decoder.head[0].reset_parameters()  # fan-in init for the logit (module docstring)
         self.init_pre_head(self.decoder.out_channels)
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
@@ -112,5 +121,5 @@ class FastDepth(DepthModel):
 @register_model
 def fastdepth(input_size: Sequence[int] = (224, 224), min_depth: float = 0.1, max_depth: float = 10.0,
               refine: Sequence[str] = ()) -> FastDepth:
-    """FastDepth (3.96 M parameters, 0.74 GMACs): 224×224 → 224×224, NYU range 0.1–10 m."""
+    """FastDepth (3.96 M parameters, 0.74 GMACs; head without its BatchNorm): 224×224 → 224×224, NYU range 0.1–10 m."""
     return FastDepth(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine)

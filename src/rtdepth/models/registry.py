@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 from typing import Any, Callable
 
-from .base import CONFIG_NAME, WEIGHTS_NAME, DepthModel, read_model_config
+from .base import CONFIG_NAME, DEFAULT_DEPTH_MAP, WEIGHTS_NAME, DepthModel, check_depth_map, read_model_config
 
 _ENTRY_POINTS: dict[str, Callable[..., DepthModel]] = {}
 _TAGS: dict[str, set[str]] = {}
@@ -52,8 +52,17 @@ def _check_name(name: str) -> str:
 
 
 def create_model(name: str, **config: Any) -> DepthModel:
-    """Build the registered model ``name`` with configuration overrides ``config``."""
+    """Build the registered model ``name`` with configuration overrides ``config``.
+
+    Every model whose ``forward`` maps logits (all real-time ones) also takes ``depth_map`` (``log_sigmoid`` by
+    default, ``sigmoid``, ``linear``; see :mod:`rtdepth.models.base`); it is always recorded in the config."""
     fn = _ENTRY_POINTS[_check_name(name)]
+    depth_map = config.pop("depth_map", None)
+    if depth_map is not None:
+        try:
+            check_depth_map(depth_map)
+        except ValueError as err:
+            raise ValueError(f"model {name!r}: {err}") from None
     params = inspect.signature(fn).parameters
     if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         unknown = sorted(set(config) - set(params))
@@ -62,6 +71,11 @@ def create_model(name: str, **config: Any) -> DepthModel:
     model = fn(**config)
     model.model_name = name
     model.model_config = dict(config)
+    if model.maps_logits():
+        model.set_depth_map(depth_map or DEFAULT_DEPTH_MAP)
+        model.model_config["depth_map"] = model.depth_map
+    elif depth_map is not None:
+        raise ValueError(f"model {name!r} has its own output (not a logit map); it takes no depth_map")
     resolve = getattr(model, "resolved_config", None)  # a model may make its config self-contained (experts)
     if callable(resolve):
         model.model_config = dict(resolve(model.model_config))
