@@ -58,7 +58,9 @@ def tiny_data(tmp_path_factory):
 @pytest.fixture(scope="session")
 def tiny_model(tiny_data, tmp_path_factory):
     torch.manual_seed(0)
-    model = create_model("speed", input_size=SIZE, width=0.5).eval()
+    # the INT8 tolerances below were set for the sigmoid depth map (linear in metres); the default log-sigmoid
+    # map turns a logit error δz into a relative depth error L·σ(1−σ)·δz, L = log(max/min), everywhere
+    model = create_model("speed", input_size=SIZE, width=0.5, depth_map="sigmoid").eval()
     images = torch.stack([s["image"] for s in tiny_data[1]])
     _spread_head(model, images)
     folder = model.save_pretrained(tmp_path_factory.mktemp("compress_src") / "model")

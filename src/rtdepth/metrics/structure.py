@@ -10,11 +10,19 @@ pixels V of the protocol crop (p the clamped, optionally aligned prediction, g t
     the ground-truth depth range, the same min-max "nearness" prior as RASE-Net's SEU, Eq. 6–7 with τ = 0.5).
 ``edge_acc``
     F1 score of the predicted depth edges against the ground-truth depth edges with a 1-pixel tolerance:
-    P = |E_p ∩ D(E_g)| / |E_p|, R = |E_g ∩ D(E_p)| / |E_g|, F1 = 2PR / (P + R), D = 3×3 dilation (Chebyshev
-    distance ≤ 1). Edges are the iBims-1 Canny edges of the min-max normalised maps (below). The tolerance
-    absorbs the ±1 px ambiguity of where non-maximum suppression puts a step edge while still failing any
-    real displacement; F1 penalises both missing edges (R) and spurious ones (P). NaN when g has no edge;
-    0 when g has edges and p none.
+    P = |J_p ∩ D(J_g)| / |J_p|, R = |J_g ∩ D(J_p)| / |J_g|, F1 = 2PR / (P + R), D = 3×3 dilation (Chebyshev
+    distance ≤ 1). The tolerance absorbs the ±1 px ambiguity of where non-maximum suppression puts a step
+    edge while still failing any real displacement; F1 penalises both missing edges (R) and spurious ones
+    (P). NaN when g has no edge; 0 when g has edges and p none.
+    The edges J are **depth jumps** (:func:`jump_edges`): Canny on log depth with σ = ``edge_sigma`` (2 px)
+    and the Sobel response rescaled by σ√(2π)/8, so that an ideal step from d to d·r responds with log r
+    whatever σ; the strong threshold is a relative jump of ``edge_jump`` (10 %: log 1.1), the weak one half
+    of it. Log depth makes an edge a *relative* jump — a car 5 m before a wall at 10 m is the same edge at
+    any range and in any unit, where min-max normalised depth hides near edges behind the far range — and
+    a blurred edge (or one spread over the 4×4 pixels of an upsampled stride-4 prediction) responds with
+    less than its jump (a step blurred by σ_b: log r·σ/√(σ² + σ_b²)), so blur lowers EdgeAcc (tested). The
+    iBims-1 edges (min-max normalised depth, fixed thresholds) are kept for ``edge_mae`` and the DBE metrics,
+    as that benchmark defines them; with them the edges of smooth low-resolution predictions never fire.
 ``grad_mae``
     mean over I of |∂x p − ∂x g| + |∂y p − ∂y g| (metres per pixel), with Sobel derivatives scaled by 1/8
     (a unit ramp has derivative 1), and I the pixels whose whole 3×3 neighbourhood is valid.
@@ -65,10 +73,14 @@ class StructureConfig:
     dbe_theta: float = 10.0
     her_threshold: float = 0.25
     fg_fraction: float = 0.5
+    edge_sigma: float = 2.0
+    edge_jump: float = 0.1
 
     def __post_init__(self) -> None:
         if self.canny_sigma <= 0 or not 0 <= self.canny_low <= self.canny_high:
             raise ValueError(f"need canny_sigma > 0 and 0 <= canny_low <= canny_high, got {self}")
+        if self.edge_sigma <= 0 or self.edge_jump <= 0:
+            raise ValueError(f"need edge_sigma > 0 and edge_jump > 0, got {self}")
         if self.dbe_theta <= 0 or self.her_threshold <= 0 or not 0 < self.fg_fraction <= 1:
             raise ValueError(f"need dbe_theta > 0, her_threshold > 0 and 0 < fg_fraction <= 1, got {self}")
 
@@ -88,6 +100,17 @@ def normalize_depth(depth: np.ndarray, mask: np.ndarray) -> np.ndarray:
 def depth_edges(depth: np.ndarray, mask: np.ndarray, cfg: StructureConfig = StructureConfig()) -> np.ndarray:
     """iBims-1 depth edges: Canny on the depth map min-max normalised over ``mask``, detection inside ``mask``."""
     return canny(normalize_depth(depth, mask), cfg.canny_sigma, cfg.canny_low, cfg.canny_high, mask=mask)
+
+
+def jump_edges(depth: np.ndarray, mask: np.ndarray, sigma: float = 2.0, jump: float = 0.1) -> np.ndarray:
+    """Depth-jump edges (bool ``[H,W]``): Canny on ``log depth`` inside ``mask`` whose smoothed, σ√(2π)/8-scaled
+    Sobel response is ≥ log(1 + ``jump``) (strong) or ≥ half of it (weak, hysteresis); see ``edge_acc`` above."""
+    depth = np.asarray(depth, dtype=np.float64)
+    mask = np.asarray(mask, bool) & np.isfinite(depth) & (depth > 0)
+    log_d = np.where(mask, np.log(np.where(mask, depth, 1.0)), 0.0)
+    scale = 8.0 / (sigma * math.sqrt(2.0 * math.pi))  # Sobel response of a unit log step after smoothing σ
+    high = math.log1p(jump) * scale
+    return canny(log_d, sigma, 0.5 * high, high, mask=mask)
 
 
 def depth_boundary_errors(pred_edges: np.ndarray, gt_edges: np.ndarray, theta: float = 10.0) -> tuple[float, float]:
@@ -146,9 +169,12 @@ def structure_sums(prep: PreparedPair, instances: np.ndarray | None = None, gt_e
 
     e_p = depth_edges(p, v, cfg)
     e_g = depth_edges(g, v, cfg) if gt_edges is None else (np.asarray(gt_edges, bool) & v)
-    near_g, near_p = dilate3(e_g), dilate3(e_p)
-    out["n_pe"], out["tp_p"] = int(e_p.sum()), int((e_p & near_g).sum())
-    out["n_ge"], out["tp_g"] = int(e_g.sum()), int((e_g & near_p).sum())
+    near_g = dilate3(e_g)
+    j_p = jump_edges(p, v, cfg.edge_sigma, cfg.edge_jump)
+    j_g = jump_edges(g, v, cfg.edge_sigma, cfg.edge_jump) if gt_edges is None else e_g
+    near_jg, near_jp = dilate3(j_g), dilate3(j_p)
+    out["n_pe"], out["tp_p"] = int(j_p.sum()), int((j_p & near_jg).sum())
+    out["n_ge"], out["tp_g"] = int(j_g.sum()), int((j_g & near_jp).sum())
 
     interior = erode3(v)
     if interior.any():

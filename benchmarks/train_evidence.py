@@ -1,0 +1,246 @@
+"""Training evidence: every real-time model trained with one recipe, and the papers' training claims with seeds.
+
+One resumable script: each run trains with the real :class:`rtdepth.engine.Trainer`, writes
+``benchmarks/results/train/RUN.json`` (its curve, wall and CPU time) and keeps its final model under
+``runs/evidence/RUN/last``; a finished run is skipped when the script is started again. The ``eval`` phase
+(re-)evaluates every finished model on the held-out test rooms with the structure metrics and writes the
+metrics into the same JSON (so a change of a metric's definition needs no retraining). Tables for
+``docs/BENCHMARKS.md`` are generated from the JSON by ``benchmarks/train_tables.py``.
+
+Recipe (the same for every run unless the experiment varies it): synthetic scenes rendered at 128×96
+(indoor 0.1–10 m, outdoor 0.5–80 m), 40 rooms / streets × 4 frames split by sequence (35 train = 140 frames,
+4 held-out test = 16 frames), a 96×128 input for every model (SPEED's native 192×256 and the KITTI sizes of
+MonoDepth/EMTNet are too slow for this shared 2-core machine; ``monodepth_r50`` and ``emtnet`` at 64×96),
+SPEED's loss, Adam (AMSGrad) lr 1e-3 with a cosine schedule to 1e-5, batch 8, 12 epochs of 17 steps (204
+steps), ``ori+flip``, the head's bias at the training set's median depth, one thread. The RMS experiments
+(outdoor) use the RMS ``synth_outdoor`` preset's recipe instead: SigLoss (warm-up 20 steps), lr 3e-3.
+Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
+
+    nice -n 10 python benchmarks/train_evidence.py                 # all experiments, then eval
+    python benchmarks/train_evidence.py --only models --phase train
+    python benchmarks/train_evidence.py --phase eval
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "train"
+RUNS = ROOT / "runs" / "evidence"
+DATA = ROOT / "data" / "evidence"
+EVAL_VERSION = 2  # bump when a metric's definition changes: the eval phase then recomputes
+
+MODELS = ("speed", "speed_spp", "speed_050", "fastdepth", "monodepth", "monodepth_r50", "emtnet_s", "emtnet")
+INDOOR = {"scene": "indoor", "sequences": 40, "frames": 4, "size": "128x96", "seed": 0}
+OUTDOOR = {"scene": "outdoor", "sequences": 40, "frames": 4, "size": "128x96", "seed": 0}
+RMS_RECIPES = ("ori", "ori+flip", "ori+mask", "ori+flip+mask+cutflip")
+RMS_RECIPE = ("loss.name=sig", "loss.options={warm_iter: 20}", "optim.lr=3e-3")
+SMALL = {"input_size": [64, 96]}  # the models too slow at 96×128 here
+SMALL_DATA = ("data.size=96x64",)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training run; ``rid`` names its JSON and run folder (runs shared by experiments train once)."""
+
+    rid: str
+    model: str
+    seed: int = 0
+    scene: str = "indoor"
+    options: dict = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
+
+    def config_overrides(self) -> list[str]:
+        syn = INDOOR if self.scene == "indoor" else OUTDOOR
+        lo, hi = (0.1, 10.0) if self.scene == "indoor" else (0.5, 80.0)
+        opts = {"input_size": [96, 128], "min_depth": lo, "max_depth": hi, **self.options}
+        root = DATA / self.scene
+        return [
+            f"model.name={self.model}", f"model.options={json.dumps(opts)}",
+            f"data.root={root}", f"data.synthetic={json.dumps(syn)}", "data.train_split=train",
+            "data.val_split=test", "data.size=128x96", "data.augment=ori+flip",
+            "loss.name=speed", "optim.name=adam", "optim.lr=1e-3", "optim.amsgrad=true",
+            "sched.name=cosine", "sched.min_lr=1e-5", "train.epochs=12", "train.max_steps_per_epoch=17",
+            "train.batch_size=8", "train.num_workers=0", "train.val_every=6", "train.val_at_start=true",
+            f"train.seed={self.seed}", "train.tensorboard=false", "train.log_every=5",
+            f"out={RUNS / self.rid}", *self.overrides,
+        ]
+
+
+def experiments() -> dict[str, list[Run]]:
+    """Experiment name → its runs (``Run.rid`` is shared where two experiments need the same run)."""
+    seeds = (0, 1)
+    small = {m: (SMALL, SMALL_DATA) for m in ("monodepth_r50", "emtnet")}
+    emt_s_widths = {"widths": [24, 48, 96, 192], "decoder_width": 64}  # emtnet_s's widths, for the ablation
+    return {
+        "models": [Run(f"{m}_s0", m, 0, options=small.get(m, ({}, ()))[0], overrides=small.get(m, ({}, ()))[1])
+                   for m in MODELS],
+        "rasenet": [Run(f"speed050{tag}_s{s}", "speed_050", s, options={"refine": refine})
+                    for tag, refine in (("", []), ("_simam", ["simam"]), ("_seu", ["seu"]),
+                                        ("_simam_seu", ["simam", "seu"]))
+                    for s in seeds],
+        "dspp": [Run(f"{m}_s{s}", m, s) for m in ("speed", "speed_spp") for s in seeds],
+        "emtnet": ([Run(f"speed_s{s}", "speed", s) for s in seeds]
+                   + [Run(f"emtnet_s_s{s}", "emtnet_s", s) for s in seeds]
+                   + [Run(f"emtnet_sa_narrow_s{s}", "emtnet_sa", s, options=emt_s_widths) for s in seeds]),
+        "rms": [Run(f"rms_{r.replace('+', '-')}_s{s}", "speed_050", s, scene="outdoor",
+                    overrides=(*RMS_RECIPE, f"data.augment={r}", "data.augment_mode=expand"))
+                for r in RMS_RECIPES for s in seeds],
+        # the output parametrization on 0.5–80 m streets in the RMS recipe (where fastdepth/monodepth failed)
+        "depth_map": [Run(f"map_{m}_{init}_s{s}", "speed_050", s, scene="outdoor", options={"depth_map": m},
+                          overrides=(*RMS_RECIPE, f"model.init_depth={init}"))
+                      for m, init in (("sigmoid", "range"), ("log_sigmoid", "range"), ("log_sigmoid", "data"))
+                      for s in seeds]
+                     + [Run(f"map_{net}_{m}_{init}_s0", net, 0, scene="outdoor", options={"depth_map": m},
+                            overrides=(*RMS_RECIPE, f"model.init_depth={init}"))
+                        for net in ("monodepth", "fastdepth")
+                        for m, init in (("sigmoid", "range"), ("log_sigmoid", "data"))],
+    }
+
+
+def result_path(rid: str) -> Path:
+    return RESULTS / f"{rid}.json"
+
+
+def train_run(run: Run) -> dict:
+    from rtdepth.engine import Trainer, load_config
+
+    path = result_path(run.rid)
+    if path.is_file() and json.loads(path.read_text()).get("done"):
+        return json.loads(path.read_text())
+    if not _claim(run.rid):
+        return {"rid": run.rid, "claimed_elsewhere": True}
+    out = RUNS / run.rid
+    if out.exists():  # an interrupted run: start it again (runs are short)
+        shutil.rmtree(out)
+    cfg = load_config(None, run.config_overrides())
+    trainer = Trainer(cfg, progress=False, verbose=False)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    summary = trainer.train()
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    curve = _curve(out / "log.csv")
+    record = {"rid": run.rid, "model": run.model, "seed": run.seed, "scene": run.scene, "options": run.options,
+              "overrides": list(run.overrides), "config": run.config_overrides(), "steps": summary["steps"],
+              "wall_s": wall, "cpu_s": cpu, "init_depth": summary.get("init_depth"), "curve": curve,
+              "final_val": summary["final"]["metrics"], "threads": torch.get_num_threads(), "done": True}
+    from rtdepth.utils import write_json_atomic
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, _jsonable(record))
+    (RESULTS / f"{run.rid}.lock").unlink(missing_ok=True)
+    return record
+
+
+def _claim(rid: str) -> bool:
+    """Create ``RESULTS/RID.lock`` atomically; False when another process holds it (it trains that run)."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    lock = RESULTS / f"{rid}.lock"
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        try:  # a stale lock of a dead process is taken over
+            pid = int(lock.read_text() or 0)
+            if pid <= 0:
+                raise ValueError(pid)
+            os.kill(pid, 0)
+            return False
+        except (ValueError, ProcessLookupError, PermissionError):
+            lock.unlink(missing_ok=True)
+            return _claim(rid)
+    with os.fdopen(fd, "w") as f:
+        f.write(str(os.getpid()))
+    return True
+
+
+def _curve(log_csv: Path) -> list[dict]:
+    import csv
+
+    with log_csv.open(newline="") as f:
+        return [{"epoch": int(r["epoch"]), "step": int(r["step"]), "abs_rel": float(r["val_abs_rel"]),
+                 "silog": float(r["val_silog"]) if r.get("val_silog") else None}
+                for r in csv.DictReader(f) if r["phase"] == "val"]
+
+
+def _jsonable(x):
+    return json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def eval_run(rid: str) -> None:
+    """Test-set metrics (with the structure metrics) of the run's final model and of the constant baseline."""
+    from rtdepth.data import load_dataset
+    from rtdepth.engine import evaluate, load_any
+    from rtdepth.engine.baseline import ConstantDepth
+    from rtdepth.engine.finetune import median_depth
+    from rtdepth.utils import write_json_atomic
+
+    path = result_path(rid)
+    rec = json.loads(path.read_text())
+    if rec.get("eval_version") == EVAL_VERSION:
+        return
+    root = DATA / rec["scene"]
+    test = load_dataset("folder", root, split="test")
+    model = load_any(RUNS / rid / "last")
+    rec["test"] = evaluate(model, test, structure=True, progress=False)
+    median = median_depth(load_dataset("folder", root, split="train"))
+    base = ConstantDepth(median, input_size=tuple(model.input_size))
+    rec["baseline"] = {"value": median, "metrics": evaluate(base, test, structure=True, progress=False)}
+    rec["eval_version"] = EVAL_VERSION
+    write_json_atomic(path, _jsonable(rec))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=None, help="comma-separated experiments (default: all)")
+    ap.add_argument("--phase", choices=("train", "eval", "all"), default="all")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+    exps = experiments()
+    names = args.only.split(",") if args.only else list(exps)
+    unknown = sorted(set(names) - set(exps))
+    if unknown:
+        print(f"unknown experiment(s) {unknown}; known: {sorted(exps)}", file=sys.stderr)
+        return 2
+    runs: dict[str, Run] = {}
+    for n in names:
+        for r in exps[n]:
+            runs.setdefault(r.rid, r)
+    failed = 0
+    if args.phase in ("train", "all"):
+        for i, run in enumerate(runs.values(), 1):
+            t0 = time.perf_counter()
+            try:
+                rec = train_run(run)
+            except Exception as err:  # one failed run must not stop the rest; reported and counted
+                failed += 1
+                print(f"[{i}/{len(runs)}] {run.rid}: FAILED {type(err).__name__}: {err}", flush=True)
+                continue
+            if rec.get("claimed_elsewhere"):
+                print(f"[{i}/{len(runs)}] {run.rid}: trained by another process", flush=True)
+                continue
+            print(f"[{i}/{len(runs)}] {run.rid}: val abs_rel {rec['curve'][0]['abs_rel']:.3f} → "
+                  f"{rec['curve'][-1]['abs_rel']:.3f}, {rec['cpu_s']:.0f} s CPU "
+                  f"({time.perf_counter() - t0:.0f} s now)", flush=True)
+    if args.phase in ("eval", "all"):
+        for rid in runs:
+            if result_path(rid).is_file():
+                try:
+                    eval_run(rid)
+                except Exception as err:
+                    failed += 1
+                    print(f"eval {rid}: FAILED {type(err).__name__}: {err}", flush=True)
+        print("eval done", flush=True)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
