@@ -9,10 +9,10 @@ metrics into the same JSON (so a change of a metric's definition needs no retrai
 
 Recipe (the same for every run unless the experiment varies it): synthetic scenes rendered at 128×96
 (indoor 0.1–10 m, outdoor 0.5–80 m), 40 rooms / streets × 4 frames split by sequence (35 train = 140 frames,
-4 held-out test = 16 frames), a 96×128 input for every model (SPEED's native 192×256 and the KITTI sizes of
-MonoDepth/EMTNet are too slow for this shared 2-core machine; ``monodepth_r50`` and ``emtnet`` at 64×96),
-SPEED's loss, Adam (AMSGrad) lr 1e-3 with a cosine schedule to 1e-5, batch 8, 12 epochs of 17 steps (204
-steps), ``ori+flip``, the head's bias at the training set's median depth, one thread. The RMS experiments
+4 held-out test = 16 frames), a 64×96 input for every model (SPEED's native 192×256 and the KITTI sizes of
+MonoDepth/EMTNet are far too slow for this 2-core machine shared by 8 jobs), SPEED's loss, Adam (AMSGrad)
+lr 2e-3 with a cosine schedule to 1e-5, batch 8, 8 epochs of 17 steps (136 steps), ``ori+flip``, the head's
+bias at the training set's median depth, one thread; validation (the test rooms) before and after training. The RMS experiments
 (outdoor) use the RMS ``synth_outdoor`` preset's recipe instead: SigLoss (warm-up 20 steps), lr 3e-3.
 Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
 
@@ -45,8 +45,6 @@ INDOOR = {"scene": "indoor", "sequences": 40, "frames": 4, "size": "128x96", "se
 OUTDOOR = {"scene": "outdoor", "sequences": 40, "frames": 4, "size": "128x96", "seed": 0}
 RMS_RECIPES = ("ori", "ori+flip", "ori+mask", "ori+flip+mask+cutflip")
 RMS_RECIPE = ("loss.name=sig", "loss.options={warm_iter: 20}", "optim.lr=3e-3")
-SMALL = {"input_size": [64, 96]}  # the models too slow at 96×128 here
-SMALL_DATA = ("data.size=96x64",)
 
 
 @dataclass(frozen=True)
@@ -63,15 +61,15 @@ class Run:
     def config_overrides(self) -> list[str]:
         syn = INDOOR if self.scene == "indoor" else OUTDOOR
         lo, hi = (0.1, 10.0) if self.scene == "indoor" else (0.5, 80.0)
-        opts = {"input_size": [96, 128], "min_depth": lo, "max_depth": hi, **self.options}
+        opts = {"input_size": [64, 96], "min_depth": lo, "max_depth": hi, **self.options}
         root = DATA / self.scene
         return [
             f"model.name={self.model}", f"model.options={json.dumps(opts)}",
             f"data.root={root}", f"data.synthetic={json.dumps(syn)}", "data.train_split=train",
-            "data.val_split=test", "data.size=128x96", "data.augment=ori+flip",
-            "loss.name=speed", "optim.name=adam", "optim.lr=1e-3", "optim.amsgrad=true",
-            "sched.name=cosine", "sched.min_lr=1e-5", "train.epochs=12", "train.max_steps_per_epoch=17",
-            "train.batch_size=8", "train.num_workers=0", "train.val_every=6", "train.val_at_start=true",
+            "data.val_split=test", "data.size=96x64", "data.augment=ori+flip",
+            "loss.name=speed", "optim.name=adam", "optim.lr=2e-3", "optim.amsgrad=true",
+            "sched.name=cosine", "sched.min_lr=1e-5", "train.epochs=8", "train.max_steps_per_epoch=17",
+            "train.batch_size=8", "train.num_workers=0", "train.val_every=8", "train.val_at_start=true",
             f"train.seed={self.seed}", "train.tensorboard=false", "train.log_every=5",
             f"out={RUNS / self.rid}", *self.overrides,
         ]
@@ -80,11 +78,9 @@ class Run:
 def experiments() -> dict[str, list[Run]]:
     """Experiment name → its runs (``Run.rid`` is shared where two experiments need the same run)."""
     seeds = (0, 1)
-    small = {m: (SMALL, SMALL_DATA) for m in ("monodepth_r50", "emtnet")}
     emt_s_widths = {"widths": [24, 48, 96, 192], "decoder_width": 64}  # emtnet_s's widths, for the ablation
     return {
-        "models": [Run(f"{m}_s0", m, 0, options=small.get(m, ({}, ()))[0], overrides=small.get(m, ({}, ()))[1])
-                   for m in MODELS],
+        "models": [Run(f"{m}_s0", m, 0) for m in MODELS],
         "rasenet": [Run(f"speed050{tag}_s{s}", "speed_050", s, options={"refine": refine})
                     for tag, refine in (("", []), ("_simam", ["simam"]), ("_seu", ["seu"]),
                                         ("_simam_seu", ["simam", "seu"]))

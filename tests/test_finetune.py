@@ -102,6 +102,7 @@ def test_shipped_model_loads_with_its_old_mapping_and_finetunes(root, tmp_path):
                              "train.max_steps_per_epoch=1", "train.epochs=1", "optim.lr=1e-5"])
     trainer = Trainer(cfg, progress=False)
     assert trainer.model.depth_map == "sigmoid" and trainer.cfg.model.name == "speed"
+    assert resolve_init_path(path.name) == path  # a shipped model by name
 
 
 def test_initial_output_is_the_training_median(root, tmp_path):

@@ -1,8 +1,8 @@
 """Starting a training run from a trained model (``model.init: PATH``) and the initial output depth.
 
-``PATH`` is a model folder (``config.json`` + ``model.safetensors``, e.g. a shipped model in
-``rtdepth/assets/models/``) or a run folder written by ``rtdepth train`` (its best weights, ``model/``; ``last/``
-when there is no ``model/``). The run's model is the source's architecture: ``model.name`` defaults to the
+``PATH`` is a model folder (``config.json`` + ``model.safetensors``), a run folder written by ``rtdepth train``
+(its best weights, ``model/``; ``last/`` when there is no ``model/``), or the name of a model shipped in
+``rtdepth/assets/models/`` (``model.init=speed_synth_indoor``). The run's model is the source's architecture: ``model.name`` defaults to the
 source's, ``model.options`` are the source's with the config's on top. Fine-tuning keeps the output the
 source was trained for, so a different architecture (name, weights that do not fit) or a different output
 range (``min_depth``, ``max_depth``, ``depth_map``) is an error that names both sides.
@@ -22,6 +22,7 @@ from torch.utils.data import Dataset
 
 from ..models.base import CONFIG_NAME, read_model_config
 
+ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
 #: the options that define the model's output; fine-tuning must keep them
 OUTPUT_OPTIONS = ("min_depth", "max_depth", "depth_map")
 
@@ -29,13 +30,17 @@ OUTPUT_OPTIONS = ("min_depth", "max_depth", "depth_map")
 def resolve_init_path(path: str | Path) -> Path:
     """The model folder behind ``model.init``: ``path`` itself, or a run folder's ``model/`` (else ``last/``)."""
     p = Path(path)
+    if not p.exists() and (ASSETS / str(path) / CONFIG_NAME).is_file():
+        return ASSETS / str(path)  # a shipped model by name
     if (p / CONFIG_NAME).is_file():
         return p
     for sub in ("model", "last"):
         if (p / sub / CONFIG_NAME).is_file():
             return p / sub
     if not p.exists():
-        raise FileNotFoundError(f"model.init: {p} does not exist (expected a model folder or a run folder)")
+        shipped = sorted(d.name for d in ASSETS.iterdir() if (d / CONFIG_NAME).is_file()) if ASSETS.is_dir() else []
+        raise FileNotFoundError(f"model.init: {p} does not exist (expected a model folder, a run folder or a "
+                                f"shipped model: {shipped})")
     raise FileNotFoundError(f"model.init: {p} is neither a model folder ({CONFIG_NAME} + model.safetensors) nor a "
                             f"run folder (with model/ or last/)")
 

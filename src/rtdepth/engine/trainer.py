@@ -456,9 +456,11 @@ class Trainer:
             self._tb.add_scalar("train/lr", lr, self.step)
 
     def _end_of_epoch_log(self, mean_loss: float, metrics: dict[str, Any] | None, improved: bool) -> None:
+        loss = "" if math.isnan(mean_loss) else f"{mean_loss:.9g}"  # NaN: the validation before training
         row: dict[str, Any] = {"epoch": self.epoch, "step": self.step, "phase": "val" if metrics else "epoch",
-                               "loss": f"{mean_loss:.9g}", "lr": f"{self._lr():.9g}"}
-        text = f"epoch {self.epoch}/{self.cfg.train.epochs}  loss {mean_loss:.4f}"
+                               "loss": loss, "lr": f"{self._lr():.9g}"}
+        text = f"epoch {self.epoch}/{self.cfg.train.epochs}  " + (
+            "(before training)" if math.isnan(mean_loss) else f"loss {mean_loss:.4f}")
         if metrics is not None:
             for k in self.metric_keys:
                 if isinstance(metrics.get(k), (int, float)):

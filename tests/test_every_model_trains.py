@@ -1,0 +1,70 @@
+"""Every registered real-time model trains: a short run lowers the validation error and ends below the constant
+baseline (the training set's median depth everywhere).
+
+A small set keeps each model's run to seconds on one thread: 6 rendered rooms × 6 frames at 96×64; frames 0–4 of
+each room train (30 frames: 7 steps an epoch), frame 5 validates (unseen views of seen rooms: what a few dozen
+steps can learn). Every model
+runs at a 64×96 input with the same recipe (SPEED's loss, Adam 2e-3, batch 4); only the number of steps differs,
+sized so that each model takes about the same time (the slow ones get fewer steps). The 2-minute runs on a larger
+set with held-out rooms are in ``benchmarks/train_evidence.py`` (docs/BENCHMARKS.md).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from rtdepth.engine import Trainer, evaluate, load_config
+from rtdepth.engine.baseline import ConstantDepth
+from rtdepth.engine.data import open_split
+from rtdepth.engine.finetune import median_depth
+from rtdepth.models import list_models
+
+#: optimisation steps per model (about the same CPU time each); models not listed get DEFAULT_STEPS
+STEPS = {"speed_050": 120, "speed_96x128": 60, "fastdepth": 60, "monodepth": 40, "monodepth_r50": 24,
+         "emtnet": 30, "emtnet_sa": 30, "emtnet_s": 50}
+DEFAULT_STEPS = 60
+REALTIME = list_models(tag="realtime")
+
+
+@pytest.fixture(scope="module")
+def rooms(tmp_path_factory) -> Path:
+    from rtdepth.data.synthetic import render_dataset
+
+    root = tmp_path_factory.mktemp("rooms") / "indoor"
+    render_dataset(root, scene="indoor", sequences=6, frames=6, size=(64, 96), seed=7, split="train",
+                   progress=False)
+    names = (root / "train.txt").read_text().split()
+    (root / "fit.txt").write_text("\n".join(n for n in names if not n.endswith("f0005")) + "\n")
+    (root / "heldout.txt").write_text("\n".join(n for n in names if n.endswith("f0005")) + "\n")
+    return root
+
+
+def _val_abs_rel(out: Path) -> list[float]:
+    with (out / "log.csv").open(newline="") as f:
+        return [float(r["val_abs_rel"]) for r in csv.DictReader(f) if r["phase"] == "val"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REALTIME)
+def test_short_run_lowers_validation_error_below_the_constant_baseline(name, rooms, tmp_path):
+    epochs = -(-STEPS.get(name, DEFAULT_STEPS) // 7)  # 30 frames, batch 4, drop_last: 7 steps an epoch
+    cfg = load_config(None, [
+        f"model.name={name}", "model.options={input_size: [64, 96], min_depth: 0.1, max_depth: 10.0}",
+        f"data.root={rooms}", "data.train_split=fit", "data.val_split=heldout", "data.size=96x64",
+        "data.augment=null", "loss.name=speed", "optim.lr=2e-3", "sched.name=cosine", "sched.min_lr=1e-4",
+        "train.batch_size=4", f"train.epochs={epochs}", f"train.val_every={epochs}", "train.num_workers=0",
+        "train.val_at_start=true", "train.tensorboard=false", "train.save_last=false", "train.log_every=1000",
+        f"out={tmp_path / 'run'}",
+    ])
+    Trainer(cfg, progress=False, verbose=False).train()
+    curve = _val_abs_rel(tmp_path / "run")
+    val = open_split(cfg.data, "heldout")
+    baseline = evaluate(ConstantDepth(median_depth(open_split(cfg.data, "fit")), input_size=(64, 96)), val,
+                        progress=False)["abs_rel"]
+    print(f"{name}: val abs_rel {curve}, constant baseline {baseline:.4f}")  # shown with pytest -s
+    assert curve[0] == pytest.approx(baseline, rel=0.25)  # the head starts at the training median
+    assert curve[-1] < curve[0], curve
+    assert curve[-1] < baseline, (curve, baseline)
