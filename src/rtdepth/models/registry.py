@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from .base import CONFIG_NAME, WEIGHTS_NAME, DepthModel, read_model_config
+from .base import CONFIG_NAME, DEFAULT_DEPTH_MAP, WEIGHTS_NAME, DepthModel, check_depth_map, read_model_config
 
 _ENTRY_POINTS: dict[str, Callable[..., DepthModel]] = {}
 _TAGS: dict[str, set[str]] = {}
@@ -56,6 +56,15 @@ class Variant:
     fixed: Mapping[str, Any] = field(default_factory=dict)
 
 
+def _builder_signature(builder: Callable[..., DepthModel]) -> inspect.Signature:
+    """The builder's own arguments: for a class, its ``__init__``'s without ``self`` (the model metaclass
+    defines ``__call__``, which would otherwise hide them behind ``*args, **kwargs``)."""
+    if isinstance(builder, type):
+        params = list(inspect.signature(builder.__init__).parameters.values())[1:]
+        return inspect.Signature(params)
+    return inspect.signature(builder)
+
+
 def variant_entry_point(name: str, builder: Callable[..., DepthModel], variant: Variant,
                         module: str | None = None) -> Callable[..., DepthModel]:
     """The entry point ``name(**options)`` of ``variant``: ``builder(**fixed, **defaults, **options)``.
@@ -63,7 +72,7 @@ def variant_entry_point(name: str, builder: Callable[..., DepthModel], variant: 
     Its signature lists the builder's keyword arguments minus the fixed ones, with the variant's defaults, so
     that ``create_model`` checks options and ``rtdepth models`` shows them as for a hand-written entry point.
     """
-    built = inspect.signature(builder)
+    built = _builder_signature(builder)
     keywords = [p for p in built.parameters.values() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
     unknown = sorted((set(variant.defaults) | set(variant.fixed)) - {p.name for p in keywords})
     if unknown or set(variant.defaults) & set(variant.fixed):
@@ -111,8 +120,17 @@ def _check_name(name: str) -> str:
 
 
 def create_model(name: str, **config: Any) -> DepthModel:
-    """Build the registered model ``name`` with configuration overrides ``config``."""
+    """Build the registered model ``name`` with configuration overrides ``config``.
+
+    Every model whose ``forward`` maps logits (all real-time ones) also takes ``depth_map`` (``log_sigmoid`` by
+    default, ``sigmoid``, ``linear``; see :mod:`rtdepth.models.base`); it is always recorded in the config."""
     fn = _ENTRY_POINTS[_check_name(name)]
+    depth_map = config.pop("depth_map", None)
+    if depth_map is not None:
+        try:
+            check_depth_map(depth_map)
+        except ValueError as err:
+            raise ValueError(f"model {name!r}: {err}") from None
     params = inspect.signature(fn).parameters
     if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         unknown = sorted(set(config) - set(params))
@@ -121,6 +139,11 @@ def create_model(name: str, **config: Any) -> DepthModel:
     model = fn(**config)
     model.model_name = name
     model.model_config = dict(config)
+    if model.maps_logits():
+        model.set_depth_map(depth_map or DEFAULT_DEPTH_MAP)
+        model.model_config["depth_map"] = model.depth_map
+    elif depth_map is not None:
+        raise ValueError(f"model {name!r} has its own output (not a logit map); it takes no depth_map")
     resolve = getattr(model, "resolved_config", None)  # a model may make its config self-contained (experts)
     if callable(resolve):
         model.model_config = dict(resolve(model.model_config))
