@@ -100,7 +100,8 @@ def evaluate(
     with make_progress(progress) as bar:
         task = bar.add_task(description, total=len(dataset))  # type: ignore[arg-type]
         for samples in loader:
-            preds = infer_images(model, [s["image"] for s in samples])
+            fx = [float(s["K"][0, 0]) if s.get("K") is not None else None for s in samples]
+            preds = infer_images(model, [s["image"] for s in samples], fx=fx)
             for s, pred in zip(samples, preds):
                 gt = s["depth"]
                 ins = s.get("instances")

@@ -86,12 +86,28 @@ def native_size(model: Any) -> tuple[int, int]:
     return int(size[0]), int(size[1])
 
 
+def canonical_focal(model: Any) -> float | None:
+    """The model's canonical-camera focal length (:mod:`rtdepth.models.canonical`), or None."""
+    value = getattr(model, "canonical_focal", None)
+    return None if value is None else float(value)
+
+
 @torch.no_grad()
-def infer_images(model: Any, images: Sequence[torch.Tensor]) -> list[torch.Tensor]:
-    """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1], in one batch at native size."""
+def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float | None] | None = None
+                 ) -> list[torch.Tensor]:
+    """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1], in one batch at native size.
+
+    ``fx``: each image's focal length in its own pixels; a model with ``canonical_focal`` gets the focal
+    length at its input (``fx · w / W``), an image without one (None) the canonical camera's."""
     if len(images) == 0:
         return []
+    if fx is not None and len(fx) != len(images):
+        raise ValueError(f"infer_images: {len(fx)} focal length(s) for {len(images)} image(s)")
     size = native_size(model)
+    f_c = canonical_focal(model)
+    focal = None
+    if f_c is not None and fx is not None and any(f is not None for f in fx):
+        focal = torch.tensor([f_c if f is None else float(f) * size[1] / img.shape[-1] for f, img in zip(fx, images)])
     device = model_device(model)
     xs = []
     for i, img in enumerate(images):
@@ -107,11 +123,11 @@ def infer_images(model: Any, images: Sequence[torch.Tensor]) -> list[torch.Tenso
         was_training = model.training
         model.eval()
         try:
-            pred = model(batch)
+            pred = model(batch) if focal is None else model(batch, focal.to(device))
         finally:
             model.train(was_training)
     else:
-        pred = model(batch)
+        pred = model(batch) if focal is None else model(batch, focal)
     pred = torch.as_tensor(pred).float()
     if pred.ndim != 4 or pred.shape[0] != len(images) or pred.shape[1] != 1:
         raise ValueError(f"model output must be [B,1,h,w] with B={len(images)}, got {tuple(pred.shape)}")

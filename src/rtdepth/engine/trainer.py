@@ -329,9 +329,12 @@ class Trainer:
             image = image.contiguous(memory_format=torch.channels_last)
         depth = batch["depth"].to(self.device, non_blocking=True)
         mask = valid_mask(depth, batch["meta"])
+        focal = None  # the canonical-camera transform: the model predicts d·f_c/f, maps it back with f
+        if getattr(self.model, "canonical_focal", None) is not None and "K" in batch:
+            focal = batch["K"][:, 0, 0].to(self.device, dtype=torch.float32)
         with torch.autocast(self.device.type, dtype=self.amp_dtype or torch.float32,
                             enabled=self.amp_dtype is not None):
-            pred = self.net(image)
+            pred = self.net(image) if focal is None else self.net(image, focal)
         loss = self.loss_fn(pred.float(), depth, mask)
         if not torch.isfinite(loss) and not self.scaler.is_enabled():
             names = [m.get("name") for m in batch["meta"]]

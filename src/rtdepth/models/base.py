@@ -33,6 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..utils import atomic_path, read_json_object, write_json_atomic
+from .canonical import from_canonical, input_focal
 from .refine import SEU, NoEffectSimAM, check_refine
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -165,6 +166,8 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1), persistent=False)
         #: logits → depth (``log_sigmoid``, ``sigmoid`` or ``linear``); set through the registry's ``depth_map``
         self.depth_map: str = DEFAULT_DEPTH_MAP
+        #: canonical camera focal length (pixels at the input), None: plain metric output; set by the registry
+        self.canonical_focal: float | None = None
         self.pre_head: nn.Module = nn.Identity()
         self.post: nn.Module | None = SEU(seu_tau, seu_beta) if "seu" in self.refine else None
         # set by the registry (create_model) so that save_pretrained can write the config
@@ -239,19 +242,25 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
         if self.input_multiple > 1:
             check_divisible(self.model_name, "image", tuple(image.shape[-2:]), self.input_multiple)
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, focal: float | torch.Tensor | None = None) -> torch.Tensor:
+        """Metric depth of ``image``. With ``canonical_focal`` set (:mod:`rtdepth.models.canonical`) the
+        network predicts depth in the canonical camera and ``focal`` (fx in pixels of ``image``, one value or
+        one per image; None: the canonical camera's) maps it back: ``d = d_c · focal / canonical_focal``."""
         self.check_input(image)
         depth = self.logits_to_depth(self.forward_logits(self.normalize(image)))
         if self.post is not None:
             depth = self.post(depth).clamp(self.min_depth, self.max_depth)
+        if self.canonical_focal is not None and focal is not None:
+            depth = from_canonical(depth, focal, self.canonical_focal)
         return depth
 
     @torch.no_grad()
-    def predict(self, image: torch.Tensor, resize_input: bool = True) -> torch.Tensor:
+    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None) -> torch.Tensor:
         """Depth at the input's resolution: ``[B,3,H,W]`` (or ``[3,H,W]``) in [0,1] → ``[B,1,H,W]`` metres.
 
         The image is resized to the model's native ``input_size`` (bilinear) when ``resize_input``, the
         prediction resized back to ``H×W`` with :func:`resize_depth`. Runs in eval mode, restoring the mode after.
+        ``fx``: the camera's focal length in pixels of ``image`` (used by models with ``canonical_focal``).
         """
         if image.ndim == 3:
             image = image[None]
@@ -264,7 +273,8 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
             x = image.to(device=param.device if param is not None else image.device, dtype=torch.float32)
             if resize_input and (H, W) != self.input_size:
                 x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-            depth = self(x).float()
+            focal = None if fx is None else input_focal(fx, W, x.shape[-1])
+            depth = self(x, focal).float()
             return resize_depth(depth, (H, W))
         finally:
             self.train(was_training)

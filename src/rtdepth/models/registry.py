@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .base import CONFIG_NAME, DEFAULT_DEPTH_MAP, WEIGHTS_NAME, DepthModel, check_depth_map, read_model_config
+from .canonical import check_focal
 
 _ENTRY_POINTS: dict[str, Callable[..., DepthModel]] = {}
 _TAGS: dict[str, set[str]] = {}
@@ -125,6 +126,12 @@ def create_model(name: str, **config: Any) -> DepthModel:
     Every model whose ``forward`` maps logits (all real-time ones) also takes ``depth_map`` (``log_sigmoid`` by
     default, ``sigmoid``, ``linear``; see :mod:`rtdepth.models.base`); it is always recorded in the config."""
     fn = _ENTRY_POINTS[_check_name(name)]
+    canonical_focal = config.pop("canonical_focal", None)
+    if canonical_focal is not None:
+        try:
+            canonical_focal = check_focal(canonical_focal, "canonical_focal")
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"model {name!r}: {err}") from None
     depth_map = config.pop("depth_map", None)
     if depth_map is not None:
         try:
@@ -144,6 +151,11 @@ def create_model(name: str, **config: Any) -> DepthModel:
         model.model_config["depth_map"] = model.depth_map
     elif depth_map is not None:
         raise ValueError(f"model {name!r} has its own output (not a logit map); it takes no depth_map")
+    if canonical_focal is not None:
+        if not model.maps_logits():
+            raise ValueError(f"model {name!r} has its own output; it takes no canonical_focal")
+        model.canonical_focal = canonical_focal
+        model.model_config["canonical_focal"] = canonical_focal
     resolve = getattr(model, "resolved_config", None)  # a model may make its config self-contained (experts)
     if callable(resolve):
         model.model_config = dict(resolve(model.model_config))

@@ -1,6 +1,6 @@
 """Dataset readers: ``load_dataset(kind, root, split=None, **options)`` → a ``torch.utils.data.Dataset``.
 
-Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``) and exposes a
+Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``, ``sevenscenes``) and exposes a
 Dataset class whose items follow the sample contract (``rtdepth.data.sample``).
 """
 
@@ -18,6 +18,7 @@ DATASET_KINDS: dict[str, str] = {
     "nyu": "nyu:NyuDataset",
     "diml": "diml:DimlDataset",
     "tum": "tum:TumDataset",
+    "7scenes": "sevenscenes:SevenScenesDataset",
 }
 
 

@@ -1,0 +1,217 @@
+"""Zero-shot accuracy of depth models on real RGB-D frames no training saw, beside the baselines.
+
+For every model × real set: the model's metric depth as it is (no scaling), the same with per-image median
+scaling (``align=median``: the scale-free quality), and the constant baseline (every pixel at the model's
+training-set median depth). Models with a canonical camera (``canonical_focal``) are also run *as if without
+the transform*: every test image is given the training camera's focal length (scaled to its width), which is
+exactly what a model trained on that one camera without the transform would predict (for a single training
+camera the transform is a fixed rescaling of the labels).
+
+Real sets (``../shared/data/real`` and ``../shared/fixtures/real``; absent ones are skipped with a reason):
+7-Scenes frames 320-399 (the validation split of the real model: its scene, frames it did not see), TUM
+fr3/cabinet key frames, TUM fr1/desk (fixture), NYU-like (5 frames, probably NYU v2 raw), NYU v2 (1 fixture
+frame), ICL-NUIM (5 photoreal synthetic frames) and KITTI (1 fixture frame, for the outdoor model).
+
+    python benchmarks/real_zero_shot.py            # all shipped models → benchmarks/results/real_zero_shot.json
+    python benchmarks/real_zero_shot.py --markdown # also rewrite the tables in docs/REAL.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from rtdepth.data import load_dataset  # noqa: E402
+from rtdepth.data.sample import make_sample  # noqa: E402
+from rtdepth.engine.evaluate import evaluate  # noqa: E402
+from rtdepth.engine.inference import load_any  # noqa: E402
+from rtdepth.utils import write_json_atomic  # noqa: E402
+
+REAL = REPO.parent / "shared" / "data" / "real"
+FIX = REPO.parent / "shared" / "fixtures" / "real"
+MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
+OUT = REPO / "benchmarks" / "results" / "real_zero_shot.json"
+DOC = REPO / "docs" / "REAL.md"
+METRICS = ("abs_rel", "rmse", "d1")
+
+
+class FramesDataset(torch.utils.data.Dataset):
+    """Colour + uint16 depth file pairs with one pinhole K (the slambook / fixture layouts)."""
+
+    def __init__(self, name: str, pairs: list[tuple[Path, Path]], K: tuple[float, float, float, float],
+                 depth_scale: float, max_depth: float) -> None:
+        self.name, self.pairs, self.K, self.scale, self.max_depth = name, pairs, K, depth_scale, max_depth
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        import cv2
+
+        rgb_path, depth_path = self.pairs[i]
+        bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
+        raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+        if bgr is None or raw is None or raw.dtype != np.uint16:
+            raise ValueError(f"{rgb_path} / {depth_path}: cannot read a colour image and a uint16 depth")
+        fx, fy, cx, cy = self.K
+        K = np.array([[fx, 0, cx], [0, abs(fy), cy], [0, 0, 1]], dtype=np.float64)
+        meta = {"dataset": self.name, "name": f"{self.name}/{rgb_path.stem}", "min_depth": 1e-3,
+                "max_depth": self.max_depth}
+        return make_sample(bgr[..., ::-1].copy(), raw.astype(np.float32) / self.scale, meta, K=K)
+
+
+def real_sets() -> dict[str, tuple[str, Any]]:
+    """name → (scene kind, dataset); sets whose files are absent are left out (and reported)."""
+    sets: dict[str, tuple[str, Any]] = {}
+
+    def add(name: str, kind: str, make: Any) -> None:
+        try:
+            sets[name] = (kind, make())
+        except (FileNotFoundError, OSError, ValueError) as err:
+            print(f"skip {name}: {err}", file=sys.stderr)
+
+    add("7scenes_val", "indoor", lambda: load_dataset("7scenes", str(REAL / "7scenes_400"), split=":320:400",
+                                                       register=True))
+    add("tum_fr3_cabinet", "indoor", lambda: load_dataset("tum", str(REAL / "tum_fr3_cabinet_keyframes")))
+    add("tum_fr1_desk", "indoor", lambda: load_dataset("tum", str(FIX / "tum_fr1_desk"),
+                                                        associations=str(FIX / "tum_fr1_desk" / "associations.txt")))
+    add("nyu_like_5", "indoor", lambda: FramesDataset(
+        "nyu_like_5", [(REAL / "nyu_like_5" / "color" / f"{i}.png", REAL / "nyu_like_5" / "depth" / f"{i}.pgm")
+                       for i in range(1, 6)], (518.0, 519.0, 325.5, 253.5), 1000.0, 10.0))
+    add("nyu_fixture", "indoor", lambda: FramesDataset(
+        "nyu_fixture", [(FIX / "nyu" / "rgb_00000.jpg", FIX / "nyu" / "sync_depth_00000.png")],
+        (518.8579, 519.4696, 325.5825, 253.7362), 1000.0, 10.0))
+    add("icl_nuim_5", "indoor", lambda: FramesDataset(
+        "icl_nuim_5", [(REAL / "icl_nuim_5" / "color" / f"{i}.png", REAL / "icl_nuim_5" / "depth" / f"{i}.png")
+                       for i in range(1, 6)], (481.2, -480.0, 319.5, 239.5), 5000.0, 10.0))
+    add("kitti_fixture", "outdoor", lambda: FramesDataset(
+        "kitti_fixture", [(FIX / "kitti" / "rgb_0000000005.png", FIX / "kitti" / "depth_0000000005.png")],
+        (707.0493, 707.0493, 604.0814, 180.5066), 256.0, 80.0))
+    for name, (_, ds) in list(sets.items()):
+        if not (REAL.is_dir() or FIX.is_dir()) or len(ds) == 0:
+            del sets[name]
+    return sets
+
+
+class ConstantDepth(nn.Module):
+    """The constant baseline: every pixel at ``depth`` metres."""
+
+    def __init__(self, depth: float, input_size: tuple[int, int]) -> None:
+        super().__init__()
+        self.depth, self.input_size = float(depth), tuple(input_size)
+
+    def forward(self, image: torch.Tensor, focal: Any = None) -> torch.Tensor:
+        return torch.full((image.shape[0], 1, *image.shape[-2:]), self.depth)
+
+
+class FixedFocal(nn.Module):
+    """A canonical-camera model run as if without the transform: every image gets ``focal`` (input pixels)."""
+
+    def __init__(self, model: nn.Module, focal: float) -> None:
+        super().__init__()
+        self.model, self.focal = model, float(focal)
+        self.input_size = model.input_size
+        self.canonical_focal = None  # the evaluator passes no focal: this wrapper supplies its own
+
+    def forward(self, image: torch.Tensor, focal: Any = None) -> torch.Tensor:
+        return self.model(image, self.focal)
+
+
+def pick(metrics: dict[str, Any]) -> dict[str, float]:
+    return {k: round(float(metrics[k]), 4) for k in METRICS} | {"count": int(metrics["count"])}
+
+
+def model_info(folder: Path) -> dict[str, Any]:
+    info = json.loads((folder / "training.json").read_text()) if (folder / "training.json").is_file() else {}
+    return info
+
+
+def run(models: list[Path]) -> dict[str, Any]:
+    sets = real_sets()
+    results: dict[str, Any] = {"sets": {n: {"kind": k, "frames": len(ds)} for n, (k, ds) in sets.items()},
+                               "models": {}}
+    for folder in models:
+        model = load_any(folder)
+        info = model_info(folder)
+        scene = info.get("scene_kind", "outdoor" if model.max_depth > 20 else "indoor")
+        median = float(info.get("train_median_depth", (model.min_depth * model.max_depth) ** 0.5))
+        train_fx = info.get("train_camera_fx_over_width")
+        row: dict[str, Any] = {"scene_kind": scene, "canonical_focal": model.canonical_focal,
+                               "train_median_depth": median, "sets": {}}
+        for name, (kind, ds) in sets.items():
+            if kind != scene:
+                continue
+            t0 = time.perf_counter()
+            cell = {"model": pick(evaluate(model, ds, progress=False)),
+                    "median_scaled": pick(evaluate(model, ds, align="median", progress=False)),
+                    "constant": pick(evaluate(ConstantDepth(median, model.input_size), ds, progress=False))}
+            if model.canonical_focal is not None and train_fx is not None:
+                fixed = FixedFocal(model, float(train_fx) * model.input_size[1])
+                cell["without_canonical"] = pick(evaluate(fixed, ds, progress=False))
+            cell["seen_in_training"] = name in info.get("real_sets_seen", [])
+            cell["wall_s"] = round(time.perf_counter() - t0, 1)
+            row["sets"][name] = cell
+            print(folder.name, name, {k: v["abs_rel"] for k, v in cell.items() if isinstance(v, dict)}, flush=True)
+        results["models"][folder.name] = row
+    return results
+
+
+def markdown(results: dict[str, Any]) -> str:
+    lines = []
+    for name, row in results["models"].items():
+        lines.append(f"**{name}** (canonical focal {row['canonical_focal']}, constant baseline "
+                     f"{row['train_median_depth']:.2f} m)\n")
+        has_wo = any("without_canonical" in c for c in row["sets"].values())
+        head = "| real set | frames | abs_rel | RMSE (m) | δ1 | median-scaled abs_rel / δ1 | constant abs_rel / δ1 |"
+        head += " without canonical abs_rel / δ1 |" if has_wo else ""
+        lines += [head, "|" + "---|" * (head.count("|") - 1)]
+        for s, c in row["sets"].items():
+            m, ms, k = c["model"], c["median_scaled"], c["constant"]
+            seen = " (its scene: frames not trained on)" if s == "7scenes_val" else ""
+            cells = [f"{s}{seen}", str(m["count"]), f"{m['abs_rel']:.3f}", f"{m['rmse']:.3f}", f"{m['d1']:.3f}",
+                     f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}"]
+            if has_wo:
+                w = c.get("without_canonical")
+                cells.append(f"{w['abs_rel']:.3f} / {w['d1']:.3f}" if w else "–")
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_doc(text: str, begin: str = "<!-- real_zero_shot:begin -->", end: str = "<!-- real_zero_shot:end -->") -> None:
+    doc = DOC.read_text()
+    a, b = doc.index(begin) + len(begin), doc.index(end)
+    DOC.write_text(doc[:a] + "\n" + text + "\n" + doc[b:])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("models", nargs="*", type=Path, help="model folders (default: every shipped model)")
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--markdown", action="store_true", help="rewrite the tables in docs/REAL.md")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    models = args.models or sorted(p for p in MODELS.iterdir() if (p / "config.json").is_file())
+    results = run(models)
+    results["command"] = "python benchmarks/real_zero_shot.py " + " ".join(sys.argv[1:])
+    results["machine"] = "2-core x86_64 shared with other jobs, 1 torch thread"
+    write_json_atomic(args.out, results)
+    text = markdown(results)
+    print(text)
+    if args.markdown:
+        write_doc(text)
+
+
+if __name__ == "__main__":
+    main()
