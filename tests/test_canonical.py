@@ -97,3 +97,20 @@ def test_a_model_without_canonical_focal_ignores_fx():
     img = torch.rand(3, 64, 96)
     a, b = infer_images(model, [img, img], fx=[125.0, 500.0])
     assert torch.allclose(a, b)
+
+
+def test_exported_onnx_carries_the_canonical_camera(tmp_path):
+    """The ONNX graph outputs canonical depth; its metadata names f_c and the runtime maps back with fx."""
+    from rtdepth.deploy.export import export_onnx
+    from rtdepth.deploy.runtime import load_runtime
+
+    model = _model()
+    export_onnx(model, tmp_path / "m.onnx", verify=False)
+    rt = load_runtime(tmp_path / "m.onnx", threads=1)
+    assert rt.canonical_focal == 250.0
+    img = torch.rand(1, 3, 120, 160)
+    want = model.predict(img, fx=140.0)
+    got = rt.predict(img, fx=140.0)
+    assert torch.allclose(got, want, rtol=1e-3, atol=1e-4)
+    a, b = infer_images(rt, [img[0], img[0]], fx=[140.0, 280.0])
+    assert torch.allclose(b, 2 * a, rtol=1e-5)

@@ -411,6 +411,8 @@ def onnx_metadata(model: Any, *, source_model: str | None = None, precision: str
         "precision": precision,
         "model_name": getattr(model, "model_name", type(model).__name__),
     }
+    if getattr(model, "canonical_focal", None) is not None:  # the graph outputs canonical-camera depth
+        props["canonical_focal"] = repr(float(model.canonical_focal))
     if source_model is not None:
         props["source_model"] = str(source_model)
     if scheme is not None:

@@ -49,6 +49,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..models import load_model, resize_depth
+from ..models.canonical import from_canonical, input_focal
 from .artifact import ArtifactInfo, read_artifact
 
 TORCH_MODES = ("eager", "channels_last", "jit", "compile", "bf16", "jit_bf16")
@@ -107,8 +108,16 @@ class Runtime(ABC):
     def name(self) -> str:
         """``backend/mode`` or ``backend/provider``, e.g. ``torch/jit``, ``onnxruntime/CPUExecutionProvider``."""
 
-    def __call__(self, image: torch.Tensor) -> torch.Tensor:
-        return self.forward(image)
+    #: canonical-camera focal length (pixels at the input) of the model: its graph outputs canonical depth
+    canonical_focal: float | None = None
+
+    def __call__(self, image: torch.Tensor, focal: Any = None) -> torch.Tensor:
+        """``forward``, then (for a canonical-camera model given ``focal``, fx in pixels at the native size)
+        the map back to metres ``d = d_c · focal / canonical_focal`` (:mod:`rtdepth.models.canonical`)."""
+        depth = self.forward(image)
+        if self.canonical_focal is not None and focal is not None:
+            depth = from_canonical(depth, focal, self.canonical_focal)
+        return depth
 
     @property
     def model_name(self) -> str:
@@ -137,8 +146,9 @@ class Runtime(ABC):
         return image
 
     @torch.no_grad()
-    def predict(self, image: torch.Tensor, resize_input: bool = True) -> torch.Tensor:
-        """Depth at the input's resolution: ``[B,3,H,W]``/``[3,H,W]`` in [0, 1] → ``[B,1,H,W]`` (float32, CPU)."""
+    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None) -> torch.Tensor:
+        """Depth at the input's resolution: ``[B,3,H,W]``/``[3,H,W]`` in [0, 1] → ``[B,1,H,W]`` (float32, CPU).
+        ``fx``: the focal length in pixels of ``image`` (used by canonical-camera models)."""
         if isinstance(image, torch.Tensor) and image.ndim == 3:
             image = image[None]
         image = self._check(image, native=False)
@@ -148,7 +158,8 @@ class Runtime(ABC):
             x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
         elif not resize_input and (H, W) != self.input_size:
             raise ValueError(f"{self.name}: resize_input=False needs the native size {self.input_size}, got {(H, W)}")
-        depth = self.forward(x).float().cpu()
+        focal = None if fx is None else input_focal(fx, int(W), int(x.shape[-1]))
+        depth = self(x, focal).float().cpu()
         return resize_depth(depth, (int(H), int(W)))
 
     def files(self) -> list[Path]:
@@ -183,6 +194,7 @@ class TorchRuntime(Runtime):
         self.device = torch.device(device)
         self.info = info
         self.model = model.float().eval().to(self.device)
+        self.canonical_focal = getattr(model, "canonical_focal", None)
         size = model.input_size if input_size is None else input_size
         if len(size) != 2 or min(size) <= 0:
             raise RuntimeConfigError(f"input_size must be (H, W) with positive sides, got {size}")
@@ -309,6 +321,8 @@ class OnnxRuntime(Runtime):
                              f"{list(self.input_size)}")
         self.min_depth = self.info.min_depth
         self.max_depth = self.info.max_depth
+        focal = self.metadata.get("rtdepth.canonical_focal")
+        self.canonical_focal = None if focal is None else float(focal)
         self.output_kind = self.info.output_kind
         self.precision = self.info.precision
         self.path = path

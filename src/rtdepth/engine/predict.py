@@ -29,7 +29,7 @@ import torch
 from ..data.io import DataError, read_rgb, write_depth_png, write_rgb
 from ..utils import atomic_path, write_json_atomic
 from .colormap import COLORMAPS, colorize
-from .inference import infer_images
+from .inference import canonical_focal, infer_images
 from .ply import depth_to_points, intrinsics_from_fov, write_ply
 from .progress import console, make_progress
 
@@ -217,6 +217,9 @@ def predict_paths(
     if "ply" in save and camera.assumed:
         console.print(f"[yellow]warning:[/] no intrinsics given: point clouds assume a pinhole camera with a "
                       f"{DEFAULT_FOV:g}° horizontal field of view (pass --fx/--fy/--cx/--cy or --fov)")
+    if camera.assumed and canonical_focal(model) is not None:
+        console.print(f"[yellow]warning:[/] no intrinsics given: this model's metric scale depends on the focal "
+                      f"length; assuming a {DEFAULT_FOV:g}° horizontal field of view (pass --fx or --fov)")
     sources, errors = collect_sources(inputs)
     for e in errors:
         console.print(f"[yellow]skipped:[/] {e}")
@@ -234,7 +237,9 @@ def predict_paths(
         if not pending:
             return
         images = [torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0) for _, _, _, rgb, _ in pending]
-        depths = infer_images(model, images)
+        # a canonical-camera model maps its depth back with each frame's focal length (given or assumed)
+        fx = [float(camera.K(img.shape[-1], img.shape[-2])[0, 0]) for img in images]
+        depths = infer_images(model, images, fx=fx)
         for (src, name, frame, rgb, paths), d in zip(pending, depths):
             depth = d[0].numpy()
             try:
