@@ -1,7 +1,7 @@
-# SPEED on the synthetic outdoor (road) world, 0.5-80 m, 384x128 input (KITTI's aspect), log-space depth map,
+# SPEED (half width, speed_050) on the synthetic outdoor (road) world, 0.5-80 m, 384x128 input (KITTI's aspect), log-space depth map,
 # canonical-camera transform (f_c = 250 px at the input). Rendered into data.root on first use.
 model:
-  name: speed
+  name: speed_050
   options: {min_depth: 0.5, max_depth: 80.0, input_size: [128, 384], canonical_focal: 250.0}
 data:
   kind: folder
@@ -15,6 +15,6 @@ data:
 loss: {name: speed}
 optim: {name: adam, lr: 1.0e-3, amsgrad: true, betas: [0.9, 0.999]}
 sched: {name: cosine, min_lr: 1.0e-5}
-train: {epochs: 15, batch_size: 8, num_workers: 0, seed: 0, cpu_bf16: true, best_metric: abs_rel, best_mode: min, log_every: 5}
+train: {epochs: 6, batch_size: 8, num_workers: 0, seed: 0, cpu_bf16: true, best_metric: abs_rel, best_mode: min, log_every: 5}
 eval: {protocol: none}
 out: runs/speed_synth_outdoor

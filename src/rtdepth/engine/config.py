@@ -79,6 +79,7 @@ class SyntheticConfig(Section):
     size: SizeText = "256x192"
     seed: int = 0
     split: Literal["train", "val", "test"] | None = None  # None: split by sequence (train / val / test)
+    world: Literal["basic", "rich"] = "basic"  # rich: varied fields of view and camera effects
 
 
 class DataConfig(Section):

@@ -132,7 +132,7 @@ def prepare_data(cfg: DataConfig, progress: bool = False) -> None:
 
     syn = cfg.synthetic
     render_dataset(root, scene=syn.scene, sequences=syn.sequences, frames=syn.frames, size=parse_size(syn.size),
-                   seed=syn.seed, split=syn.split, progress=progress)
+                   seed=syn.seed, split=syn.split, progress=progress, world=syn.world)
 
 
 def open_split(cfg: DataConfig, split: str | None) -> Dataset:

@@ -9,7 +9,8 @@ import numpy as np
 
 from .camera import intrinsics
 from .render import Renderer
-from .scenes import SCENES, Scene, make_scene
+from .effects import WORLDS, apply_effects, draw_effects, draw_fx_over_width, world_rng
+from .scenes import _SCENE_CODE, SCENES, Scene, make_scene
 
 MIN_SIZE, MAX_SIZE = 8, 4096
 
@@ -29,6 +30,7 @@ class Frame:
     scene: str = "indoor"
     sequence: int = 0
     index: int = 0
+    effects: dict[str, float] | None = None  # the rich world's camera effects of this frame
 
     @property
     def name(self) -> str:
@@ -65,16 +67,24 @@ class SequenceRenderer:
     """Scene ``sequence`` of ``seed`` with its camera path; ``frame(i)`` renders frame ``i`` on its own
     (frames do not depend on each other, so a sequence can be resumed anywhere)."""
 
-    def __init__(self, scene: str, frames: int, size: tuple[int, int], seed: int, sequence: int = 0):
+    def __init__(self, scene: str, frames: int, size: tuple[int, int], seed: int, sequence: int = 0,
+                 world: str = "basic"):
         if scene not in SCENES:
             raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
+        if world not in WORLDS:
+            raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        self.world = world
         self.kind = scene
         self.frames = check_int("frames", frames, 1)
         self.size = check_size(size)
         self.seed = check_int("seed", seed, 0)
         self.sequence = check_int("sequence", sequence, 0)
         self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames)
-        self.K = intrinsics(self.size, self.scene.fx_over_width)
+        fx_over_width = self.scene.fx_over_width
+        if world == "rich":  # the sequence's own field of view (effects module)
+            fx_over_width = draw_fx_over_width(world_rng(self.seed, self.sequence, _SCENE_CODE[scene]), scene,
+                                               fx_over_width)
+        self.K = intrinsics(self.size, fx_over_width)
         self.renderer = Renderer(self.scene, self.K, self.size)
 
     def pose(self, i: int) -> np.ndarray:
@@ -87,7 +97,13 @@ class SequenceRenderer:
         out = self.renderer.render(pose)
         ids = np.unique(out.instances)
         classes = {int(k): self.scene.instance_classes[int(k)] for k in ids if k != 0}
-        return Frame(out.rgb, out.depth, out.instances, self.K.copy(), pose, classes, self.kind, self.sequence, i)
+        rgb, effects = out.rgb, None
+        if self.world == "rich":
+            rng = world_rng(self.seed, self.sequence, _SCENE_CODE[self.kind], i)
+            effects = draw_effects(rng)
+            rgb = apply_effects(rgb, effects, rng)
+        return Frame(rgb, out.depth, out.instances, self.K.copy(), pose, classes, self.kind, self.sequence, i,
+                     None if effects is None else effects.to_dict())
 
     def __iter__(self) -> Iterator[Frame]:
         for i in range(self.frames):
@@ -95,11 +111,12 @@ class SequenceRenderer:
 
 
 def render_sequence(
-    scene: str = "indoor", frames: int = 8, size: tuple[int, int] = (192, 256), seed: int = 0, sequence: int = 0
+    scene: str = "indoor", frames: int = 8, size: tuple[int, int] = (192, 256), seed: int = 0, sequence: int = 0,
+    world: str = "basic",
 ) -> Iterator[Frame]:
     """Render ``frames`` frames of a camera moving smoothly through scene ``sequence`` of ``seed``.
 
     Deterministic: the same arguments give identical frames; scenes of different seeds (or sequences) are
     drawn independently.
     """
-    return iter(SequenceRenderer(scene, frames, size, seed, sequence))
+    return iter(SequenceRenderer(scene, frames, size, seed, sequence, world))

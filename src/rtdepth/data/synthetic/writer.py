@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from ...utils import write_bytes_atomic, write_json_atomic
 from ..io import write_depth_png, write_rgb, write_uint16_png
+from .effects import WORLDS
 from .scenes import CLASSES, DEPTH_RANGE, DEPTH_SCALE, SCENES, STUFF
 from .sequence import SequenceRenderer, check_int, check_size, sample_name
 
@@ -49,10 +50,11 @@ def split_sequences(sequences: int, split: str | None = None) -> dict[str, list[
     }
 
 
-def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int], seed: int, split: str | None) -> dict:
-    """The ``dataset.json`` content for these arguments."""
+def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int], seed: int, split: str | None,
+                 world: str = "basic") -> dict:
+    """The ``dataset.json`` content for these arguments (``world`` is recorded when it is not ``basic``)."""
     lo, hi = DEPTH_RANGE[scene]
-    return {
+    info = {
         "name": f"synthetic-{scene}",
         "min_depth": lo,
         "max_depth": hi,
@@ -70,6 +72,9 @@ def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int],
             "split": split,
         },
     }
+    if world != "basic":
+        info["synthetic"]["world"] = world
+    return info
 
 
 def _check_out(out: Path, info: dict) -> None:
@@ -102,11 +107,13 @@ def render_dataset(
     split: str | None = None,
     progress: bool = True,
     resume: bool = False,
+    world: str = "basic",
 ) -> Path:
     """Render ``sequences`` scenes of ``frames`` frames each at ``size = (H, W)`` into ``out``; returns ``out``.
 
     Sample names are ``{scene}_s{seq:03d}_f{frame:04d}``; sequence ``s`` of seed ``k`` is the scene drawn from
-    ``SeedSequence([k, s, scene])``, so datasets of different seeds hold disjoint scenes.
+    ``SeedSequence([k, s, scene])``, so datasets of different seeds hold disjoint scenes. ``world="rich"``
+    adds per-sequence fields of view and per-frame camera effects (:mod:`.effects`; ``meta["effects"]``).
     """
     if scene not in SCENES:
         raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
@@ -116,7 +123,9 @@ def render_dataset(
     size = check_size(size)
     splits = split_sequences(sequences, split)
     out = Path(out)
-    info = dataset_info(scene, sequences, frames, size, seed, split)
+    if world not in WORLDS:
+        raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+    info = dataset_info(scene, sequences, frames, size, seed, split, world)
     _check_out(out, info)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "dataset.json", info)
@@ -133,7 +142,7 @@ def render_dataset(
                     bar.update(1)
                     continue
                 if seq is None:
-                    seq = SequenceRenderer(scene, frames, size, seed, s)
+                    seq = SequenceRenderer(scene, frames, size, seed, s, world)
                 f = seq.frame(i)
                 write_rgb(out / "rgb" / f"{name}.png", f.rgb)
                 write_depth_png(out / "depth" / f"{name}.png", f.depth, scale)
@@ -146,6 +155,8 @@ def render_dataset(
                     "frame": i,
                     "scene": scene,
                 }
+                if f.effects is not None:
+                    meta["effects"] = f.effects
                 write_json_atomic(meta_path, meta)
                 bar.update(1)
     finally:
