@@ -25,11 +25,11 @@ def root() -> Path:
 
 
 def test_split_syntax():
-    assert parse_frame_split(None) == (None, None, None)
-    assert parse_frame_split("seq-01") == ("seq-01", None, None)
-    assert parse_frame_split(":0:300") == (None, 0, 300)
-    assert parse_frame_split("data:320:") == ("data", 320, None)
-    for bad in (":a:3", ":5:5", "a:1"):
+    assert parse_frame_split(None) == (None, None, None, 1)
+    assert parse_frame_split("seq-01") == ("seq-01", None, None, 1)
+    assert parse_frame_split(":0:300") == (None, 0, 300, 1)
+    assert parse_frame_split("data:320::4") == ("data", 320, None, 4)
+    for bad in (":a:3", ":5:5", "a:1", ":0:9:0", "a:1:2:3:4"):
         with pytest.raises(ValueError, match="7-Scenes split"):
             parse_frame_split(bad)
 
@@ -75,6 +75,8 @@ def test_reader_on_the_real_frames(root):
     assert np.allclose(R @ R.T, np.eye(3), atol=1e-3)  # KinectFusion poses: orthonormal to ~1e-4
     train, val = load_dataset("7scenes", str(root), split=":0:300"), load_dataset("7scenes", str(root), split=":320:")
     assert len(train) == 300 and len(val) == 80 and val[0]["meta"]["frame"] == 320
+    every4 = load_dataset("7scenes", str(root), split=":322:400:4")
+    assert [every4[i]["meta"]["frame"] for i in (0, 1)] == [322, 326] and len(every4) == 20
     with pytest.raises(DataError, match="no frames"):
         load_dataset("7scenes", str(root), split=":500:600")
 

@@ -6,8 +6,8 @@
     SEQ/camera-intrinsics.txt        3×3 K (optional; default fx = fy = 585, cx = 320, cy = 240)
 
 ``root`` is a sequence folder or a folder holding one (``seq-01/``, ``data/``…). ``split`` is ``SEQ``,
-``SEQ:START:STOP`` or ``:START:STOP`` (frame numbers ``START ≤ n < STOP`` of the sequence, either end may be
-empty), so that a real train / validation split of one contiguous recording is two frame ranges with a gap
+``SEQ:START:STOP[:STEP]`` or ``:START:STOP[:STEP]`` (frame numbers ``START ≤ n < STOP`` of the sequence, every
+``STEP``-th; either end may be empty), so that a real train / validation split of one contiguous recording is two frame ranges with a gap
 between them (``:0:300`` and ``:320:400``), which keeps near-duplicate neighbouring frames out of validation.
 
 Colour and depth come from different sensors and are **not registered** in the original release; the one
@@ -47,20 +47,24 @@ REGISTRATION = {"scale": 0.91, "tx": -8.0, "ty": 0.0}
 FPS = 30.0
 
 
-def parse_frame_split(split: str | None) -> tuple[str | None, int | None, int | None]:
-    """``SEQ`` / ``SEQ:START:STOP`` / ``:START:STOP`` → ``(sequence or None, start or None, stop or None)``."""
+def parse_frame_split(split: str | None) -> tuple[str | None, int | None, int | None, int]:
+    """``SEQ`` / ``SEQ:START:STOP[:STEP]`` / ``:START:STOP[:STEP]`` → ``(sequence or None, start or None,
+    stop or None, step)`` (every ``STEP``-th frame from ``START``; default 1)."""
     if split is None or ":" not in split:
-        return split, None, None
+        return split, None, None, 1
     parts = split.split(":")
-    if len(parts) != 3:
-        raise ValueError(f"7-Scenes split {split!r}: expected SEQ, SEQ:START:STOP or :START:STOP")
+    if len(parts) not in (3, 4):
+        raise ValueError(f"7-Scenes split {split!r}: expected SEQ, SEQ:START:STOP[:STEP] or :START:STOP[:STEP]")
     try:
-        start, stop = (int(v) if v.strip() else None for v in parts[1:])
+        start, stop = (int(v) if v.strip() else None for v in parts[1:3])
+        step = int(parts[3]) if len(parts) == 4 and parts[3].strip() else 1
     except ValueError:
-        raise ValueError(f"7-Scenes split {split!r}: START and STOP must be frame numbers") from None
+        raise ValueError(f"7-Scenes split {split!r}: START, STOP and STEP must be whole numbers") from None
     if start is not None and stop is not None and stop <= start:
         raise ValueError(f"7-Scenes split {split!r}: STOP must be greater than START")
-    return parts[0] or None, start, stop
+    if step < 1:
+        raise ValueError(f"7-Scenes split {split!r}: STEP must be >= 1")
+    return parts[0] or None, start, stop, step
 
 
 def mask_depth_edges(depth: np.ndarray, margin: int, jump: float = 0.1) -> np.ndarray:
@@ -139,12 +143,13 @@ class SevenScenesDataset(RGBDDataset):
             raise ValueError(f"edge_margin must be a whole number of pixels >= 0, got {edge_margin}")
         self.edge_margin, self.edge_jump = int(edge_margin), check_positive(edge_jump, "edge_jump")
         self.register = bool(register)
-        sequence, start, stop = parse_frame_split(split)
+        sequence, start, stop, step = parse_frame_split(split)
         self.seq_dir = self._sequence_dir(sequence)
         items = sorted((int(m.group(1)), p) for p in self.seq_dir.iterdir() if (m := _FRAME_RE.match(p.name)))
         if not items:
             raise DataError(f"{self.seq_dir}: no frame-NNNNNN.color.png|jpg files (not a 7-Scenes sequence)")
-        self.items = [(n, p) for n, p in items if (start is None or n >= start) and (stop is None or n < stop)]
+        first = items[0][0] if start is None else start
+        self.items = [(n, p) for n, p in items if n >= first and (stop is None or n < stop) and (n - first) % step == 0]
         if not self.items:
             raise DataError(f"{self.seq_dir}: no frames in {split!r} (the sequence has frames "
                             f"{items[0][0]}..{items[-1][0]})")
