@@ -25,6 +25,7 @@ def synth(
         None, "--split", help="Put every sample in this split file (train|val|test); default: split by sequence."
     ),
     resume: bool = typer.Option(False, "--resume", help="Skip frames already written (their meta JSON exists)."),
+    world: str = typer.Option("basic", "--world", help="basic | rich (varied field of view, camera effects)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Render S synthetic scenes of N frames each: RGB, exact z-depth, instances, intrinsics and poses."""
@@ -34,7 +35,7 @@ def synth(
         hw = parse_size(size)
         t0 = time.perf_counter()
         root = render_dataset(out, scene=scene, sequences=sequences, frames=frames, size=hw, seed=seed,
-                              split=split, progress=progress, resume=resume)
+                              split=split, progress=progress, resume=resume, world=world)
         elapsed = time.perf_counter() - t0
     except (ValueError, FileExistsError) as e:
         fail(e)
