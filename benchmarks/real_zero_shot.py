@@ -27,15 +27,14 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
 from rtdepth.data import load_dataset  # noqa: E402
 from rtdepth.data.sample import make_sample  # noqa: E402
-from rtdepth.engine.evaluate import evaluate  # noqa: E402
-from rtdepth.engine.inference import load_any  # noqa: E402
+from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
+from rtdepth.metrics import MetricAccumulator  # noqa: E402
 from rtdepth.utils import write_json_atomic  # noqa: E402
 
 REAL = REPO.parent / "shared" / "data" / "real"
@@ -104,30 +103,6 @@ def real_sets() -> dict[str, tuple[str, Any]]:
     return sets
 
 
-class ConstantDepth(nn.Module):
-    """The constant baseline: every pixel at ``depth`` metres."""
-
-    def __init__(self, depth: float, input_size: tuple[int, int]) -> None:
-        super().__init__()
-        self.depth, self.input_size = float(depth), tuple(input_size)
-
-    def forward(self, image: torch.Tensor, focal: Any = None) -> torch.Tensor:
-        return torch.full((image.shape[0], 1, *image.shape[-2:]), self.depth)
-
-
-class FixedFocal(nn.Module):
-    """A canonical-camera model run as if without the transform: every image gets ``focal`` (input pixels)."""
-
-    def __init__(self, model: nn.Module, focal: float) -> None:
-        super().__init__()
-        self.model, self.focal = model, float(focal)
-        self.input_size = model.input_size
-        self.canonical_focal = None  # the evaluator passes no focal: this wrapper supplies its own
-
-    def forward(self, image: torch.Tensor, focal: Any = None) -> torch.Tensor:
-        return self.model(image, self.focal)
-
-
 def pick(metrics: dict[str, Any]) -> dict[str, float]:
     return {k: round(float(metrics[k]), 4) for k in METRICS} | {"count": int(metrics["count"])}
 
@@ -137,8 +112,34 @@ def model_info(folder: Path) -> dict[str, Any]:
     return info
 
 
-def run(models: list[Path]) -> dict[str, Any]:
-    sets = real_sets()
+def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None) -> dict[str, Any]:
+    """One inference pass over ``ds``; metrics without scaling, median-scaled, of the constant baseline and
+    (``train_focal``: the training camera's focal length at the input) as if without the transform, which for
+    a canonical-camera model is exactly ``pred · f_train / f`` (``d = d_c · f / f_c``)."""
+    meta = ds[0]["meta"]
+    rng = {"min_depth": float(meta.get("min_depth", 1e-3)) or 1e-3, "max_depth": float(meta.get("max_depth", 10.0))}
+    accs = {"model": MetricAccumulator(**rng), "median_scaled": MetricAccumulator(align="median", **rng),
+            "constant": MetricAccumulator(**rng)}
+    if train_focal is not None:
+        accs["without_canonical"] = MetricAccumulator(**rng)
+    W_in = model.input_size[1]
+    for i in range(len(ds)):
+        s = ds[i]
+        fx = float(s["K"][0, 0]) if s.get("K") is not None else None
+        pred = infer_images(model, [s["image"]], fx=[fx])[0][None]
+        gt = s["depth"][None].float()
+        name = str(s["meta"].get("name", i))
+        accs["model"].update(pred, gt, name=name)
+        accs["median_scaled"].update(pred, gt, name=name)
+        accs["constant"].update(torch.full_like(gt, median), gt, name=name)
+        if train_focal is not None and fx is not None:
+            f_in = fx * W_in / s["image"].shape[-1]
+            accs["without_canonical"].update(pred * (train_focal / f_in), gt, name=name)
+    return {k: pick({**a.compute(), "count": a.count}) for k, a in accs.items()}
+
+
+def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
+    sets = {k: v for k, v in real_sets().items() if not only or k in only}
     results: dict[str, Any] = {"sets": {n: {"kind": k, "frames": len(ds)} for n, (k, ds) in sets.items()},
                                "models": {}}
     for folder in models:
@@ -147,18 +148,15 @@ def run(models: list[Path]) -> dict[str, Any]:
         scene = info.get("scene_kind", "outdoor" if model.max_depth > 20 else "indoor")
         median = float(info.get("train_median_depth", (model.min_depth * model.max_depth) ** 0.5))
         train_fx = info.get("train_camera_fx_over_width")
+        train_focal = (float(train_fx) * model.input_size[1]
+                       if model.canonical_focal is not None and train_fx is not None else None)
         row: dict[str, Any] = {"scene_kind": scene, "canonical_focal": model.canonical_focal,
                                "train_median_depth": median, "sets": {}}
         for name, (kind, ds) in sets.items():
             if kind != scene:
                 continue
             t0 = time.perf_counter()
-            cell = {"model": pick(evaluate(model, ds, progress=False)),
-                    "median_scaled": pick(evaluate(model, ds, align="median", progress=False)),
-                    "constant": pick(evaluate(ConstantDepth(median, model.input_size), ds, progress=False))}
-            if model.canonical_focal is not None and train_fx is not None:
-                fixed = FixedFocal(model, float(train_fx) * model.input_size[1])
-                cell["without_canonical"] = pick(evaluate(fixed, ds, progress=False))
+            cell = set_metrics(model, ds, median, train_focal)
             cell["seen_in_training"] = name in info.get("real_sets_seen", [])
             cell["wall_s"] = round(time.perf_counter() - t0, 1)
             row["sets"][name] = cell
@@ -200,10 +198,11 @@ def main() -> None:
     ap.add_argument("models", nargs="*", type=Path, help="model folders (default: every shipped model)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the tables in docs/REAL.md")
+    ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     models = args.models or sorted(p for p in MODELS.iterdir() if (p / "config.json").is_file())
-    results = run(models)
+    results = run(models, args.sets)
     results["command"] = "python benchmarks/real_zero_shot.py " + " ".join(sys.argv[1:])
     results["machine"] = "2-core x86_64 shared with other jobs, 1 torch thread"
     write_json_atomic(args.out, results)
