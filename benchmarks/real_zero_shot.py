@@ -199,10 +199,15 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the tables in docs/REAL.md")
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all)")
+    ap.add_argument("--update", action="store_true", help="keep the other models already in --out (add or replace these)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     models = args.models or sorted(p for p in MODELS.iterdir() if (p / "config.json").is_file())
     results = run(models, args.sets)
+    if args.update and args.out.is_file():
+        old = json.loads(args.out.read_text())
+        results["models"] = {**old.get("models", {}), **results["models"]}
+        results["sets"] = {**old.get("sets", {}), **results["sets"]}
     results["command"] = "python benchmarks/real_zero_shot.py " + " ".join(sys.argv[1:])
     results["machine"] = "2-core x86_64 shared with other jobs, 1 torch thread"
     write_json_atomic(args.out, results)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -31,6 +32,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--seed", type=int, default=90_000)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
@@ -52,6 +54,12 @@ def main() -> None:
     print("|---|" + "---:|" * len(COLUMNS))
     for name, m in rows:
         print(f"| {name} | " + " | ".join(f"{m[c]:.3f}" for c in COLUMNS) + " |")
+    if args.json is not None:
+        from rtdepth.utils import write_json_atomic
+
+        write_json_atomic(args.json, {"scene": args.scene, "seed": args.seed, "sequences": args.sequences,
+                                      "frames": args.frames, "images": len(ds), "command": "python " + " ".join(sys.argv),
+                                      "rows": [{"model": n, **{c: float(m[c]) for c in COLUMNS}} for n, m in rows]})
 
 
 if __name__ == "__main__":

@@ -158,8 +158,8 @@ class Runtime(ABC):
             x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
         elif not resize_input and (H, W) != self.input_size:
             raise ValueError(f"{self.name}: resize_input=False needs the native size {self.input_size}, got {(H, W)}")
-        focal = None if fx is None else input_focal(fx, int(W), int(x.shape[-1]))
-        depth = self(x, focal).float().cpu()
+        focal = None if fx is None or self.canonical_focal is None else input_focal(fx, int(W), int(x.shape[-1]))
+        depth = (self(x) if focal is None else self(x, focal)).float().cpu()
         return resize_depth(depth, (int(H), int(W)))
 
     def files(self) -> list[Path]:

@@ -273,8 +273,10 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
             x = image.to(device=param.device if param is not None else image.device, dtype=torch.float32)
             if resize_input and (H, W) != self.input_size:
                 x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-            focal = None if fx is None else input_focal(fx, W, x.shape[-1])
-            depth = self(x, focal).float()
+            if fx is not None and self.canonical_focal is not None:
+                depth = self(x, input_focal(fx, W, x.shape[-1])).float()
+            else:  # subclasses with their own forward (experts) take the image only
+                depth = self(x).float()
             return resize_depth(depth, (H, W))
         finally:
             self.train(was_training)
