@@ -1,0 +1,60 @@
+"""``rtdepth degrade IN... --kind K --severity S --out DIR``: synthetic degradations of images."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List
+
+import typer
+
+from .app import app
+from .console import EXIT_SOME_FAILED, fail, info, warn
+
+
+@app.command("degrade")
+def degrade_command(
+    inputs: List[Path] = typer.Argument(..., help="images or folders (searched recursively)"),
+    kind: str = typer.Option(..., "--kind", help="noise | motion_blur | defocus | low_light | haze | rain | jpeg"),
+    severity: int = typer.Option(3, "--severity", min=1, max=5, help="1 (slight) .. 5 (extreme)"),
+    seed: int = typer.Option(0, "--seed", help="seed of the random parts (each image adds its index)"),
+    out: Path = typer.Option(..., "--out", help="output folder: NAME.png + degradations.json"),
+    progress: bool = typer.Option(True, "--progress/--no-progress"),
+) -> None:
+    """Degrade images; haze uses the depth of a folder dataset (rtdepth synth layout), else a ground-plane prior."""
+    from ..data.io import write_rgb
+    from ..engine.progress import make_progress
+    from ..perception import DEGRADATIONS, degrade
+    from ..perception.batch import BatchResult, collect_images, run_batch
+    from ..perception.degradations import degradation_params, to_uint8
+    from ..utils import write_json_atomic
+
+    if kind not in DEGRADATIONS:
+        fail(f"--kind must be one of {', '.join(DEGRADATIONS)}, got {kind!r}")
+    items, skipped = collect_images(inputs)
+    for s in skipped:
+        warn(f"skipped {s}")
+    if not items:
+        fail("no images to degrade", EXIT_SOME_FAILED)
+    index = {it.name: i for i, it in enumerate(items)}
+
+    def one(item, rgb, depth):
+        s = seed + index[item.name]
+        y = degrade(rgb.astype("float32") / 255.0, kind, severity, s, depth=depth)
+        dest = out / f"{item.name}.png"
+        write_rgb(dest, to_uint8(y))
+        return {"output": str(dest), "kind": kind, "severity": severity, "seed": s,
+                "params": degradation_params(kind, severity, s, rgb.shape[:2], depth)}
+
+    result = BatchResult(skipped=list(skipped))
+    with make_progress(progress) as bar:
+        task = bar.add_task(f"degrade {kind} s{severity}", total=len(items))
+        run_batch(items, one, result, bar, task)
+    write_json_atomic(out / "degradations.json", {"summary": result.summary(), "images": result.records,
+                                                 "errors": result.errors, "skipped": result.skipped})
+    for e in result.errors:
+        warn(e)
+    s = result.summary()
+    info(f"{s['processed']} image(s) degraded ({kind}, severity {severity}) in {s['ms_median']} ms median, "
+         f"{s['failed']} failed, {s['skipped']} skipped -> {out}")
+    if result.failed or not result.processed:
+        raise typer.Exit(EXIT_SOME_FAILED)

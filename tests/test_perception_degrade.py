@@ -1,0 +1,182 @@
+"""Degradation synthesis: each kind's exact effect on known images, determinism, samples and meta."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from rtdepth.perception import DEGRADATIONS, SEVERITY_TABLE, degrade, degrade_sample
+from rtdepth.perception import degradations as D
+from rtdepth.perception.estimators import noise_sigma
+
+
+def textured(h: int = 96, w: int = 128, seed: int = 0) -> np.ndarray:
+    """A smooth mid-grey texture in [0.3, 0.7] (so clipping never touches added noise of σ ≤ 0.05)."""
+    rng = np.random.default_rng(seed)
+    base = cv2.GaussianBlur(rng.random((h, w, 3)).astype(np.float32), (0, 0), 4)
+    base = (base - base.min()) / (base.max() - base.min())
+    return (0.3 + 0.4 * base).astype(np.float32)
+
+
+def test_haze_beta_zero_is_identity_and_model_is_exact():
+    x = textured()
+    depth = np.full(x.shape[:2], 4.0, np.float32)
+    assert np.array_equal(D.haze(x, depth, 0.0, 0.9), x)
+    y = D.haze(x, depth, 0.25, np.array([0.8, 0.85, 0.9]))
+    t = np.exp(-0.25 * 4.0)
+    expect = x * t + np.array([0.8, 0.85, 0.9]) * (1 - t)
+    np.testing.assert_allclose(y, expect, atol=1e-6)
+    # transmission falls with depth: a far pixel is closer to the airlight than a near one
+    depth2 = depth.copy()
+    depth2[:, 64:] = 40.0
+    y2 = D.haze(x, depth2, 0.1, 0.9)
+    assert np.abs(y2[:, 64:] - 0.9).mean() < np.abs(y2[:, :64] - 0.9).mean()
+
+
+def test_haze_severity_sets_optical_depth_at_median_depth():
+    x = textured()
+    depth = np.full(x.shape[:2], 7.0, np.float32)
+    for s in (1, 5):
+        p = D.degradation_params("haze", s, 3, x.shape[:2], depth)
+        assert p["beta"] == pytest.approx(SEVERITY_TABLE["haze"][s - 1]["k"] / 7.0)
+        y = degrade(x, "haze", s, 3, depth=depth)
+        t = np.exp(-p["beta"] * 7.0)
+        np.testing.assert_allclose(y, x * t + np.array(p["airlight"]) * (1 - t), atol=1e-6)
+
+
+def test_gaussian_noise_sigma_matches_wavelet_estimator_within_10_percent():
+    x = textured(192, 256)
+    assert noise_sigma(x) < 0.003  # the texture itself has almost no finest-scale energy
+    for sigma in (0.01, 0.03, 0.05):
+        y = D.sensor_noise(x, sigma, None, np.random.default_rng(1))
+        assert noise_sigma(y) == pytest.approx(sigma, rel=0.10)
+
+
+def test_poisson_gaussian_noise_has_the_predicted_sigma():
+    x = np.full((192, 256, 3), 0.5, np.float32)
+    for s in (1, 3, 5):
+        p = SEVERITY_TABLE["noise"][s - 1]
+        expect = np.sqrt(p["sigma"] ** 2 + 0.5 / p["peak"])  # var = σ² + x/peak
+        y = degrade(x, "noise", s, 0)
+        assert float((y - x).std()) == pytest.approx(expect, rel=0.05)
+        assert noise_sigma(y) == pytest.approx(expect, rel=0.10)
+
+
+def test_line_kernel_horizontal_is_a_box_and_blur_respects_direction():
+    k = D.line_kernel(5, 0.0)
+    assert k.shape == (5, 5) and k.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(k[2], 0.2, atol=1e-6)
+    assert np.allclose(np.delete(k, 2, axis=0), 0)
+    kv = D.line_kernel(5, 90.0)
+    np.testing.assert_allclose(kv, k.T, atol=1e-6)
+    # horizontal stripes are invariant under horizontal blur; vertical stripes are smoothed
+    rows = np.tile((np.arange(64) % 8 < 4).astype(np.float32)[:, None, None], (1, 64, 3)) * 0.6 + 0.2
+    np.testing.assert_allclose(D.motion_blur(rows, 7, 0.0), rows, atol=1e-6)
+    cols = np.ascontiguousarray(rows.transpose(1, 0, 2))
+    assert np.abs(D.motion_blur(cols, 7, 0.0) - cols).mean() > 0.05
+
+
+def test_disk_kernel_is_normalised_symmetric_and_preserves_constants():
+    k = D.disk_kernel(2.6)
+    assert k.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(k, k.T, atol=1e-7)
+    np.testing.assert_allclose(k, k[::-1, ::-1], atol=1e-7)
+    flat = np.full((32, 32, 3), 0.4, np.float32)
+    np.testing.assert_allclose(D.defocus_blur(flat, 3.0), flat, atol=1e-6)
+    # an impulse spreads into the kernel itself
+    imp = np.zeros((21, 21, 3), np.float32)
+    imp[10, 10] = 1.0
+    r = k.shape[0] // 2
+    np.testing.assert_allclose(D.convolve(imp, k)[10 - r:11 + r, 10 - r:11 + r, 0], k, atol=1e-6)
+
+
+def test_low_light_follows_exposure_times_gamma():
+    x = np.full((128, 128, 3), 0.6, np.float32)
+    for s in (1, 5):
+        p = SEVERITY_TABLE["low_light"][s - 1]
+        y = degrade(x, "low_light", s, 0)
+        assert float(y.mean()) == pytest.approx(p["exposure"] * 0.6 ** p["gamma"], rel=0.03)
+
+
+def test_rain_without_drops_is_the_veil_and_streaks_brighten():
+    x = textured()
+    y = D.rain(x, 0.0, 10.0, 90.0, 0.1, np.random.default_rng(0))
+    np.testing.assert_allclose(y, x * 0.9 + 0.1 * 0.8, atol=1e-6)
+    z = D.rain(x, 0.02, 10.0, 90.0, 0.0, np.random.default_rng(0))
+    assert (z >= x - 1e-6).all() and (z > x + 0.05).mean() > 0.02  # screen blend only brightens
+
+
+def test_jpeg_is_the_opencv_round_trip():
+    x = textured()
+    y = D.jpeg(x, 30)
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(D.to_uint8(x), cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 30])
+    ref = cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB).astype(np.float32) / 255
+    np.testing.assert_array_equal(y, ref)
+    assert np.abs(D.jpeg(x, 100) - x).max() < 0.02
+
+
+@pytest.mark.parametrize("kind", DEGRADATIONS)
+def test_every_kind_is_deterministic_bounded_and_grows_with_severity(kind):
+    x = textured()
+    depth = np.linspace(1, 8, x.shape[1], dtype=np.float32)[None].repeat(x.shape[0], 0)
+    a = degrade(x, kind, 3, 5, depth=depth)
+    np.testing.assert_array_equal(a, degrade(x, kind, 3, 5, depth=depth))
+    assert a.dtype == np.float32 and a.shape == x.shape and a.min() >= 0 and a.max() <= 1
+    err = [float(np.abs(degrade(x, kind, s, 5, depth=depth) - x).mean()) for s in (1, 3, 5)]
+    assert err[0] < err[1] < err[2], err
+
+
+def test_uint8_input_and_bad_inputs():
+    x8 = D.to_uint8(textured())
+    np.testing.assert_array_equal(degrade(x8, "defocus", 2, 0), degrade(x8.astype(np.float32) / 255, "defocus", 2, 0))
+    with pytest.raises(ValueError, match=r"shape \[H,W,3\]"):
+        degrade(np.zeros((3, 32, 32), np.float32), "noise", 1, 0)
+    with pytest.raises(ValueError, match="severity must be an integer 1..5"):
+        degrade(textured(), "noise", 6, 0)
+    with pytest.raises(ValueError, match="unknown degradation 'fog'"):
+        degrade(textured(), "fog", 1, 0)
+    with pytest.raises(ValueError, match=r"must lie in \[0,1\]"):
+        degrade(textured() * 2, "noise", 1, 0)
+    with pytest.raises(ValueError, match="depth must be"):
+        degrade(textured(), "haze", 1, 0, depth=np.ones((5, 5)))
+
+
+def _sample(h=48, w=64):
+    rng = np.random.default_rng(0)
+    img = cv2.GaussianBlur(rng.random((h, w, 3)).astype(np.float32), (0, 0), 1.0)
+    K = np.array([[50.0, 0, w / 2], [0, 50.0, h / 2], [0, 0, 1]], np.float32)
+    return {"image": torch.from_numpy(img.transpose(2, 0, 1).copy()),
+            "depth": torch.full((1, h, w), 2.0), "K": torch.from_numpy(K), "pose": torch.eye(4),
+            "meta": {"dataset": "t", "name": "a"}}
+
+
+def test_degrade_sample_records_meta_and_keeps_the_rest():
+    s = _sample()
+    out = degrade_sample(s, "haze", 2, 9)
+    assert out["meta"]["degradation"]["kind"] == "haze" and out["meta"]["degradation"]["seed"] == 9
+    assert out["meta"]["degradation"]["params"]["depth_source"] == "sample"
+    assert "degradation" not in s["meta"]  # the input sample is not modified
+    assert isinstance(out["image"], torch.Tensor) and out["image"].shape == s["image"].shape
+    assert out["depth"] is s["depth"]
+    ref = degrade(s["image"].numpy().transpose(1, 2, 0), "haze", 2, 9, depth=s["depth"].numpy()[0])
+    np.testing.assert_allclose(out["image"].numpy().transpose(1, 2, 0), ref)
+
+
+def test_camera_motion_blur_from_poses():
+    s = _sample()
+    x = s["image"].numpy().transpose(1, 2, 0)
+    still = degrade_sample(s, "motion_blur", 5, 0, next_pose=np.eye(4))
+    np.testing.assert_allclose(still["image"].numpy().transpose(1, 2, 0), x, atol=1e-5)
+    # the camera moves 0.2 m along +x at depth 2 m: flow = -fx·tx/z = -5 px, purely horizontal
+    nxt = np.eye(4)
+    nxt[0, 3] = 0.2
+    y = D.camera_motion_blur(x, s["depth"].numpy()[0], s["K"].numpy(), np.eye(4), nxt, exposure=1.0, steps=6)
+    shifts = np.linspace(0, 1, 6) * -5.0
+    u = np.arange(64, dtype=np.float32)
+    expect = np.mean([cv2.remap(x, np.tile(u + np.float32(d), (48, 1)), np.tile(np.arange(48, dtype=np.float32)[:, None], (1, 64)),
+                                cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT) for d in shifts], axis=0)
+    np.testing.assert_allclose(y, expect, atol=1e-4)
+    rec = degrade_sample(s, "motion_blur", 5, 0, next_pose=nxt)["meta"]["degradation"]
+    assert rec["params"]["model"] == "camera_motion"
