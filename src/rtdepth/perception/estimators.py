@@ -8,8 +8,8 @@
   motion blur removes gradient energy along one direction, defocus removes it isotropically.
 - :func:`luminance_stats` — mean, median and 95th percentile of ``Y = 0.299R + 0.587G + 0.114B``.
 - :func:`dark_channel` — He et al.'s ``min_{y∈Ω(x)} min_c I_c(y)`` over a square patch; haze lifts it.
-- :func:`blockiness` — JPEG's 8×8 grid: mean |horizontal difference| across block boundaries over the mean
-  across the other columns (1 for a grid-free image).
+- :func:`blockiness` — JPEG's 8×8 grid: ``(mean |Δ| across block boundaries + ε) / (mean |Δ| elsewhere + ε)``,
+  rows and columns averaged (1 for a grid-free image; ε = 1e-4 keeps flat images at 1).
 - :func:`streak_fraction` — rain: fraction of pixels in thin bright near-vertical structures, a white
   top-hat with a horizontal line element thresholded.
 """
@@ -75,8 +75,7 @@ def blockiness(image: np.ndarray, block: int = 8) -> float:
     for d in (np.abs(np.diff(y, axis=1)), np.abs(np.diff(y, axis=0)).T):
         cols = np.arange(d.shape[1])
         at = (cols % block) == block - 1
-        inner = d[:, ~at].mean()
-        ratios.append(d[:, at].mean() / inner if inner > 1e-8 else 1.0)
+        ratios.append((d[:, at].mean() + 1e-4) / (d[:, ~at].mean() + 1e-4))
     return float(np.mean(ratios))
 
 

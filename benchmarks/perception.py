@@ -1,0 +1,313 @@
+"""Evidence for the perception front-end (docs/PERCEPTION.md): assessment, speed, restoration, depth, Table 2.
+
+    python benchmarks/perception.py [--sections assess,speed,restore,depth,sequence] [--out benchmarks/results]
+
+Held-out frames only: synthetic test scenes rendered with seeds never used in training
+(``rtdepth synth data/perc/test_indoor --scene indoor --sequences 4 --frames 8 --seed 2300`` and
+``... test_outdoor --scene outdoor ... --seed 2301``) and real 7-Scenes frames 300-399 (the models were
+trained on frames 0-299 of the same sequence). Writes ``perception.json`` (raw numbers) and
+``perception_tables.md`` (the Markdown tables of docs/PERCEPTION.md) to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degrade, load_assessor, load_restorer
+from rtdepth.perception.degradations import degrade_sample
+from rtdepth.perception.frames import FrameSet, load_7scenes_frames, load_folder_frames
+from rtdepth.perception.report import one_hot
+from rtdepth.perception.restoration import restore
+from rtdepth.utils import write_json_atomic
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "7scenes_400" / "data"
+DATA = Path("data/perc")
+
+
+def f32(x: np.ndarray) -> np.ndarray:
+    return x.astype(np.float32) / 255.0
+
+
+def held_out(step_real: int = 2) -> dict[str, FrameSet]:
+    syn = FrameSet.concat([load_folder_frames(DATA / "test_indoor"), load_folder_frames(DATA / "test_outdoor")],
+                          source="synthetic test (indoor+outdoor)")
+    real = load_7scenes_frames(REAL, range(300, 400, step_real))
+    real.source = "7-Scenes frames 300-399"
+    return {"synthetic": syn, "real": real}
+
+
+# --- assessment ----------------------------------------------------------------------------------------------
+def eval_assessors(sets: dict[str, FrameSet], assessors: dict[str, object]) -> dict:
+    out = {}
+    for set_name, fs in sets.items():
+        rows = []  # (true label, severity, {assessor: (pred label, pred severity)})
+        for i in range(len(fs)):
+            x = f32(fs.images[i])
+            cases = [("clean", 0, x)] + [(k, s, degrade(x, k, s, 1000 + i, depth=fs.depth[i]))
+                                         for k in DEGRADATIONS for s in range(1, 6)]
+            for k, s, y in cases:
+                preds = {}
+                for name, a in assessors.items():
+                    r = assess(y, a)
+                    preds[name] = (r.primary, r.severity)
+                rows.append((k, s, preds))
+        res = {}
+        for name in assessors:
+            res[name] = summarise(rows, name)
+        out[set_name] = {"frames": len(fs), "images": len(rows), "source": fs.source, "assessors": res}
+        print(set_name, {n: round(v["acc_sev3plus"], 3) for n, v in res.items()}, flush=True)
+    return out
+
+
+def summarise(rows, name: str) -> dict:
+    idx = {k: i for i, k in enumerate(LABELS)}
+
+    def acc(sel):
+        sel = list(sel)
+        return float(np.mean([r[2][name][0] == r[0] for r in sel])) if sel else float("nan")
+
+    cm = np.zeros((len(LABELS), len(LABELS)), int)
+    for k, s, p in rows:
+        if s == 0 or s >= 3:
+            cm[idx[k], idx[p[name][0]]] += 1
+    sev_err = [abs(p[name][1] - s) for k, s, p in rows if s > 0 and p[name][0] == k]
+    return {
+        "acc_all": acc(rows),
+        "acc_sev3plus": acc(r for r in rows if r[1] == 0 or r[1] >= 3),
+        "acc_by_severity": {str(s): acc(r for r in rows if r[1] == s) for s in range(0, 6)},
+        "acc_by_kind_sev3plus": {k: acc(r for r in rows if r[0] == k and (r[1] == 0 or r[1] >= 3)) for k in LABELS},
+        "severity_mae_when_correct": float(np.mean(sev_err)) if sev_err else float("nan"),
+        "confusion_sev3plus": cm.tolist(),
+    }
+
+
+# --- speed ---------------------------------------------------------------------------------------------------
+def timeit(fn, n: int = 50, warm: int = 5) -> float:
+    for _ in range(warm):
+        fn()
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(ts)
+
+
+def speed(sets: dict[str, FrameSet]) -> dict:
+    torch.set_num_threads(1)
+    x = f32(sets["synthetic"].images[0])
+    res = {"size": "256x192", "threads": 1}
+    for name, a in [("learned/onnxruntime", load_assessor("learned")),
+                    ("learned/torch", load_assessor("learned", backend="torch")),
+                    ("classical", load_assessor("classical"))]:
+        res[f"assess {name}"] = timeit(lambda: a(x))
+    rep = {k: QualityReport(0.4, one_hot(k), k, 3, "oracle") for k in DEGRADATIONS}
+    ys = {k: degrade(x, k, 3, 0, depth=sets["synthetic"].depth[0]) for k in DEGRADATIONS}
+    lo, lt = load_restorer("learned"), load_restorer("learned", backend="torch")
+    res["restore learned/onnxruntime"] = timeit(lambda: lo(ys["noise"], rep["noise"]))
+    res["restore learned/torch"] = timeit(lambda: lt(ys["noise"], rep["noise"]), n=20)
+    cl = load_restorer("classical")
+    for k in DEGRADATIONS:
+        res[f"restore classical {k}"] = timeit(lambda: cl(ys[k], rep[k]), n=10, warm=1)
+    print(json.dumps(res, indent=1), flush=True)
+    return res
+
+
+# --- restoration ---------------------------------------------------------------------------------------------
+def eval_restoration(sets: dict[str, FrameSet], per_set: int = 8) -> dict:
+    methods = {"classical": load_restorer("classical"), "learned": load_restorer("learned")}
+    out = {}
+    for set_name, fs in sets.items():
+        idx = np.linspace(0, len(fs) - 1, per_set).astype(int)
+        table: dict = {}
+        for k in DEGRADATIONS:
+            for s in range(1, 6):
+                acc = {m: [] for m in ("degraded", "classical", "learned", "auto")}
+                for i in idx:
+                    x = f32(fs.images[i])
+                    y = degrade(x, k, s, 2000 + int(i), depth=fs.depth[i])
+                    rep = QualityReport(1 - s / 5, one_hot(k), k, s, "oracle")
+                    outs = {"degraded": y, **{m: fn(y, rep) for m, fn in methods.items()},
+                            "auto": restore(y)}  # assessed by the shipped assessor, then restored
+                    for m, z in outs.items():
+                        acc[m].append((peak_signal_noise_ratio(x, z, data_range=1.0),
+                                       structural_similarity(x, z, data_range=1.0, channel_axis=2)))
+                table[f"{k}/{s}"] = {m: [float(np.mean([a[0] for a in v])), float(np.mean([a[1] for a in v]))]
+                                     for m, v in acc.items()}
+            print(set_name, k, {m: round(v[0], 2) for m, v in table[f"{k}/3"].items()}, flush=True)
+        out[set_name] = {"frames": int(len(idx)), "psnr_ssim": table}
+    return out
+
+
+# --- depth ---------------------------------------------------------------------------------------------------
+def eval_depth(severity: int = 3) -> dict:
+    from rtdepth.engine import load_any
+    from rtdepth.metrics.depth import depth_metrics
+
+    model_dir = Path(__file__).resolve().parents[1] / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+    model = load_any(str(model_dir))
+    fs = load_folder_frames(DATA / "test_indoor")
+    cl = load_restorer("classical")
+
+    def metrics(img: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
+        with torch.no_grad():
+            pred = model.predict(torch.from_numpy(img.transpose(2, 0, 1).copy())[None])[0, 0].numpy()
+        m = depth_metrics(pred, gt, min_depth=1e-3, max_depth=10.0)
+        return m["abs_rel"], m["d1"]
+
+    rows: dict = {}
+    clean = [metrics(f32(fs.images[i]), fs.depth[i]) for i in range(len(fs))]
+    clean_restored = [metrics(restore(f32(fs.images[i])), fs.depth[i]) for i in range(len(fs))]
+    rows["clean"] = {"input": np.mean(clean, 0).tolist(), "restored_auto": np.mean(clean_restored, 0).tolist()}
+    for k in DEGRADATIONS:
+        deg, auto, cla = [], [], []
+        for i in range(len(fs)):
+            x = f32(fs.images[i])
+            y = degrade(x, k, severity, 3000 + i, depth=fs.depth[i])
+            deg.append(metrics(y, fs.depth[i]))
+            auto.append(metrics(restore(y), fs.depth[i]))
+            cla.append(metrics(cl(y, QualityReport(0.4, one_hot(k), k, severity, "oracle")), fs.depth[i]))
+        rows[k] = {"degraded": np.mean(deg, 0).tolist(), "restored_auto": np.mean(auto, 0).tolist(),
+                   "restored_classical_oracle": np.mean(cla, 0).tolist()}
+        print("depth", k, {m: np.round(v, 3).tolist() for m, v in rows[k].items()}, flush=True)
+    return {"model": "speed_synth_indoor", "frames": len(fs), "severity": severity,
+            "protocol": "none, 1e-3..10 m, per-image mean", "rows": rows}
+
+
+# --- a degraded sequence (Table 2) ---------------------------------------------------------------------------
+SEQUENCE_PLAN = [("clean", 0), ("motion_blur", 0), ("low_light", 0), ("noise", 0), ("haze", 0)]
+
+
+def eval_sequence() -> dict:
+    """7-Scenes frames 300-399 in five segments of 20: clean, camera-motion blur (from the pose 5 frames
+    later, exposure = severity/5, severity 3..5), low light, noise, haze (severity 2..5, cycling)."""
+    fs = load_7scenes_frames(REAL, range(300, 405))
+    assessors = {"learned": load_assessor("learned"), "classical": load_assessor("classical")}
+    counts = {n: {k: 0 for k in LABELS} for n in assessors}
+    injected = {k: 0 for k in LABELS}
+    ms = {n: [] for n in assessors}
+    for j in range(100):
+        kind = SEQUENCE_PLAN[j // 20][0]
+        x = f32(fs.images[j])
+        if kind == "clean":
+            y = x
+        elif kind == "motion_blur":
+            sample = {"image": x.transpose(2, 0, 1), "depth": fs.depth[j][None], "K": fs.K[j], "pose": fs.pose[j],
+                      "meta": {}}
+            y = degrade_sample(sample, "motion_blur", 3 + j % 3, j, next_pose=fs.pose[j + 5])["image"].transpose(1, 2, 0)
+        else:
+            y = degrade(x, kind, 2 + j % 4, j, depth=fs.depth[j])
+        injected[kind] += 1
+        for n, a in assessors.items():
+            r = assess(np.ascontiguousarray(y), a)
+            counts[n][r.primary] += 1
+            ms[n].append(r.ms)
+    return {"frames": 100, "source": "7-Scenes frames 300-399", "injected": injected, "flagged": counts,
+            "ms_median": {n: float(np.median(v)) for n, v in ms.items()}}
+
+
+# --- tables --------------------------------------------------------------------------------------------------
+def tables(res: dict) -> str:
+    lines = []
+    if "assess" in res:
+        lines.append("### Assessment accuracy (primary label)\n")
+        lines.append("| frames | assessor | all severities | severity ≥ 3 (+ clean) | s1 | s2 | s3 | s4 | s5 | clean | severity MAE |")
+        lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        for set_name, d in res["assess"].items():
+            for name, v in d["assessors"].items():
+                b = v["acc_by_severity"]
+                lines.append(f"| {set_name} ({d['images']} images) | {name} | {v['acc_all']:.3f} | "
+                             f"**{v['acc_sev3plus']:.3f}** | " + " | ".join(f"{b[str(s)]:.2f}" for s in range(1, 6))
+                             + f" | {b['0']:.2f} | {v['severity_mae_when_correct']:.2f} |")
+        for set_name, d in res["assess"].items():
+            for name, v in d["assessors"].items():
+                lines.append(f"\nConfusion matrix, {set_name}, {name}, severity ≥ 3 and clean (rows: truth, "
+                             f"columns: predicted)\n")
+                lines.append("| truth \\ pred | " + " | ".join(LABELS) + " |")
+                lines.append("|---" * (len(LABELS) + 1) + "|")
+                for lab, row in zip(LABELS, v["confusion_sev3plus"]):
+                    lines.append(f"| {lab} | " + " | ".join(str(c) for c in row) + " |")
+    if "speed" in res:
+        lines.append("\n### Speed at 256×192, 1 thread (median ms)\n")
+        lines.append("| path | ms |")
+        lines.append("|---|---|")
+        for k, v in res["speed"].items():
+            if isinstance(v, float):
+                lines.append(f"| {k} | {v:.2f} |")
+    if "restore" in res:
+        for set_name, d in res["restore"].items():
+            lines.append(f"\n### Restoration, {set_name} ({d['frames']} frames): PSNR dB / SSIM\n")
+            lines.append("| kind | severity | degraded | classical (oracle report) | learned (oracle report) | auto (assessed) |")
+            lines.append("|---|---|---|---|---|---|")
+            for key, v in d["psnr_ssim"].items():
+                k, s = key.split("/")
+                cells = [f"{v[m][0]:.2f} / {v[m][1]:.3f}" for m in ("degraded", "classical", "learned", "auto")]
+                lines.append(f"| {k} | {s} | " + " | ".join(cells) + " |")
+    if "depth" in res:
+        d = res["depth"]
+        lines.append(f"\n### Depth of `{d['model']}` on {d['frames']} synthetic indoor test frames, severity "
+                     f"{d['severity']} (abs_rel ↓ / δ1 ↑, protocol {d['protocol']})\n")
+        lines.append("| input | degraded | restored (auto: assessed + restored) | restored (classical, oracle report) |")
+        lines.append("|---|---|---|---|")
+        c = d["rows"]["clean"]
+        lines.append(f"| clean | {c['input'][0]:.4f} / {c['input'][1]:.4f} (as is) | "
+                     f"{c['restored_auto'][0]:.4f} / {c['restored_auto'][1]:.4f} | — |")
+        for k in DEGRADATIONS:
+            v = d["rows"][k]
+            lines.append(f"| {k} | " + " | ".join(f"{v[m][0]:.4f} / {v[m][1]:.4f}" for m in
+                                                  ("degraded", "restored_auto", "restored_classical_oracle")) + " |")
+    if "sequence" in res:
+        d = res["sequence"]
+        lines.append(f"\n### Flagged frames on a degraded sequence ({d['source']}, {d['frames']} frames)\n")
+        lines.append("| category | injected | flagged (learned) | flagged (classical) |")
+        lines.append("|---|---|---|---|")
+        for k in LABELS:
+            lines.append(f"| {k} | {d['injected'][k]} | {d['flagged']['learned'][k]} | {d['flagged']['classical'][k]} |")
+        lines.append(f"| total | {d['frames']} | {d['frames']} | {d['frames']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sections", default="assess,speed,restore,depth,sequence")
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    path = a.out / "perception.json"
+    res = json.loads(path.read_text()) if path.is_file() else {}
+    res["meta"] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor() or
+                   platform.machine(), "cores": __import__("os").cpu_count(), "threads": 1,
+                   "command": "python benchmarks/perception.py --sections " + a.sections}
+    sets = held_out()
+    for sec in a.sections.split(","):
+        t0 = time.time()
+        if sec == "assess":
+            res["assess"] = eval_assessors(sets, {"learned": load_assessor("learned"),
+                                                  "classical": load_assessor("classical")})
+        elif sec == "speed":
+            res["speed"] = speed(sets)
+        elif sec == "restore":
+            res["restore"] = eval_restoration(sets)
+        elif sec == "depth":
+            res["depth"] = eval_depth()
+        elif sec == "sequence":
+            res["sequence"] = eval_sequence()
+        else:
+            raise SystemExit(f"unknown section {sec!r}")
+        res.setdefault("section_wall_s", {})[sec] = round(time.time() - t0, 1)
+        write_json_atomic(path, res)
+    (a.out / "perception_tables.md").write_text(tables(res))
+    print(tables(res))
+
+
+if __name__ == "__main__":
+    main()

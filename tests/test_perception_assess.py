@@ -1,0 +1,103 @@
+"""Assessment: classical estimators on hand-computable images, the report contract, and the shipped
+assessors' accuracy on a small fixed set of held-out frames (a regression guard)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rtdepth.data.synthetic import render_sequence
+from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degrade, load_assessor
+from rtdepth.perception import estimators as E
+from rtdepth.perception.learned import report_from_outputs
+
+
+def test_haar_hh_and_noise_sigma_by_hand():
+    block = np.array([[1.0, 2.0], [3.0, 8.0]], np.float32)
+    assert E.haar_hh(block)[0, 0] == pytest.approx((1 - 2 - 3 + 8) / 2)
+    rng = np.random.default_rng(0)
+    x = np.full((128, 128, 3), 0.5, np.float32) + rng.normal(0, 0.04, (128, 128, 3)).astype(np.float32)
+    assert E.noise_sigma(x) == pytest.approx(0.04, rel=0.05)
+    assert E.noise_sigma(np.full((32, 32, 3), 0.3, np.float32)) == 0.0
+
+
+def test_laplacian_variance_dark_channel_blockiness_anisotropy():
+    flat = np.full((64, 64, 3), 0.5, np.float32)
+    assert E.laplacian_variance(flat) == 0.0
+    img = np.zeros((40, 40, 3), np.float32)
+    img[..., 0] = 1.0
+    img[10, 10, 1:] = 0.0
+    img[20, 20] = [0.9, 0.7, 0.6]  # min channel 0.6 inside a 15×15 window of zeros
+    dc = E.dark_channel(img, 15)
+    assert dc.max() == 0.0
+    img2 = np.full((40, 40, 3), 0.6, np.float32)
+    img2[20, 20] = [0.9, 0.7, 0.2]
+    dc2 = E.dark_channel(img2, 5)
+    assert dc2[20, 20] == pytest.approx(0.2) and dc2[20, 23] == pytest.approx(0.6) and dc2[22, 22] == pytest.approx(0.2)
+    # an 8×8 block pattern: every jump sits on a block boundary
+    blocks = np.kron(np.random.default_rng(1).random((8, 8)), np.ones((8, 8))).astype(np.float32)
+    ramp = np.linspace(0, 1, 64, dtype=np.float32)[None].repeat(64, 0)
+    assert E.blockiness(np.dstack([blocks] * 3)) > 10
+    assert E.blockiness(np.dstack([ramp] * 3)) == pytest.approx(1.0, abs=1e-3)
+    stripes = np.tile((np.arange(64) % 6 < 3).astype(np.float32), (64, 1))  # varies along x only
+    assert E.blur_anisotropy(np.dstack([stripes] * 3)) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_report_contract():
+    r = report_from_outputs(np.array([5.0] + [0.0] * 7), 2.0, "t", 1.0)
+    assert r.primary == "clean" and r.severity == 0 and sum(r.probs.values()) == pytest.approx(1.0)
+    assert r.score == pytest.approx(1 - (1 - r.probs["clean"]) * 2 / 5)
+    d = r.to_dict()
+    assert set(d) == {"score", "probs", "primary", "severity", "source", "ms", "details"}
+    assert QualityReport.from_dict(d).primary == "clean"
+    with pytest.raises(ValueError, match="severity"):
+        QualityReport(0.5, {}, "noise", 0, "x")
+    with pytest.raises(ValueError, match="primary"):
+        QualityReport(0.5, {}, "fog", 1, "x")
+
+
+@pytest.fixture(scope="module")
+def fixed_set():
+    """4 held-out synthetic frames (seed 4242, never used in training) × (clean + 7 kinds at severity 4)."""
+    frames = list(render_sequence("indoor", 2, (192, 256), seed=4242)) + list(render_sequence("outdoor", 2, (192, 256), seed=4243))
+    items = []
+    for i, f in enumerate(frames):
+        x = f.rgb.astype(np.float32) / 255
+        items.append(("clean", x))
+        items += [(k, degrade(x, k, 4, 77 + i, depth=f.depth)) for k in DEGRADATIONS]
+    return items
+
+
+def _accuracy(items, assessor) -> float:
+    return float(np.mean([assess(x, assessor).primary == k for k, x in items]))
+
+
+def test_learned_assessor_accuracy_regression_guard(fixed_set):
+    acc = _accuracy(fixed_set, load_assessor("learned"))
+    assert acc >= 0.85, acc
+
+
+def test_classical_assessor_accuracy_regression_guard(fixed_set):
+    acc = _accuracy(fixed_set, load_assessor("classical"))
+    assert acc >= 0.55, acc
+
+
+def test_onnx_runtime_matches_pytorch(fixed_set):
+    ort_a, torch_a = load_assessor("learned"), load_assessor("learned", backend="torch")
+    for _, x in fixed_set[:6]:
+        lo, so = ort_a.raw(x)
+        lt, st = torch_a.raw(x)
+        np.testing.assert_allclose(lo, lt, atol=1e-3)
+        assert so == pytest.approx(st, abs=1e-3)
+
+
+def test_assess_accepts_uint8_any_size_and_names_bad_input():
+    rng = np.random.default_rng(0)
+    img = (rng.random((120, 160, 3)) * 255).astype(np.uint8)
+    r = assess(img)
+    assert r.primary in LABELS and 0 <= r.score <= 1 and r.ms > 0 and r.source == "learned/onnxruntime"
+    with pytest.raises(ValueError, match=r"\[H,W,3\]"):
+        assess(np.zeros((10, 10), np.uint8))
+    with pytest.raises(ValueError, match="unknown assessor 'oracle'"):
+        assess(img, "oracle")
