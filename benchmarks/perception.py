@@ -123,7 +123,7 @@ def speed(sets: dict[str, FrameSet]) -> dict:
 
 
 # --- restoration ---------------------------------------------------------------------------------------------
-def eval_restoration(sets: dict[str, FrameSet], per_set: int = 8) -> dict:
+def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6) -> dict:
     methods = {"classical": load_restorer("classical"), "learned": load_restorer("learned")}
     out = {}
     for set_name, fs in sets.items():

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import cv2
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -56,22 +55,22 @@ def test_assess_json_counts_and_failed_file(dataset, tmp_path):
     assert "cannot decode" in d["errors"][0]
 
 
-def test_restore_writes_images_and_passes_clean_ones_unchanged(tmp_path):
-    # a noisy frame and a frame the classical assessor calls clean
-    rng = np.random.default_rng(0)
-    base = cv2.GaussianBlur(rng.random((96, 128, 3)).astype(np.float32), (0, 0), 1.2)
-    base = (0.2 + 0.6 * (base - base.min()) / (base.max() - base.min()))
-    noisy = np.clip(base + rng.normal(0, 0.08, base.shape), 0, 1)
+def test_restore_writes_images_and_passes_clean_ones_unchanged(dataset, tmp_path):
+    # a synthetic frame the classical assessor calls clean, and the same frame with sensor noise
+    name = sorted((dataset / "rgb").glob("*.png"))[0]
+    base = read_rgb(name).astype(np.float32) / 255
+    noisy = np.clip(base + np.random.default_rng(0).normal(0, 0.08, base.shape), 0, 1)
     src = tmp_path / "in"
     write_rgb(src / "noisy.png", (noisy * 255 + 0.5).astype(np.uint8))
-    write_rgb(src / "sharp.png", (base * 255 + 0.5).astype(np.uint8))
+    write_rgb(src / "sharp.png", read_rgb(name))
     out = tmp_path / "out"
     r = runner.invoke(app, ["restore", str(src), "--out", str(out), "--assessor", "classical", "--method", "classical",
                             "--no-progress"])
     assert r.exit_code == 0, r.output
+    assert "1 image(s) restored, 1 clean passed through unchanged" in r.output
     rec = {i["name"]: i for i in json.loads((out / "restore.json").read_text())["images"]}
     assert rec["noisy"]["report"]["primary"] == "noise" and rec["noisy"]["restored"]
+    assert rec["sharp"]["report"]["primary"] == "clean" and not rec["sharp"]["restored"]
     restored = read_rgb(out / "noisy.png").astype(np.float32) / 255
-    assert np.abs(restored - base).mean() < np.abs(noisy - base).mean()
-    if not rec["sharp"]["restored"]:
-        np.testing.assert_array_equal(read_rgb(out / "sharp.png"), read_rgb(src / "sharp.png"))
+    assert np.abs(restored - base).mean() < 0.6 * np.abs(noisy - base).mean()
+    np.testing.assert_array_equal(read_rgb(out / "sharp.png"), read_rgb(name))

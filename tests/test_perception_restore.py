@@ -12,6 +12,7 @@ from rtdepth.perception import DEGRADATIONS, QualityReport, degrade, load_restor
 from rtdepth.perception import classical_restore as C
 from rtdepth.perception.degradations import convolve, disk_kernel, line_kernel
 from rtdepth.perception.report import one_hot
+from rtdepth.perception.restoration import AUTO_METHOD
 
 
 @pytest.fixture(scope="module")
@@ -25,9 +26,18 @@ def _oracle(kind: str, severity: int) -> QualityReport:
     return QualityReport(1 - severity / 5, one_hot(kind), kind, severity, "oracle")
 
 
-@pytest.mark.parametrize("method", ["classical", "learned"])
+@pytest.mark.parametrize("method", ["classical", "auto"])
 @pytest.mark.parametrize("kind", DEGRADATIONS)
 def test_restoration_improves_psnr_on_each_kind(frames, kind, method):
+    _check_gain(frames, kind, method)
+
+
+@pytest.mark.parametrize("kind", [k for k, m in AUTO_METHOD.items() if m == "learned"])
+def test_learned_restorer_improves_psnr_where_auto_uses_it(frames, kind):
+    _check_gain(frames, kind, "learned")
+
+
+def _check_gain(frames, kind, method):
     gains = []
     for i, f in enumerate(frames):
         x = f.rgb.astype(np.float32) / 255

@@ -27,9 +27,11 @@ def _check_backend(backend: str) -> str:
 
 
 def to_work_size(image: np.ndarray) -> np.ndarray:
-    """The assessor sees the working resolution (192×256): area-resize anything else."""
+    """The assessor sees the working resolution (192×256): larger frames are area-resized to it (as the real
+    training frames were); smaller ones are assessed at their own size (the network is fully convolutional
+    with global pooling; upsampling would add blur)."""
     h, w = WORK_SIZE
-    if image.shape[:2] == (h, w):
+    if image.shape[0] <= h and image.shape[1] <= w:
         return image
     return cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
 

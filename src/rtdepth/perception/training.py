@@ -128,7 +128,7 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
         state["step"] = step + 1
         if state["step"] % log_every == 0 or state["step"] == steps:
             state["wall_s"] = wall0 + time.time() - t0
-            state["log"].append({"step": state["step"], "loss": float(loss), "acc": acc, "wall_s": state["wall_s"]})
+            state["log"].append({"step": state["step"], "loss": float(loss.detach()), "acc": acc, "wall_s": state["wall_s"]})
             print(json.dumps(state["log"][-1]), flush=True)
             torch.save({"model": net.state_dict(), "opt": opt.state_dict(), "state": state}, ckpt_path)
     state["wall_s"] = wall0 + time.time() - t0
