@@ -91,21 +91,24 @@ def summarise(rows, name: str) -> dict:
 
 
 # --- speed ---------------------------------------------------------------------------------------------------
-def timeit(fn, n: int = 50, warm: int = 5) -> float:
+def timeit(fn, n: int = 50, warm: int = 5) -> dict[str, float]:
+    """Median wall and CPU (process) time in ms. With one thread the CPU time is what the frame costs; the
+    wall time adds the waiting for a core on a shared machine."""
     for _ in range(warm):
         fn()
-    ts = []
+    wall, cpu = [], []
     for _ in range(n):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(ts)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"wall_ms": 1e3 * statistics.median(wall), "cpu_ms": 1e3 * statistics.median(cpu)}
 
 
 def speed(sets: dict[str, FrameSet]) -> dict:
     torch.set_num_threads(1)
     x = f32(sets["synthetic"].images[0])
-    res = {"size": "256x192", "threads": 1}
+    res = {"size": "256x192", "threads": 1, "load_average": list(__import__("os").getloadavg())}
     for name, a in [("learned/onnxruntime", load_assessor("learned")),
                     ("learned/torch", load_assessor("learned", backend="torch")),
                     ("classical", load_assessor("classical"))]:
@@ -190,7 +193,7 @@ SEQUENCE_PLAN = [("clean", 0), ("motion_blur", 0), ("low_light", 0), ("noise", 0
 def eval_sequence() -> dict:
     """7-Scenes frames 300-399 in five segments of 20: clean, camera-motion blur (from the pose 5 frames
     later, exposure = severity/5, severity 3..5), low light, noise, haze (severity 2..5, cycling)."""
-    fs = load_7scenes_frames(REAL, range(300, 405))
+    fs = load_7scenes_frames(REAL, range(300, 400))
     assessors = {"learned": load_assessor("learned"), "classical": load_assessor("classical")}
     counts = {n: {k: 0 for k in LABELS} for n in assessors}
     injected = {k: 0 for k in LABELS}
@@ -238,11 +241,12 @@ def tables(res: dict) -> str:
                     lines.append(f"| {lab} | " + " | ".join(str(c) for c in row) + " |")
     if "speed" in res:
         lines.append("\n### Speed at 256×192, 1 thread (median ms)\n")
-        lines.append("| path | ms |")
-        lines.append("|---|---|")
+        lines.append(f"Load average during the run: {res['speed'].get('load_average')}\n")
+        lines.append("| path | CPU ms (median) | wall ms (median) |")
+        lines.append("|---|---|---|")
         for k, v in res["speed"].items():
-            if isinstance(v, float):
-                lines.append(f"| {k} | {v:.2f} |")
+            if isinstance(v, dict):
+                lines.append(f"| {k} | {v['cpu_ms']:.2f} | {v['wall_ms']:.2f} |")
     if "restore" in res:
         for set_name, d in res["restore"].items():
             lines.append(f"\n### Restoration, {set_name} ({d['frames']} frames): PSNR dB / SSIM\n")

@@ -22,8 +22,8 @@ METHODS = ("auto", "classical", "learned", "none")
 
 #: kind -> the method ``auto`` uses (from docs/PERCEPTION.md's restoration table, mean PSNR over severities)
 AUTO_METHOD: dict[str, str] = {
-    "noise": "learned", "motion_blur": "classical", "defocus": "classical", "low_light": "learned",
-    "haze": "learned", "rain": "learned", "jpeg": "classical",
+    "noise": "classical", "motion_blur": "classical", "defocus": "classical", "low_light": "classical",
+    "haze": "learned", "rain": "classical", "jpeg": "classical",
 }
 _CACHE: dict[tuple[Any, ...], Restorer] = {}
 
