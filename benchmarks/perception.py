@@ -126,13 +126,14 @@ def speed(sets: dict[str, FrameSet]) -> dict:
 
 
 # --- restoration ---------------------------------------------------------------------------------------------
-def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6) -> dict:
+def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6, kinds=DEGRADATIONS, previous=None) -> dict:
+    """PSNR/SSIM per kind and severity; with ``previous``, only ``kinds`` are recomputed and merged."""
     methods = {"classical": load_restorer("classical"), "learned": load_restorer("learned")}
-    out = {}
+    out = previous or {}
     for set_name, fs in sets.items():
         idx = np.linspace(0, len(fs) - 1, per_set).astype(int)
-        table: dict = {}
-        for k in DEGRADATIONS:
+        table: dict = out.get(set_name, {}).get("psnr_ssim", {})
+        for k in kinds:
             for s in range(1, 6):
                 acc = {m: [] for m in ("degraded", "classical", "learned", "auto")}
                 for i in idx:
@@ -152,7 +153,7 @@ def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6) -> dict:
 
 
 # --- depth ---------------------------------------------------------------------------------------------------
-def eval_depth(severity: int = 3) -> dict:
+def eval_depth(severity: int = 3, kinds=DEGRADATIONS, previous=None) -> dict:
     from rtdepth.engine import load_any
     from rtdepth.metrics.depth import depth_metrics
 
@@ -167,11 +168,11 @@ def eval_depth(severity: int = 3) -> dict:
         m = depth_metrics(pred, gt, min_depth=1e-3, max_depth=10.0)
         return m["abs_rel"], m["d1"]
 
-    rows: dict = {}
+    rows: dict = dict(previous["rows"]) if previous else {}
     clean = [metrics(f32(fs.images[i]), fs.depth[i]) for i in range(len(fs))]
     clean_restored = [metrics(restore(f32(fs.images[i])), fs.depth[i]) for i in range(len(fs))]
     rows["clean"] = {"input": np.mean(clean, 0).tolist(), "restored_auto": np.mean(clean_restored, 0).tolist()}
-    for k in DEGRADATIONS:
+    for k in kinds:
         deg, auto, cla = [], [], []
         for i in range(len(fs)):
             x = f32(fs.images[i])
@@ -284,6 +285,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sections", default="assess,speed,restore,depth,sequence")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    ap.add_argument("--kinds", default=",".join(DEGRADATIONS),
+                    help="restore/depth sections: recompute only these kinds, merging into the existing JSON")
     a = ap.parse_args()
     torch.set_num_threads(1)
     path = a.out / "perception.json"
@@ -291,6 +294,7 @@ def main() -> None:
     res["meta"] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor() or
                    platform.machine(), "cores": __import__("os").cpu_count(), "threads": 1,
                    "command": "python benchmarks/perception.py --sections " + a.sections}
+    res.setdefault("commands", []).append(res["meta"]["command"] + (f" --kinds {a.kinds}" if a.kinds != ",".join(DEGRADATIONS) else ""))
     sets = held_out()
     for sec in a.sections.split(","):
         t0 = time.time()
@@ -300,9 +304,11 @@ def main() -> None:
         elif sec == "speed":
             res["speed"] = speed(sets)
         elif sec == "restore":
-            res["restore"] = eval_restoration(sets)
+            kinds = tuple(a.kinds.split(","))
+            res["restore"] = eval_restoration(sets, kinds=kinds, previous=res.get("restore") if kinds != DEGRADATIONS else None)
         elif sec == "depth":
-            res["depth"] = eval_depth()
+            kinds = tuple(a.kinds.split(","))
+            res["depth"] = eval_depth(kinds=kinds, previous=res.get("depth") if kinds != DEGRADATIONS else None)
         elif sec == "sequence":
             res["sequence"] = eval_sequence()
         else:

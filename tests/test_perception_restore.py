@@ -12,7 +12,7 @@ from rtdepth.perception import DEGRADATIONS, QualityReport, degrade, load_restor
 from rtdepth.perception import classical_restore as C
 from rtdepth.perception.degradations import convolve, disk_kernel, line_kernel
 from rtdepth.perception.report import one_hot
-from rtdepth.perception.restoration import AUTO_METHOD
+from rtdepth.perception.restoration import AUTO_METHOD, DECONVOLVED
 
 
 @pytest.fixture(scope="module")
@@ -26,10 +26,25 @@ def _oracle(kind: str, severity: int) -> QualityReport:
     return QualityReport(1 - severity / 5, one_hot(kind), kind, severity, "oracle")
 
 
-@pytest.mark.parametrize("method", ["classical", "auto"])
 @pytest.mark.parametrize("kind", DEGRADATIONS)
-def test_restoration_improves_psnr_on_each_kind(frames, kind, method):
-    _check_gain(frames, kind, method)
+def test_restoration_improves_psnr_on_each_kind(frames, kind):
+    _check_gain(frames, kind, "classical")
+
+
+@pytest.mark.parametrize("kind", DEGRADATIONS)
+def test_assess_then_restore_pipeline_helps_or_abstains(frames, kind):
+    """The whole front-end (shipped assessor → ``auto``): a gain on every kind it restores, and never a
+    loss where it abstains (an unconfident blur report)."""
+    gains = []
+    for i, f in enumerate(frames):
+        x = f.rgb.astype(np.float32) / 255
+        y = degrade(x, kind, 4, 11 + i, depth=f.depth)
+        z = restore(y)
+        gains.append(psnr(x, z, data_range=1) - psnr(x, y, data_range=1))
+    if kind in DECONVOLVED:
+        assert min(gains) > -0.05, gains
+    else:
+        assert np.mean(gains) > 0.05, gains
 
 
 # the kinds where the shipped learned restorer gains on held-out frames (docs/PERCEPTION.md); it does not

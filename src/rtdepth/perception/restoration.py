@@ -2,7 +2,8 @@
 
 Methods: ``classical`` (the per-kind restorers of :mod:`classical_restore`), ``learned`` (the shipped
 all-in-one restorer conditioned on the report), ``auto`` (per kind, the method in ``AUTO_METHOD``: the one
-that restored better on the held-out frames of ``benchmarks/perception.py``), ``none``.
+that restored better on the held-out frames of ``benchmarks/perception.py``; blur is deconvolved only
+on a confident report, see ``DECONVOLVED``), ``none``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,11 @@ AUTO_METHOD: dict[str, str] = {
     "noise": "classical", "motion_blur": "classical", "defocus": "classical", "low_light": "classical",
     "haze": "learned", "rain": "classical", "jpeg": "classical",
 }
+#: kinds restored by deconvolution: a wrong kernel (motion taken for defocus, an overestimated length or
+#: radius) rings and loses PSNR, so ``auto`` deconvolves only when the report is confident,
+#: ``p(primary) >= DECONVOLVE_CONFIDENCE``, and otherwise leaves the frame as it is (docs/PERCEPTION.md)
+DECONVOLVED = ("motion_blur", "defocus")
+DECONVOLVE_CONFIDENCE = 0.6
 _CACHE: dict[tuple[Any, ...], Restorer] = {}
 
 
@@ -68,6 +74,9 @@ def restore(image: np.ndarray, report: QualityReport | None = None, method: str 
     if not isinstance(report, QualityReport):
         raise TypeError(f"report must be a QualityReport, got {type(report).__name__}")
     if report.clean or method == "none":
+        return image.copy()
+    if (method == "auto" and restorer is None and report.primary in DECONVOLVED
+            and report.probs.get(report.primary, 0.0) < DECONVOLVE_CONFIDENCE):
         return image.copy()
     if restorer is None:
         chosen = AUTO_METHOD.get(report.primary, "classical") if method == "auto" else method

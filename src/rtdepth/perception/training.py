@@ -22,7 +22,7 @@ import torch
 from torch.nn import functional as F
 
 from ..utils import write_json_atomic
-from .degradations import DEGRADATIONS, LABELS, degrade
+from .degradations import LABELS, degrade
 from .frames import FrameSet, load_7scenes_frames, load_folder_frames
 from .modelio import save_net
 from .nets import COND_DIM, AssessorNet, RestorerNet
