@@ -54,8 +54,8 @@ def depth_to_points(depth: np.ndarray, K: np.ndarray, rgb: np.ndarray | None = N
     return pts, cols
 
 
-def write_ply(path: str | os.PathLike, points: np.ndarray, colors: np.ndarray | None = None) -> None:
-    """Write points ``[N,3]`` (and uint8 colours ``[N,3]``) as binary little-endian PLY, atomically."""
+def encode_ply(points: np.ndarray, colors: np.ndarray | None = None) -> bytes:
+    """Points ``[N,3]`` (and uint8 colours ``[N,3]``) as the bytes of a binary little-endian PLY file."""
     points = np.asarray(points, dtype=np.float32)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"points must be [N,3], got shape {points.shape}")
@@ -74,10 +74,15 @@ def write_ply(path: str | os.PathLike, points: np.ndarray, colors: np.ndarray | 
     data["x"], data["y"], data["z"] = points[:, 0], points[:, 1], points[:, 2]
     if colors is not None:
         data["red"], data["green"], data["blue"] = colors[:, 0], colors[:, 1], colors[:, 2]
+    return ("\n".join(header) + "\n").encode("ascii") + data.tobytes()
+
+
+def write_ply(path: str | os.PathLike, points: np.ndarray, colors: np.ndarray | None = None) -> None:
+    """Write points ``[N,3]`` (and uint8 colours ``[N,3]``) as binary little-endian PLY, atomically."""
+    body = encode_ply(points, colors)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            f.write(("\n".join(header) + "\n").encode("ascii"))
-            f.write(data.tobytes())
+            f.write(body)
 
 
 def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:

@@ -1,0 +1,42 @@
+"""``rtdepth serve MODEL_OR_ROUTER... [--host 127.0.0.1 --port 8000]``: the depth service and the web page."""
+
+from __future__ import annotations
+
+from typing import List
+
+import typer
+
+from .app import app
+from .console import fail, info
+
+
+@app.command("serve")
+def serve_command(
+    models: List[str] = typer.Argument(..., help="model folders, run folders, ONNX files/artifacts or routers; "
+                                                 "NAME=PATH names one (the first is the default)"),
+    host: str = typer.Option("127.0.0.1", "--host", help="address to listen on (0.0.0.0: every interface)"),
+    port: int = typer.Option(8000, "--port", min=0, max=65535),
+    workers: int = typer.Option(1, "--workers", min=1, help="inference threads"),
+    queue: int = typer.Option(32, "--queue", min=0, help="requests that may wait for a worker (then 503)"),
+    max_upload_mb: float = typer.Option(20.0, "--max-upload-mb", min=0.001, help="largest upload, MiB"),
+    max_pixels: int = typer.Option(4096 * 4096, "--max-pixels", min=1, help="largest image, pixels"),
+    log_level: str = typer.Option("info", "--log-level", help="uvicorn log level"),
+) -> None:
+    """Serve REST (/v1/depth, /v1/pointcloud, /v1/models, /healthz), a WebSocket (/v1/stream) and the page (/)."""
+    try:
+        from ..serve import ModelSet, ServeConfig, create_app, serve_forever
+    except ImportError as err:
+        fail(f"the service needs the 'serve' extra (pip install 'rtdepth[serve]'): {err}")
+    try:
+        config = ServeConfig(max_upload_bytes=int(max_upload_mb * 1024 * 1024), max_pixels=max_pixels,
+                             workers=workers, queue=queue)
+        loaded = ModelSet(models)
+        application = create_app(loaded, config)
+    except (ValueError, FileNotFoundError) as err:
+        fail(err)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    info(f"serving {', '.join(loaded.names())} on http://{shown}:{port}  (page: /, API docs: /docs; Ctrl-C stops)")
+    try:
+        serve_forever(application, config, host, port, log_level=log_level)
+    except OSError as err:
+        fail(err)

@@ -1,0 +1,131 @@
+"""Optional panels: the perception layer (quality report, restoration) and the router's chosen expert.
+
+``rtdepth.perception`` and ``rtdepth.route`` are lower layers that may be absent from an install; they are
+imported lazily, once, and their functions are called defensively (a failure becomes a message in the
+response, never a failed depth request). Results are converted to JSON-safe values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+
+def _import(name: str) -> tuple[Any, str | None]:
+    try:
+        return importlib.import_module(name), None
+    except ImportError as err:
+        return None, f"{name} is not installed ({err})"
+
+
+def jsonable(value: Any, depth: int = 0) -> Any:
+    """A JSON-safe copy: dataclasses/mappings/sequences recursively, NumPy/torch scalars to numbers."""
+    if depth > 6:
+        return str(value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
+    elif hasattr(value, "to_dict") and callable(value.to_dict):
+        value = value.to_dict()
+    if isinstance(value, dict):
+        return {str(k): jsonable(v, depth + 1) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v, depth + 1) for v in value[:64]]
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy()
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist(), depth + 1) if value.size <= 64 else f"array{list(value.shape)}"
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(float(value)) else None
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    return str(value)
+
+
+def _call_image_fn(fn: Callable[..., Any], rgb: np.ndarray) -> Any:
+    """Call ``fn`` with a uint8 RGB array, falling back to a float ``[3,H,W]`` tensor in [0, 1]."""
+    try:
+        return fn(rgb)
+    except (TypeError, ValueError, AttributeError):
+        return fn(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div(255.0))
+
+
+def _to_rgb(img: Any, like: np.ndarray) -> np.ndarray:
+    """A restored image back to uint8 ``[H,W,3]`` RGB (accepts the same kinds of images it was given)."""
+    if isinstance(img, tuple):
+        img = img[0]
+    if isinstance(img, dict):
+        img = img.get("image", img.get("rgb"))
+    if isinstance(img, torch.Tensor):
+        t = img.detach().cpu().float()
+        if t.ndim == 4:
+            t = t[0]
+        img = (t.clamp(0, 1).permute(1, 2, 0).numpy() * 255.0 + 0.5).astype(np.uint8)
+    img = np.asarray(img)
+    if img.dtype != np.uint8:
+        img = (np.clip(img.astype(np.float64), 0, 1) * 255.0 + 0.5).astype(np.uint8)
+    if img.shape != like.shape:
+        raise ValueError(f"restoration returned an image of shape {img.shape}, expected {like.shape}")
+    return img
+
+
+class Extras:
+    """What the optional layers offer, and safe calls into them."""
+
+    def __init__(self) -> None:
+        self.perception, self.perception_reason = _import("rtdepth.perception")
+        self.route, self.route_reason = _import("rtdepth.route")
+        self._assess = getattr(self.perception, "assess", None) if self.perception else None
+        self._restore = getattr(self.perception, "restore", None) if self.perception else None
+        if self.perception and not (callable(self._assess) or callable(self._restore)):
+            self.perception_reason = "rtdepth.perception has no assess()/restore()"
+
+    @property
+    def can_assess(self) -> bool:
+        return callable(self._assess)
+
+    @property
+    def can_restore(self) -> bool:
+        return callable(self._restore)
+
+    def capabilities(self) -> dict[str, Any]:
+        return {"perception": {"assess": self.can_assess, "restore": self.can_restore,
+                               "reason": None if self.can_assess or self.can_restore else self.perception_reason},
+                "route": {"available": self.route is not None, "reason": self.route_reason}}
+
+    def assess(self, rgb: np.ndarray) -> dict[str, Any] | None:
+        """The quality report of a frame, or ``{"error": ...}``; ``None`` when perception is absent."""
+        if not self.can_assess:
+            return None
+        try:
+            report = jsonable(_call_image_fn(self._assess, rgb))
+        except Exception as err:  # noqa: BLE001 - an optional panel must not fail the depth request
+            return {"error": f"assess failed: {type(err).__name__}: {err}"}
+        return report if isinstance(report, dict) else {"report": report}
+
+    def restore(self, rgb: np.ndarray) -> tuple[np.ndarray, str | None]:
+        """``(restored or original image, error or None)``."""
+        if not self.can_restore:
+            return rgb, "restoration is not available (rtdepth.perception is not installed)"
+        try:
+            return _to_rgb(_call_image_fn(self._restore, rgb), rgb), None
+        except Exception as err:  # noqa: BLE001
+            return rgb, f"restore failed: {type(err).__name__}: {err}"
+
+    @staticmethod
+    def decide(model: Any, rgb: np.ndarray) -> dict[str, Any] | None:
+        """A router's decision for the frame (the chosen expert), or ``None`` for a plain model."""
+        decide = getattr(model, "decide", None)
+        if not callable(decide):
+            return None
+        try:
+            decision = jsonable(_call_image_fn(decide, rgb))
+        except Exception as err:  # noqa: BLE001
+            return {"error": f"router.decide failed: {type(err).__name__}: {err}"}
+        return decision if isinstance(decision, dict) else {"expert": decision}

@@ -1,0 +1,81 @@
+"""Running the app under uvicorn: in the foreground (``rtdepth serve``) or in a thread (tests, benchmarks).
+
+uvicorn handles SIGINT/SIGTERM gracefully: it stops accepting connections, lets requests in flight finish
+(up to ``ServeConfig.shutdown_timeout`` seconds), closes WebSockets with code 1012, then runs the app's
+shutdown, which waits for the inference threads.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from typing import Any
+
+import uvicorn
+
+from .config import ServeConfig
+
+
+def bind_socket(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
+    """A listening TCP socket (``port=0``: a free port chosen by the OS, no race with other processes)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as err:
+        sock.close()
+        raise OSError(f"cannot listen on {host}:{port}: {err.strerror or err}") from None
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
+def make_server(app: Any, config: ServeConfig, log_level: str = "warning") -> uvicorn.Server:
+    return uvicorn.Server(uvicorn.Config(app, log_level=log_level, access_log=log_level in ("info", "debug"),
+                                         timeout_graceful_shutdown=config.shutdown_timeout,
+                                         ws_max_size=config.max_upload_bytes + 1024, lifespan="on"))
+
+
+def serve_forever(app: Any, config: ServeConfig, host: str = "127.0.0.1", port: int = 8000,
+                  log_level: str = "info") -> None:
+    """Serve ``app`` on ``host:port`` until SIGINT/SIGTERM."""
+    sock = bind_socket(host, port)
+    make_server(app, config, log_level).run(sockets=[sock])
+
+
+class ServerThread:
+    """``with ServerThread(app, config) as url:`` — a real uvicorn server on 127.0.0.1 in a daemon thread."""
+
+    def __init__(self, app: Any, config: ServeConfig | None = None, host: str = "127.0.0.1", port: int = 0):
+        self.config = config or getattr(getattr(app, "state", None), "config", None) or ServeConfig()
+        self.sock = bind_socket(host, port)
+        self.host, self.port = self.sock.getsockname()[:2]
+        self.server = make_server(app, self.config)
+        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True,
+                                       name="rtdepth-serve")
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def start(self, timeout: float = 30.0) -> str:
+        self.thread.start()
+        deadline = time.monotonic() + timeout
+        while not self.server.started:
+            if not self.thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError(f"the server did not start on {self.url}")
+            time.sleep(0.02)
+        return self.url
+
+    def stop(self, timeout: float = 30.0) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout)
+        self.sock.close()
+
+    def __enter__(self) -> str:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
