@@ -40,3 +40,5 @@ def serve_command(
         serve_forever(application, config, host, port, log_level=log_level)
     except OSError as err:
         fail(err)
+    stats = application.state.pool.stats()
+    info(f"stopped: {stats['served']} request(s) served, {stats['rejected']} refused as busy")

@@ -7,10 +7,12 @@ shutdown, which waits for the inference threads.
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import socket
 import threading
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import uvicorn
 
@@ -32,8 +34,27 @@ def bind_socket(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
     return sock
 
 
+class _Server(uvicorn.Server):
+    """uvicorn's server, except that SIGINT/SIGTERM end ``run()`` normally after the graceful shutdown
+    (uvicorn re-raises the signal afterwards, which would make ``rtdepth serve`` die by it instead of
+    reporting and exiting 0)."""
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Iterator[None]:
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        handled = (signal.SIGINT, signal.SIGTERM)
+        original = {sig: signal.signal(sig, self.handle_exit) for sig in handled}
+        try:
+            yield
+        finally:
+            for sig, handler in original.items():
+                signal.signal(sig, handler)
+
+
 def make_server(app: Any, config: ServeConfig, log_level: str = "warning") -> uvicorn.Server:
-    return uvicorn.Server(uvicorn.Config(app, log_level=log_level, access_log=log_level in ("info", "debug"),
+    return _Server(uvicorn.Config(app, log_level=log_level, access_log=log_level in ("info", "debug"),
                                          timeout_graceful_shutdown=config.shutdown_timeout,
                                          ws_max_size=config.max_upload_bytes + 1024, lifespan="on"))
 

@@ -1,0 +1,403 @@
+"""The depth service over real HTTP: a uvicorn server on 127.0.0.1 (a thread, and the CLI in a subprocess),
+httpx and websockets clients; every endpoint, every kind of bad input, the bounded pool, graceful shutdown."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+httpx = pytest.importorskip("httpx", reason="the serve extra (httpx) is not installed")
+pytest.importorskip("fastapi", reason="the serve extra (fastapi) is not installed")
+ws_client = pytest.importorskip("websockets.sync.client", reason="websockets (uvicorn[standard]) is not installed")
+
+from rtdepth.engine.colormap import colorize  # noqa: E402
+from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
+from rtdepth.engine.ply import read_ply  # noqa: E402
+from rtdepth.serve import ServeConfig, ServerThread, create_app  # noqa: E402
+from rtdepth.serve.server import bind_socket  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+LIMITS = ServeConfig(max_upload_bytes=300_000, max_pixels=400_000, max_side=1500, workers=1, queue=8)
+
+
+def _encode(rgb: np.ndarray, ext: str = ".png") -> bytes:
+    ok, buf = cv2.imencode(ext, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    assert ok
+    return buf.tobytes()
+
+
+@pytest.fixture(scope="module")
+def image() -> np.ndarray:
+    """A smooth 150x100 test picture (not the model's native 256x192, so resizing back is exercised)."""
+    y, x = np.mgrid[0:100, 0:150]
+    rgb = np.stack([x * 1.6, y * 2.4, 255 - x * 1.2], -1)
+    rgb[30:70, 40:90] = (200, 60, 40)
+    return np.clip(rgb, 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def png(image) -> bytes:
+    return _encode(image)
+
+
+@pytest.fixture(scope="module")
+def server():
+    app = create_app([f"speed={MODEL}", f"speed_b={MODEL}"], LIMITS)
+    with ServerThread(app) as url:
+        with httpx.Client(base_url=url, timeout=60) as client:
+            yield url, client
+
+
+@pytest.fixture(scope="module")
+def reference(image) -> np.ndarray:
+    """The depth computed in-process from the same weights (independent of the HTTP path)."""
+    model = load_any(MODEL)
+    x = torch.from_numpy(image).permute(2, 0, 1).float() / 255.0
+    return infer_images(model, [x])[0][0].numpy()
+
+
+def test_healthz_and_models(server):
+    _, c = server
+    h = c.get("/healthz").json()
+    assert h["status"] == "ok" and h["models"] == ["speed", "speed_b"]
+    assert h["pool"]["capacity"] == LIMITS.workers + LIMITS.queue
+    m = c.get("/v1/models").json()
+    assert m["default"] == "speed" and [x["name"] for x in m["models"]] == ["speed", "speed_b"]
+    first = m["models"][0]
+    assert first["kind"] == "speed" and first["input_size"] == {"height": 192, "width": 256}
+    assert (first["min_depth"], first["max_depth"]) == (0.1, 10.0) and first["default"] is True
+    assert m["limits"]["max_upload_bytes"] == LIMITS.max_upload_bytes
+    assert set(m["capabilities"]) == {"perception", "route"}
+
+
+def test_openapi_docs(server):
+    _, c = server
+    assert c.get("/docs").status_code == 200
+    spec = c.get("/openapi.json").json()
+    assert {"/v1/depth", "/v1/pointcloud", "/v1/models", "/healthz"} <= set(spec["paths"])
+    body = spec["paths"]["/v1/depth"]["post"]["requestBody"]["content"]
+    assert "multipart/form-data" in body and "image/png" in body
+
+
+def test_depth_formats_agree_with_in_process_inference(server, png, reference):
+    _, c = server
+    r = c.post("/v1/depth", params={"format": "npy"}, files={"file": ("pic.png", png, "image/png")})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/x-npy"
+    depth = np.load(io.BytesIO(r.content))
+    assert depth.dtype == np.float32 and depth.shape == (100, 150)  # the input's size, not 192x256
+    np.testing.assert_allclose(depth, reference, rtol=1e-5, atol=1e-5)
+    assert r.headers["x-model"] == "speed" and float(r.headers["x-inference-ms"]) > 0
+
+    r16 = c.post("/v1/depth", params={"format": "png16"}, content=png, headers={"content-type": "image/png"})
+    assert r16.status_code == 200 and r16.headers["content-type"] == "image/png"
+    mm = cv2.imdecode(np.frombuffer(r16.content, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert mm.dtype == np.uint16 and mm.shape == (100, 150)
+    assert np.abs(mm.astype(np.int64) - np.round(reference.astype(np.float64) * 1000)).max() <= 1
+
+    rc = c.post("/v1/depth", params={"format": "color", "colormap": "magma"}, content=png)
+    colour = cv2.cvtColor(cv2.imdecode(np.frombuffer(rc.content, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    assert np.abs(colour.astype(int) - colorize(depth, "magma")).max() <= 1
+
+    rj = c.post("/v1/depth", params={"format": "json"}, content=png)
+    stats = rj.json()
+    assert stats["depth"]["width"] == 150 and stats["depth"]["height"] == 100
+    assert stats["depth"]["min"] == pytest.approx(float(depth.min()), rel=1e-5)
+    assert stats["depth"]["median"] == pytest.approx(float(np.median(depth)), rel=1e-5)
+    assert stats["intrinsics"]["source"] == "assumed" and stats["latency_ms"] >= stats["inference_ms"] > 0
+
+
+def test_second_model_and_jpeg(server, image, reference):
+    _, c = server
+    r = c.post("/v1/depth", params={"format": "npy", "model": "speed_b"}, content=_encode(image, ".jpg"),
+               headers={"content-type": "image/jpeg"})
+    assert r.status_code == 200 and r.headers["x-model"] == "speed_b"
+    depth = np.load(io.BytesIO(r.content))
+    assert np.abs(depth - reference).mean() < 0.05  # JPEG changes the pixels a little
+
+
+def test_intrinsics_and_pointcloud(server, png, reference, tmp_path):
+    _, c = server
+    rj = c.post("/v1/depth", params={"format": "json", "fx": 120, "cy": 40}, content=png).json()
+    assert rj["intrinsics"]["source"] == "given"
+    assert rj["intrinsics"]["K"] == [[120.0, 0.0, 74.5], [0.0, 120.0, 40.0], [0.0, 0.0, 1.0]]
+    r = c.post("/v1/pointcloud", params={"fx": 120, "fy": 110, "cx": 70, "cy": 50},
+               files={"file": ("p.png", png, "image/png")})
+    assert r.status_code == 200 and r.headers["x-points"] == str(150 * 100) and r.headers["x-stride"] == "1"
+    (tmp_path / "c.ply").write_bytes(r.content)
+    xyz, rgb = read_ply(tmp_path / "c.ply")
+    v, u = np.mgrid[0:100, 0:150]
+    z = reference.ravel()
+    np.testing.assert_allclose(xyz[:, 2], z, rtol=1e-5)
+    np.testing.assert_allclose(xyz[:, 0], (u.ravel() - 70) * z / 120, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(xyz[:, 1], (v.ravel() - 50) * z / 110, rtol=1e-4, atol=1e-5)
+    assert rgb is not None and rgb.shape == (15000, 3)
+    capped = c.post("/v1/pointcloud", params={"max_points": 1000, "fov": 70}, content=png)
+    assert capped.headers["x-stride"] == "4" and int(capped.headers["x-points"]) == 38 * 25
+    assert capped.headers["x-intrinsics-source"] == "given"
+
+
+def _truncated(data: bytes) -> bytes:
+    return data[: len(data) // 2]
+
+
+BAD_RAW = [
+    # (id, body, content type, status, words in the message)
+    ("empty", b"", "image/png", 400, "empty"),
+    ("garbage", b"this is not an image" * 10, "application/octet-stream", 400, "not a decodable image"),
+    ("wrong-type", None, "text/plain", 415, "not an image"),
+    ("json-type", b'{"a": 1}', "application/json", 415, "not an image"),
+    ("oversize", b"\x89PNG" + b"0" * 400_000, "image/png", 413, "exceed"),
+]
+
+
+@pytest.mark.parametrize("case", BAD_RAW, ids=[c[0] for c in BAD_RAW])
+def test_bad_raw_bodies_are_4xx(server, png, case):
+    _, c = server
+    _, body, ctype, status, words = case
+    r = c.post("/v1/depth", content=png if body is None else body, headers={"content-type": ctype})
+    assert r.status_code == status, r.text
+    assert words in r.json()["detail"]
+
+
+def test_bad_images_are_4xx(server, image, png):
+    _, c = server
+    r = c.post("/v1/depth", content=_truncated(png))
+    assert r.status_code == 400 and "cannot decode" in r.json()["detail"] and "upload" in r.json()["detail"]
+    r = c.post("/v1/depth", content=_truncated(_encode(image, ".jpg")))
+    assert r.status_code == 400 and "truncated JPEG" in r.json()["detail"]
+    big = np.zeros((700, 700, 3), np.uint8)  # 490 000 pixels > 400 000, yet a tiny file
+    small_file = _encode(big)
+    assert len(small_file) < LIMITS.max_upload_bytes
+    r = c.post("/v1/depth", content=small_file)
+    assert r.status_code == 413 and "700x700" in r.json()["detail"]
+    gif = io.BytesIO()
+    from PIL import Image
+    Image.fromarray(image).save(gif, format="GIF")
+    r = c.post("/v1/depth", content=gif.getvalue(), headers={"content-type": "application/octet-stream"})
+    assert r.status_code == 415 and "GIF" in r.json()["detail"]
+
+
+def test_bad_multipart_is_4xx(server, png):
+    _, c = server
+    r = c.post("/v1/depth", files={"image": ("a.png", png, "image/png")})
+    assert r.status_code == 400 and "field 'file'" in r.json()["detail"] and "image" in r.json()["detail"]
+    r = c.post("/v1/depth", files={"file": ("a.txt", b"hello", "text/plain")})
+    assert r.status_code == 415 and "a.txt" in r.json()["detail"]
+    r = c.post("/v1/depth", files={"file": ("a.png", b"", "image/png")})
+    assert r.status_code == 400 and "empty" in r.json()["detail"]
+    r = c.post("/v1/depth", files={"file": ("bad.png", b"\x89PNG\r\n\x1a\n garbage", "image/png")})
+    assert r.status_code == 400 and "bad.png" in r.json()["detail"]
+    r = c.post("/v1/depth", content=b"--x\r\nnot really multipart", headers={"content-type": "multipart/form-data"})
+    assert r.status_code == 400 and "multipart" in r.json()["detail"]
+
+
+def test_oversize_streamed_without_length_is_413(server):
+    _, c = server
+
+    def chunks():
+        for _ in range(40):
+            yield b"\x89PNG" + b"0" * 10_000
+
+    r = c.post("/v1/depth", content=chunks(), headers={"content-type": "image/png"})
+    assert r.status_code == 413 and "exceeds the limit" in r.json()["detail"]
+
+
+@pytest.mark.parametrize("params,status,words", [
+    ({"format": "tiff"}, 422, "format"),
+    ({"model": "nope"}, 404, "no model named 'nope'"),
+    ({"fov": 200}, 400, "fov"),
+    ({"fy": 100}, 400, "need fx"),
+    ({"fx": -3}, 400, "fx must be positive"),
+    ({"restore": "true"}, 400, "restoration is not available"),
+    ({"max_points": 0}, 422, "max_points"),
+])
+def test_bad_parameters_are_4xx(server, png, params, status, words):
+    _, c = server
+    if "restore" in params and c.get("/v1/models").json()["capabilities"]["perception"]["restore"]:
+        pytest.skip("rtdepth.perception offers restore() in this install")
+    path = "/v1/pointcloud" if "max_points" in params else "/v1/depth"
+    r = c.post(path, params=params, content=png)
+    assert r.status_code == status, r.text
+    assert words in json.dumps(r.json())
+
+
+def test_websocket_stream(server, png, image, reference):
+    url, _ = server
+    with ws_client.connect(url.replace("http", "ws") + "/v1/stream?temporal=off", max_size=None) as ws:
+        ready = json.loads(ws.recv())
+        assert ready["type"] == "ready" and ready["model"] == "speed" and ready["settings"]["temporal"] == "off"
+        ws.send(png)
+        meta = json.loads(ws.recv())
+        depth = np.load(io.BytesIO(ws.recv()))
+        assert meta["type"] == "depth" and meta["frame"] == 0 and meta["latency_ms"] >= meta["inference_ms"] > 0
+        assert meta["bytes"] == len(_encode_npy(depth))
+        np.testing.assert_allclose(depth, reference, rtol=1e-5, atol=1e-5)
+        ws.send(b"broken frame")
+        err = json.loads(ws.recv())
+        assert err["type"] == "error" and err["frame"] == 1 and err["status"] == 400
+        ws.send(json.dumps({"temporal": "ema", "alpha": 0.5}))
+        assert json.loads(ws.recv())["settings"]["temporal"] == "ema"
+        ws.send(json.dumps({"temporal": "kalman"}))
+        assert "temporal mode" in json.loads(ws.recv())["message"]
+        ws.send(json.dumps({"colour": "red"}))
+        assert "unknown key" in json.loads(ws.recv())["message"]
+        darker = _encode((image * 0.8).astype(np.uint8))
+        for k, frame in enumerate((png, darker)):  # the EMA of two frames lies between their raw depths
+            ws.send(frame)
+            meta = json.loads(ws.recv())
+            out = np.load(io.BytesIO(ws.recv()))
+            assert meta["frame"] == 2 + k and meta["temporal"]["mode"] == "ema"
+        assert meta["temporal"]["reset_fraction"] < 1.0
+    with ws_client.connect(url.replace("http", "ws") + "/v1/stream?model=nope") as ws:
+        msg = json.loads(ws.recv())
+        assert msg["type"] == "error" and msg["status"] == 404
+        with pytest.raises(Exception):
+            ws.recv()
+    assert out.shape == (100, 150)
+
+
+def _encode_npy(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+def test_concurrent_clients_no_errors(server, png):
+    _, c = server
+    url = server[0]
+
+    def one(_):
+        with httpx.Client(base_url=url, timeout=60) as cl:
+            return cl.post("/v1/depth", params={"format": "json"}, content=png).status_code
+
+    with ThreadPoolExecutor(4) as ex:
+        codes = list(ex.map(one, range(8)))
+    assert codes == [200] * 8
+    assert c.get("/healthz").json()["pool"]["in_flight"] == 0
+
+
+class _Gated(torch.nn.Module):
+    """A model that blocks inside forward until released (to hold the pool busy deterministically)."""
+
+    input_size = (8, 8)
+
+    def __init__(self):
+        super().__init__()
+        self.entered, self.release = threading.Event(), threading.Event()
+
+    def forward(self, x):
+        self.entered.set()
+        assert self.release.wait(30)
+        return torch.ones(x.shape[0], 1, 8, 8)
+
+
+def _wait_for(cond, what: str, limit: float = 20.0) -> None:
+    deadline = time.monotonic() + limit
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def test_burst_beyond_capacity_gets_503_and_queue_drains(png):
+    model = _Gated()
+    app = create_app([("gated", model)], ServeConfig(workers=1, queue=1))
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=30) as c, ThreadPoolExecutor(2) as ex:
+        first = ex.submit(c.post, "/v1/depth", params={"format": "json"}, content=png)
+        _wait_for(model.entered.is_set, "the first request to reach the model")
+        second = ex.submit(c.post, "/v1/depth", params={"format": "json"}, content=png)
+        _wait_for(lambda: c.get("/healthz").json()["pool"]["in_flight"] == 2, "the second request to queue")
+        pool = c.get("/healthz").json()["pool"]
+        assert pool["running"] == 1 and pool["waiting"] == 1
+        third = c.post("/v1/depth", content=png)
+        assert third.status_code == 503 and third.headers["retry-after"] == "1" and "busy" in third.json()["detail"]
+        model.release.set()
+        assert first.result().status_code == 200 and second.result().status_code == 200
+        pool = c.get("/healthz").json()["pool"]
+        assert pool["rejected"] == 1 and pool["served"] == 2 and pool["in_flight"] == 0
+
+
+def test_graceful_shutdown_finishes_requests_in_flight(png):
+    model = _Gated()
+    app = create_app([("gated", model)], ServeConfig(workers=1, queue=1, shutdown_timeout=20))
+    srv = ServerThread(app)
+    url = srv.start()
+    with ThreadPoolExecutor(2) as ex:
+        inflight = ex.submit(httpx.post, url + "/v1/depth", params={"format": "json"}, content=png, timeout=30)
+        _wait_for(model.entered.is_set, "the request to reach the model")
+        stopper = ex.submit(srv.stop)
+        _wait_for(lambda: srv.server.should_exit, "shutdown to begin")
+
+        def refused() -> bool:
+            try:
+                httpx.get(url + "/healthz", timeout=1)
+                return False
+            except httpx.TransportError:
+                return True
+
+        _wait_for(refused, "the listening socket to close")
+        assert not inflight.done()
+        model.release.set()
+        r = inflight.result()
+        stopper.result()
+    assert r.status_code == 200 and r.json()["depth"]["width"] == 150
+    assert not srv.thread.is_alive()
+
+
+def test_cli_serves_and_exits_cleanly_on_sigterm(png):
+    sock = bind_socket("127.0.0.1", 0)
+    port = sock.getsockname()[1]
+    sock.close()
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "rtdepth.cli", "serve", str(MODEL), "--port", str(port),
+                             "--log-level", "warning"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        url = f"http://127.0.0.1:{port}"
+
+        def up() -> bool:
+            if proc.poll() is not None:
+                raise AssertionError(f"rtdepth serve exited: {proc.communicate()[1].decode()}")
+            try:
+                return httpx.get(url + "/healthz", timeout=1).status_code == 200
+            except httpx.TransportError:
+                return False
+
+        _wait_for(up, "rtdepth serve to listen", limit=60)
+        r = httpx.post(url + "/v1/depth", params={"format": "json"}, content=png, timeout=60)
+        assert r.status_code == 200 and r.json()["model"] == "speed_synth_indoor"
+        page = httpx.get(url + "/")
+        assert page.status_code == 200 and "three.module.min.js" in page.text
+        assert httpx.get(url + "/static/vendor/three/LICENSE").status_code == 200
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err.decode()
+        assert "serving speed_synth_indoor on http://127.0.0.1:" in err.decode()
+        assert "stopped: 1 request(s) served" in err.decode()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def test_cli_refuses_a_missing_model():
+    from typer.testing import CliRunner
+
+    from rtdepth.cli import app
+
+    res = CliRunner().invoke(app, ["serve", "/no/such/model"])
+    assert res.exit_code == 2 and "no such model folder" in res.output and res.exception is None or \
+        isinstance(res.exception, SystemExit)
