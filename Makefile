@@ -10,7 +10,7 @@ STAMP     := $(VENV)/.rtdepth-installed
 DEMO_OUT  ?= demo_out
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench clean
+.PHONY: setup browser demo test bench clean
 
 setup: $(STAMP)
 
@@ -24,8 +24,21 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/rtdepth demo --out $(DEMO_OUT)
 
-test: setup
+test: setup browser
 	OMP_NUM_THREADS=1 $(PY) -m pytest -q $(PYTEST_ARGS)
+
+# The page's tests drive Debian's headless Chromium (Playwright cannot download its own browser offline):
+# install it when missing and this is root with apt-get; otherwise say why tests/test_serve_browser.py skips.
+browser:
+	@if [ -n "$$RTDEPTH_CHROMIUM" ] || command -v chromium >/dev/null 2>&1 || [ -x /usr/bin/chromium ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Debian's chromium for the browser tests"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) || \
+	  echo "warning: apt-get could not install chromium: the browser tests will skip"; \
+	else \
+	  echo "note: chromium is not installed and installing it needs root and apt-get:" \
+	       "the browser tests (tests/test_serve_browser.py) will skip"; \
+	fi
 
 bench: setup
 	$(PY) benchmarks/render_speed.py

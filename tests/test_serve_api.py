@@ -399,5 +399,4 @@ def test_cli_refuses_a_missing_model():
     from rtdepth.cli import app
 
     res = CliRunner().invoke(app, ["serve", "/no/such/model"])
-    assert res.exit_code == 2 and "no such model folder" in res.output and res.exception is None or \
-        isinstance(res.exception, SystemExit)
+    assert res.exit_code == 2 and "no such model folder" in res.output and "Traceback" not in res.output
