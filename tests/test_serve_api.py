@@ -400,3 +400,63 @@ def test_cli_refuses_a_missing_model():
 
     res = CliRunner().invoke(app, ["serve", "/no/such/model"])
     assert res.exit_code == 2 and "no such model folder" in res.output and "Traceback" not in res.output
+
+
+def test_optional_perception_and_router_panels(monkeypatch, png, image):
+    """With a perception layer and a router present (stand-ins with their documented signatures), the
+    quality report, the restoration and the chosen expert come back; without them, asking is a 400."""
+    import dataclasses
+    import types
+
+    @dataclasses.dataclass
+    class Report:
+        score: float
+        primary: str
+
+        def to_dict(self):
+            return {"score": self.score, "primary": self.primary}
+
+    calls = []
+    fake = types.ModuleType("rtdepth.perception")
+    fake.assess = lambda img: calls.append(("assess", img.dtype, img.shape)) or Report(0.25, "dark")
+    fake.restore = lambda img, report=None: calls.append(("restore", report and report.primary)) or (255 - img)
+    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
+
+    @dataclasses.dataclass
+    class Decision:
+        expert: str
+        index: int
+        scale: float
+
+    class Router(torch.nn.Module):
+        input_size = (192, 256)
+
+        def __init__(self):
+            super().__init__()
+            self.inner = load_any(MODEL)
+
+        def forward(self, x):
+            return self.inner(x)
+
+        def decide(self, x):
+            assert x.ndim == 4 and x.shape[1] == 3 and float(x.max()) <= 1.0
+            return [Decision("speed", 0, 1.0)]
+
+    app = create_app([("router", Router())], LIMITS)
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        caps = c.get("/v1/models").json()
+        assert caps["capabilities"]["perception"] == {"assess": True, "restore": True, "reason": None}
+        assert caps["models"][0]["router"] is True
+        plain = c.post("/v1/depth", params={"format": "json"}, content=png).json()
+        assert plain["quality"] is None and plain["route"] == {"expert": "speed", "index": 0, "scale": 1.0}
+        assert calls == []  # nothing assessed unless asked
+        both = c.post("/v1/depth", params={"format": "json", "assess": "true", "restore": "true"}, content=png)
+        body = both.json()
+        assert body["quality"] == {"score": 0.25, "primary": "dark"} and body["restored"] == "yes"
+        assert calls == [("assess", np.uint8, (100, 150, 3)), ("restore", "dark")]  # one assessment, reused
+        assert json.loads(both.headers["x-quality"]) == body["quality"]
+        restored_depth = np.load(io.BytesIO(c.post("/v1/depth", params={"format": "npy", "restore": "true"},
+                                                   content=png).content))
+        model = load_any(MODEL)
+        x = torch.from_numpy(255 - image).permute(2, 0, 1).float() / 255.0
+        np.testing.assert_allclose(restored_depth, infer_images(model, [x])[0][0].numpy(), rtol=1e-5, atol=1e-5)

@@ -121,15 +121,15 @@ async def read_upload(request: Request, config: ServeConfig) -> tuple[bytes, str
 
 
 def _predict(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
-             restore: bool, stream: StreamPredictor | None = None) -> Prediction:
-    """Decode, assess/restore/route when available, infer (worker thread)."""
+             assess: bool, restore: bool, stream: StreamPredictor | None = None) -> Prediction:
+    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread)."""
     t0 = time.perf_counter()
     rgb = decode_image(data, name, config)
     t1 = time.perf_counter()
-    quality = extras.assess(rgb)
+    report, quality = extras.assess(rgb) if assess else (None, None)
     restored = None
     if restore:
-        rgb, error = extras.restore(rgb)
+        rgb, error = extras.restore(rgb, report)
         restored = error or "yes"
     route = extras.decide(served.model, rgb)
     t2 = time.perf_counter()
@@ -200,15 +200,20 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         t = np.linspace(0.0, 1.0, 256)[None, :]
         return {name: apply_colormap(t, name)[0].tolist() for name in COLORMAPS}
 
-    async def predict_request(request: Request, model: str | None, restore: bool) -> tuple[ServedModel, Prediction,
-                                                                                            float]:
-        t_start = time.perf_counter()
-        served = models.get(model)
+    def check_extras(assess: bool, restore: bool) -> None:
+        if assess and not extras.can_assess:
+            raise bad_request("assess: quality assessment is not available (rtdepth.perception is not installed)")
         if restore and not extras.can_restore:
             raise bad_request("restore: restoration is not available (rtdepth.perception is not installed)")
+
+    async def predict_request(request: Request, model: str | None, assess: bool,
+                              restore: bool) -> tuple[ServedModel, Prediction, float]:
+        t_start = time.perf_counter()
+        served = models.get(model)
+        check_extras(assess, restore)
         async with pool.admit():
             data, name = await read_upload(request, config)
-            pred = await pool.run(_predict, served, data, name, config, extras, restore)
+            pred = await pool.run(_predict, served, data, name, config, extras, assess, restore)
         return served, pred, t_start
 
     @app.post("/v1/depth", tags=["depth"], openapi_extra={"requestBody": _IMAGE_BODY},
@@ -227,11 +232,12 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                     fy: Optional[float] = Query(None), cx: Optional[float] = Query(None),
                     cy: Optional[float] = Query(None),
                     fov: Optional[float] = Query(None, description="horizontal field of view, degrees (instead of fx)"),
+                    assess: bool = Query(False, description="add the image-quality report (needs rtdepth.perception)"),
                     restore: bool = Query(False, description="restore the image first (needs rtdepth.perception)"),
                     ) -> Response:
         """Metric depth of one image at the image's size."""
         camera = _camera(fx, fy, cx, cy, fov)
-        served, pred, t_start = await predict_request(request, model, restore)
+        served, pred, t_start = await predict_request(request, model, assess, restore)
         headers = _headers(served, pred, t_start, camera)
         if format == "png16":
             if pred.depth.max() > 65.535:
@@ -256,11 +262,11 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                          cx: Optional[float] = Query(None), cy: Optional[float] = Query(None),
                          fov: Optional[float] = Query(None, description="horizontal field of view, degrees"),
                          max_points: Optional[int] = Query(None, ge=1, description="cap on points (strides)"),
-                         restore: bool = Query(False)) -> Response:
+                         assess: bool = Query(False), restore: bool = Query(False)) -> Response:
         """Coloured point cloud of one image (camera frame: x right, y down, z forward, metres)."""
         camera = _camera(fx, fy, cx, cy, fov)
         cap = min(max_points or config.max_points, config.max_points)
-        served, pred, t_start = await predict_request(request, model, restore)
+        served, pred, t_start = await predict_request(request, model, assess, restore)
         stats = depth_stats(pred.depth)
         body, n, stride = ply_bytes(pred.depth, camera.K(stats["width"], stats["height"]), pred.rgb, cap)
         headers = _headers(served, pred, t_start, camera)
@@ -273,10 +279,11 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         """Frames in (binary: an encoded image; text: JSON settings), per frame JSON + depth out.
 
         Settings (query string at connect, or a text message later): ``model``, ``temporal`` (off|ema|flow),
-        ``alpha``, ``output`` (npy|none), ``restore`` (bool), ``reset`` (clear the filter).
+        ``alpha``, ``output`` (npy|none), ``assess`` and ``restore`` (bool), ``reset`` (clear the filter).
         """
         await ws.accept()
-        settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.5, "output": "npy", "restore": False}
+        settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.5, "output": "npy",
+                                    "assess": False, "restore": False}
 
         def configure(update: dict[str, Any]) -> tuple[ServedModel, StreamPredictor]:
             unknown = set(update) - set(settings) - {"reset"}
@@ -287,12 +294,12 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                 raise bad_request(f"output: must be 'npy' or 'none', got {new['output']!r}")
             try:
                 new["alpha"] = float(new["alpha"])
-                new["restore"] = str(new["restore"]).lower() in ("1", "true", "yes")
+                for key in ("assess", "restore"):
+                    new[key] = str(new[key]).lower() in ("1", "true", "yes")
                 flt = TemporalFilter(str(new["temporal"]), alpha=new["alpha"])
             except (TypeError, ValueError) as err:
                 raise bad_request(f"temporal: {err}") from None
-            if new["restore"] and not extras.can_restore:
-                raise bad_request("restore: restoration is not available (rtdepth.perception is not installed)")
+            check_extras(new["assess"], new["restore"])
             served_ = models.get(new["model"])
             settings.update(new)
             return served_, StreamPredictor(served_.model, flt)
@@ -330,7 +337,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                                         f"{config.max_upload_bytes} bytes")
                     async with pool.admit():
                         pred = await pool.run(_predict, served, data, f"frame {frame}", config, extras,
-                                              settings["restore"], predictor)
+                                              settings["assess"], settings["restore"], predictor)
                 except ServeError as err:
                     await ws.send_json({"type": "error", "frame": frame, "status": err.status, "message": err.message})
                     frame += 1

@@ -1,5 +1,9 @@
 """Optional panels: the perception layer (quality report, restoration) and the router's chosen expert.
 
+The calls follow those layers' documented signatures: ``rtdepth.perception.assess(rgb uint8 [H,W,3]) ->
+QualityReport`` (with ``to_dict``), ``rtdepth.perception.restore(rgb, report=None) -> rgb``, and
+``router.decide(image [B,3,H,W] in [0,1]) -> [RouteDecision]`` on a model ``load_any`` returned.
+
 ``rtdepth.perception`` and ``rtdepth.route`` are lower layers that may be absent from an install; they are
 imported lazily, once, and their functions are called defensively (a failure becomes a message in the
 response, never a failed depth request). Results are converted to JSON-safe values.
@@ -10,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -27,10 +31,10 @@ def jsonable(value: Any, depth: int = 0) -> Any:
     """A JSON-safe copy: dataclasses/mappings/sequences recursively, NumPy/torch scalars to numbers."""
     if depth > 6:
         return str(value)
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        value = dataclasses.asdict(value)
-    elif hasattr(value, "to_dict") and callable(value.to_dict):
+    if hasattr(value, "to_dict") and callable(value.to_dict):
         value = value.to_dict()
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
     if isinstance(value, dict):
         return {str(k): jsonable(v, depth + 1) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -46,14 +50,6 @@ def jsonable(value: Any, depth: int = 0) -> Any:
     if value is None or isinstance(value, (bool, int, str)):
         return value
     return str(value)
-
-
-def _call_image_fn(fn: Callable[..., Any], rgb: np.ndarray) -> Any:
-    """Call ``fn`` with a uint8 RGB array, falling back to a float ``[3,H,W]`` tensor in [0, 1]."""
-    try:
-        return fn(rgb)
-    except (TypeError, ValueError, AttributeError):
-        return fn(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div(255.0))
 
 
 def _to_rgb(img: Any, like: np.ndarray) -> np.ndarray:
@@ -99,33 +95,41 @@ class Extras:
                                "reason": None if self.can_assess or self.can_restore else self.perception_reason},
                 "route": {"available": self.route is not None, "reason": self.route_reason}}
 
-    def assess(self, rgb: np.ndarray) -> dict[str, Any] | None:
-        """The quality report of a frame, or ``{"error": ...}``; ``None`` when perception is absent."""
+    def assess(self, rgb: np.ndarray) -> tuple[Any, dict[str, Any] | None]:
+        """``(report object, its JSON)`` for a frame (``rtdepth.perception.assess(uint8 [H,W,3])``);
+        ``(None, None)`` when perception is absent, ``(None, {"error": ...})`` when it failed."""
         if not self.can_assess:
-            return None
+            return None, None
         try:
-            report = jsonable(_call_image_fn(self._assess, rgb))
+            report = self._assess(rgb)
         except Exception as err:  # noqa: BLE001 - an optional panel must not fail the depth request
-            return {"error": f"assess failed: {type(err).__name__}: {err}"}
-        return report if isinstance(report, dict) else {"report": report}
+            return None, {"error": f"assess failed: {type(err).__name__}: {err}"}
+        data = jsonable(report)
+        return report, data if isinstance(data, dict) else {"report": data}
 
-    def restore(self, rgb: np.ndarray) -> tuple[np.ndarray, str | None]:
-        """``(restored or original image, error or None)``."""
+    def restore(self, rgb: np.ndarray, report: Any = None) -> tuple[np.ndarray, str | None]:
+        """``(restored or original image, error or None)``; the report, when given, spares a second assessment."""
         if not self.can_restore:
             return rgb, "restoration is not available (rtdepth.perception is not installed)"
         try:
-            return _to_rgb(_call_image_fn(self._restore, rgb), rgb), None
+            out = self._restore(rgb, report) if report is not None else self._restore(rgb)
+            return _to_rgb(out, rgb), None
         except Exception as err:  # noqa: BLE001
             return rgb, f"restore failed: {type(err).__name__}: {err}"
 
     @staticmethod
     def decide(model: Any, rgb: np.ndarray) -> dict[str, Any] | None:
-        """A router's decision for the frame (the chosen expert), or ``None`` for a plain model."""
+        """A router's decision for the frame (``router.decide(image [1,3,H,W] in [0,1])``: the chosen expert,
+        its scale and probabilities), or ``None`` for a plain model."""
         decide = getattr(model, "decide", None)
         if not callable(decide):
             return None
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div(255.0)[None]
         try:
-            decision = jsonable(_call_image_fn(decide, rgb))
+            decision = decide(x)
         except Exception as err:  # noqa: BLE001
             return {"error": f"router.decide failed: {type(err).__name__}: {err}"}
-        return decision if isinstance(decision, dict) else {"expert": decision}
+        if isinstance(decision, (list, tuple)) and len(decision) == 1:
+            decision = decision[0]
+        data = jsonable(decision)
+        return data if isinstance(data, dict) else {"expert": data}

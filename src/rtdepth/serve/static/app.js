@@ -135,7 +135,8 @@ function showPanels(info) {
     if (value === null || value === undefined) { $(panel).hidden = true; return; }
     $(panel).hidden = false; $(pre).textContent = typeof value === 'string' ? value : JSON.stringify(value, null, 1);
   };
-  set('quality-panel', 'quality', info.quality);
+  const quality = info.quality && info.restored ? { ...info.quality, restored: info.restored } : info.quality;
+  set('quality-panel', 'quality', quality);
   set('route-panel', 'route', info.route);
   set('temporal-panel', 'temporal-state', info.temporal);
 }
@@ -158,6 +159,7 @@ function kFromFov(w, h, fovDeg) { const f = (w / 2) / Math.tan(fovDeg * Math.PI 
 // ---- upload (REST) ----
 function query(extra) {
   const p = new URLSearchParams({ model: $('model').value, ...extra });
+  if (state.caps && state.caps.perception.assess) p.set('assess', 'true');
   if ($('restore').checked) p.set('restore', 'true');
   return p.toString();
 }
@@ -182,7 +184,8 @@ async function predictFile(file) {
   const K = (resp.headers.get('X-Intrinsics') || '').split(',').map(Number);
   const info = { latency_ms: +resp.headers.get('X-Latency-Ms'), inference_ms: +resp.headers.get('X-Inference-Ms'),
                  roundtrip_ms: rt, quality: JSON.parse(resp.headers.get('X-Quality') || 'null'),
-                 route: JSON.parse(resp.headers.get('X-Route') || 'null'), temporal: null };
+                 route: JSON.parse(resp.headers.get('X-Route') || 'null'), temporal: null,
+                 restored: resp.headers.get('X-Restored') };
   showResult(depth, bitmap, K.length === 4 ? K : kFromFov(depth.w, depth.h, 60), info, true);
   $('downloads').hidden = false;
 }
@@ -223,6 +226,7 @@ async function startWebcam() {
   $('webcam').textContent = 'stop webcam'; setState('busy');
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
   const params = new URLSearchParams({ model: $('model').value, temporal: $('temporal').value, output: 'npy' });
+  if (state.caps && state.caps.perception.assess) params.set('assess', 'true');
   if ($('restore').checked) params.set('restore', 'true');
   const ws = new WebSocket(`${proto}://${location.host}/v1/stream?${params}`); ws.binaryType = 'arraybuffer';
   state.ws = ws;
