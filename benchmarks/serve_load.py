@@ -81,6 +81,7 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
                         else:
                             errors.append(str(getattr(r, "status_code", r)))
 
+        load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         threads = [threading.Thread(target=client) for _ in range(clients)]
         for t in threads:
@@ -96,7 +97,8 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
             "errors": len(errors), "error_samples": errors[:5], "p50_ms": float(p50), "p90_ms": float(p90),
             "p99_ms": float(p99), "throughput_rps": len(lat) / wall, "wall_s": wall,
             "server_inference_ms_median": float(np.median(inf)) if inf else float("nan"),
-            "server_exit_code": proc.returncode}
+            "server_exit_code": proc.returncode,
+            "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
 
 
 def main() -> int:
@@ -126,12 +128,13 @@ def main() -> int:
            "upload_bytes": len(body), "runs": runs}
     write_json_atomic(args.json, out)
     print("| workers | requests × clients | errors | p50 (ms) | p90 (ms) | p99 (ms) | throughput (req/s) | "
-          "server inference median (ms) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "server inference median (ms) | load average (before, after) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in runs:
         print(f"| {r['workers']} | {r['requests']} × {r['clients']} | {r['errors']} | {r['p50_ms']:.0f} | "
               f"{r['p90_ms']:.0f} | {r['p99_ms']:.0f} | {r['throughput_rps']:.2f} | "
-              f"{r['server_inference_ms_median']:.0f} |")
+              f"{r['server_inference_ms_median']:.0f} | {r['load_average_1min'][0]:.1f}, "
+              f"{r['load_average_1min'][1]:.1f} |")
     return 0 if all(r["errors"] == 0 for r in runs) else 1
 
 

@@ -152,3 +152,24 @@ def test_webcam_streams_over_websocket(page):
     assert seen.std() > 5
     page.click("#webcam")
     assert page.locator("#webcam").inner_text() == "start webcam"
+
+
+def test_video_file_streams_with_temporal_filter(page, tmp_path):
+    """A dropped video file plays in a loop and streams over the WebSocket like the webcam."""
+    path = tmp_path / "walk.webm"
+    frames = SequenceRenderer("indoor", 20, (96, 128), seed=4)
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"VP80"), 10, (128, 96))
+    if not vw.isOpened():
+        pytest.skip("this OpenCV build cannot write VP8 WebM")
+    for i in range(20):
+        vw.write(cv2.cvtColor(frames.frame(i).rgb, cv2.COLOR_RGB2BGR))
+    vw.release()
+    page.select_option("#temporal", "ema")
+    page.set_input_files("#file", str(path))
+    page.wait_for_function("Number(document.getElementById('depth-canvas').dataset.stream || 0) >= 3",
+                           timeout=60_000)
+    assert page.locator("#error").is_hidden()
+    assert page.locator("#webcam").inner_text() == "stop video"
+    assert '"mode": "ema"' in page.locator("#temporal-state").inner_text()
+    assert page.locator("#image-info").inner_text() == "128×96"
+    page.click("#webcam")

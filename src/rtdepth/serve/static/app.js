@@ -168,6 +168,7 @@ async function errorText(resp) {
   catch { return resp.statusText; }
 }
 async function predictFile(file) {
+  if ((file.type || '').startsWith('video/')) { startWebcam(file); return; }
   stopWebcam(); clearError(); setState('busy'); state.file = file;
   $('latency').textContent = 'predicting…';
   const form = new FormData(); form.append('file', file, file.name || 'image');
@@ -211,19 +212,30 @@ drop.addEventListener('drop', (e) => {
   if (e.dataTransfer.files.length) predictFile(e.dataTransfer.files[0]);
 });
 
-// ---- webcam (WebSocket /v1/stream, one frame in flight) ----
+// ---- webcam or a video file (WebSocket /v1/stream, one frame in flight, temporal filter per stream) ----
 function stopWebcam() {
   if (state.ws) { state.ws.close(); state.ws = null; }
-  if (state.stream) { state.stream.getTracks().forEach((t) => t.stop()); state.stream = null; }
-  $('webcam').textContent = 'start webcam'; $('video').hidden = true;
+  const video = $('video');
+  if (state.stream && state.stream !== 'file') state.stream.getTracks().forEach((t) => t.stop());
+  if (state.stream === 'file') { video.pause(); URL.revokeObjectURL(video.src); video.removeAttribute('src'); }
+  state.stream = null;
+  $('webcam').textContent = 'start webcam'; video.hidden = true;
 }
-async function startWebcam() {
-  clearError();
-  let media;
-  try { media = await navigator.mediaDevices.getUserMedia({ video: { width: 640, height: 480 } }); }
-  catch (err) { showError(`webcam: ${err.name}: ${err.message}`); return; }
-  state.stream = media; const video = $('video'); video.srcObject = media; await video.play();
-  $('webcam').textContent = 'stop webcam'; setState('busy');
+async function startWebcam(file) {
+  stopWebcam(); clearError();
+  const video = $('video');
+  if (file) {  // a video file plays in a loop and is streamed like the webcam
+    video.srcObject = null; video.src = URL.createObjectURL(file); video.loop = true; state.stream = 'file';
+    try { await video.play(); } catch (err) { stopWebcam(); showError(`${file.name}: the browser cannot play this video (${err.message})`); return; }
+    $('webcam').textContent = 'stop video';
+  } else {
+    let media;
+    try { media = await navigator.mediaDevices.getUserMedia({ video: { width: 640, height: 480 } }); }
+    catch (err) { showError(`webcam: ${err.name}: ${err.message}`); return; }
+    state.stream = media; video.srcObject = media; await video.play();
+    $('webcam').textContent = 'stop webcam';
+  }
+  setState('busy');
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
   const params = new URLSearchParams({ model: $('model').value, temporal: $('temporal').value, output: 'npy' });
   if (state.caps && state.caps.perception.assess) params.set('assess', 'true');
@@ -231,9 +243,10 @@ async function startWebcam() {
   const ws = new WebSocket(`${proto}://${location.host}/v1/stream?${params}`); ws.binaryType = 'arraybuffer';
   state.ws = ws;
   const grab = document.createElement('canvas'); let pending = null; let sent = 0; let first = true;
-  const times = [];
+  let inflight = false; const times = [];
   const sendFrame = () => {
-    if (ws.readyState !== WebSocket.OPEN || !state.stream) return;
+    if (inflight || ws.readyState !== WebSocket.OPEN || !state.stream) return;
+    inflight = true;
     const w = Math.min(640, video.videoWidth || 640); const h = Math.round(w * (video.videoHeight || 480) / (video.videoWidth || 640));
     grab.width = w; grab.height = h; grab.getContext('2d').drawImage(video, 0, 0, w, h);
     sent = performance.now();
@@ -243,8 +256,10 @@ async function startWebcam() {
     if (typeof ev.data === 'string') {
       const msg = JSON.parse(ev.data);
       if (msg.type === 'ready') sendFrame();
-      else if (msg.type === 'error') { showError(`stream: ${msg.message}`); if (msg.frame !== undefined) sendFrame(); }
-      else if (msg.type === 'depth') { pending = msg; if (!msg.bytes) sendFrame(); }
+      else if (msg.type === 'error') {
+        showError(`stream: ${msg.message}`);
+        if (msg.frame !== undefined) { inflight = false; sendFrame(); }
+      } else if (msg.type === 'depth') { pending = msg; if (!msg.bytes) { inflight = false; sendFrame(); } }
       return;
     }
     if (!pending) return;
@@ -255,11 +270,12 @@ async function startWebcam() {
     const K = kFromFov(depth.w, depth.h, 60);
     showResult(depth, grab, K, info, first); first = false; pending = null;
     $('depth-canvas').dataset.stream = String(info.frame + 1);
-    sendFrame();
+    inflight = false; sendFrame();
   };
   ws.onclose = (ev) => { if (state.ws === ws && ev.code !== 1000 && ev.code !== 1005) showError(`stream closed (${ev.code}) ${ev.reason}`); };
 }
 $('webcam').addEventListener('click', () => (state.stream ? stopWebcam() : startWebcam()));
+$('temporal').addEventListener('change', () => { if (state.ws && state.ws.readyState === WebSocket.OPEN) state.ws.send(JSON.stringify({ temporal: $('temporal').value })); });
 
 // ---- start ----
 async function init() {
