@@ -4,9 +4,9 @@ Starts ``rtdepth serve`` with the shipped model in a subprocess on a free port (
 the server's interpreter), posts a 256x192 synthetic indoor PNG to ``/v1/depth?format=png16`` from C threads
 (one httpx client each) until N requests are done, and reports client-side latency p50/p90/p99, throughput,
 the server's own inference time (median of ``X-Inference-Ms``) and errors (any non-200), for each
-``--workers`` value side by side in one run.
+``--runs`` entry (server workers × concurrent clients) side by side in one run.
 
-    python benchmarks/serve_load.py [--requests 200 --clients 8 --workers 1,2]
+    python benchmarks/serve_load.py [--requests 200 --runs 1x1,1x8,2x8]   (WORKERSxCLIENTS)
 """
 
 from __future__ import annotations
@@ -104,8 +104,7 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--requests", type=int, default=200)
-    ap.add_argument("--clients", type=int, default=8)
-    ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--runs", default="1x1,1x8,2x8", help="comma list of WORKERSxCLIENTS")
     ap.add_argument("--queue", type=int, default=32)
     ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "serve_load.json")
     args = ap.parse_args()
@@ -116,10 +115,11 @@ def main() -> int:
     ok, buf = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
     body = buf.tobytes()
     runs = []
-    for w in [int(x) for x in args.workers.split(",")]:
-        r = _run(body, w, args.requests, args.clients, args.queue)
+    for spec in args.runs.split(","):
+        w, n = (int(x) for x in spec.split("x"))
+        r = _run(body, w, args.requests, n, args.queue)
         runs.append(r)
-        print(f"workers={w}: {r['ok']}/{args.requests} ok, {r['errors']} errors, p50 {r['p50_ms']:.0f} ms, "
+        print(f"workers={w} clients={n}: {r['ok']}/{args.requests} ok, {r['errors']} errors, p50 {r['p50_ms']:.0f} ms, "
               f"p99 {r['p99_ms']:.0f} ms, {r['throughput_rps']:.2f} req/s", file=sys.stderr)
     out = {"command": "python benchmarks/serve_load.py " + " ".join(sys.argv[1:]),
            "model": "speed_synth_indoor (shipped), input 256x192 PNG, format=png16",

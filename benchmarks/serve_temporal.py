@@ -24,8 +24,8 @@ import torch
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
-VARIANTS = [("off", {}), ("ema", {"alpha": 0.5}), ("ema", {"alpha": 0.3}), ("flow", {"alpha": 0.5}),
-            ("flow", {"alpha": 0.3})]
+VARIANTS = [("off", {}), ("ema", {"alpha": 0.5}), ("ema", {"alpha": 0.3}), ("ema", {"alpha": 0.15}),
+            ("flow", {"alpha": 0.5}), ("flow", {"alpha": 0.3})]
 
 
 def main() -> int:
@@ -48,7 +48,8 @@ def main() -> int:
     model = load_any(MODEL)
     raw_stream = StreamPredictor(model, "off")
     results = {f"{m}" + (f"(alpha={o['alpha']})" if o else ""): {"flicker_sums": [], "abs_rel": [], "rmse": [],
-                                                              "d1": [], "filter_ms": []} for m, o in VARIANTS}
+                                                              "d1": [], "filter_ms": [], "reset": []}
+               for m, o in VARIANTS}
     gt_sums = []
     t0 = time.perf_counter()
     for s in range(args.sequences):
@@ -64,6 +65,8 @@ def main() -> int:
                 t = time.perf_counter()
                 outs.append(flt(d, f.rgb))
                 results[key]["filter_ms"].append((time.perf_counter() - t) * 1e3)
+                if len(outs) > 1 and mode != "off":
+                    results[key]["reset"].append(flt.last["reset_fraction"])
             for i, (f, d) in enumerate(zip(frames, outs)):
                 m = depth_metrics(d, f.depth, min_depth=0.1, max_depth=10.0)
                 for k in ("abs_rel", "rmse", "d1"):
@@ -78,7 +81,8 @@ def main() -> int:
         fl = finalize_flicker(merge_flicker_sums(r["flicker_sums"]))
         table[key] = {"flicker": fl["flicker"], "pairs": fl["pairs"], "abs_rel": float(np.mean(r["abs_rel"])),
                       "rmse": float(np.mean(r["rmse"])), "d1": float(np.mean(r["d1"])),
-                      "filter_ms_median": float(np.median(r["filter_ms"]))}
+                      "filter_ms_median": float(np.median(r["filter_ms"])),
+                      "reset_fraction": float(np.mean(r["reset"])) if r["reset"] else 0.0}
     gt_ref = finalize_flicker(merge_flicker_sums(gt_sums))["flicker"]  # the metric's floor (interpolation)
     out = {"command": "python benchmarks/serve_temporal.py " + " ".join(sys.argv[1:]),
            "model": "speed_synth_indoor (shipped)", "scene": "indoor", "sequences": args.sequences,
@@ -86,12 +90,12 @@ def main() -> int:
            "machine": f"{platform.machine()} {platform.system()}, torch threads 1, shared CPU",
            "results": table, "gt_flicker": gt_ref}
     write_json_atomic(args.json, out)
-    print("| filter | flicker ↓ | abs_rel ↓ | RMSE (m) ↓ | δ1 ↑ | filter cost (ms/frame) |")
-    print("|---|---|---|---|---|---|")
+    print("| filter | flicker ↓ | abs_rel ↓ | RMSE (m) ↓ | δ1 ↑ | pixels reset | filter cost (ms/frame) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for key, r in table.items():
         print(f"| {key} | {r['flicker']:.4f} | {r['abs_rel']:.4f} | {r['rmse']:.3f} | {r['d1']:.3f} | "
-              f"{r['filter_ms_median']:.2f} |")
-    print(f"| ground truth (floor of the metric) | {gt_ref:.4f} | 0 | 0 | 1 | - |")
+              f"{100 * r['reset_fraction']:.1f} % | {r['filter_ms_median']:.2f} |")
+    print(f"| ground truth (floor of the metric) | {gt_ref:.4f} | 0 | 0 | 1 | - | - |")
     return 0
 
 

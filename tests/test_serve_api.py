@@ -150,6 +150,18 @@ def test_intrinsics_and_pointcloud(server, png, reference, tmp_path):
     assert capped.headers["x-intrinsics-source"] == "given"
 
 
+def _png_header(width: int, height: int) -> bytes:
+    """A PNG signature and IHDR (8-bit RGB) claiming ``width × height``, followed by a bogus IDAT."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\x00" * 16))
+
+
 def _truncated(data: bytes) -> bytes:
     return data[: len(data) // 2]
 
@@ -184,6 +196,8 @@ def test_bad_images_are_4xx(server, image, png):
     assert len(small_file) < LIMITS.max_upload_bytes
     r = c.post("/v1/depth", content=small_file)
     assert r.status_code == 413 and "700x700" in r.json()["detail"]
+    r = c.post("/v1/depth", content=_png_header(50_000, 50_000))  # a decompression bomb: 2.5 G pixels, 60 bytes
+    assert r.status_code == 413 and "too large" in r.json()["detail"]
     gif = io.BytesIO()
     from PIL import Image
     Image.fromarray(image).save(gif, format="GIF")

@@ -74,7 +74,7 @@ class TemporalFilter:
     """Stateful filter of a depth stream (see the module docstring for the three steps)."""
 
     mode: str = "ema"
-    alpha: float = 0.5
+    alpha: float = 0.3
     reset: float = 0.15
     photo: float = 0.1
 

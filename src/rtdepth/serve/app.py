@@ -279,10 +279,11 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         """Frames in (binary: an encoded image; text: JSON settings), per frame JSON + depth out.
 
         Settings (query string at connect, or a text message later): ``model``, ``temporal`` (off|ema|flow),
-        ``alpha``, ``output`` (npy|none), ``assess`` and ``restore`` (bool), ``reset`` (clear the filter).
+        ``alpha``, ``output`` (npy|none), ``assess`` and ``restore`` (bool); every settings message restarts the
+        filter (send ``{"reset": true}`` at a cut).
         """
         await ws.accept()
-        settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.5, "output": "npy",
+        settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.3, "output": "npy",
                                     "assess": False, "restore": False}
 
         def configure(update: dict[str, Any]) -> tuple[ServedModel, StreamPredictor]:
