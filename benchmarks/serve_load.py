@@ -3,7 +3,8 @@
 Starts ``rtdepth serve`` with the shipped model in a subprocess on a free port (so the clients do not share
 the server's interpreter), posts a 256x192 synthetic indoor PNG to ``/v1/depth?format=png16`` from C threads
 (one httpx client each) until N requests are done, and reports client-side latency p50/p90/p99, throughput,
-the server's own inference time (median of ``X-Inference-Ms``) and errors (any non-200), for each
+the time in the server (``X-Latency-Ms``: queueing, decoding, inference, encoding), the inference time
+(median of ``X-Inference-Ms``) and errors (any non-200 or a body that is not a PNG), for each
 ``--runs`` entry (server workers × concurrent clients) side by side in one run.
 
     python benchmarks/serve_load.py [--requests 200 --runs 1x1,1x8,2x8]   (WORKERSxCLIENTS)
@@ -57,7 +58,7 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
                 c.post("/v1/depth", content=body, headers={"content-type": "image/png"})
         lock = threading.Lock()
         counter = iter(range(requests))
-        lat, inf, errors = [], [], []
+        lat, inf, server, errors = [], [], [], []
 
         def client() -> None:
             with httpx.Client(base_url=url, timeout=120) as c:
@@ -78,6 +79,7 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
                         if ok:
                             lat.append(dt)
                             inf.append(float(r.headers["x-inference-ms"]))
+                            server.append(float(r.headers["x-latency-ms"]))
                         else:
                             errors.append(str(getattr(r, "status_code", r)))
 
@@ -97,6 +99,8 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
             "errors": len(errors), "error_samples": errors[:5], "p50_ms": float(p50), "p90_ms": float(p90),
             "p99_ms": float(p99), "throughput_rps": len(lat) / wall, "wall_s": wall,
             "server_inference_ms_median": float(np.median(inf)) if inf else float("nan"),
+            "server_latency_p50_ms": float(np.percentile(server, 50)) if server else float("nan"),
+            "server_latency_p99_ms": float(np.percentile(server, 99)) if server else float("nan"),
             "server_exit_code": proc.returncode,
             "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
 
@@ -128,11 +132,12 @@ def main() -> int:
            "upload_bytes": len(body), "runs": runs}
     write_json_atomic(args.json, out)
     print("| workers | requests × clients | errors | p50 (ms) | p90 (ms) | p99 (ms) | throughput (req/s) | "
-          "server inference median (ms) | load average (before, after) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "in the server p50 / p99 (ms) | inference median (ms) | load average (before, after) |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in runs:
         print(f"| {r['workers']} | {r['requests']} × {r['clients']} | {r['errors']} | {r['p50_ms']:.0f} | "
               f"{r['p90_ms']:.0f} | {r['p99_ms']:.0f} | {r['throughput_rps']:.2f} | "
+              f"{r['server_latency_p50_ms']:.0f} / {r['server_latency_p99_ms']:.0f} | "
               f"{r['server_inference_ms_median']:.0f} | {r['load_average_1min'][0]:.1f}, "
               f"{r['load_average_1min'][1]:.1f} |")
     return 0 if all(r["errors"] == 0 for r in runs) else 1

@@ -5,8 +5,7 @@
 - ``POST /v1/pointcloud`` — the same input → coloured binary PLY (intrinsics ``fx, fy, cx, cy`` or ``fov``;
   without them a 60° horizontal field of view is assumed and the response says so);
 - ``GET /v1/models``, ``GET /v1/colormaps``, ``GET /healthz``;
-- ``WS /v1/stream`` — binary frames in, per frame a JSON message (latency, statistics, filter state) and
-  the depth (.npy bytes) out, with temporal filtering (:mod:`rtdepth.engine.temporal`);
+- ``WS /v1/stream`` — binary frames in, per frame a JSON message and the depth out (:mod:`.stream`);
 - ``GET /`` — the page (static files in ``rtdepth/serve/static``), ``/docs`` — OpenAPI.
 
 Every client error is a 4xx JSON body ``{"detail": message}`` naming the field; a busy pool answers 503.
@@ -15,150 +14,31 @@ Every client error is a 4xx JSON body ``{"detail": message}`` naming the field; 
 from __future__ import annotations
 
 import contextlib
-import json
 import time
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, AsyncIterator, Literal, Optional
 
 import numpy as np
-from fastapi import FastAPI, Query, Request, WebSocket, WebSocketDisconnect
+from fastapi import FastAPI, Query, Request, WebSocket
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
-from starlette.formparsers import MultiPartException, MultiPartParser
 
 from ..engine.colormap import COLORMAPS, apply_colormap
-from ..engine.predict import Camera, make_camera
-from ..engine.temporal import TEMPORAL_MODES, StreamPredictor, TemporalFilter
+from ..engine.temporal import TEMPORAL_MODES
 from .config import ServeConfig
-from .encode import (FORMATS, MEDIA_TYPES, color_bytes, depth_stats, npy_bytes, ply_bytes, png16_bytes)
-from .errors import ServeError, bad_request, too_large
+from .encode import MEDIA_TYPES, color_bytes, depth_stats, npy_bytes, ply_bytes, png16_bytes
+from .errors import ServeError
 from .extras import Extras
-from .images import check_content_type, decode_image
 from .models import ModelSet, ServedModel
 from .pool import InferencePool
+from .predict import Prediction, check_extras, parse_camera, response_headers, run_prediction
+from .stream import stream_frames
+from .upload import IMAGE_BODY, read_upload
 
 STATIC = Path(str(resources.files("rtdepth.serve") / "static"))
 #: bytes a multipart envelope may add around a file of ``max_upload_bytes``
 MULTIPART_OVERHEAD = 16 * 1024
-
-_IMAGE_BODY = {"content": {
-    "multipart/form-data": {"schema": {"type": "object", "required": ["file"],
-                                       "properties": {"file": {"type": "string", "format": "binary"}}}},
-    "image/png": {"schema": {"type": "string", "format": "binary"}},
-    "image/jpeg": {"schema": {"type": "string", "format": "binary"}},
-    "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
-}, "required": True, "description": "the image: a multipart field `file`, or the raw bytes as the body"}
-
-
-@dataclass
-class Prediction:
-    rgb: np.ndarray
-    depth: np.ndarray
-    decode_ms: float
-    inference_ms: float
-    quality: dict[str, Any] | None = None
-    route: dict[str, Any] | None = None
-    restored: str | None = None  # None: not asked; "yes"; or the error message
-
-
-def _camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
-    try:
-        return make_camera(fx, fy, cx, cy, fov)
-    except ValueError as err:
-        raise bad_request("intrinsics: " + str(err).replace("--", "")) from None
-
-
-async def _limited(request: Request, limit: int) -> AsyncIterator[bytes]:
-    total = 0
-    async for chunk in request.stream():
-        total += len(chunk)
-        if total > limit:
-            raise too_large(f"body: upload exceeds the limit of {limit} bytes")
-        yield chunk
-
-
-async def read_upload(request: Request, config: ServeConfig) -> tuple[bytes, str]:
-    """The uploaded image bytes and a name for messages; 4xx for a missing, oversize or non-image upload."""
-    ctype = request.headers.get("content-type", "")
-    multipart = ctype.lower().startswith("multipart/form-data")
-    limit = config.max_upload_bytes + (MULTIPART_OVERHEAD if multipart else 0)
-    length = request.headers.get("content-length")
-    if length is not None:
-        try:
-            n = int(length)
-        except ValueError:
-            raise bad_request(f"content-length: not an integer ({length!r})") from None
-        if n > limit:
-            raise too_large(f"body: {n} bytes exceed the upload limit of {config.max_upload_bytes} bytes")
-    if not multipart:
-        check_content_type(ctype, "body")
-        data = b"".join([c async for c in _limited(request, limit)])
-        if not data:
-            raise bad_request("body: empty request; send an image as the body or as multipart field 'file'")
-        return data, "upload"
-    parser = MultiPartParser(request.headers, _limited(request, limit), max_files=1, max_fields=16)
-    try:
-        form = await parser.parse()
-    except MultiPartException as err:
-        raise bad_request(f"multipart: {err.message}") from None
-    try:
-        item = form.get("file")
-        if item is None or isinstance(item, str):
-            fields = ", ".join(form.keys()) or "none"
-            raise bad_request(f"multipart: field 'file' with an image is missing (fields sent: {fields})")
-        name = f"file {item.filename!r}" if item.filename else "file"
-        check_content_type(item.content_type, name)
-        data = await item.read()
-        if len(data) > config.max_upload_bytes:
-            raise too_large(f"{name}: {len(data)} bytes exceed the upload limit of {config.max_upload_bytes} bytes")
-        if not data:
-            raise bad_request(f"{name}: empty file (0 bytes)")
-        return data, name
-    finally:
-        await form.close()
-
-
-def _predict(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
-             assess: bool, restore: bool, stream: StreamPredictor | None = None) -> Prediction:
-    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread)."""
-    t0 = time.perf_counter()
-    rgb = decode_image(data, name, config)
-    t1 = time.perf_counter()
-    report, quality = extras.assess(rgb) if assess else (None, None)
-    restored = None
-    if restore:
-        rgb, error = extras.restore(rgb, report)
-        restored = error or "yes"
-    route = extras.decide(served.model, rgb)
-    t2 = time.perf_counter()
-    predictor = stream or StreamPredictor(served.model, "off")
-    raw = predictor.raw(rgb)
-    depth = predictor.filter(raw, rgb) if stream is not None else raw
-    t3 = time.perf_counter()
-    return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored)
-
-
-def _headers(served: ServedModel, pred: Prediction, t_start: float, camera: Camera | None = None) -> dict[str, str]:
-    stats = depth_stats(pred.depth)
-    h = {"X-Model": served.name, "X-Latency-Ms": f"{(time.perf_counter() - t_start) * 1e3:.2f}",
-         "X-Inference-Ms": f"{pred.inference_ms:.2f}", "X-Decode-Ms": f"{pred.decode_ms:.2f}",
-         "X-Image-Size": f"{stats['width']}x{stats['height']}"}
-    if stats["min"] is not None:
-        h.update({"X-Depth-Min": f"{stats['min']:.4f}", "X-Depth-Max": f"{stats['max']:.4f}",
-                  "X-Depth-P2": f"{stats['p2']:.4f}", "X-Depth-P98": f"{stats['p98']:.4f}"})
-    if camera is not None:
-        K = camera.K(stats["width"], stats["height"])
-        h["X-Intrinsics"] = f"{K[0, 0]:.4f},{K[1, 1]:.4f},{K[0, 2]:.4f},{K[1, 2]:.4f}"
-        h["X-Intrinsics-Source"] = "assumed" if camera.assumed else "given"
-    for key, value in (("X-Quality", pred.quality), ("X-Route", pred.route)):
-        if value is not None:
-            h[key] = json.dumps(value, ensure_ascii=True, separators=(",", ":"))[:6000]
-    if pred.restored is not None:
-        h["X-Restored"] = pred.restored[:300].encode("ascii", "replace").decode()
-    return h
-
 
 def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> FastAPI:
     """The service for ``models`` (a :class:`ModelSet` or what its constructor takes) under ``config``."""
@@ -200,23 +80,17 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         t = np.linspace(0.0, 1.0, 256)[None, :]
         return {name: apply_colormap(t, name)[0].tolist() for name in COLORMAPS}
 
-    def check_extras(assess: bool, restore: bool) -> None:
-        if assess and not extras.can_assess:
-            raise bad_request("assess: quality assessment is not available (rtdepth.perception is not installed)")
-        if restore and not extras.can_restore:
-            raise bad_request("restore: restoration is not available (rtdepth.perception is not installed)")
-
     async def predict_request(request: Request, model: str | None, assess: bool,
                               restore: bool) -> tuple[ServedModel, Prediction, float]:
         t_start = time.perf_counter()
         served = models.get(model)
-        check_extras(assess, restore)
+        check_extras(extras, assess, restore)
         async with pool.admit():
             data, name = await read_upload(request, config)
-            pred = await pool.run(_predict, served, data, name, config, extras, assess, restore)
+            pred = await pool.run(run_prediction, served, data, name, config, extras, assess, restore)
         return served, pred, t_start
 
-    @app.post("/v1/depth", tags=["depth"], openapi_extra={"requestBody": _IMAGE_BODY},
+    @app.post("/v1/depth", tags=["depth"], openapi_extra={"requestBody": IMAGE_BODY},
               responses={200: {"content": {"image/png": {}, "application/x-npy": {}, "application/json": {}},
                                "description": "depth in the requested format"},
                          400: {"description": "corrupt or empty image, bad parameter"},
@@ -236,9 +110,9 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                     restore: bool = Query(False, description="restore the image first (needs rtdepth.perception)"),
                     ) -> Response:
         """Metric depth of one image at the image's size."""
-        camera = _camera(fx, fy, cx, cy, fov)
+        camera = parse_camera(fx, fy, cx, cy, fov)
         served, pred, t_start = await predict_request(request, model, assess, restore)
-        headers = _headers(served, pred, t_start, camera)
+        headers = response_headers(served, pred, t_start, camera)
         if format == "png16":
             if pred.depth.max() > 65.535:
                 headers["X-Depth-Saturated"] = "true"
@@ -255,7 +129,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                 "restored": pred.restored}
         return JSONResponse(body, headers=headers)
 
-    @app.post("/v1/pointcloud", tags=["depth"], openapi_extra={"requestBody": _IMAGE_BODY},
+    @app.post("/v1/pointcloud", tags=["depth"], openapi_extra={"requestBody": IMAGE_BODY},
               responses={200: {"content": {"application/x-ply": {}}, "description": "binary little-endian PLY"}})
     async def pointcloud(request: Request, model: Optional[str] = Query(None),
                          fx: Optional[float] = Query(None), fy: Optional[float] = Query(None),
@@ -264,98 +138,20 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                          max_points: Optional[int] = Query(None, ge=1, description="cap on points (strides)"),
                          assess: bool = Query(False), restore: bool = Query(False)) -> Response:
         """Coloured point cloud of one image (camera frame: x right, y down, z forward, metres)."""
-        camera = _camera(fx, fy, cx, cy, fov)
+        camera = parse_camera(fx, fy, cx, cy, fov)
         cap = min(max_points or config.max_points, config.max_points)
         served, pred, t_start = await predict_request(request, model, assess, restore)
         stats = depth_stats(pred.depth)
         body, n, stride = ply_bytes(pred.depth, camera.K(stats["width"], stats["height"]), pred.rgb, cap)
-        headers = _headers(served, pred, t_start, camera)
+        headers = response_headers(served, pred, t_start, camera)
         headers.update({"X-Points": str(n), "X-Stride": str(stride),
                         "Content-Disposition": 'attachment; filename="depth.ply"'})
         return Response(body, media_type=MEDIA_TYPES["ply"], headers=headers)
 
     @app.websocket("/v1/stream")
     async def stream(ws: WebSocket) -> None:
-        """Frames in (binary: an encoded image; text: JSON settings), per frame JSON + depth out.
-
-        Settings (query string at connect, or a text message later): ``model``, ``temporal`` (off|ema|flow),
-        ``alpha``, ``output`` (npy|none), ``assess`` and ``restore`` (bool); every settings message restarts the
-        filter (send ``{"reset": true}`` at a cut).
-        """
-        await ws.accept()
-        settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.3, "output": "npy",
-                                    "assess": False, "restore": False}
-
-        def configure(update: dict[str, Any]) -> tuple[ServedModel, StreamPredictor]:
-            unknown = set(update) - set(settings) - {"reset"}
-            if unknown:
-                raise bad_request(f"settings: unknown key(s) {sorted(unknown)}; known: {sorted(settings)}")
-            new = {**settings, **{k: v for k, v in update.items() if k != "reset"}}
-            if new["output"] not in ("npy", "none"):
-                raise bad_request(f"output: must be 'npy' or 'none', got {new['output']!r}")
-            try:
-                new["alpha"] = float(new["alpha"])
-                for key in ("assess", "restore"):
-                    new[key] = str(new[key]).lower() in ("1", "true", "yes")
-                flt = TemporalFilter(str(new["temporal"]), alpha=new["alpha"])
-            except (TypeError, ValueError) as err:
-                raise bad_request(f"temporal: {err}") from None
-            check_extras(new["assess"], new["restore"])
-            served_ = models.get(new["model"])
-            settings.update(new)
-            return served_, StreamPredictor(served_.model, flt)
-
-        try:
-            try:
-                served, predictor = configure(dict(ws.query_params))
-            except ServeError as err:
-                await ws.send_json({"type": "error", "status": err.status, "message": err.message})
-                await ws.close(code=1008)
-                return
-            await ws.send_json({"type": "ready", "settings": settings, "model": served.name})
-            frame = 0
-            while True:
-                msg = await ws.receive()
-                if msg["type"] == "websocket.disconnect":
-                    break
-                t_start = time.perf_counter()
-                if msg.get("text") is not None:
-                    try:
-                        update = json.loads(msg["text"])
-                        if not isinstance(update, dict):
-                            raise bad_request("settings: send a JSON object")
-                        served, predictor = configure(update)
-                        await ws.send_json({"type": "ready", "settings": settings, "model": served.name})
-                    except json.JSONDecodeError as err:
-                        await ws.send_json({"type": "error", "status": 400, "message": f"settings: invalid JSON ({err})"})
-                    except ServeError as err:
-                        await ws.send_json({"type": "error", "status": err.status, "message": err.message})
-                    continue
-                data = msg.get("bytes") or b""
-                try:
-                    if len(data) > config.max_upload_bytes:
-                        raise too_large(f"frame {frame}: {len(data)} bytes exceed the limit of "
-                                        f"{config.max_upload_bytes} bytes")
-                    async with pool.admit():
-                        pred = await pool.run(_predict, served, data, f"frame {frame}", config, extras,
-                                              settings["assess"], settings["restore"], predictor)
-                except ServeError as err:
-                    await ws.send_json({"type": "error", "frame": frame, "status": err.status, "message": err.message})
-                    frame += 1
-                    continue
-                payload = npy_bytes(pred.depth) if settings["output"] == "npy" else None
-                await ws.send_json({"type": "depth", "frame": frame, "model": served.name,
-                                    "latency_ms": (time.perf_counter() - t_start) * 1e3,
-                                    "inference_ms": pred.inference_ms, "decode_ms": pred.decode_ms,
-                                    "depth": depth_stats(pred.depth), "temporal": {
-                                        "mode": settings["temporal"], **predictor.filter.last},
-                                    "quality": pred.quality, "route": pred.route, "restored": pred.restored,
-                                    "bytes": 0 if payload is None else len(payload)})
-                if payload is not None:
-                    await ws.send_bytes(payload)
-                frame += 1
-        except WebSocketDisconnect:
-            return
+        """Frames in (binary), JSON + depth (.npy) out per frame; settings as query string or text messages."""
+        await stream_frames(ws, models, config, pool, extras)
 
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:

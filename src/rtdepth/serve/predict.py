@@ -1,0 +1,85 @@
+"""One prediction in a worker thread (decode → assess/restore → route → infer) and its response headers."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..engine.predict import Camera, make_camera
+from ..engine.temporal import StreamPredictor
+from .config import ServeConfig
+from .encode import depth_stats
+from .errors import bad_request
+from .extras import Extras
+from .images import decode_image
+from .models import ServedModel
+
+
+@dataclass
+class Prediction:
+    rgb: np.ndarray
+    depth: np.ndarray
+    decode_ms: float
+    inference_ms: float
+    quality: dict[str, Any] | None = None
+    route: dict[str, Any] | None = None
+    restored: str | None = None  # None: not asked; "yes"; or the error message
+
+
+def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
+    try:
+        return make_camera(fx, fy, cx, cy, fov)
+    except ValueError as err:
+        raise bad_request("intrinsics: " + str(err).replace("--", "")) from None
+
+
+def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
+             assess: bool, restore: bool, stream: StreamPredictor | None = None) -> Prediction:
+    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread)."""
+    t0 = time.perf_counter()
+    rgb = decode_image(data, name, config)
+    t1 = time.perf_counter()
+    report, quality = extras.assess(rgb) if assess else (None, None)
+    restored = None
+    if restore:
+        rgb, error = extras.restore(rgb, report)
+        restored = error or "yes"
+    route = extras.decide(served.model, rgb)
+    t2 = time.perf_counter()
+    predictor = stream or StreamPredictor(served.model, "off")
+    raw = predictor.raw(rgb)
+    depth = predictor.filter(raw, rgb) if stream is not None else raw
+    t3 = time.perf_counter()
+    return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored)
+
+
+def check_extras(extras: Extras, assess: bool, restore: bool) -> None:
+    """400 when a request asks for an optional layer that is not installed."""
+    if assess and not extras.can_assess:
+        raise bad_request("assess: quality assessment is not available (rtdepth.perception is not installed)")
+    if restore and not extras.can_restore:
+        raise bad_request("restore: restoration is not available (rtdepth.perception is not installed)")
+
+
+def response_headers(served: ServedModel, pred: Prediction, t_start: float, camera: Camera | None = None) -> dict[str, str]:
+    stats = depth_stats(pred.depth)
+    h = {"X-Model": served.name, "X-Latency-Ms": f"{(time.perf_counter() - t_start) * 1e3:.2f}",
+         "X-Inference-Ms": f"{pred.inference_ms:.2f}", "X-Decode-Ms": f"{pred.decode_ms:.2f}",
+         "X-Image-Size": f"{stats['width']}x{stats['height']}"}
+    if stats["min"] is not None:
+        h.update({"X-Depth-Min": f"{stats['min']:.4f}", "X-Depth-Max": f"{stats['max']:.4f}",
+                  "X-Depth-P2": f"{stats['p2']:.4f}", "X-Depth-P98": f"{stats['p98']:.4f}"})
+    if camera is not None:
+        K = camera.K(stats["width"], stats["height"])
+        h["X-Intrinsics"] = f"{K[0, 0]:.4f},{K[1, 1]:.4f},{K[0, 2]:.4f},{K[1, 2]:.4f}"
+        h["X-Intrinsics-Source"] = "assumed" if camera.assumed else "given"
+    for key, value in (("X-Quality", pred.quality), ("X-Route", pred.route)):
+        if value is not None:
+            h[key] = json.dumps(value, ensure_ascii=True, separators=(",", ":"))[:6000]
+    if pred.restored is not None:
+        h["X-Restored"] = pred.restored[:300].encode("ascii", "replace").decode()
+    return h
