@@ -110,18 +110,21 @@ function updateCloud(depth, K, rgba, first) {
   g.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
   g.setAttribute('color', new THREE.Float32BufferAttribute(col, 3));
   const scale = n ? Math.abs(sz / n) : 1;
-  const m = new THREE.PointsMaterial({ size: 2.0, sizeAttenuation: false, vertexColors: true });
+  // world-size points that cover one pixel's footprint at the mean depth: no gaps close up, no blobs far away
+  // (three.js attenuates by (H/2)/z, the viewer's focal length by (H/2)/tan(fov/2)/z: hence the tan)
+  const size = 1.8 * stride * scale / fx / Math.tan(THREE.MathUtils.degToRad(cloud.camera.fov) / 2);
+  const m = new THREE.PointsMaterial({ size, sizeAttenuation: true, vertexColors: true });
   if (cloud.points) { cloud.scene.remove(cloud.points); cloud.points.geometry.dispose(); cloud.points.material.dispose(); }
   cloud.points = new THREE.Points(g, m); cloud.scene.add(cloud.points);
   if (first && n) {
     cloud.controls.target.set(sx / n, sy / n, sz / n);
-    cloud.camera.position.set(sx / n + 0.35 * scale, sy / n + 0.25 * scale, 0.15 * scale);
+    cloud.camera.position.set(sx / n + 0.3 * scale, sy / n + 0.2 * scale, -0.2 * scale);  // near the camera, offset
     cloud.camera.near = scale / 100; cloud.camera.far = scale * 100; cloud.camera.updateProjectionMatrix();
     cloud.controls.update();
   }
   renderCloud();
   $('cloud').dataset.points = String(n);
-  $('cloud-info').textContent = `${n} points (every ${stride}. pixel), fx ${fx.toFixed(1)}`;
+  $('cloud-info').textContent = `${n} points (pixel stride ${stride}), fx ${fx.toFixed(1)} px`;
 }
 
 // ---- showing one result ----
