@@ -474,3 +474,24 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
         model = load_any(MODEL)
         x = torch.from_numpy(255 - image).permute(2, 0, 1).float() / 255.0
         np.testing.assert_allclose(restored_depth, infer_images(model, [x])[0][0].numpy(), rtol=1e-5, atol=1e-5)
+
+
+def test_config_and_model_arguments(tmp_path):
+    from rtdepth.serve import ModelSet
+    from rtdepth.serve.models import parse_model_arg
+
+    with pytest.raises(ValueError, match="workers must be a positive integer"):
+        ServeConfig(workers=0)
+    with pytest.raises(ValueError, match="queue must be an integer >= 0"):
+        ServeConfig(queue=-1)
+    assert ServeConfig(workers=2, queue=3).capacity == 5
+    assert parse_model_arg("fast=runs/a") == ("fast", "runs/a")
+    assert parse_model_arg("runs/a") == (None, "runs/a")
+    odd = tmp_path / "a=b"
+    odd.mkdir()
+    assert parse_model_arg(str(odd)) == (None, str(odd))  # an existing path with '=' is a path
+    with pytest.raises(ValueError, match="two models are named 'm'"):
+        ModelSet([f"m={MODEL}", f"m={MODEL}"])
+    with pytest.raises(ValueError, match="model 'nope'.*no such model"):
+        ModelSet([f"nope={tmp_path / 'missing'}"])
+    assert ModelSet([str(MODEL)]).names() == ["speed_synth_indoor"]
