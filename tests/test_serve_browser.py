@@ -173,3 +173,47 @@ def test_video_file_streams_with_temporal_filter(page, tmp_path):
     assert '"mode": "ema"' in page.locator("#temporal-state").inner_text()
     assert page.locator("#image-info").inner_text() == "128×96"
     page.click("#webcam")
+
+
+def test_optional_panels_show_quality_and_expert(browser, image_file, monkeypatch):
+    """With a perception layer and a router (stand-ins with their documented signatures) the page shows the
+    quality report, the restore switch and the chosen expert; without them (the other tests) it hides them."""
+    import sys
+    import types
+
+    import torch
+
+    from rtdepth.engine.inference import load_any
+
+    fake = types.ModuleType("rtdepth.perception")
+    fake.assess = lambda img: {"score": 0.4, "primary": "noise", "severity": 3}
+    fake.restore = lambda img, report=None: img
+    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
+
+    class Router(torch.nn.Module):
+        input_size = (192, 256)
+
+        def __init__(self):
+            super().__init__()
+            self.inner = load_any(MODEL)
+
+        def forward(self, x):
+            return self.inner(x)
+
+        def decide(self, x):
+            return [{"expert": "speed_indoor", "index": 0, "scale": 1.0}]
+
+    app = create_app([("router", Router())], ServeConfig())
+    with ServerThread(app) as url:
+        pg = browser.new_page(viewport={"width": 1100, "height": 900})
+        pg.goto(url)
+        pg.wait_for_selector("body[data-state=idle]", timeout=30_000)
+        assert pg.locator("#restore-label").is_visible()
+        pg.check("#restore")
+        pg.set_input_files("#file", str(image_file))
+        pg.wait_for_selector("body[data-state=done]", timeout=60_000)
+        assert pg.locator("#quality-panel").is_visible() and pg.locator("#route-panel").is_visible()
+        quality = pg.locator("#quality").inner_text()
+        assert '"primary": "noise"' in quality and '"restored": "yes"' in quality
+        assert '"expert": "speed_indoor"' in pg.locator("#route").inner_text()
+        pg.close()
