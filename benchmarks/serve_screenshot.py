@@ -7,6 +7,7 @@ depth, colour bar, cursor readout and point cloud rendered in headless Chromium.
 from __future__ import annotations
 
 import argparse
+import io
 import sys
 import tempfile
 from pathlib import Path
@@ -49,7 +50,9 @@ def main() -> int:
             page.mouse.move(box["x"] + box["width"] * 0.6, box["y"] + box["height"] * 0.55)
             page.wait_for_timeout(300)
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(args.out), full_page=True)
+            png = page.screenshot(full_page=True)
+            from PIL import Image
+            Image.open(io.BytesIO(png)).save(args.out, optimize=True)  # lossless, smaller
             browser.close()
     print(f"wrote {args.out}")
     return 0

@@ -37,8 +37,7 @@ from .stream import stream_frames
 from .upload import IMAGE_BODY, read_upload
 
 STATIC = Path(str(resources.files("rtdepth.serve") / "static"))
-#: bytes a multipart envelope may add around a file of ``max_upload_bytes``
-MULTIPART_OVERHEAD = 16 * 1024
+
 
 def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> FastAPI:
     """The service for ``models`` (a :class:`ModelSet` or what its constructor takes) under ``config``."""

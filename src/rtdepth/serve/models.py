@@ -7,8 +7,7 @@
 from __future__ import annotations
 
 import os
-import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -18,12 +17,11 @@ from .errors import ServeError
 
 @dataclass
 class ServedModel:
-    """One loaded model, its name, where it came from, and a lock for models that are not thread-safe."""
+    """One loaded model, its name and where it came from."""
 
     name: str
     model: Any
     source: str
-    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def describe(self) -> dict[str, Any]:
         m = self.model

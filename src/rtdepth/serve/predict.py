@@ -21,6 +21,8 @@ from .models import ServedModel
 
 @dataclass
 class Prediction:
+    """What one request computed: the (restored) image, depth at its size, timings, optional panels."""
+
     rgb: np.ndarray
     depth: np.ndarray
     decode_ms: float
@@ -31,6 +33,7 @@ class Prediction:
 
 
 def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
+    """The intrinsics of a request (query parameters), or a 400 naming the bad one."""
     try:
         return make_camera(fx, fy, cx, cy, fov)
     except ValueError as err:
