@@ -282,6 +282,19 @@ def test_websocket_stream(server, png, image, reference):
         with pytest.raises(Exception):
             ws.recv()
     assert out.shape == (100, 150)
+    with ws_client.connect(url.replace("http", "ws") + "/v1/stream?temporal=off&output=png16") as ws:
+        json.loads(ws.recv())
+        ws.send(png)
+        meta = json.loads(ws.recv())
+        mm = cv2.imdecode(np.frombuffer(ws.recv(), np.uint8), cv2.IMREAD_UNCHANGED)
+        assert meta["bytes"] > 0 and mm.dtype == np.uint16 and mm.shape == (100, 150)
+        assert np.abs(mm.astype(np.int64) - np.round(reference.astype(np.float64) * 1000)).max() <= 1
+        ws.send(json.dumps({"output": "none"}))
+        json.loads(ws.recv())
+        ws.send(png)
+        assert json.loads(ws.recv())["bytes"] == 0
+        ws.send(json.dumps({"output": "exr"}))
+        assert "output: must be one of npy, png16, none" in json.loads(ws.recv())["message"]
 
 
 def _encode_npy(a: np.ndarray) -> bytes:

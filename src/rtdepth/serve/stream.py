@@ -15,12 +15,15 @@ from fastapi import WebSocket, WebSocketDisconnect
 
 from ..engine.temporal import StreamPredictor, TemporalFilter
 from .config import ServeConfig
-from .encode import depth_stats, npy_bytes
+from .encode import depth_stats, npy_bytes, png16_bytes
 from .errors import ServeError, bad_request, too_large
 from .extras import Extras
 from .models import ModelSet, ServedModel
 from .pool import InferencePool
 from .predict import check_extras, run_prediction
+
+#: what follows each frame's JSON message (``none``: nothing, only the statistics)
+OUTPUTS = {"npy": npy_bytes, "png16": png16_bytes, "none": lambda depth: None}
 
 
 async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, pool: InferencePool,
@@ -28,7 +31,7 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
     """Frames in (binary: an encoded image; text: JSON settings), per frame JSON + depth out.
 
     Settings (query string at connect, or a text message later): ``model``, ``temporal`` (off|ema|flow),
-    ``alpha``, ``output`` (npy|none), ``assess`` and ``restore`` (bool); every settings message restarts the
+    ``alpha``, ``output`` (npy: float32 metres | png16: uint16 millimetres | none), ``assess`` and ``restore`` (bool); every settings message restarts the
     filter (send ``{"reset": true}`` at a cut).
     """
     await ws.accept()
@@ -40,8 +43,8 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
         if unknown:
             raise bad_request(f"settings: unknown key(s) {sorted(unknown)}; known: {sorted(settings)}")
         new = {**settings, **{k: v for k, v in update.items() if k != "reset"}}
-        if new["output"] not in ("npy", "none"):
-            raise bad_request(f"output: must be 'npy' or 'none', got {new['output']!r}")
+        if new["output"] not in OUTPUTS:
+            raise bad_request(f"output: must be one of {', '.join(OUTPUTS)}, got {new['output']!r}")
         try:
             new["alpha"] = float(new["alpha"])
             for key in ("assess", "restore"):
@@ -92,7 +95,7 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
                 await ws.send_json({"type": "error", "frame": frame, "status": err.status, "message": err.message})
                 frame += 1
                 continue
-            payload = npy_bytes(pred.depth) if settings["output"] == "npy" else None
+            payload = OUTPUTS[settings["output"]](pred.depth)
             await ws.send_json({"type": "depth", "frame": frame, "model": served.name,
                                 "latency_ms": (time.perf_counter() - t_start) * 1e3,
                                 "inference_ms": pred.inference_ms, "decode_ms": pred.decode_ms,
