@@ -217,3 +217,13 @@ def test_optional_panels_show_quality_and_expert(browser, image_file, monkeypatc
         assert '"primary": "noise"' in quality and '"restored": "yes"' in quality
         assert '"expert": "speed_indoor"' in pg.locator("#route").inner_text()
         pg.close()
+
+
+def test_api_docs_render_offline(page, server):
+    """/docs is Swagger UI from the package's own copy: it renders with no network (the browser has none)."""
+    page.goto(server + "/docs")
+    page.locator(".opblock-summary-path").first.wait_for(timeout=30_000)
+    paths = page.locator(".opblock-summary-path").all_inner_texts()
+    assert {"/healthz", "/v1/models", "/v1/depth", "/v1/pointcloud"} <= set(paths)
+    html = page.content()
+    assert "cdn.jsdelivr" not in html and "/static/vendor/swagger-ui/swagger-ui-bundle.js" in html

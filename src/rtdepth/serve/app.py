@@ -21,7 +21,8 @@ from typing import Any, AsyncIterator, Literal, Optional
 
 import numpy as np
 from fastapi import FastAPI, Query, Request, WebSocket
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from ..engine.colormap import COLORMAPS, apply_colormap
@@ -51,7 +52,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         yield
         pool.shutdown()
 
-    app = FastAPI(title="rtdepth", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="rtdepth", version="0.1.0", lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Real-time monocular metric depth: REST, WebSocket and a web page.")
     app.state.models, app.state.config, app.state.pool, app.state.extras = models, config, pool, extras
 
@@ -151,6 +152,14 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
     async def stream(ws: WebSocket) -> None:
         """Frames in (binary), JSON + depth (.npy) out per frame; settings as query string or text messages."""
         await stream_frames(ws, models, config, pool, extras)
+
+    @app.get("/docs", include_in_schema=False)
+    async def docs() -> HTMLResponse:
+        """Swagger UI from the package's own copy (FastAPI's default loads it from a CDN)."""
+        return get_swagger_ui_html(openapi_url=app.openapi_url or "/openapi.json", title="rtdepth API",
+                                   swagger_js_url="/static/vendor/swagger-ui/swagger-ui-bundle.js",
+                                   swagger_css_url="/static/vendor/swagger-ui/swagger-ui.css",
+                                   swagger_favicon_url="data:,")
 
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:
