@@ -524,3 +524,19 @@ def test_serves_an_onnx_export(tmp_path, png, reference):
         r = c.post("/v1/depth", params={"format": "npy"}, content=png)
         assert r.status_code == 200
         np.testing.assert_allclose(np.load(io.BytesIO(r.content)), reference, rtol=1e-3, atol=1e-3)
+
+
+def test_shutdown_closes_open_streams_with_1012():
+    from websockets.exceptions import ConnectionClosed
+
+    app = create_app([f"speed={MODEL}"], ServeConfig(shutdown_timeout=20))
+    srv = ServerThread(app)
+    url = srv.start()
+    with ws_client.connect(url.replace("http", "ws") + "/v1/stream") as ws:
+        assert json.loads(ws.recv())["type"] == "ready"
+        stopper = threading.Thread(target=srv.stop)
+        stopper.start()
+        with pytest.raises(ConnectionClosed) as closed:
+            ws.recv(timeout=30)
+        stopper.join(30)
+    assert closed.value.rcvd.code == 1012 and not srv.thread.is_alive()

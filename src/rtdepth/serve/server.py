@@ -1,7 +1,7 @@
 """Running the app under uvicorn: in the foreground (``rtdepth serve``) or in a thread (tests, benchmarks).
 
 uvicorn handles SIGINT/SIGTERM gracefully: it stops accepting connections, lets requests in flight finish
-(up to ``ServeConfig.shutdown_timeout`` seconds), closes open WebSockets, then runs the app's
+(up to ``ServeConfig.shutdown_timeout`` seconds), closes open WebSockets with 1012, then runs the app's
 shutdown, which waits for the inference threads.
 """
 
