@@ -540,3 +540,18 @@ def test_shutdown_closes_open_streams_with_1012():
             ws.recv(timeout=30)
         stopper.join(30)
     assert closed.value.rcvd.code == 1012 and not srv.thread.is_alive()
+
+
+def test_stalled_upload_is_cut_off_with_408(png):
+    """A client that announces a body and stops sending releases its pool slot with a 408."""
+    import socket
+
+    app = create_app([f"speed={MODEL}"], ServeConfig(workers=1, queue=0, upload_timeout=0.5))
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=30) as c:
+        host, port = url.removeprefix("http://").split(":")
+        with socket.create_connection((host, int(port)), timeout=30) as s:
+            s.sendall(b"POST /v1/depth HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n"
+                      b"Content-Length: 5000\r\n\r\n" + png[:100])
+            reply = s.recv(4096).decode("latin-1")
+        assert reply.startswith("HTTP/1.1 408") and "not received within 0.5 s" in reply
+        assert c.post("/v1/depth", params={"format": "json"}, content=png).status_code == 200  # slot free again

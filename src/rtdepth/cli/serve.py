@@ -20,6 +20,7 @@ def serve_command(
     queue: int = typer.Option(32, "--queue", min=0, help="requests that may wait for a worker (then 503)"),
     max_upload_mb: float = typer.Option(20.0, "--max-upload-mb", min=0.001, help="largest upload, MiB"),
     max_pixels: int = typer.Option(4096 * 4096, "--max-pixels", min=1, help="largest image, pixels"),
+    upload_timeout: float = typer.Option(30.0, "--upload-timeout", min=0.1, help="seconds to receive a body (408)"),
     log_level: str = typer.Option("info", "--log-level", help="uvicorn log level"),
 ) -> None:
     """Serve REST (/v1/depth, /v1/pointcloud, /v1/models, /healthz), a WebSocket (/v1/stream) and the page (/)."""
@@ -29,7 +30,7 @@ def serve_command(
         fail(f"the service needs the 'serve' extra (pip install 'rtdepth[serve]'): {err}")
     try:
         config = ServeConfig(max_upload_bytes=int(max_upload_mb * 1024 * 1024), max_pixels=max_pixels,
-                             workers=workers, queue=queue)
+                             workers=workers, queue=queue, upload_timeout=upload_timeout)
         loaded = ModelSet(models)
         application = create_app(loaded, config)
     except (ValueError, FileNotFoundError) as err:

@@ -13,6 +13,7 @@ Every client error is a 4xx JSON body ``{"detail": message}`` naming the field; 
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import time
 from importlib import resources
@@ -86,7 +87,10 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         served = models.get(model)
         check_extras(extras, assess, restore)
         async with pool.admit():
-            data, name = await read_upload(request, config)
+            try:
+                data, name = await asyncio.wait_for(read_upload(request, config), config.upload_timeout)
+            except asyncio.TimeoutError:
+                raise ServeError(408, f"body: upload not received within {config.upload_timeout:g} s") from None
             pred = await pool.run(run_prediction, served, data, name, config, extras, assess, restore)
         return served, pred, t_start
 
@@ -94,7 +98,8 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
               responses={200: {"content": {"image/png": {}, "application/x-npy": {}, "application/json": {}},
                                "description": "depth in the requested format"},
                          400: {"description": "corrupt or empty image, bad parameter"},
-                         413: {"description": "upload or image too large"}, 415: {"description": "not an image"},
+                         408: {"description": "upload too slow"}, 413: {"description": "upload or image too large"},
+                         415: {"description": "not an image"},
                          503: {"description": "busy (retry after the Retry-After header)"}})
     async def depth(request: Request,
                     format: Literal["png16", "npy", "color", "json"] = Query(

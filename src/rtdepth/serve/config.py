@@ -15,6 +15,8 @@ class ServeConfig:
     - ``workers``: inference threads; ``queue``: requests that may wait for a worker. Beyond
       ``workers + queue`` requests in flight the service answers 503 with ``Retry-After`` at once, so a burst
       queues up to a bound instead of exhausting memory;
+    - ``upload_timeout``: seconds a client may take to send its body (a slow or stalled upload holds a slot of
+      the pool, so it is cut off with 408);
     - ``max_points``: points per point cloud (the depth map is strided to fit);
     - ``shutdown_timeout``: seconds uvicorn waits for requests in flight on SIGINT/SIGTERM.
     """
@@ -25,6 +27,7 @@ class ServeConfig:
     workers: int = 1
     queue: int = 32
     max_points: int = 2_000_000
+    upload_timeout: float = 30.0
     shutdown_timeout: float = 10.0
 
     def __post_init__(self) -> None:
@@ -34,6 +37,8 @@ class ServeConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if not isinstance(self.queue, int) or self.queue < 0:
             raise ValueError(f"queue must be an integer >= 0, got {self.queue!r}")
+        if not self.upload_timeout > 0:
+            raise ValueError(f"upload_timeout must be > 0 seconds, got {self.upload_timeout!r}")
         if not self.shutdown_timeout >= 0:
             raise ValueError(f"shutdown_timeout must be >= 0 seconds, got {self.shutdown_timeout!r}")
 
