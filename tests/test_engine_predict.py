@@ -141,8 +141,9 @@ def test_camera_options():
     assert K[0, 0] == K[1, 1] == 100.0 and K[0, 2] == 31.5 and K[1, 2] == 10.0
     assert cam.describe()["source"] == "given"
     assert make_camera().assumed and make_camera(fov=90.0).K(100, 50)[0, 0] == pytest.approx(50.0)
-    with pytest.raises(ValueError, match="need --fx"):
+    with pytest.raises(ValueError, match="need fx") as err:  # the engine names parameters, the CLI flags
         make_camera(cx=3.0)
+    assert err.value.with_names(lambda n: f"--{n}") == "--fy/--cx/--cy need --fx (or give --fov alone)"
     with pytest.raises(ValueError, match="not both"):
         make_camera(fx=1.0, fov=60.0)
 
@@ -154,7 +155,7 @@ def test_predict_command(tmp_path, model_dir):
     res = runner.invoke(app, ["predict", str(model_dir), str(tmp_path / "in" / "a.png"),
                               str(tmp_path / "in" / "broken.png"), "--out", str(out), "--save", "png16,ply",
                               "--fx", "50", "--colormap", "magma", "--no-progress"], terminal_width=200)
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 1, res.output  # some inputs failed: documented exit code 1
     assert "1 frame(s) written" in res.output and "1 failed" in res.output and "cannot decode" in res.output
     assert (out / "a_depth.png").is_file() and (out / "a.ply").is_file() and not (out / "a_color.png").exists()
     manifest = json.loads((out / "predictions.json").read_text())

@@ -176,8 +176,8 @@ def _break(root: Path, what: str) -> Path:
         data = jpg.read_bytes()
         jpg.write_bytes(data[: len(data) // 2])
         return jpg
-    if what == "grayscale rgb":
-        cv2.imwrite(str(rgb), np.full((6, 8), 128, np.uint8))
+    if what == "16-bit gray rgb":  # a depth map where a photograph should be (8-bit gray is converted)
+        cv2.imwrite(str(rgb), np.full((6, 8), 128, np.uint16))
         return rgb
     if what == "uint8 depth":
         cv2.imwrite(str(depth), np.full((6, 8), 9, np.uint8))
@@ -196,7 +196,7 @@ def _break(root: Path, what: str) -> Path:
 
 
 @pytest.mark.parametrize("what", ["missing depth", "truncated depth", "truncated rgb", "truncated jpeg",
-                                  "grayscale rgb", "uint8 depth", "3-channel depth", "size mismatch",
+                                  "16-bit gray rgb", "uint8 depth", "3-channel depth", "size mismatch",
                                   "instances size mismatch"])
 def test_bad_files_raise_data_error_naming_the_file(tmp_path, what):
     root = tmp_path / "synth"

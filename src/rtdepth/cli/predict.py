@@ -1,4 +1,9 @@
-"""``rtdepth predict MODEL INPUT... --out DIR``: depth for images, folders and videos."""
+"""``rtdepth predict MODEL INPUT... --out DIR``: depth for images, folders and videos.
+
+Exit status (``rtdepth.cli.console``): 0 when every input was predicted (or already done), 1 when some
+inputs failed (each is listed with its reason, and in ``predictions.json``), 2 for bad usage (an unknown
+option value, a model that cannot be loaded, an output folder that cannot be created).
+"""
 
 from __future__ import annotations
 
@@ -6,11 +11,9 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
-from rich.console import Console
 
 from .app import app
-
-_console = Console(stderr=True)
+from .console import EXIT_SOME_FAILED, fail, info, warn
 
 
 @app.command("predict")
@@ -26,22 +29,43 @@ def predict_command(
     cy: Optional[float] = typer.Option(None, "--cy", help="principal point y (default image centre)"),
     fov: Optional[float] = typer.Option(None, "--fov", help="horizontal field of view in degrees (instead of fx)"),
     batch_size: int = typer.Option(4, "--batch-size", min=1),
-    overwrite: bool = typer.Option(False, "--overwrite", help="recompute outputs that already exist"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="recompute outputs even when they are up to date"),
     ply_stride: int = typer.Option(1, "--ply-stride", min=1, help="keep every k-th pixel in point clouds"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
-    """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json."""
-    from ..engine import load_any, make_camera, predict_paths
+    """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json.
+
+    Frames already predicted by the same model from the same source with the same options are skipped;
+    anything else is recomputed. Exits 1 when some inputs failed, 2 on bad usage.
+    """
+    from ..engine import load_any
+    from ..engine.predict import OptionError, OutputPathError, make_camera, predict_paths, prepare_output_folder
+
+    def flag(name: str) -> str:
+        return "--" + name.replace("_", "-")
 
     try:
         camera = make_camera(fx, fy, cx, cy, fov)
+        prepare_output_folder(out)  # fail before the model loads
         net = load_any(model)
         result = predict_paths(net, inputs, out, save=save, colormap=colormap, camera=camera,
                                batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress)
+    except OptionError as err:
+        fail(err.with_names(flag))
+    except OutputPathError as err:
+        fail(f"--out {err}")
     except (FileNotFoundError, ValueError) as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
-        raise typer.Exit(2) from None
-    _console.print(f"{result['processed']} frame(s) written, {result['skipped']} already done, "
-                   f"{result['failed']} failed -> {out}")
+        fail(err)
+    if result["ignored"]:
+        shown = "; ".join(result["ignored"][:3]) + ("; …" if len(result["ignored"]) > 3 else "")
+        info(f"ignored {len(result['ignored'])} entr{'y' if len(result['ignored']) == 1 else 'ies'} that are "
+             f"not inputs ({shown})")
+    recomputed = f" ({result['recomputed']} recomputed: source, model or options changed)" if result["recomputed"] \
+        else ""
+    info(f"{result['processed']} frame(s) written{recomputed}, {result['skipped']} already done, "
+         f"{result['failed']} failed -> {out}")
+    if result["failed"]:
+        warn(f"{result['failed']} input(s) failed; reasons above and in {result['manifest']}")
+        raise typer.Exit(EXIT_SOME_FAILED)
     if result["processed"] == 0 and result["skipped"] == 0:
-        raise typer.Exit(1)
+        fail("no frame to predict", EXIT_SOME_FAILED)

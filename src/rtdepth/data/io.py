@@ -1,10 +1,12 @@
 """The one image reader and the one depth reader/writer, shared by every reader and command.
 
 Errors name the file and what was wrong (missing, unreadable/truncated, wrong dtype or channel count).
+Colour images that are not 8-bit RGB (RGBA, gray, 16-bit) are converted, with a notice once per kind per run.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -14,6 +16,7 @@ import numpy as np
 from ..utils import atomic_path
 
 PathLike = str | os.PathLike
+log = logging.getLogger(__name__)
 
 
 class DataError(ValueError):
@@ -37,20 +40,76 @@ def _check_jpeg_complete(path: Path) -> None:
             raise DataError(f"{path}: truncated JPEG (no end-of-image marker)")
 
 
+#: what :func:`to_rgb8` did to an image that was not 8-bit RGB, by kind (the notice said once per run)
+CONVERSIONS = {
+    "rgba": "RGBA image converted to RGB: alpha composited over black (opaque pixels unchanged)",
+    "gray": "grayscale image converted to RGB: the gray channel replicated",
+    "gray_alpha": "grayscale+alpha image converted to RGB: alpha composited over black, gray replicated",
+    "16bit": "16-bit image converted to 8-bit: round(value / 257)",
+}
+_said: set[str] = set()
+
+
+def to_rgb8(img: np.ndarray, path: PathLike = "image") -> tuple[np.ndarray, list[str]]:
+    """Convert a decoded OpenCV image (BGR order) to uint8 RGB ``[H,W,3]``; returns ``(rgb, conversions)``.
+
+    Accepted: 8-bit or 16-bit with 1 (gray), 2 (gray+alpha), 3 (BGR) or 4 (BGRA) channels. 16-bit values
+    map to 8-bit by ``round(v / 257)`` (65535 → 255); alpha ``a`` composites over black, ``c · a / max``;
+    gray is replicated. Refused, with a :class:`DataError` naming ``path``: other dtypes (float, int32) and
+    **single-channel 16-bit** images, which are depth maps or id masks far more often than photographs.
+    """
+    if img.dtype not in (np.uint8, np.uint16):
+        raise DataError(f"{path}: RGB image must be 8-bit or 16-bit, got {img.dtype}")
+    channels = 1 if img.ndim == 2 else img.shape[2]
+    if channels not in (1, 2, 3, 4):
+        raise DataError(f"{path}: RGB image must have 1 to 4 channels, got {channels}")
+    if img.dtype == np.uint16 and channels == 1:
+        raise DataError(f"{path}: single-channel 16-bit image (a depth map or id mask?), not a colour image")
+    done: list[str] = []
+    x = img.reshape(img.shape[0], img.shape[1], channels)
+    full = 255.0 if img.dtype == np.uint8 else 65535.0
+    if channels in (2, 4):
+        alpha = x[..., -1:].astype(np.float32)
+        x = x[..., :-1].astype(np.float32) * (alpha / full)
+        done.append("rgba" if channels == 4 else "gray_alpha")
+    if img.dtype == np.uint16:
+        x = np.round(np.asarray(x, np.float32) / 257.0)
+        done.append("16bit")
+    elif x.dtype != np.uint8:
+        x = np.round(x)
+    x = np.clip(x, 0, 255).astype(np.uint8) if x.dtype != np.uint8 else x
+    if x.shape[2] == 1:
+        if channels == 1:
+            done.append("gray")
+        return np.repeat(x, 3, axis=2), done
+    return cv2.cvtColor(np.ascontiguousarray(x), cv2.COLOR_BGR2RGB), done
+
+
+def say_conversions(path: PathLike, conversions: list[str]) -> None:
+    """Log each kind of conversion the first time it happens in this process (one notice per kind per run)."""
+    for kind in conversions:
+        if kind not in _said:
+            _said.add(kind)
+            log.warning("%s: %s (said once; later images are converted the same way)", path, CONVERSIONS[kind])
+
+
+def reset_conversion_notices() -> None:
+    """Forget which conversions were announced (a new run in the same process announces them again)."""
+    _said.clear()
+
+
 def read_rgb(path: PathLike) -> np.ndarray:
-    """Read an 8-bit colour image as uint8 ``[H,W,3]`` RGB. Grayscale and RGBA are refused."""
+    """Read an image as uint8 ``[H,W,3]`` RGB. RGBA, grayscale and 16-bit images are converted by
+    :func:`to_rgb8` (a notice the first time each kind occurs); what cannot be a photograph is refused."""
     path = Path(path)
     _check_exists(path)
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise DataError(f"{path}: cannot decode image (truncated or not an image)")
     _check_jpeg_complete(path)
-    if img.dtype != np.uint8:
-        raise DataError(f"{path}: RGB image must be 8-bit, got {img.dtype}")
-    if img.ndim != 3 or img.shape[2] != 3:
-        channels = 1 if img.ndim == 2 else img.shape[2]
-        raise DataError(f"{path}: RGB image must have 3 channels, got {channels}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    rgb, conversions = to_rgb8(img, path)
+    say_conversions(path, conversions)
+    return rgb
 
 
 def _check_scale(depth_scale: float) -> float:

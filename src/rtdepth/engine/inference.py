@@ -13,6 +13,8 @@ image's size with :func:`rtdepth.models.resize_depth`.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -116,3 +118,45 @@ def infer_images(model: Any, images: Sequence[torch.Tensor]) -> list[torch.Tenso
     if pred.ndim != 4 or pred.shape[0] != len(images) or pred.shape[1] != 1:
         raise ValueError(f"model output must be [B,1,h,w] with B={len(images)}, got {tuple(pred.shape)}")
     return [resize_depth(pred[i:i + 1], tuple(img.shape[-2:]))[0].cpu() for i, img in enumerate(images)]
+
+
+def model_identity(model: Any) -> str | None:
+    """A string that changes whenever ``model`` would predict differently, or ``None`` when unknown.
+
+    - an object with an ``identity`` attribute or method (a runtime may declare one): that string;
+    - a ``torch.nn.Module``: a BLAKE2b digest of its class, registered name and config, and every
+      parameter and buffer (name, dtype, shape, bytes) — exact for any module, built or loaded;
+    - a runtime with ``files()`` (ONNX, OpenVINO): its class, ``name``, ``precision``, ``input_size`` and the
+      path, size and mtime (ns) of each file it loaded.
+    """
+    ident = getattr(model, "identity", None)
+    if callable(ident):
+        ident = ident()
+    if isinstance(ident, str) and ident:
+        return ident
+    h = hashlib.blake2b(digest_size=16)
+    if isinstance(model, nn.Module):
+        head = {"class": f"{type(model).__module__}.{type(model).__qualname__}",
+                "name": getattr(model, "model_name", None), "config": getattr(model, "model_config", None),
+                "input_size": list(native_size(model)) if getattr(model, "input_size", None) else None}
+        h.update(json.dumps(head, sort_keys=True, default=str).encode())
+        for key, t in model.state_dict().items():
+            t = t.detach()
+            h.update(f"{key}|{t.dtype}|{tuple(t.shape)}".encode())
+            if t.is_quantized:
+                t = t.int_repr()
+            h.update(t.cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+        return f"torch:{h.hexdigest()}"
+    files = getattr(model, "files", None)
+    if callable(files):
+        paths = [Path(p) for p in files()]
+        if not paths:
+            return None
+        head = {"class": type(model).__qualname__, "name": getattr(model, "name", None),
+                "precision": getattr(model, "precision", None), "input_size": list(native_size(model))}
+        h.update(json.dumps(head, sort_keys=True, default=str).encode())
+        for p in paths:
+            st = p.stat()
+            h.update(f"{p.resolve()}|{st.st_size}|{st.st_mtime_ns}".encode())
+        return f"{type(model).__name__}:{h.hexdigest()}"
+    return None

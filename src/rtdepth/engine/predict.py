@@ -9,43 +9,69 @@ For every frame ``NAME`` (an image's path relative to its input folder without e
 - ``ply``:   ``NAME.ply``, the coloured point cloud, through the given intrinsics or, when none are given,
   an assumed pinhole camera of 60° horizontal field of view (a warning says so).
 
-A bad input (missing, undecodable) is reported and skipped; frames whose outputs all exist are skipped
-unless ``overwrite`` (so an interrupted run resumes). ``predictions.json`` lists every frame, its files,
-and the intrinsics used and whether they were given or assumed.
+Inputs are found by :func:`rtdepth.engine.sources.scan_inputs`: a bad input (missing, undecodable, a broken
+or looping link) is reported, counted as failed and skipped; other files in folders are listed as ignored.
+
+Resuming (:mod:`rtdepth.engine.ledger`): a frame is skipped only when ``predictions.json`` (or the journal a
+killed run left) records it with the same source file (path, size, mtime), the same model
+(:func:`~rtdepth.engine.inference.model_identity`) and the same output options, and its files are intact;
+``overwrite`` recomputes everything. A recomputed frame's entry replaces the old one and says why; files
+of the old entry that the new one does not rewrite are removed, so no output disagrees with the index.
+
+Decoding runs ahead of inference in a prefetch thread and writing behind it in a writer thread
+(:mod:`rtdepth.engine.pipeline`), with bounded queues and in order.
 """
 
 from __future__ import annotations
 
-import json
 import os
+import string
+import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
-import cv2
 import numpy as np
 import torch
 
-from ..data.io import DataError, read_rgb, write_depth_png, write_rgb
-from ..utils import atomic_path, write_json_atomic
+from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
+from ..utils import atomic_path
 from .colormap import COLORMAPS, colorize
-from .inference import infer_images
+from .inference import infer_images, model_identity
+from .ledger import JOURNAL, MANIFEST, PredictionLedger
+from .pipeline import AsyncWriter, prefetch
 from .ply import depth_to_points, intrinsics_from_fov, write_ply
 from .progress import console, make_progress
+from .sources import (IMAGE_EXTS, VIDEO_EXTS, Frame, FrameItem, Source, collect_sources, frame_count,
+                      iter_frame_items, iter_frames, scan_inputs, source_key)
 
-IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
-VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
+__all__ = ["Camera", "DEFAULT_FOV", "DEPTH_PNG_SCALE", "IMAGE_EXTS", "JOURNAL", "MANIFEST", "OptionError",
+           "OutputPathError", "SAVE_CHOICES", "Source", "VIDEO_EXTS", "collect_sources", "iter_frames",
+           "make_camera", "output_paths", "parse_save", "predict_paths", "Frame"]
+
 SAVE_CHOICES = ("color", "png16", "npy", "ply")
 DEFAULT_FOV = 60.0
 DEPTH_PNG_SCALE = 1000.0
-MANIFEST = "predictions.json"
+#: bumped when the outputs for the same model and options would change (invalidates earlier results)
+OUTPUT_FORMAT = 1
 
 
-@dataclass(frozen=True)
-class Source:
-    kind: str  # "image" or "video"
-    path: Path
-    name: str  # output stem (may contain sub-folders for images found in a folder)
+class OptionError(ValueError):
+    """A bad option value. The message is a template whose ``{fields}`` name options: ``str(err)`` uses the
+    parameter names (``fx``), :meth:`with_names` lets the CLI put its flags instead (``--fx``)."""
+
+    def __init__(self, template: str, *values: Any) -> None:
+        self.template, self.values = template, values
+        super().__init__(self.with_names(lambda name: name))
+
+    def with_names(self, name: Callable[[str], str]) -> str:
+        fields = {f for _, f, _, _ in string.Formatter().parse(self.template) if f}
+        text = self.template.format(**{f: name(f) for f in fields})
+        return text % self.values if self.values else text
+
+
+class OutputPathError(ValueError):
+    """The output folder cannot be used (it is a file, or lies under a file); the message names the path."""
 
 
 @dataclass(frozen=True)
@@ -82,14 +108,15 @@ def make_camera(fx: float | None = None, fy: float | None = None, cx: float | No
                 cy: float | None = None, fov: float | None = None) -> Camera:
     """Validate intrinsics options: ``fx`` (with optional fy, cx, cy) or ``fov``, not both; none → assumed 60°."""
     if fx is None and any(v is not None for v in (fy, cx, cy)):
-        raise ValueError("--fy/--cx/--cy need --fx (or give --fov alone)")
+        raise OptionError("{fy}/{cx}/{cy} need {fx} (or give {fov} alone)")
     if fx is not None and fov is not None:
-        raise ValueError("give either --fx/--fy/--cx/--cy or --fov, not both")
-    for label, v in (("fx", fx), ("fy", fy)):
-        if v is not None and v <= 0:
-            raise ValueError(f"--{label} must be positive, got {v}")
+        raise OptionError("give either {fx}/{fy}/{cx}/{cy} or {fov}, not both")
+    if fx is not None and fx <= 0:
+        raise OptionError("{fx} must be positive, got %s", fx)
+    if fy is not None and fy <= 0:
+        raise OptionError("{fy} must be positive, got %s", fy)
     if fov is not None and not 0 < fov < 180:
-        raise ValueError(f"--fov must lie in (0, 180) degrees, got {fov}")
+        raise OptionError("{fov} must lie in (0, 180) degrees, got %s", fov)
     if fx is None and fov is None:
         return Camera(fov=DEFAULT_FOV, assumed=True)
     return Camera(fx=fx, fy=fy, cx=cx, cy=cy, fov=fov)
@@ -100,40 +127,8 @@ def parse_save(text: str | Sequence[str]) -> tuple[str, ...]:
     items = [s.strip() for s in (text.split(",") if isinstance(text, str) else text) if s.strip()]
     bad = [s for s in items if s not in SAVE_CHOICES]
     if bad or not items:
-        raise ValueError(f"--save: unknown output(s) {bad}; choose from {','.join(SAVE_CHOICES)}")
+        raise OptionError("{save}: unknown output(s) %s; choose from %s", bad, ",".join(SAVE_CHOICES))
     return tuple(dict.fromkeys(items))
-
-
-def collect_sources(inputs: Sequence[str | os.PathLike]) -> tuple[list[Source], list[str]]:
-    """Images, images found recursively in folders, and videos; returns ``(sources, errors)``."""
-    sources: list[Source] = []
-    errors: list[str] = []
-    used: set[str] = set()
-
-    def add(kind: str, path: Path, name: str) -> None:
-        unique, k = name, 2
-        while unique in used:
-            unique, k = f"{name}_{k}", k + 1
-        used.add(unique)
-        sources.append(Source(kind, path, unique))
-
-    for item in inputs:
-        path = Path(item)
-        if path.is_dir():
-            found = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_EXTS)
-            if not found:
-                errors.append(f"{path}: folder holds no images ({', '.join(IMAGE_EXTS)})")
-            for p in found:
-                add("image", p, p.relative_to(path).with_suffix("").as_posix())
-        elif not path.is_file():
-            errors.append(f"{path}: no such file or folder")
-        elif path.suffix.lower() in VIDEO_EXTS:
-            add("video", path, path.stem)
-        elif path.suffix.lower() in IMAGE_EXTS:
-            add("image", path, path.stem)
-        else:
-            errors.append(f"{path}: not an image ({', '.join(IMAGE_EXTS)}) or video ({', '.join(VIDEO_EXTS)})")
-    return sources, errors
 
 
 def output_paths(out: Path, name: str, save: Sequence[str]) -> dict[str, Path]:
@@ -141,52 +136,52 @@ def output_paths(out: Path, name: str, save: Sequence[str]) -> dict[str, Path]:
     return {kind: out / f"{name}{suffix[kind]}" for kind in save}
 
 
-def _frame_count(path: Path) -> int:
-    cap = cv2.VideoCapture(str(path))
+def prepare_output_folder(out: str | os.PathLike) -> Path:
+    """Create ``out`` (and its parents) or raise :class:`OutputPathError` naming what is in the way."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputPathError(f"{out}: is an existing file, not a folder")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputPathError(f"{out}: cannot create a folder under {parent}, which is a file")
+            break
     try:
-        return max(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0) if cap.isOpened() else 0
-    finally:
-        cap.release()
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputPathError(f"{out}: cannot create the output folder ({err.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise OutputPathError(f"{out}: the output folder is not writable")
+    return out
 
 
-#: (source, frame name, frame index or None, uint8 RGB or None, error or None)
-Frame = tuple[Source, str, int | None, np.ndarray | None, str | None]
-
-
-def iter_frames(sources: Sequence[Source]) -> Iterator[Frame]:
-    """Yield ``(source, name, frame_index, rgb uint8 [H,W,3] or None, error or None)`` for every frame."""
-    for src in sources:
-        if src.kind == "image":
-            try:
-                yield src, src.name, None, read_rgb(src.path), None
-            except DataError as err:
-                yield src, src.name, None, None, str(err)
-            continue
-        cap = cv2.VideoCapture(str(src.path))
-        if not cap.isOpened():
-            yield src, src.name, None, None, f"{src.path}: cannot open video"
-            continue
-        index = 0
-        try:
-            while True:
-                ok, bgr = cap.read()
-                if not ok:
-                    break
-                if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
-                    yield (src, f"{src.name}_{index:06d}", index, None,
-                           f"{src.path}: frame {index} is not a colour frame")
-                else:
-                    yield src, f"{src.name}_{index:06d}", index, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None
-                index += 1
-        finally:
-            cap.release()
-        if index == 0:
-            yield src, src.name, None, None, f"{src.path}: no frame could be decoded"
+def output_options(save: Sequence[str], colormap: str, camera: Camera, ply_stride: int) -> dict[str, Any]:
+    """The options that shape the written files (part of each frame's resume key)."""
+    opts: dict[str, Any] = {"format": OUTPUT_FORMAT, "save": sorted(save)}
+    if "color" in save:
+        opts["colormap"] = colormap
+    if "png16" in save:
+        opts["depth_png_scale"] = DEPTH_PNG_SCALE
+    if "ply" in save:
+        opts["camera"] = camera.describe()
+        opts["ply_stride"] = int(ply_stride)
+    return opts
 
 
 def _save_npy(path: Path, depth: np.ndarray) -> None:
     with atomic_path(path) as tmp:
         np.save(tmp, depth.astype(np.float32))
+
+
+@dataclass
+class _Written:
+    """A frame handed to the writer: what to write and the entry to record."""
+
+    item: FrameItem
+    depth: np.ndarray
+    paths: dict[str, Path]
+    key: dict[str, Any]
+    because: str
 
 
 def predict_paths(
@@ -201,99 +196,160 @@ def predict_paths(
     overwrite: bool = False,
     ply_stride: int = 1,
     progress: bool = True,
+    overlap: bool = True,
+    queue_depth: int | None = None,
 ) -> dict[str, Any]:
     """Predict depth for every frame of ``inputs`` and write ``save`` outputs into ``out``.
 
-    Returns ``{"processed", "skipped", "failed", "errors", "manifest", "intrinsics"}`` (counts of frames).
+    ``overlap`` decodes in a prefetch thread and writes in a writer thread (``queue_depth`` items each,
+    default ``2 · batch_size``); ``overlap=False`` does everything in the calling thread.
+    Returns ``{"processed", "skipped", "failed", "recomputed", "errors", "ignored", "manifest",
+    "intrinsics"}``: frame counts (``recomputed`` ⊆ ``processed``: frames whose earlier outputs were stale),
+    the error and ignored-entry messages, the index path and the intrinsics used for point clouds.
     """
     save = parse_save(save)
     if colormap not in COLORMAPS:
-        raise ValueError(f"--colormap must be one of {sorted(COLORMAPS)}, got {colormap!r}")
+        raise OptionError("{colormap} must be one of %s, got %r", sorted(COLORMAPS), colormap)
     if batch_size < 1:
-        raise ValueError(f"--batch-size must be >= 1, got {batch_size}")
+        raise OptionError("{batch_size} must be >= 1, got %s", batch_size)
+    if ply_stride < 1:
+        raise OptionError("{ply_stride} must be >= 1, got %s", ply_stride)
+    depth_q = queue_depth if queue_depth is not None else 2 * batch_size
+    if depth_q < 1:
+        raise OptionError("{queue_depth} must be >= 1, got %s", depth_q)
     camera = camera or make_camera()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_folder(out)
+    reset_conversion_notices()
     if "ply" in save and camera.assumed:
         console.print(f"[yellow]warning:[/] no intrinsics given: point clouds assume a pinhole camera with a "
-                      f"{DEFAULT_FOV:g}° horizontal field of view (pass --fx/--fy/--cx/--cy or --fov)")
-    sources, errors = collect_sources(inputs)
+                      f"{DEFAULT_FOV:g}° horizontal field of view")
+    scan = scan_inputs(inputs, exclude=[out])
+    errors = list(scan.errors)
     for e in errors:
-        console.print(f"[yellow]skipped:[/] {e}")
-    manifest_path = out / MANIFEST
-    entries: dict[str, dict[str, Any]] = {}
-    if manifest_path.is_file() and not overwrite:
-        try:
-            entries = {e["name"]: e for e in json.loads(manifest_path.read_text()).get("frames", [])}
-        except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
-            entries = {}
-    counts = {"processed": 0, "skipped": 0, "failed": len(errors)}
+        console.print(f"[yellow]skipped:[/] {e}", markup=True, highlight=False)
+    ledger = PredictionLedger(out)
+    for note in ledger.unreadable:
+        console.print(f"[yellow]warning:[/] {note}", highlight=False)
+    model_id = model_identity(model)
+    if model_id is None:
+        console.print(f"[yellow]warning:[/] cannot identify the model ({type(model).__name__}): earlier outputs "
+                      f"in {out} are not reused")
+    options = output_options(save, colormap, camera, ply_stride)
+    counts = {"processed": 0, "skipped": 0, "failed": len(errors), "recomputed": 0}
+    lock = threading.Lock()
     saturated: list[str] = []
+    keys: dict[Path, dict[str, Any]] = {}
 
-    def flush(pending: list[tuple[Source, str, int | None, np.ndarray, dict[str, Path]]]) -> None:
+    def key_of(src: Source, index: int | None) -> dict[str, Any]:
+        if src.path not in keys:
+            keys[src.path] = source_key(src.path)
+        return {"source": keys[src.path], "frame": index, "model": model_id, "options": options}
+
+    because: dict[str, str] = {}
+
+    def is_done(src: Source, name: str, index: int | None) -> bool:
+        if overwrite or model_id is None:
+            because[name] = "overwrite" if overwrite else "model identity unknown"
+            return False
+        why = ledger.why_recompute(name, key_of(src, index))
+        if why is None:
+            return True
+        because[name] = why
+        return False
+
+    def fail(message: str) -> None:
+        with lock:
+            counts["failed"] += 1
+            errors.append(message)
+        console.print(f"[red]failed:[/] {message}", highlight=False)
+
+    def write(job: _Written) -> None:
+        item, depth = job.item, job.depth
+        try:
+            for kind, path in job.paths.items():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                if kind == "color":
+                    write_rgb(path, colorize(depth, colormap))
+                elif kind == "png16":
+                    write_depth_png(path, depth, DEPTH_PNG_SCALE)
+                    if float(depth.max()) > 65535 / DEPTH_PNG_SCALE:
+                        saturated.append(item.name)
+                elif kind == "npy":
+                    _save_npy(path, depth)
+                else:
+                    assert item.rgb is not None
+                    pts, cols = depth_to_points(depth, camera.K(depth.shape[1], depth.shape[0]), item.rgb,
+                                                ply_stride)
+                    write_ply(path, pts, cols)
+        except (OSError, DataError, ValueError) as err:
+            fail(f"{item.name}: cannot write outputs ({err})")
+            return
+        files = {k: p.relative_to(out).as_posix() for k, p in job.paths.items()}
+        old = ledger.previous(item.name)
+        if old is not None:  # files of a replaced entry that this one does not rewrite are stale
+            for rel in set((old.get("files") or {}).values()) - set(files.values()):
+                (out / rel).unlink(missing_ok=True)
+        ledger.record({
+            "name": item.name, "source": str(item.source.path), "frame": item.index,
+            "size": [int(depth.shape[1]), int(depth.shape[0])],
+            "depth_range_m": [float(depth.min()), float(depth.max())],
+            "files": files, "file_sizes": {rel: (out / rel).stat().st_size for rel in files.values()},
+            "key": job.key, "computed_because": job.because,
+        })
+        with lock:
+            counts["processed"] += 1
+            if job.because not in ("new", "overwrite"):
+                counts["recomputed"] += 1
+
+    def run_batch(pending: list[FrameItem], submit: Callable[[_Written], None]) -> None:
         if not pending:
             return
-        images = [torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0) for _, _, _, rgb, _ in pending]
+        images = [torch.from_numpy(f.rgb).permute(2, 0, 1).float().div_(255.0) for f in pending]  # type: ignore[arg-type]
         depths = infer_images(model, images)
-        for (src, name, frame, rgb, paths), d in zip(pending, depths):
-            depth = d[0].numpy()
-            try:
-                for kind, path in paths.items():
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    if kind == "color":
-                        write_rgb(path, colorize(depth, colormap))
-                    elif kind == "png16":
-                        write_depth_png(path, depth, DEPTH_PNG_SCALE)
-                        if float(depth.max()) > 65535 / DEPTH_PNG_SCALE:
-                            saturated.append(name)
-                    elif kind == "npy":
-                        _save_npy(path, depth)
-                    else:
-                        pts, cols = depth_to_points(depth, camera.K(depth.shape[1], depth.shape[0]), rgb, ply_stride)
-                        write_ply(path, pts, cols)
-            except (OSError, DataError, ValueError) as err:
-                counts["failed"] += 1
-                errors.append(f"{name}: cannot write outputs ({err})")
-                console.print(f"[red]failed:[/] {name}: {err}")
-                continue
-            counts["processed"] += 1
-            entries[name] = {"name": name, "source": str(src.path), "frame": frame,
-                             "size": [int(depth.shape[1]), int(depth.shape[0])],
-                             "depth_range_m": [float(depth.min()), float(depth.max())],
-                             "files": {k: p.relative_to(out).as_posix() for k, p in paths.items()}}
+        for f, d in zip(pending, depths):
+            submit(_Written(f, d[0].numpy(), output_paths(out, f.name, save), key_of(f.source, f.index),
+                            because.get(f.name, "new")))
         pending.clear()
 
-    total = sum(1 if s.kind == "image" else max(_frame_count(s.path), 1) for s in sources)
-    pending: list[tuple[Source, str, int | None, np.ndarray, dict[str, Path]]] = []
-    with make_progress(progress) as bar:
-        task = bar.add_task("predict", total=total)
-        for src, name, frame, rgb, err in iter_frames(sources):
-            if err is not None:
-                counts["failed"] += 1
-                errors.append(err)
-                console.print(f"[yellow]skipped:[/] {err}")
+    total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
+    frames = iter_frame_items(scan.sources, is_done)
+    writer: AsyncWriter[_Written] | None = AsyncWriter(write, depth=depth_q) if overlap else None
+    submit = writer.submit if writer is not None else write
+    pending: list[FrameItem] = []
+    try:
+        with make_progress(progress) as bar:
+            task = bar.add_task("predict", total=total)
+            for item in (prefetch(frames, depth=depth_q) if overlap else frames):
+                if item.error is not None:
+                    with lock:
+                        counts["failed"] += 1
+                        errors.append(item.error)
+                    console.print(f"[yellow]skipped:[/] {item.error}", highlight=False)
+                elif item.done:
+                    with lock:
+                        counts["skipped"] += 1
+                else:
+                    pending.append(item)
+                    if len(pending) >= batch_size:
+                        run_batch(pending, submit)
                 bar.advance(task)
-                continue
-            paths = output_paths(out, name, save)
-            if not overwrite and all(p.is_file() for p in paths.values()):
-                counts["skipped"] += 1
-                bar.advance(task)
-                continue
-            pending.append((src, name, frame, rgb, paths))
-            if len(pending) >= batch_size:
-                flush(pending)
-            bar.advance(task)
-        flush(pending)
+            run_batch(pending, submit)
+            if writer is not None:
+                writer.close()  # re-raises an unexpected error of the writer thread
+    except BaseException:
+        if writer is not None:  # keep what was computed: finish the queued writes, then report the error
+            writer.__exit__(BaseException, None, None)
+        raise
+    finally:
+        manifest = ledger.fold({
+            "model": getattr(model, "model_name", None) or type(model).__name__,
+            "model_identity": model_id,
+            "outputs": list(save), "colormap": colormap, "depth_png_scale": DEPTH_PNG_SCALE,
+            "intrinsics": camera.describe() if "ply" in save else None,
+            "counts": dict(counts), "errors": errors, "ignored": list(scan.ignored),
+        })
     if saturated:
         console.print(f"[yellow]warning:[/] {len(saturated)} depth PNG(s) saturated at 65.535 m "
-                      f"(millimetre uint16); use --save npy for far depths")
-    manifest = {
-        "model": getattr(model, "model_name", type(model).__name__),
-        "outputs": list(save), "colormap": colormap, "depth_png_scale": DEPTH_PNG_SCALE,
-        "intrinsics": camera.describe() if "ply" in save else None,
-        "counts": dict(counts), "errors": errors,
-        "frames": sorted(entries.values(), key=lambda e: e["name"]),
-    }
-    write_json_atomic(manifest_path, manifest)
-    return {**counts, "errors": errors, "manifest": str(manifest_path),
+                      f"(millimetre uint16); save npy for far depths")
+    return {**counts, "errors": errors, "ignored": list(scan.ignored), "manifest": str(ledger.manifest_path),
             "intrinsics": manifest["intrinsics"]}
