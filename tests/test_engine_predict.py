@@ -167,3 +167,204 @@ def test_predict_command(tmp_path, model_dir):
     res = runner.invoke(app, ["predict", str(model_dir), str(tmp_path / "in" / "a.png"), "--out", str(out),
                               "--save", "png16,exr"])
     assert res.exit_code == 2 and "unknown output(s) ['exr']" in res.output
+
+
+# --- issue 9: resume keyed by what produced a file; crash-safe manifest; every entry accounted for ----------
+def _depth_of(model, path):
+    rgb = read_rgb(path)
+    return model.predict(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255)[0, 0].numpy()
+
+
+def _video(path, n, size=(24, 32), seed=0):
+    rng = np.random.default_rng(seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (size[1], size[0]))
+    assert writer.isOpened()
+    for _ in range(n):
+        writer.write(cv2.cvtColor(scene(rng, size)[0], cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+def test_rerun_with_another_model_or_another_source_of_the_same_stem_recomputes(tmp_path, tiny_model):
+    torch.manual_seed(0)
+    model_a = create_model("engine_tiny", input_size=(24, 32)).eval()
+    torch.manual_seed(1)
+    model_b = create_model("engine_tiny", input_size=(24, 32)).eval()
+    rng = np.random.default_rng(3)
+    write_rgb(tmp_path / "x.jpg", scene(rng, (24, 32))[0])
+    write_rgb(tmp_path / "x.png", scene(rng, (30, 40))[0])
+    out = tmp_path / "out"
+    first = predict_paths(model_a, [tmp_path / "x.jpg"], out, save=("npy",), progress=False)
+    assert (first["processed"], first["recomputed"]) == (1, 0)
+    assert np.allclose(np.load(out / "x.npy"), _depth_of(model_a, tmp_path / "x.jpg"), atol=1e-6)
+    # the same model again: done; another model: recomputed, and the manifest says why
+    assert predict_paths(model_a, [tmp_path / "x.jpg"], out, save=("npy",), progress=False)["skipped"] == 1
+    res = predict_paths(model_b, [tmp_path / "x.jpg"], out, save=("npy",), progress=False)
+    assert (res["processed"], res["skipped"], res["recomputed"]) == (1, 0, 1)
+    assert np.allclose(np.load(out / "x.npy"), _depth_of(model_b, tmp_path / "x.jpg"), atol=1e-6)
+    entry = json.loads((out / "predictions.json").read_text())["frames"][0]
+    assert entry["computed_because"] == "model changed" and entry["source"].endswith("x.jpg")
+    # another image of the same stem: recomputed at its own size
+    res = predict_paths(model_b, [tmp_path / "x.png"], out, save=("npy",), progress=False)
+    assert (res["processed"], res["recomputed"]) == (1, 1)
+    assert np.load(out / "x.npy").shape == (30, 40)
+    assert json.loads((out / "predictions.json").read_text())["frames"][0]["computed_because"] == "source changed"
+    # the source rewritten in place (same path, new content): recomputed
+    write_rgb(tmp_path / "x.png", scene(rng, (30, 40))[0])
+    assert predict_paths(model_b, [tmp_path / "x.png"], out, save=("npy",), progress=False)["recomputed"] == 1
+    assert np.allclose(np.load(out / "x.npy"), _depth_of(model_b, tmp_path / "x.png"), atol=1e-6)
+    # other options: recomputed, and files of the replaced entry that are not rewritten are removed
+    res = predict_paths(model_b, [tmp_path / "x.png"], out, save=("color",), progress=False)
+    assert res["recomputed"] == 1 and (out / "x_color.png").is_file() and not (out / "x.npy").exists()
+    res = predict_paths(model_b, [tmp_path / "x.png"], out, save=("color",), colormap="gray", progress=False)
+    assert res["recomputed"] == 1
+    # an output damaged on disk is recomputed
+    (out / "x_color.png").write_bytes(b"x")
+    assert predict_paths(model_b, [tmp_path / "x.png"], out, save=("color",), colormap="gray",
+                         progress=False)["recomputed"] == 1
+    assert read_rgb(out / "x_color.png").shape == (30, 40, 3)
+
+
+def test_predict_reports_folder_videos_broken_and_looping_links(tmp_path, model_dir):
+    model = load_any(model_dir)
+    folder = tmp_path / "in"
+    rng = np.random.default_rng(0)
+    write_rgb(folder / "a.png", scene(rng, (24, 32))[0])
+    _video(folder / "sub" / "clip.avi", 2)
+    (folder / "notes.txt").write_text("not an image")
+    (folder / "gone.png").symlink_to(tmp_path / "nowhere.png")
+    (folder / "loop.png").symlink_to(folder / "loop.png")
+    (folder / "sub" / "up").symlink_to(folder, target_is_directory=True)  # a cycle
+    res = predict_paths(model, [folder], tmp_path / "out", save=("npy",), progress=False)
+    assert (res["processed"], res["failed"]) == (3, 3)
+    assert {f.name for f in (tmp_path / "out" / "sub").iterdir()} == {"clip_000000.npy", "clip_000001.npy"}
+    text = "\n".join(res["errors"])
+    assert "gone.png: broken symbolic link" in text and "loop.png: symbolic link loop" in text
+    assert "up: symbolic link to one of its parent folders" in text
+    assert res["ignored"] == [f"{folder / 'notes.txt'}: neither an image nor a video"]
+    manifest = json.loads((tmp_path / "out" / "predictions.json").read_text())
+    assert manifest["counts"]["failed"] == 3 and len(manifest["errors"]) == 3 and len(manifest["ignored"]) == 1
+    # the output folder inside an input folder is not read back as input
+    res = predict_paths(model, [tmp_path / "in"], folder / "depth", save=("npy",), progress=False)
+    res2 = predict_paths(model, [tmp_path / "in"], folder / "depth", save=("npy",), progress=False)
+    assert res2["skipped"] == res["processed"] == 3 and res2["processed"] == 0
+    assert any("the output folder" in i for i in res2["ignored"])
+
+
+def test_rgba_gray_and_16bit_images_are_converted_and_depth_maps_refused(tmp_path, model_dir, caplog):
+    from PIL import Image
+
+    model = load_any(model_dir)
+    rgb = scene(np.random.default_rng(5), (24, 32))[0]
+    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.imwrite(str(tmp_path / "opaque.png"), np.dstack([bgr, np.full((24, 32), 255, np.uint8)]))
+    half = np.dstack([bgr, np.full((24, 32), 128, np.uint8)])
+    cv2.imwrite(str(tmp_path / "half.png"), half)
+    cv2.imwrite(str(tmp_path / "gray.png"), bgr[..., 1])
+    cv2.imwrite(str(tmp_path / "deep.png"), bgr.astype(np.uint16) * 257)  # 16-bit RGB, v·257 → v exactly
+    Image.fromarray(np.dstack([rgb[..., 0], np.full((24, 32), 255, np.uint8)]), "LA").save(tmp_path / "la.png")
+    cv2.imwrite(str(tmp_path / "depthmap.png"), np.full((24, 32), 1234, np.uint16))
+    (tmp_path / "fake.png").write_text("hello")
+    assert np.array_equal(read_rgb(tmp_path / "opaque.png"), rgb)
+    assert np.array_equal(read_rgb(tmp_path / "deep.png"), rgb)
+    assert np.array_equal(read_rgb(tmp_path / "gray.png"), np.repeat(rgb[..., 1:2], 3, axis=2))
+    assert np.array_equal(read_rgb(tmp_path / "half.png"), np.round(rgb * (128 / 255)).astype(np.uint8))
+    assert np.array_equal(read_rgb(tmp_path / "la.png"), np.repeat(rgb[..., :1], 3, axis=2))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="rtdepth.data.io"):
+        res = predict_paths(model, [tmp_path], tmp_path / "out", save=("npy",), progress=False)
+    assert (res["processed"], res["failed"]) == (5, 2)
+    assert any("depthmap.png: single-channel 16-bit image" in e for e in res["errors"])
+    assert any("fake.png: cannot decode image" in e for e in res["errors"])
+    notes = [r.getMessage() for r in caplog.records]
+    assert sum("RGBA image converted" in n for n in notes) == 1  # opaque.png and half.png: said once
+    assert sum("grayscale image converted" in n for n in notes) == 1
+    assert sum("16-bit image converted" in n for n in notes) == 1
+
+
+def test_prefetch_and_writer_keep_order_bound_queues_and_propagate_errors():
+    from rtdepth.engine.pipeline import AsyncWriter, prefetch
+
+    assert list(prefetch(iter(range(100)), depth=3)) == list(range(100))
+
+    def boom():
+        yield 1
+        yield 2
+        raise OSError("disk on fire")
+
+    got = []
+    with pytest.raises(OSError, match="disk on fire"):
+        for x in prefetch(boom(), depth=1):
+            got.append(x)
+    assert got == [1, 2]  # items before the error are delivered first
+    written = []
+
+    def write(x):
+        if x == 5:
+            raise RuntimeError("cannot write 5")
+        written.append(x)
+
+    w = AsyncWriter(write, depth=2)
+    with pytest.raises(RuntimeError, match="cannot write 5"):
+        for i in range(50):
+            w.submit(i)
+        w.close()
+    w.close()
+    assert written == [0, 1, 2, 3, 4]  # in order, nothing after the failure
+    with AsyncWriter(written.append, depth=1) as w:
+        for i in range(10):
+            w.submit(100 + i)
+    assert written[5:] == list(range(100, 110))
+
+
+_KILL_DRIVER = r"""
+import sys, time
+sys.path.insert(0, sys.argv[1])
+import test_engine_support as s
+s.register_tiny()
+forward = s.TinyNet.forward_logits
+def slow(self, x):
+    time.sleep(0.01)  # about 10 ms a frame, so that the kill lands mid-video
+    return forward(self, x)
+s.TinyNet.forward_logits = slow
+from rtdepth.cli import app
+app(sys.argv[2:])
+"""
+
+
+def test_manifest_lists_every_frame_after_sigkill_mid_video_and_rerun(tmp_path, model_dir):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    n = 120
+    video = _video(tmp_path / "clip.avi", n)
+    out = tmp_path / "out"
+    journal = out / "predictions.journal.jsonl"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[1] / "src"),
+                                                         os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, "-c", _KILL_DRIVER, str(Path(__file__).parent), "predict",
+                             str(model_dir), str(video), "--out", str(out), "--save", "npy,png16",
+                             "--batch-size", "1", "--no-progress"], env=env, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.is_file() and journal.read_text().count("\n") >= 15:
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    done_before = journal.read_text().count("\n")
+    assert 15 <= done_before < n and not (out / "predictions.json").exists()
+    model = load_any(model_dir)
+    res = predict_paths(model, [video], out, save=("npy", "png16"), progress=False)
+    assert res["skipped"] == done_before and res["processed"] == n - done_before and res["failed"] == 0
+    manifest = json.loads((out / "predictions.json").read_text())
+    assert [f["name"] for f in manifest["frames"]] == [f"clip_{i:06d}" for i in range(n)]
+    assert not journal.exists()  # folded into the index
+    for f in manifest["frames"]:
+        assert np.load(out / f["files"]["npy"]).shape == (24, 32)
