@@ -140,4 +140,51 @@ def test_eval_command_writes_json_csv_and_names_the_protocol(tmp_path):
     res = runner.invoke(app, ["eval", str(tmp_path / "m"), "--data", f"folder:{root}", "--protocol", "eigen"])
     assert res.exit_code == 2 and "--protocol must be one of" in res.output
     res = runner.invoke(app, ["eval", str(tmp_path / "nope"), "--data", f"folder:{root}", "--no-progress"])
-    assert res.exit_code == 1 and "no such model folder" in res.output
+    assert res.exit_code == 2 and "no such model folder" in res.output  # bad input: the usage exit code
+
+
+# --- issue 9: unknown kinds, datasets without splits, images without ground truth ---------------------------
+def test_one_split_rule_for_every_kind(tmp_path):
+    from rtdepth.data.readers import parse_data_spec, resolve_split
+
+    root = write_folder_dataset(tmp_path / "tiny", n_train=2, n_val=1)
+    assert resolve_split("folder", root, "") == (None, None) and resolve_split("folder", root, None) == (None, None)
+    assert resolve_split("folder", root, "test") == ("test", None)  # has splits: the reader names the ones it has
+    for p in root.glob("*.txt"):
+        p.unlink()
+    split, notice = resolve_split("folder", root, "test")
+    assert split is None and "has no splits" in notice and "using the whole dataset" in notice
+    seq = tmp_path / "tum_seq"  # one TUM sequence: no splits; a folder of sequences: splits are sequences
+    seq.mkdir()
+    (seq / "rgb.txt").write_text("# timestamp filename\n")
+    assert resolve_split("tum", seq, "test")[0] is None
+    assert resolve_split("tum", tmp_path, "tum_seq") == ("tum_seq", None)
+    (tmp_path / "eigen.txt").touch()  # KITTI given as its list file: that file is the whole dataset
+    assert resolve_split("kitti", tmp_path / "eigen.txt", "test")[0] is None
+    assert resolve_split("kitti", tmp_path, "test") == ("test", None)
+    (tmp_path / "diml").mkdir()
+    assert resolve_split("diml", tmp_path / "diml", "test")[0] is None
+    (tmp_path / "diml" / "test").mkdir()
+    assert resolve_split("diml", tmp_path / "diml", "test") == ("test", None)
+    with pytest.raises(ValueError, match=r"unknown dataset kind 'foo' in 'foo:/x'; valid kinds: diml, folder, kitti"):
+        parse_data_spec("foo:/x")
+    assert parse_data_spec("nyu:/d") == ("nyu", "/d") and parse_data_spec("/d/x") == ("folder", "/d/x")
+
+
+def test_eval_command_falls_back_to_the_whole_dataset_and_counts_images_without_ground_truth(tmp_path):
+    root = write_folder_dataset(tmp_path / "tiny", n_train=3, n_val=0)
+    (root / "train.txt").unlink()
+    (root / "val.txt").unlink()
+    from rtdepth.data.io import write_depth_png
+
+    write_depth_png(root / "depth" / "f001.png", np.zeros((24, 32), np.float32), 1000.0)  # no valid pixel
+    create_model("engine_tiny").save_pretrained(tmp_path / "m")
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "m"), "--data", f"folder:{root}", "--no-progress",
+                                   "--json", str(tmp_path / "r.json")], terminal_width=200)
+    assert res.exit_code == 0, res.output
+    assert "has no splits" in res.output and "using the whole dataset" in res.output
+    assert "1 of 3 images have no valid ground truth" in res.output
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert (result["count"], result["n_empty"], result["split"]) == (3, 1, None)
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "m"), "--data", f"foo:{root}", "--no-progress"])
+    assert res.exit_code == 2 and "unknown dataset kind 'foo'" in res.output and "tum" in res.output

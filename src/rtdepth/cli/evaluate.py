@@ -8,12 +8,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from .app import app
 
-_console = Console(stderr=True)
 
 
 def _fmt(v: Any) -> str:
@@ -53,34 +51,41 @@ def eval_command(
     max_depth: Optional[float] = typer.Option(None, "--max-depth"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
-    """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment."""
-    from ..data.readers import load_dataset, parse_data_spec
+    """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment.
+
+    A dataset without splits (one TUM sequence, a folder without split files) is evaluated whole, with a
+    notice. Exits 2 on bad usage (unknown --data kind, protocol, missing model or data).
+    """
+    from ..data.readers import load_dataset, parse_data_spec, resolve_split
     from ..engine import evaluate, load_any
     from ..engine.evaluate import ALIGNS, PROTOCOLS
     from ..utils import write_json_atomic
+    from .console import fail, info, out, warn
+    from .paths import check_output_file
 
     if protocol not in PROTOCOLS:
-        _console.print(f"[red]error:[/] --protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
-        raise typer.Exit(2)
+        fail(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
     if align not in ALIGNS:
-        _console.print(f"[red]error:[/] --align must be one of median, lstsq, scale_shift, got {align!r}")
-        raise typer.Exit(2)
+        fail(f"--align must be one of median, lstsq, scale_shift, got {align!r}")
+    check_output_file(json_path, "--json", "metrics.json")
+    check_output_file(csv_path, "--csv", "per_image.csv")
     try:
-        net = load_any(model)
         kind, root = parse_data_spec(data)
-        dataset = load_dataset(kind, root, split=split or None)
+        used_split, notice = resolve_split(kind, root, split)
+        if notice:
+            info(f"note: {notice}")
+        net = load_any(model)
+        dataset = load_dataset(kind, root, split=used_split)
         result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,
                           min_depth=min_depth, max_depth=max_depth, per_image=csv_path is not None,
                           num_workers=num_workers, progress=progress)
     except (FileNotFoundError, ValueError, KeyError) as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
-        raise typer.Exit(1) from None
+        fail(err)
     per_image = result.pop("per_image", None)
-    result = {"model": str(model), "data": data, "split": split or None, **result}
-    title = (f"{Path(model).name} on {data} [{split or 'all'}]: protocol {protocol}, "
+    result = {"model": str(model), "data": data, "split": used_split, **result}
+    title = (f"{Path(model).name} on {data} [{used_split or 'all'}]: protocol {protocol}, "
              f"align {align or 'none'}, {result['count']} images")
-    out_console = Console()
-    out_console.print(title, soft_wrap=True, highlight=False, markup=False)
+    out.print(title, soft_wrap=True, highlight=False, markup=False)
     table = Table()
     table.add_column("metric")
     table.add_column("value", justify="right")
@@ -89,7 +94,11 @@ def eval_command(
     for k, v in result.items():
         if k not in skip and isinstance(v, (int, float)):
             table.add_row(k, _fmt(v))
-    out_console.print(table)
+    out.print(table)
+    n_empty = int(result.get("n_empty", 0) or 0)
+    if n_empty:
+        warn(f"{n_empty} of {result['count']} images have no valid ground truth under protocol {protocol} "
+             f"(depth range {result.get('min_depth')}–{result.get('max_depth')} m): left out of the means")
     if json_path is not None:
         write_json_atomic(json_path, result)
     if csv_path is not None and per_image is not None:

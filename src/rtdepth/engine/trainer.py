@@ -370,12 +370,22 @@ class Trainer:
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an rtdepth checkpoint (format {CHECKPOINT_FORMAT})")
         saved, now = state["config"], config_to_dict(self.cfg)
+        was, is_ = (saved.get("model") or {}).get("name"), (now.get("model") or {}).get("name")
+        if was != is_:
+            raise ValueError(f"{path}: the checkpoint trained model.name={was!r}, the config asks for {is_!r}; "
+                             f"resume with model.name={was} or start a new run in another out=DIR")
         changed = sorted(f"{s}.{k}" for s in now if isinstance(now[s], dict)
                          for k in now[s] if saved.get(s, {}).get(k) != now[s][k])
         if changed and self.dist.is_main:
             console.print(f"[yellow]warning:[/] resuming with a config that differs from the checkpoint's in "
                           f"{changed}; the run will not equal an uninterrupted one")
-        self.model.load_state_dict(state["model"])
+        try:
+            self.model.load_state_dict(state["model"])
+        except RuntimeError as err:  # same model, other options (width, refine…): one line, not 240
+            first = str(err).splitlines()[1:2] or [str(err)[:200]]
+            raise ValueError(f"{path}: the checkpoint's weights do not fit model {is_!r} with options "
+                             f"{now['model'].get('options')} ({first[0].strip()}); resume with the checkpoint's "
+                             f"model options {saved['model'].get('options')}") from None
         self.loss_fn.load_state_dict(state["loss"])  # e.g. SigLoss's warm-up counter
         self.optimizer.load_state_dict(state["optimizer"])
         if self.scheduler is not None and state["scheduler"] is not None:
