@@ -29,7 +29,7 @@ import string
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import torch
@@ -173,6 +173,12 @@ def _save_npy(path: Path, depth: np.ndarray) -> None:
         np.save(tmp, depth.astype(np.float32))
 
 
+def _with_tensors(frames: Iterator[FrameItem]) -> Iterator[tuple[FrameItem, torch.Tensor | None]]:
+    """Pair each decoded frame with its float ``[3,H,W]`` tensor in [0, 1] (the model's input)."""
+    for f in frames:
+        yield f, (None if f.rgb is None else torch.from_numpy(f.rgb).permute(2, 0, 1).float().div_(255.0))
+
+
 @dataclass
 class _Written:
     """A frame handed to the writer: what to write and the entry to record."""
@@ -301,25 +307,24 @@ def predict_paths(
             if job.because not in ("new", "overwrite"):
                 counts["recomputed"] += 1
 
-    def run_batch(pending: list[FrameItem], submit: Callable[[_Written], None]) -> None:
+    def run_batch(pending: list[tuple[FrameItem, torch.Tensor]], submit: Callable[[_Written], None]) -> None:
         if not pending:
             return
-        images = [torch.from_numpy(f.rgb).permute(2, 0, 1).float().div_(255.0) for f in pending]  # type: ignore[arg-type]
-        depths = infer_images(model, images)
-        for f, d in zip(pending, depths):
+        depths = infer_images(model, [image for _, image in pending])
+        for (f, _), d in zip(pending, depths):
             submit(_Written(f, d[0].numpy(), output_paths(out, f.name, save), key_of(f.source, f.index),
                             because.get(f.name, "new")))
         pending.clear()
 
     total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
-    frames = iter_frame_items(scan.sources, is_done)
+    frames = _with_tensors(iter_frame_items(scan.sources, is_done))  # runs in the prefetch thread
     writer: AsyncWriter[_Written] | None = AsyncWriter(write, depth=depth_q) if overlap else None
     submit = writer.submit if writer is not None else write
-    pending: list[FrameItem] = []
+    pending: list[tuple[FrameItem, torch.Tensor]] = []
     try:
         with make_progress(progress) as bar:
             task = bar.add_task("predict", total=total)
-            for item in (prefetch(frames, depth=depth_q) if overlap else frames):
+            for item, image in (prefetch(frames, depth=depth_q) if overlap else frames):
                 if item.error is not None:
                     with lock:
                         counts["failed"] += 1
@@ -329,7 +334,7 @@ def predict_paths(
                     with lock:
                         counts["skipped"] += 1
                 else:
-                    pending.append(item)
+                    pending.append((item, image))
                     if len(pending) >= batch_size:
                         run_batch(pending, submit)
                 bar.advance(task)

@@ -1,0 +1,112 @@
+"""What ``predict`` costs per frame on top of the model, on real 640×480 frames (goal: ≤ 20 % overhead).
+
+    python benchmarks/predict_overhead.py [--model DIR] [--frames 64] [--repeats 5] [--threads 1] [--batch-size 4]
+
+Frames: the first ``--frames`` colour JPEGs of ``../shared/data/real/7scenes_400`` (640×480; the script
+exits cleanly, writing nothing, when they are absent). In each repeat, side by side in one process:
+
+- ``model``: the model's forward alone on the frames already decoded and resized to its native size, in
+  batches of ``--batch-size`` (the cost no prediction tool can avoid);
+- ``infer``: :func:`rtdepth.engine.infer_images` on decoded frames (adds the resize in and out);
+- ``predict``: :func:`rtdepth.engine.predict_paths` from the JPEG files to the default outputs
+  (colour PNG + 16-bit PNG + ``predictions.json``) with the prefetch thread and the async writer;
+- ``predict_serial``: the same with ``overlap=False`` (decode, infer, write one after the other).
+
+Reports median ms/frame over repeats and ``overhead = predict / model − 1``; raw numbers go to
+``benchmarks/results/predict_overhead.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from rtdepth.data.io import read_rgb
+from rtdepth.engine import infer_images, load_any, predict_paths
+
+REPO = Path(__file__).resolve().parents[1]
+FRAMES = REPO.parent / "shared" / "data" / "real" / "7scenes_400" / "data"
+DEFAULT_MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+RESULTS = REPO / "benchmarks" / "results" / "predict_overhead.json"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", type=Path, default=DEFAULT_MODEL)
+    ap.add_argument("--frames", type=int, default=64)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--batch-size", type=int, default=4)
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args()
+    files = sorted(FRAMES.glob("*.color.jpg"))[: args.frames]
+    if len(files) < args.frames:
+        print(f"skipped: need {args.frames} colour frames in {FRAMES}, found {len(files)}", file=sys.stderr)
+        return 0
+    torch.set_num_threads(args.threads)
+    model = load_any(args.model)
+    images = [torch.from_numpy(read_rgb(f)).permute(2, 0, 1).float().div_(255.0) for f in files]
+    size = tuple(model.input_size)
+    native = [F.interpolate(x[None], size=size, mode="bilinear", align_corners=False) for x in images]
+    bs = args.batch_size
+    batches = [torch.cat(native[i:i + bs]) for i in range(0, len(native), bs)]
+
+    def run_model() -> None:
+        with torch.no_grad():
+            for b in batches:
+                model(b)
+
+    def run_infer() -> None:
+        for i in range(0, len(images), bs):
+            infer_images(model, images[i:i + bs])
+
+    def run_predict(overlap: bool) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            res = predict_paths(model, files, Path(tmp) / "out", batch_size=bs, progress=False, overlap=overlap)
+            assert res["processed"] == len(files), res
+
+    cases = {"model": run_model, "infer": run_infer, "predict": lambda: run_predict(True),
+             "predict_serial": lambda: run_predict(False)}
+    run_model()  # warm-up (allocator, first-call costs)
+    run_predict(True)
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(args.repeats):
+        for name, fn in cases.items():  # interleaved, so that machine load hits every case alike
+            t0 = time.perf_counter()
+            fn()
+            times[name].append((time.perf_counter() - t0) * 1000.0 / len(files))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    result = {
+        "command": "python benchmarks/predict_overhead.py " + " ".join(sys.argv[1:]),
+        "model": str(args.model.relative_to(REPO) if args.model.is_relative_to(REPO) else args.model),
+        "model_input_size": list(size), "frames": len(files), "frame_size": [640, 480], "batch_size": bs,
+        "threads": args.threads, "repeats": args.repeats, "outputs": ["color", "png16"],
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "torch": torch.__version__},
+        "median_ms_per_frame": {k: round(v, 2) for k, v in med.items()},
+        "ms_per_frame_each_repeat": {k: [round(x, 2) for x in v] for k, v in times.items()},
+        "overhead_vs_model": {"predict": round(med["predict"] / med["model"] - 1.0, 3),
+                              "predict_serial": round(med["predict_serial"] / med["model"] - 1.0, 3),
+                              "infer": round(med["infer"] / med["model"] - 1.0, 3)},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"{'case':16s} ms/frame (median of {args.repeats}, {len(files)} frames 640x480, {args.threads} thread)")
+    for k, v in med.items():
+        print(f"{k:16s} {v:8.2f}  ({v / med['model'] - 1.0:+.0%} vs model)")
+    print(f"-> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
