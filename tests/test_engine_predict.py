@@ -368,3 +368,29 @@ def test_manifest_lists_every_frame_after_sigkill_mid_video_and_rerun(tmp_path, 
     assert not journal.exists()  # folded into the index
     for f in manifest["frames"]:
         assert np.load(out / f["files"]["npy"]).shape == (24, 32)
+
+
+def test_model_identity_and_a_torn_journal(tmp_path, model_dir):
+    from rtdepth.engine.inference import model_identity
+    from rtdepth.engine.ledger import PredictionLedger
+
+    a, b = load_any(model_dir), load_any(model_dir)
+    assert model_identity(a) == model_identity(b) and model_identity(a).startswith("torch:")
+    with torch.no_grad():
+        next(b.parameters())[0].flatten()[0] += 1e-3
+    assert model_identity(a) != model_identity(b)
+    assert model_identity(lambda x: x) is None  # unknown: never reused
+
+    out = tmp_path / "out"
+    write_rgb(tmp_path / "a.png", scene(np.random.default_rng(0), (24, 32))[0])
+    predict_paths(a, [tmp_path / "a.png"], out, save=("npy",), progress=False)
+    entry = json.loads((out / "predictions.json").read_text())["frames"][0]
+    (out / "predictions.journal.jsonl").write_text(json.dumps({**entry, "name": "b"}) + "\n" + '{"name": "c", "fi')
+    ledger = PredictionLedger(out)  # a kill mid-line leaves a torn last line: ignored without a warning
+    assert set(ledger.entries) == {"a", "b"} and ledger.unreadable == []
+    ledger.record({**entry, "name": "d"})  # appended lines start after the cut, on a line of their own
+    ledger.close()
+    assert set(PredictionLedger(out).entries) == {"a", "b", "d"}
+    (out / "predictions.json").write_text("{not json")
+    res = predict_paths(a, [tmp_path / "a.png"], out, save=("npy",), progress=False)
+    assert res["processed"] == 1  # an unreadable index is not trusted

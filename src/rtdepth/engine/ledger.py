@@ -35,6 +35,7 @@ class PredictionLedger:
         self.unreadable: list[str] = []
         self._lock = threading.Lock()
         self._load()
+        self._drop_torn_tail()
         self._journal = self.journal_path.open("a", encoding="utf-8")
 
     # -- reading ----------------------------------------------------------------------------------
@@ -56,6 +57,15 @@ class PredictionLedger:
                 except (json.JSONDecodeError, KeyError, TypeError):
                     if number != len(lines):  # a torn last line is what a kill mid-write leaves
                         self.unreadable.append(f"{self.journal_path}:{number}: unreadable journal line, ignored")
+
+    def _drop_torn_tail(self) -> None:
+        """Cut a last line without its newline (a kill mid-write), so that appended lines start clean."""
+        if not self.journal_path.is_file():
+            return
+        with self.journal_path.open("r+b") as f:
+            data = f.read()
+            if data and not data.endswith(b"\n"):
+                f.truncate(data.rfind(b"\n") + 1)
 
     def why_recompute(self, name: str, key: dict[str, Any]) -> str | None:
         """``None`` when frame ``name`` is done under ``key``; else why it must be computed."""
