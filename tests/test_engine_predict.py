@@ -380,6 +380,11 @@ def test_model_identity_and_a_torn_journal(tmp_path, model_dir):
         next(b.parameters())[0].flatten()[0] += 1e-3
     assert model_identity(a) != model_identity(b)
     assert model_identity(lambda x: x) is None  # unknown: never reused
+    from rtdepth.deploy.runtime import TorchRuntime
+
+    rt = TorchRuntime(load_any(model_dir), mode="eager")
+    assert model_identity(rt) == model_identity(TorchRuntime(load_any(model_dir), mode="eager"))
+    assert model_identity(rt).endswith(model_identity(a)) and "torch/eager" in model_identity(rt)
 
     out = tmp_path / "out"
     write_rgb(tmp_path / "a.png", scene(np.random.default_rng(0), (24, 32))[0])

@@ -2,7 +2,8 @@
 
 Configs (``config``), training data plumbing (``data``), optimisers and schedules (``optim``), the loop
 (``trainer``), DDP helpers (``distributed``), model loading and batched inference (``inference``),
-evaluation (``evaluate``), prediction outputs (``predict``, ``colormap``, ``ply``).
+evaluation (``evaluate``), prediction (``predict``; its inputs ``sources``, its resumable index ``ledger``,
+the prefetch/writer threads ``pipeline``; outputs ``colormap``, ``ply``).
 """
 
 from .config import ConfigError, RunConfig, apply_overrides, load_config, save_config, validate_config

@@ -126,6 +126,8 @@ def model_identity(model: Any) -> str | None:
     - an object with an ``identity`` attribute or method (a runtime may declare one): that string;
     - a ``torch.nn.Module``: a BLAKE2b digest of its class, registered name and config, and every
       parameter and buffer (name, dtype, shape, bytes) — exact for any module, built or loaded;
+    - a runtime wrapping a module in ``.model`` (``TorchRuntime``): its class, ``name`` (the mode) and
+      ``precision`` plus the module's identity;
     - a runtime with ``files()`` (ONNX, OpenVINO): its class, ``name``, ``precision``, ``input_size`` and the
       path, size and mtime (ns) of each file it loaded.
     """
@@ -147,6 +149,10 @@ def model_identity(model: Any) -> str | None:
                 t = t.int_repr()
             h.update(t.cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
         return f"torch:{h.hexdigest()}"
+    inner = getattr(model, "model", None)
+    if isinstance(inner, nn.Module):  # a runtime wrapping a PyTorch model (e.g. TorchRuntime in a mode)
+        head = f"{type(model).__qualname__}|{getattr(model, 'name', None)}|{getattr(model, 'precision', None)}"
+        return f"{type(model).__name__}:{head}:{model_identity(inner)}"
     files = getattr(model, "files", None)
     if callable(files):
         paths = [Path(p) for p in files()]
