@@ -12,8 +12,11 @@ exits cleanly, writing nothing, when they are absent). In each repeat, side by s
   (colour PNG + 16-bit PNG + ``predictions.json``) with the prefetch thread and the async writer;
 - ``predict_serial``: the same with ``overlap=False`` (decode, infer, write one after the other).
 
-Reports median ms/frame over repeats and ``overhead = predict / model − 1``; raw numbers go to
-``benchmarks/results/predict_overhead.json``.
+Reports, as medians over repeats: wall ms/frame and ``overhead = predict / model − 1``; the calling
+thread's CPU ms/frame (``time.thread_time``: the critical path when the helper threads have a core of their
+own) and the other threads' CPU ms/frame (process minus calling thread: decoding, encoding, OpenCV's pool).
+On a machine with no idle core the wall figure includes the helper threads' work; the main-thread figure
+is what remains once they run beside inference. Raw numbers go to ``benchmarks/results/predict_overhead.json``.
 """
 
 from __future__ import annotations
@@ -80,30 +83,45 @@ def main() -> int:
     run_model()  # warm-up (allocator, first-call costs)
     run_predict(True)
     times: dict[str, list[float]] = {k: [] for k in cases}
+    main_cpu: dict[str, list[float]] = {k: [] for k in cases}
+    other_cpu: dict[str, list[float]] = {k: [] for k in cases}
+    n = len(files)
     for _ in range(args.repeats):
         for name, fn in cases.items():  # interleaved, so that machine load hits every case alike
-            t0 = time.perf_counter()
+            t0, p0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
             fn()
-            times[name].append((time.perf_counter() - t0) * 1000.0 / len(files))
+            wall, proc, main = time.perf_counter() - t0, time.process_time() - p0, time.thread_time() - m0
+            times[name].append(wall * 1000.0 / n)
+            main_cpu[name].append(main * 1000.0 / n)
+            other_cpu[name].append(max(proc - main, 0.0) * 1000.0 / n)
     med = {k: statistics.median(v) for k, v in times.items()}
+    med_main = {k: statistics.median(v) for k, v in main_cpu.items()}
+    med_other = {k: statistics.median(v) for k, v in other_cpu.items()}
     result = {
         "command": "python benchmarks/predict_overhead.py " + " ".join(sys.argv[1:]),
         "model": str(args.model.relative_to(REPO) if args.model.is_relative_to(REPO) else args.model),
-        "model_input_size": list(size), "frames": len(files), "frame_size": [640, 480], "batch_size": bs,
+        "model_input_size": list(size), "frames": n, "frame_size": [640, 480], "batch_size": bs,
         "threads": args.threads, "repeats": args.repeats, "outputs": ["color", "png16"],
         "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "torch": torch.__version__},
+                    "torch": torch.__version__, "load_average_1_5_15": list(os.getloadavg())},
         "median_ms_per_frame": {k: round(v, 2) for k, v in med.items()},
+        "median_main_thread_cpu_ms_per_frame": {k: round(v, 2) for k, v in med_main.items()},
+        "median_other_threads_cpu_ms_per_frame": {k: round(v, 2) for k, v in med_other.items()},
         "ms_per_frame_each_repeat": {k: [round(x, 2) for x in v] for k, v in times.items()},
         "overhead_vs_model": {"predict": round(med["predict"] / med["model"] - 1.0, 3),
                               "predict_serial": round(med["predict_serial"] / med["model"] - 1.0, 3),
                               "infer": round(med["infer"] / med["model"] - 1.0, 3)},
+        "main_thread_overhead_vs_model": {"predict": round(med_main["predict"] / med_main["model"] - 1.0, 3),
+                                          "predict_serial": round(med_main["predict_serial"] / med_main["model"]
+                                                                  - 1.0, 3)},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"{'case':16s} ms/frame (median of {args.repeats}, {len(files)} frames 640x480, {args.threads} thread)")
+    print(f"{'case':16s} wall ms/frame, main-thread CPU, other threads' CPU (median of {args.repeats}, {n} "
+          f"frames 640x480, {args.threads} torch thread, load {os.getloadavg()[0]:.1f})")
     for k, v in med.items():
-        print(f"{k:16s} {v:8.2f}  ({v / med['model'] - 1.0:+.0%} vs model)")
+        print(f"{k:16s} {v:8.2f} ({v / med['model'] - 1.0:+.0%})  {med_main[k]:8.2f} "
+              f"({med_main[k] / med_main['model'] - 1.0:+.0%})  {med_other[k]:8.2f}")
     print(f"-> {args.out}")
     return 0
 
