@@ -105,13 +105,12 @@ def infer_images(model: Any, images: Sequence[torch.Tensor]) -> list[torch.Tenso
             x = F.interpolate(x, size=size, mode="bilinear", align_corners=False)
         xs.append(x)
     batch = torch.cat(xs)
-    if isinstance(model, nn.Module):
-        was_training = model.training
+    if isinstance(model, nn.Module) and model.training:  # switching modes walks every submodule: only if needed
         model.eval()
         try:
             pred = model(batch)
         finally:
-            model.train(was_training)
+            model.train(True)
     else:
         pred = model(batch)
     pred = torch.as_tensor(pred).float()
