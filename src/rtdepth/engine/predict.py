@@ -33,6 +33,7 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 import torch
+from rich.markup import escape
 
 from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
 from ..utils import atomic_path
@@ -232,14 +233,14 @@ def predict_paths(
     scan = scan_inputs(inputs, exclude=[out])
     errors = list(scan.errors)
     for e in errors:
-        console.print(f"[yellow]skipped:[/] {e}", markup=True, highlight=False)
+        console.print(f"[yellow]skipped:[/] {escape(e)}", highlight=False, soft_wrap=True)
     ledger = PredictionLedger(out)
     for note in ledger.unreadable:
-        console.print(f"[yellow]warning:[/] {note}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(note)}", highlight=False, soft_wrap=True)
     model_id = model_identity(model)
     if model_id is None:
         console.print(f"[yellow]warning:[/] cannot identify the model ({type(model).__name__}): earlier outputs "
-                      f"in {out} are not reused")
+                      f"in {escape(str(out))} are not reused")
     options = output_options(save, colormap, camera, ply_stride)
     counts = {"processed": 0, "skipped": 0, "failed": len(errors), "recomputed": 0}
     lock = threading.Lock()
@@ -267,7 +268,7 @@ def predict_paths(
         with lock:
             counts["failed"] += 1
             errors.append(message)
-        console.print(f"[red]failed:[/] {message}", highlight=False)
+        console.print(f"[red]failed:[/] {escape(message)}", highlight=False, soft_wrap=True)
 
     def write(job: _Written) -> None:
         item, depth = job.item, job.depth
@@ -329,7 +330,7 @@ def predict_paths(
                     with lock:
                         counts["failed"] += 1
                         errors.append(item.error)
-                    console.print(f"[yellow]skipped:[/] {item.error}", highlight=False)
+                    console.print(f"[yellow]skipped:[/] {escape(item.error)}", highlight=False, soft_wrap=True)
                 elif item.done:
                     with lock:
                         counts["skipped"] += 1
