@@ -1,6 +1,7 @@
 """What ``predict`` costs per frame on top of the model, on real 640×480 frames (goal: ≤ 20 % overhead).
 
     python benchmarks/predict_overhead.py [--model DIR] [--frames 64] [--repeats 5] [--threads 1] [--batch-size 4]
+    python benchmarks/predict_overhead.py --from-json benchmarks/results/predict_overhead.json   # docs only
 
 Frames: the first ``--frames`` colour JPEGs of ``../shared/data/real/7scenes_400`` (640×480; the script
 exits cleanly, writing nothing, when they are absent). In each repeat, side by side in one process:
@@ -16,7 +17,9 @@ Reports, as medians over repeats: wall ms/frame and ``overhead = predict / model
 thread's CPU ms/frame (``time.thread_time``: the critical path when the helper threads have a core of their
 own) and the other threads' CPU ms/frame (process minus calling thread: decoding, encoding, OpenCV's pool).
 On a machine with no idle core the wall figure includes the helper threads' work; the main-thread figure
-is what remains once they run beside inference. Raw numbers go to ``benchmarks/results/predict_overhead.json``.
+is what remains once they run beside inference. Raw numbers go to ``benchmarks/results/predict_overhead.json``;
+the table replaces the text between ``<!-- predict-overhead:begin -->`` and ``<!-- predict-overhead:end -->``
+in ``--docs`` (default ``docs/BENCHMARKS.md``; ``--docs ''`` leaves the docs alone).
 """
 
 from __future__ import annotations
@@ -41,6 +44,47 @@ REPO = Path(__file__).resolve().parents[1]
 FRAMES = REPO.parent / "shared" / "data" / "real" / "7scenes_400" / "data"
 DEFAULT_MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
 RESULTS = REPO / "benchmarks" / "results" / "predict_overhead.json"
+DOCS = REPO / "docs" / "BENCHMARKS.md"
+BEGIN, END = "<!-- predict-overhead:begin -->", "<!-- predict-overhead:end -->"
+LABELS = {"model": "model alone (native-size batches)", "infer": "`infer_images` (+ resize in and out)",
+          "predict": "`predict` (prefetch thread + async writer)", "predict_serial": "`predict`, serial (`overlap=False`)"}
+
+
+def render_markdown(r: dict) -> str:
+    """The docs table of one result JSON."""
+    wall, main, other = (r["median_ms_per_frame"], r["median_main_thread_cpu_ms_per_frame"],
+                         r["median_other_threads_cpu_ms_per_frame"])
+    load = r["machine"].get("load_average_1_5_15")
+    lines = [f"`{r['command'].strip()}` — `{r['model']}` ({r['model_input_size'][0]}×{r['model_input_size'][1]}), "
+             f"{r['frames']} frames of 640×480, batch {r['batch_size']}, {r['threads']} PyTorch thread(s), "
+             f"outputs {' + '.join(r['outputs'])} + `predictions.json`; medians of {r['repeats']} interleaved "
+             f"repeats" + (f"; load average {load[0]:.1f} on {r['machine']['cpu_count']} cores at the end" if load
+                           else "") + ".", "",
+             "| case | wall ms/frame | vs model | calling thread CPU ms/frame | vs model | other threads CPU ms/frame |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for k, label in LABELS.items():
+        lines.append(f"| {label} | {wall[k]:.1f} | {wall[k] / wall['model'] - 1:+.0%} | {main[k]:.1f} | "
+                     f"{main[k] / main['model'] - 1:+.0%} | {other[k]:.1f} |")
+    ow, om = wall["predict"] / wall["model"] - 1, main["predict"] / main["model"] - 1
+    hidden = other["predict"] < main["model"]
+    lines += ["", f"Goal: `predict` within 20 % of the model. Wall time: {ow:+.0%} "
+              f"({'met' if ow <= 0.2 else 'not met'}; serial {wall['predict_serial'] / wall['model'] - 1:+.0%}). "
+              f"Calling thread (inference, hand-off, bookkeeping): {om:+.0%} ({'met' if om <= 0.2 else 'not met'}; "
+              f"serial {main['predict_serial'] / main['model'] - 1:+.0%}). The decode and write threads spend "
+              f"{other['predict']:.1f} ms of CPU per frame, "
+              + ("less than the model's: with a core of their own they fit within the model's time, which leaves "
+                 "the calling thread's overhead as the expected wall overhead on an idle machine (inferred from "
+                 "these CPU times, not timed on one)." if hidden else
+                 "more than the model's: they, not inference, bound the wall time even with a core of their own.")]
+    return "\n".join(lines)
+
+
+def update_docs(path: Path, table: str) -> None:
+    text = path.read_text()
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f"{path}: no {BEGIN} ... {END} block to replace")
+    head, rest = text.split(BEGIN, 1)
+    path.write_text(f"{head}{BEGIN}\n{table}\n{END}{rest.split(END, 1)[1]}")
 
 
 def main() -> int:
@@ -51,7 +95,13 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--docs", default=str(DOCS), help="Markdown file whose predict-overhead block is replaced ('' = none)")
+    ap.add_argument("--from-json", type=Path, default=None, help="render the docs from this result, measure nothing")
     args = ap.parse_args()
+    if args.from_json is not None:
+        if args.docs:
+            update_docs(Path(args.docs), render_markdown(json.loads(args.from_json.read_text())))
+        return 0
     files = sorted(FRAMES.glob("*.color.jpg"))[: args.frames]
     if len(files) < args.frames:
         print(f"skipped: need {args.frames} colour frames in {FRAMES}, found {len(files)}", file=sys.stderr)
@@ -122,7 +172,9 @@ def main() -> int:
     for k, v in med.items():
         print(f"{k:16s} {v:8.2f} ({v / med['model'] - 1.0:+.0%})  {med_main[k]:8.2f} "
               f"({med_main[k] / med_main['model'] - 1.0:+.0%})  {med_other[k]:8.2f}")
-    print(f"-> {args.out}")
+    if args.docs:
+        update_docs(Path(args.docs), render_markdown(result))
+    print(f"-> {args.out}" + (f", {args.docs}" if args.docs else ""))
     return 0
 
 
