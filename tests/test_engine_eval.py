@@ -188,3 +188,14 @@ def test_eval_command_falls_back_to_the_whole_dataset_and_counts_images_without_
     assert (result["count"], result["n_empty"], result["split"]) == (3, 1, None)
     res = CliRunner().invoke(app, ["eval", str(tmp_path / "m"), "--data", f"foo:{root}", "--no-progress"])
     assert res.exit_code == 2 and "unknown dataset kind 'foo'" in res.output and "tum" in res.output
+
+
+def test_eval_on_one_real_tum_sequence_with_the_default_split(tmp_path, real_fixtures):
+    create_model("engine_tiny").save_pretrained(tmp_path / "m")
+    res = CliRunner().invoke(app, ["eval", str(tmp_path / "m"), "--data", f"tum:{real_fixtures / 'tum_fr1_desk'}",
+                                   "--no-structure", "--no-progress", "--json", str(tmp_path / "r.json")],
+                             terminal_width=240)
+    assert res.exit_code == 0, res.output
+    assert "split 'test' is not defined; using the whole dataset" in res.output
+    result = json.loads((tmp_path / "r.json").read_text())
+    assert result["split"] is None and result["count"] == 9
