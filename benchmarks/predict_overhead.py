@@ -47,7 +47,8 @@ RESULTS = REPO / "benchmarks" / "results" / "predict_overhead.json"
 DOCS = REPO / "docs" / "BENCHMARKS.md"
 BEGIN, END = "<!-- predict-overhead:begin -->", "<!-- predict-overhead:end -->"
 LABELS = {"model": "model alone (native-size batches)", "infer": "`infer_images` (+ resize in and out)",
-          "predict": "`predict` (prefetch thread + async writer)", "predict_serial": "`predict`, serial (`overlap=False`)"}
+          "predict": "`predict` (prefetch thread + async writer)",
+          "predict_serial": "`predict`, serial (`overlap=False`)"}
 
 
 def render_markdown(r: dict) -> str:
@@ -60,7 +61,8 @@ def render_markdown(r: dict) -> str:
              f"outputs {' + '.join(r['outputs'])} + `predictions.json`; medians of {r['repeats']} interleaved "
              f"repeats" + (f"; load average {load[0]:.1f} on {r['machine']['cpu_count']} cores at the end" if load
                            else "") + ".", "",
-             "| case | wall ms/frame | vs model | calling thread CPU ms/frame | vs model | other threads CPU ms/frame |",
+             "| case | wall ms/frame | vs model | calling thread CPU ms/frame | vs model "
+             "| other threads CPU ms/frame |",
              "|---|---:|---:|---:|---:|---:|"]
     for k, label in LABELS.items():
         lines.append(f"| {label} | {wall[k]:.1f} | {wall[k] / wall['model'] - 1:+.0%} | {main[k]:.1f} | "
@@ -95,7 +97,8 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--docs", default=str(DOCS), help="Markdown file whose predict-overhead block is replaced ('' = none)")
+    ap.add_argument("--docs", default=str(DOCS),
+                    help="Markdown file whose predict-overhead block is replaced ('' = none)")
     ap.add_argument("--from-json", type=Path, default=None, help="render the docs from this result, measure nothing")
     args = ap.parse_args()
     if args.from_json is not None:
