@@ -399,3 +399,19 @@ def test_model_identity_and_a_torn_journal(tmp_path, model_dir):
     (out / "predictions.json").write_text("{not json")
     res = predict_paths(a, [tmp_path / "a.png"], out, save=("npy",), progress=False)
     assert res["processed"] == 1  # an unreadable index is not trusted
+
+
+def test_overlapped_and_serial_runs_write_the_same_files(tmp_path, model_dir):
+    model = load_any(model_dir)
+    inputs = _inputs(tmp_path)
+    a = predict_paths(model, inputs, tmp_path / "a", save=("npy", "png16"), batch_size=3, progress=False)
+    b = predict_paths(model, inputs, tmp_path / "b", save=("npy", "png16"), batch_size=3, progress=False,
+                      overlap=False)
+    assert {k: a[k] for k in ("processed", "failed")} == {k: b[k] for k in ("processed", "failed")} == \
+        {"processed": 7, "failed": 2}
+    fa = json.loads((tmp_path / "a" / "predictions.json").read_text())["frames"]
+    fb = json.loads((tmp_path / "b" / "predictions.json").read_text())["frames"]
+    assert [f["name"] for f in fa] == [f["name"] for f in fb]
+    for f in fa:
+        for rel in f["files"].values():
+            assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
