@@ -58,8 +58,8 @@ def predict_command(
         fail(err)
     if result["ignored"]:
         shown = "; ".join(result["ignored"][:3]) + ("; …" if len(result["ignored"]) > 3 else "")
-        info(f"ignored {len(result['ignored'])} entr{'y' if len(result['ignored']) == 1 else 'ies'} that are "
-             f"not inputs ({shown})")
+        n = len(result["ignored"])
+        info(f"ignored {n} {'entry that is not an input' if n == 1 else 'entries that are not inputs'} ({shown})")
     recomputed = f" ({result['recomputed']} recomputed: source, model or options changed)" if result["recomputed"] \
         else ""
     info(f"{result['processed']} frame(s) written{recomputed}, {result['skipped']} already done, "

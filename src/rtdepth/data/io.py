@@ -90,7 +90,8 @@ def say_conversions(path: PathLike, conversions: list[str]) -> None:
     for kind in conversions:
         if kind not in _said:
             _said.add(kind)
-            log.warning("%s: %s (said once; later images are converted the same way)", path, CONVERSIONS[kind])
+            log.warning("note: %s: %s (said once; later images are converted the same way)", path,
+                        CONVERSIONS[kind])
 
 
 def reset_conversion_notices() -> None:
