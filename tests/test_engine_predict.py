@@ -395,7 +395,11 @@ def test_model_identity_and_a_torn_journal(tmp_path, model_dir):
     assert set(ledger.entries) == {"a", "b"} and ledger.unreadable == []
     ledger.record({**entry, "name": "d"})  # appended lines start after the cut, on a line of their own
     ledger.close()
-    assert set(PredictionLedger(out).entries) == {"a", "b", "d"}
+    again = PredictionLedger(out)
+    assert set(again.entries) == {"a", "b", "d"}
+    with pytest.raises(ValueError, match="another prediction run is writing into this folder"):
+        PredictionLedger(out)  # one writer per folder at a time
+    again.close()
     (out / "predictions.json").write_text("{not json")
     res = predict_paths(a, [tmp_path / "a.png"], out, save=("npy",), progress=False)
     assert res["processed"] == 1  # an unreadable index is not trusted

@@ -4,6 +4,7 @@ Every frame written appends one JSON line to ``OUT/predictions.journal.jsonl`` (
 frame's files were renamed into place, so a line never names a file that is not complete). At the end of a
 run the journal is folded into ``OUT/predictions.json`` (written atomically) and removed. A run killed
 at any point therefore loses at most the frames in flight; the next run reads the index *and* the journal.
+While a run is writing, it holds a lock on the journal, and a second run into the same folder is refused.
 
 A frame counts as done — and is not recomputed — only when its entry's **key** equals the key of this run:
 the source (resolved path, size, mtime in ns; frame index for videos), the model's identity
@@ -34,9 +35,24 @@ class PredictionLedger:
         self.entries: dict[str, dict[str, Any]] = {}
         self.unreadable: list[str] = []
         self._lock = threading.Lock()
+        self._journal = self.journal_path.open("a", encoding="utf-8")
+        self._claim()
         self._load()
         self._drop_torn_tail()
-        self._journal = self.journal_path.open("a", encoding="utf-8")
+
+    def _claim(self) -> None:
+        """Hold an exclusive advisory lock on the journal for the ledger's lifetime: a second run writing
+        into the same folder at once would lose frames from the index (POSIX only; elsewhere a no-op)."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            return
+        try:
+            fcntl.flock(self._journal.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._journal.close()
+            raise ValueError(f"{self.out}: another prediction run is writing into this folder; wait for it to "
+                             f"finish or choose another output folder") from None
 
     # -- reading ----------------------------------------------------------------------------------
     def _load(self) -> None:
@@ -105,12 +121,12 @@ class PredictionLedger:
         """Write ``header`` + every entry whose files still exist into the index (atomically) and remove the
         journal; returns the manifest written."""
         with self._lock:
-            self._journal.close()
             frames = [e for e in self.entries.values()
                       if e.get("file_sizes") and all((self.out / rel).is_file() for rel in e["file_sizes"])]
             manifest = {**header, "frames": sorted(frames, key=lambda e: e["name"])}
             write_json_atomic(self.manifest_path, manifest)
-            self.journal_path.unlink(missing_ok=True)
+            self.journal_path.unlink(missing_ok=True)  # still locked: no other run can adopt it meanwhile
+            self._journal.close()
             return manifest
 
     def close(self) -> None:

@@ -234,14 +234,15 @@ def predict_paths(
     errors = list(scan.errors)
     for e in errors:
         console.print(f"[yellow]skipped:[/] {escape(e)}", highlight=False, soft_wrap=True)
-    ledger = PredictionLedger(out)
-    for note in ledger.unreadable:
-        console.print(f"[yellow]warning:[/] {escape(note)}", highlight=False, soft_wrap=True)
     model_id = model_identity(model)
     if model_id is None:
         console.print(f"[yellow]warning:[/] cannot identify the model ({type(model).__name__}): earlier outputs "
                       f"in {escape(str(out))} are not reused")
     options = output_options(save, colormap, camera, ply_stride)
+    total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
+    ledger = PredictionLedger(out)
+    for note in ledger.unreadable:
+        console.print(f"[yellow]warning:[/] {escape(note)}", highlight=False, soft_wrap=True)
     counts = {"processed": 0, "skipped": 0, "failed": len(errors), "recomputed": 0}
     lock = threading.Lock()
     saturated: list[str] = []
@@ -258,7 +259,10 @@ def predict_paths(
         if overwrite or model_id is None:
             because[name] = "overwrite" if overwrite else "model identity unknown"
             return False
-        why = ledger.why_recompute(name, key_of(src, index))
+        try:
+            why = ledger.why_recompute(name, key_of(src, index))
+        except OSError:  # the source vanished since the scan: decoding it reports the error
+            return False
         if why is None:
             return True
         because[name] = why
@@ -317,7 +321,6 @@ def predict_paths(
                             because.get(f.name, "new")))
         pending.clear()
 
-    total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
     frames = _with_tensors(iter_frame_items(scan.sources, is_done))  # runs in the prefetch thread
     writer: AsyncWriter[_Written] | None = AsyncWriter(write, depth=depth_q) if overlap else None
     submit = writer.submit if writer is not None else write
