@@ -250,7 +250,10 @@ def predict_paths(
 
     def key_of(src: Source, index: int | None) -> dict[str, Any]:
         if src.path not in keys:
-            keys[src.path] = source_key(src.path)
+            try:
+                keys[src.path] = source_key(src.path)
+            except OSError:  # vanished since the scan: a key no later run matches
+                return {"source": None, "frame": index, "model": model_id, "options": options}
         return {"source": keys[src.path], "frame": index, "model": model_id, "options": options}
 
     because: dict[str, str] = {}
@@ -259,10 +262,7 @@ def predict_paths(
         if overwrite or model_id is None:
             because[name] = "overwrite" if overwrite else "model identity unknown"
             return False
-        try:
-            why = ledger.why_recompute(name, key_of(src, index))
-        except OSError:  # the source vanished since the scan: decoding it reports the error
-            return False
+        why = ledger.why_recompute(name, key_of(src, index))
         if why is None:
             return True
         because[name] = why
