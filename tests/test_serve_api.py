@@ -555,3 +555,22 @@ def test_stalled_upload_is_cut_off_with_408(png):
             reply = s.recv(4096).decode("latin-1")
         assert reply.startswith("HTTP/1.1 408") and "not received within 0.5 s" in reply
         assert c.post("/v1/depth", params={"format": "json"}, content=png).status_code == 200  # slot free again
+
+
+def test_rgba_and_gray_uploads_go_through_the_one_reader(server, image, tmp_path):
+    """Conversions are the image reader's (rtdepth.data.io.read_rgb: RGBA over black, gray replicated): the
+    service's depth of an RGBA or gray upload equals in-process inference on what read_rgb makes of the file."""
+    from rtdepth.data.io import read_rgb
+
+    _, c = server
+    model = load_any(MODEL)
+    rgba = np.dstack([image[..., ::-1], np.full(image.shape[:2], 200, np.uint8)])  # BGRA for OpenCV
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    for name, pixels in (("rgba", rgba), ("gray", gray)):
+        path = tmp_path / f"{name}.png"
+        cv2.imwrite(str(path), pixels)
+        r = c.post("/v1/depth", params={"format": "npy"}, content=path.read_bytes())
+        assert r.status_code == 200, r.text
+        x = torch.from_numpy(read_rgb(path)).permute(2, 0, 1).float() / 255.0
+        want = infer_images(model, [x])[0][0].numpy()
+        np.testing.assert_allclose(np.load(io.BytesIO(r.content)), want, rtol=1e-5, atol=1e-5)
