@@ -31,9 +31,17 @@ print(json.dumps({"modules": modules, "failed": failed}))
 """
 
 
+#: packages that *are* an optional extra (the web service is the ``serve`` extra): importing them without it
+#: may fail, but only with an ImportError; the commands that start them (``rtdepth.cli.serve``) must import.
+EXTRA_PACKAGES = ("rtdepth.serve",)
+
+
 def test_every_module_imports_without_the_optional_packages():
     res = subprocess.run([sys.executable, "-c", _SCRIPT, *OPTIONAL], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert {"rtdepth.models.experts.hub", "rtdepth.config", "rtdepth.cli.models"} <= set(out["modules"])
-    assert out["failed"] == {}
+    assert {"rtdepth.models.experts.hub", "rtdepth.config", "rtdepth.cli.models", "rtdepth.cli.serve"} <= set(
+        out["modules"])
+    extra = {k: v for k, v in out["failed"].items() if k.startswith(EXTRA_PACKAGES)}
+    assert all(v.startswith(("ModuleNotFoundError", "ImportError")) for v in extra.values()), extra
+    assert {k: v for k, v in out["failed"].items() if k not in extra} == {}
