@@ -7,7 +7,7 @@ evaluation (``evaluate``), prediction outputs (``predict``, ``colormap``, ``ply`
 
 from .config import ConfigError, RunConfig, apply_overrides, load_config, save_config, validate_config
 from .evaluate import evaluate
-from .inference import infer_images, load_any, register_loader
+from .inference import infer_images, load_any, register_folder_loader, register_loader
 from .predict import Camera, make_camera, predict_paths
 from .trainer import BestTracker, Trainer, train
 
@@ -24,6 +24,7 @@ __all__ = [
     "load_config",
     "make_camera",
     "predict_paths",
+    "register_folder_loader",
     "register_loader",
     "save_config",
     "train",

@@ -2,8 +2,9 @@
 
 :func:`load_any` is the one model loader of ``eval``, ``predict`` and the search: a ``DepthModel``, a model
 folder (``save_pretrained``), or a training run folder (its ``model/``). Other formats register a loader
-by file suffix with :func:`register_loader` (the deploy layer adds ``.onnx``), so that this layer need not
-import the layers below it.
+by file suffix with :func:`register_loader` (the deploy layer adds ``.onnx``), and other kinds of folder by a
+marker file with :func:`register_folder_loader` (the route layer adds router folders, marked by
+``router.json``), so that this layer need not import the layers below it.
 
 A "model" here is anything with ``input_size = (H, W)`` that maps RGB ``[B,3,H,W]`` in [0, 1] to depth
 ``[B,1,h,w]`` when called; :func:`infer_images` resizes each image to the native size (bilinear,
@@ -25,6 +26,7 @@ from ..models import load_model, resize_depth
 from ..models.base import CONFIG_NAME
 
 _LOADERS: dict[str, Callable[[Path], Any]] = {}
+_FOLDER_LOADERS: dict[str, Callable[[Path], Any]] = {}
 
 
 def register_loader(suffix: str, loader: Callable[[Path], Any]) -> None:
@@ -32,6 +34,14 @@ def register_loader(suffix: str, loader: Callable[[Path], Any]) -> None:
     if not suffix.startswith("."):
         raise ValueError(f"suffix must start with '.', got {suffix!r}")
     _LOADERS[suffix.lower()] = loader
+
+
+def register_folder_loader(marker: str, loader: Callable[[Path], Any]) -> None:
+    """Let :func:`load_any` open folders holding the file ``marker`` (e.g. ``"router.json"``), or run folders
+    holding ``model/marker``, with ``loader(folder)``."""
+    if not marker or "/" in marker or "\\" in marker:
+        raise ValueError(f"marker must be a plain file name, got {marker!r}")
+    _FOLDER_LOADERS[marker] = loader
 
 
 def load_any(model_or_path: Any, device: str | torch.device | None = None) -> Any:
@@ -45,6 +55,10 @@ def load_any(model_or_path: Any, device: str | torch.device | None = None) -> An
         if not path.exists():
             raise FileNotFoundError(f"{path}: no such model folder or file")
         if path.is_dir():
+            for marker, folder_loader in _FOLDER_LOADERS.items():
+                for folder in (path, path / "model"):
+                    if (folder / marker).is_file():
+                        return folder_loader(folder)
             if (path / "artifact.json").is_file() and ".json" in _LOADERS:  # a deploy artifact folder
                 return _LOADERS[".json"](path / "artifact.json")
             if (path / CONFIG_NAME).is_file():

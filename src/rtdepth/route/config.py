@@ -1,0 +1,184 @@
+"""The configuration of ``rtdepth route train``: validated YAML with dotted overrides, as the trainer's.
+
+Sections (unknown keys are errors that name the key)::
+
+    experts:   [speed_synth_indoor, {name: outdoor, ref: runs/x/model}, …]   N >= 2 references (experts.py)
+    embedding: {kind: encoder, model: speed_050_synth_robust, image_stats: true}  or  {kind: clip, weights: DIR}
+    policy:    {hidden: [128], dropout: 0.0}
+    data:      {train: [SOURCE, …], val: [SOURCE, …]}     SOURCE = {data: KIND:ROOT, split, domain, limit, every}
+    grpo:      {epochs, batch_size, samples_per_frame, inner_steps, lr, weight_decay, clip_eps, rank_rewards,
+                rank_by, scale_weight, grad_clip}
+    seed, cache, out
+
+GRPO defaults are the paper's where it gives them (ε = 0.2, rewards 1.0 / 0.5 / 0.2, scale loss weight 1/N
+inside Eq. 8); the rest (epochs, batch, learning rate, samples per frame, inner steps) are this implementation's.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Literal, Sequence
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..engine.config import ConfigError, apply_overrides, read_yaml
+from ..utils import write_bytes_atomic
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class ExpertRef(_Section):
+    """An expert: ``ref`` (asset name or path) and an optional display ``name``."""
+
+    ref: str
+    name: str | None = None
+
+
+class EmbeddingConfig(_Section):
+    kind: Literal["encoder", "clip"] = "encoder"
+    model: str | None = None  # encoder: an rtdepth model folder or asset name
+    input_size: tuple[int, int] | None = None
+    image_stats: bool = True
+    weights: str | None = None  # clip: a local folder or a hub id
+
+    @model_validator(mode="after")
+    def _needs(self) -> "EmbeddingConfig":
+        if self.kind == "encoder" and not self.model:
+            raise ValueError("kind encoder needs 'model' (an rtdepth model folder or asset name)")
+        if self.kind == "clip" and not self.weights:
+            raise ValueError("kind clip needs 'weights' (a local CLIP folder or a hub id)")
+        return self
+
+    def spec(self) -> dict[str, Any]:
+        if self.kind == "clip":
+            return {"kind": "clip", "weights": self.weights}
+        return {"kind": "encoder", "model": self.model,
+                "input_size": list(self.input_size) if self.input_size else None, "image_stats": self.image_stats}
+
+
+class PolicyConfig(_Section):
+    hidden: list[int] = Field(default_factory=lambda: [128])
+    dropout: float = Field(0.0, ge=0.0, lt=1.0)
+
+    @field_validator("hidden")
+    @classmethod
+    def _hidden(cls, v: list[int]) -> list[int]:
+        if any(h < 1 for h in v):
+            raise ValueError(f"hidden sizes must be >= 1, got {v}")
+        return v
+
+
+class SourceConfig(_Section):
+    """Frames of one dataset: ``data`` is ``KIND:ROOT`` (a bare path = folder), ``split`` a split name or null
+    (every frame), ``domain`` the label reported in the routing tables, ``every`` keeps every k-th frame,
+    ``limit`` the first n kept."""
+
+    data: str
+    split: str | None = None
+    domain: str
+    every: int = Field(1, ge=1)
+    limit: int | None = Field(None, ge=1)
+    options: dict[str, Any] = Field(default_factory=dict)
+
+
+class DataSection(_Section):
+    train: list[SourceConfig]
+    val: list[SourceConfig] = Field(default_factory=list)
+
+    @field_validator("train")
+    @classmethod
+    def _train(cls, v: list[SourceConfig]) -> list[SourceConfig]:
+        if not v:
+            raise ValueError("at least one training source is needed")
+        return v
+
+
+class GRPOConfig(_Section):
+    epochs: int = Field(150, ge=1)
+    batch_size: int = Field(64, ge=2)
+    samples_per_frame: int = Field(4, ge=1)  # actions sampled per frame; Eq. 3 normalises over all of them
+    inner_steps: int = Field(4, ge=1)  # updates of π_new per rollout of π_old
+    lr: float = Field(1e-3, gt=0.0)
+    weight_decay: float = Field(1e-4, ge=0.0)
+    clip_eps: float = Field(0.2, ge=0.0, lt=1.0)
+    rank_rewards: list[float] = Field(default_factory=lambda: [1.0, 0.5, 0.2])
+    rank_by: Literal["gt_scaled", "raw"] = "gt_scaled"  # RMSE of s_gt·D (the oracle's) or of D as predicted
+    scale_weight: float = Field(1.0, ge=0.0)  # multiplies the 1/N Σ L_scale term of Eq. 8 (paper: 1)
+    grad_clip: float | None = Field(1.0, gt=0.0)
+    log_every: int = Field(5, ge=1)
+
+    @field_validator("rank_rewards")
+    @classmethod
+    def _rewards(cls, v: list[float]) -> list[float]:
+        if not v or any(not x > 0 for x in v) or any(b >= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"rank rewards must be positive and strictly decreasing, got {v}")
+        return v
+
+
+class RouteConfig(_Section):
+    experts: list[ExpertRef]
+    embedding: EmbeddingConfig
+    policy: PolicyConfig = Field(default_factory=PolicyConfig)
+    data: DataSection
+    grpo: GRPOConfig = Field(default_factory=GRPOConfig)
+    seed: int = 0
+    batch_size: int = Field(8, ge=1)  # frames per expert call while building the cache
+    cache: str | None = None  # default: OUT/cache.pt
+    out: str = "runs/route"
+
+    @field_validator("experts", mode="before")
+    @classmethod
+    def _expert_refs(cls, v: Any) -> Any:
+        if isinstance(v, list):
+            return [{"ref": e} if isinstance(e, str) else e for e in v]
+        return v
+
+    @field_validator("experts")
+    @classmethod
+    def _two(cls, v: list[ExpertRef]) -> list[ExpertRef]:
+        if len(v) < 2:
+            raise ValueError(f"a router needs at least 2 experts, got {len(v)}")
+        return v
+
+    @property
+    def cache_path(self) -> Path:
+        return Path(self.cache) if self.cache else Path(self.out) / "cache.pt"
+
+
+def _format(err: ValidationError) -> str:
+    out = []
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        out.append(f"{key}: {msg[0].lower() + msg[1:] if msg else msg}")
+    return "; ".join(out)
+
+
+def validate_route_config(data: Any, source: str = "config") -> RouteConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(data).__name__}")
+    try:
+        return RouteConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(f"{source}: {_format(err)}") from None
+
+
+def load_route_config(path: str | os.PathLike, overrides: Sequence[str] = ()) -> RouteConfig:
+    """Read a YAML route config, apply ``dotted.key=value`` overrides, validate."""
+    data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections")
+    return validate_route_config(apply_overrides(data, overrides), source=str(path))
+
+
+def route_config_dict(cfg: RouteConfig) -> dict[str, Any]:
+    return cfg.model_dump(mode="json")
+
+
+def save_route_config(cfg: RouteConfig, path: str | os.PathLike) -> None:
+    text = yaml.safe_dump(route_config_dict(cfg), sort_keys=False, default_flow_style=None)
+    write_bytes_atomic(path, text.encode())

@@ -1,0 +1,103 @@
+"""Depth experts of a router: references (an asset name or a path) resolved to ready-to-run models.
+
+A reference is a string: a path to anything :func:`rtdepth.engine.load_any` opens (a model folder, a run
+folder, an ``.onnx`` file or a deploy artifact), or the name of a model shipped in ``rtdepth/assets/models/``
+(``speed_synth_indoor``), so that a router folder that names only shipped experts works from a fresh install.
+Relative paths are tried against the router folder first (``base``), then the working directory.
+
+Output kinds: a ``metric`` expert's depth is used as is (the policy's scale multiplies it); a
+``relative_inverse`` expert (affine-invariant inverse depth, e.g. Depth Anything V2 relative) is turned into a
+depth up to scale by ``d = 1 / max(v, 1e-6 · max v)``, its scale coming from the policy — the unknown shift
+of the inverse depth is not modelled (a limitation of ``routed = scale · expert``).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..engine.inference import load_any, native_size
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
+
+
+def asset_path(name: str) -> Path | None:
+    """The folder of the shipped model ``name`` under ``rtdepth/assets/models/``, or ``None``."""
+    if not name or "/" in name or "\\" in name or name.startswith("."):
+        return None
+    p = ASSETS / name
+    return p if p.is_dir() else None
+
+
+def list_assets() -> list[str]:
+    return sorted(p.name for p in ASSETS.iterdir() if p.is_dir()) if ASSETS.is_dir() else []
+
+
+def resolve_ref(ref: str | os.PathLike, base: Path | None = None) -> Path:
+    """The path an expert reference points to (see the module docstring); ``FileNotFoundError`` naming it."""
+    text = os.fspath(ref)
+    p = Path(text)
+    candidates = [p] if p.is_absolute() else ([base / p] if base is not None else []) + [p]
+    for c in candidates:
+        if c.exists():
+            return c
+    a = asset_path(text)
+    if a is not None:
+        return a
+    raise FileNotFoundError(f"expert {text!r}: neither a path ({', '.join(str(c) for c in candidates)}) nor a "
+                            f"shipped model (assets: {', '.join(list_assets()) or 'none'})")
+
+
+@dataclass
+class Expert:
+    """A named depth model with its native input size and output kind."""
+
+    name: str
+    ref: str
+    model: Any
+
+    @property
+    def input_size(self) -> tuple[int, int]:
+        return native_size(self.model)
+
+    @property
+    def output_kind(self) -> str:
+        return str(getattr(self.model, "output_kind", "metric"))
+
+    @property
+    def min_depth(self) -> float:
+        return float(getattr(self.model, "min_depth", 1e-3))
+
+    @property
+    def max_depth(self) -> float:
+        return float(getattr(self.model, "max_depth", 80.0))
+
+    @torch.no_grad()
+    def __call__(self, image: torch.Tensor) -> torch.Tensor:
+        """Depth (up to the policy's scale) ``[B,1,h,w]`` of RGB ``[B,3,H,W]`` resized to the native size."""
+        x = image
+        if tuple(x.shape[-2:]) != self.input_size:
+            x = torch.nn.functional.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
+        out = torch.as_tensor(self.model(x)).float()
+        if self.output_kind == "relative_inverse":
+            floor = 1e-6 * out.flatten(1).amax(1).clamp_min(1e-12).view(-1, 1, 1, 1)
+            out = 1.0 / torch.maximum(out, floor)
+        return out
+
+
+def load_expert(ref: str | os.PathLike, name: str | None = None, base: Path | None = None) -> Expert:
+    """Open the expert ``ref``; its name defaults to the asset name or the folder/file stem."""
+    path = resolve_ref(ref, base)
+    model = load_any(path)
+    kind = str(getattr(model, "output_kind", "metric"))
+    if kind not in ("metric", "relative_inverse"):
+        raise ValueError(f"expert {os.fspath(ref)!r}: output kind {kind!r} is not supported (metric or "
+                         f"relative_inverse)")
+    stem = path.name if path.is_dir() else path.stem
+    if path.is_dir() and stem == "model" and path.parent.name:  # a run folder's model/
+        stem = path.parent.name
+    return Expert(name=name or stem, ref=os.fspath(ref), model=model)

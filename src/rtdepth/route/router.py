@@ -1,0 +1,233 @@
+"""The router: a depth model that embeds each frame, lets PolicyNet pick one expert and its scale, and runs only
+that expert (MAV-SLAM §4.3). ``routed depth = s_a · D_a(image)``, clamped to the router's depth range.
+
+It honours the ``DepthModel`` contract, so every command that takes a model takes a router: ``input_size``
+(H, W), ``min_depth``/``max_depth``, ``output_kind = "metric"``, callable on RGB ``[B,3,H,W]`` in [0, 1] →
+depth ``[B,1,H,W]`` (output stride 1: each expert's prediction is resized bilinearly to the input's size), and
+``predict`` (any size in, the same size out). Frames of a batch that pick the same expert run as one batch.
+
+A router folder::
+
+    router.json           {"rtdepth_router": 1, "experts": [{"name", "ref"}], "embedding": {…}, "policy": {…},
+                           "input_size", "min_depth", "max_depth", "use_scale"}
+    policy.safetensors    PolicyNet weights and embedding statistics
+
+Experts and the embedding model are stored as references (asset names or paths, see ``experts.py``), not copies.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..models import resize_depth
+from ..utils import atomic_path, write_json_atomic
+from .embed import build_embedder
+from .experts import Expert, asset_path, list_assets, load_expert
+from .policy import PolicyNet
+
+ROUTER_FILE = "router.json"
+POLICY_FILE = "policy.safetensors"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class RouteDecision:
+    """The policy's choice for one frame: expert name and index, its scale, and π(·|s) over all experts."""
+
+    expert: str
+    index: int
+    scale: float
+    probs: list[float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class Router(nn.Module):
+    """Experts + embedder + PolicyNet; see the module docstring."""
+
+    output_kind = "metric"
+    output_stride = 1
+
+    def __init__(self, experts: Sequence[Expert], embedder: nn.Module, policy: PolicyNet, *,
+                 input_size: Sequence[int] | None = None, min_depth: float | None = None,
+                 max_depth: float | None = None, use_scale: bool = True) -> None:
+        super().__init__()
+        if len(experts) < 2:
+            raise ValueError(f"Router: needs at least 2 experts, got {len(experts)}")
+        names = [e.name for e in experts]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Router: expert names must be unique, got {names}")
+        if policy.num_experts != len(experts):
+            raise ValueError(f"Router: the policy has {policy.num_experts} actions for {len(experts)} experts")
+        if getattr(embedder, "dim", policy.embed_dim) != policy.embed_dim:
+            raise ValueError(f"Router: embedder gives {embedder.dim}-d embeddings, the policy takes {policy.embed_dim}")
+        self.expert_list = list(experts)
+        self.expert_modules = nn.ModuleList([e.model for e in experts if isinstance(e.model, nn.Module)])
+        self.embedder = embedder
+        self.policy = policy
+        if input_size is None:
+            input_size = max((e.input_size for e in experts), key=lambda s: s[0] * s[1])
+        self.input_size = (int(input_size[0]), int(input_size[1]))
+        self.min_depth = float(min_depth if min_depth is not None else min(e.min_depth for e in experts))
+        self.max_depth = float(max_depth if max_depth is not None else max(e.max_depth for e in experts))
+        if not 0 < self.min_depth < self.max_depth:
+            raise ValueError(f"Router: need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}")
+        self.use_scale = bool(use_scale)
+        self.model_name = "router"
+
+    # --- the public interface --------------------------------------------------------------------
+    @property
+    def experts(self) -> list[str]:
+        """The experts' names, in action order."""
+        return [e.name for e in self.expert_list]
+
+    def _check(self, image: torch.Tensor) -> torch.Tensor:
+        if not isinstance(image, torch.Tensor):
+            raise TypeError(f"router: image must be a torch.Tensor, got {type(image).__name__}")
+        if image.ndim == 3:
+            image = image[None]
+        if image.ndim != 4 or image.shape[1] != 3:
+            raise ValueError(f"router: image must be [B,3,H,W] RGB, got shape {tuple(image.shape)}")
+        return image.float()
+
+    @torch.no_grad()
+    def policy_outputs(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(π(·|s) [B, N], scales [B, N])`` for RGB ``[B,3,H,W]``."""
+        image = self._check(image)
+        logits, scales = self.policy(self.embedder(image))
+        return torch.softmax(logits, dim=1), scales
+
+    @torch.no_grad()
+    def decide(self, image: torch.Tensor) -> list[RouteDecision]:
+        """One :class:`RouteDecision` per frame: the most probable expert and its scale (1 without ``use_scale``)."""
+        probs, scales = self.policy_outputs(image)
+        idx = probs.argmax(1)
+        return [RouteDecision(self.expert_list[int(a)].name, int(a),
+                              float(scales[b, a]) if self.use_scale else 1.0, [float(p) for p in probs[b]])
+                for b, a in enumerate(idx)]
+
+    @torch.no_grad()
+    def run(self, image: torch.Tensor, decisions: Sequence[RouteDecision]) -> torch.Tensor:
+        """Depth ``[B,1,H,W]`` with each frame's expert and scale taken from ``decisions``."""
+        image = self._check(image)
+        if len(decisions) != image.shape[0]:
+            raise ValueError(f"router: {len(decisions)} decisions for a batch of {image.shape[0]}")
+        H, W = image.shape[-2:]
+        out = image.new_zeros(image.shape[0], 1, H, W)
+        index = torch.tensor([d.index for d in decisions])
+        scale = torch.tensor([d.scale for d in decisions], dtype=out.dtype).view(-1, 1, 1, 1)
+        for k in index.unique().tolist():
+            rows = (index == k).nonzero().flatten()
+            depth = resize_depth(self.expert_list[k](image[rows]), (H, W))
+            out[rows] = depth.to(out.dtype) * scale[rows]
+        return out.clamp(self.min_depth, self.max_depth)
+
+    @torch.no_grad()
+    def route(self, image: torch.Tensor) -> tuple[torch.Tensor, list[RouteDecision]]:
+        """``(depth [B,1,H,W], decisions)``: one policy pass, then only the chosen experts."""
+        decisions = self.decide(image)
+        return self.run(image, decisions), decisions
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return self.route(image)[0]
+
+    @torch.no_grad()
+    def predict(self, image: torch.Tensor, resize_input: bool = True) -> torch.Tensor:
+        """As ``DepthModel.predict``: ``[B,3,H,W]`` (or ``[3,H,W]``) → ``[B,1,H,W]`` at the input's resolution."""
+        image = self._check(image)
+        H, W = image.shape[-2:]
+        x = image
+        if resize_input and (H, W) != self.input_size:
+            x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
+        return resize_depth(self(x), (H, W))
+
+    def with_scale(self, use_scale: bool) -> "Router":
+        """The same router sharing its modules, with the scale head on or off (off: routed = D_a)."""
+        r = Router(self.expert_list, self.embedder, self.policy, input_size=self.input_size,
+                   min_depth=self.min_depth, max_depth=self.max_depth, use_scale=use_scale)
+        return r.eval()
+
+    # --- persistence ------------------------------------------------------------------------------
+    def config_dict(self) -> dict[str, Any]:
+        return {"rtdepth_router": FORMAT_VERSION,
+                "experts": [{"name": e.name, "ref": e.ref} for e in self.expert_list],
+                "embedding": self.embedder.spec(), "policy": self.policy.config(),
+                "input_size": list(self.input_size), "min_depth": self.min_depth, "max_depth": self.max_depth,
+                "use_scale": self.use_scale}
+
+    def save_pretrained(self, directory: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
+        """Write ``router.json`` (+ ``extra`` keys) and ``policy.safetensors`` into ``directory``."""
+        from safetensors.torch import save_file
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().cpu().contiguous() for k, v in self.policy.state_dict().items()}
+        with atomic_path(directory / POLICY_FILE) as tmp:
+            save_file(state, str(tmp), metadata={"rtdepth_router": str(FORMAT_VERSION)})
+        write_json_atomic(directory / ROUTER_FILE, {**self.config_dict(), **(extra or {})})
+        return directory
+
+
+def _router_folder(path_or_name: str | os.PathLike) -> Path:
+    text = os.fspath(path_or_name)
+    p = Path(text)
+    if p.exists():
+        if (p / ROUTER_FILE).is_file():
+            return p
+        if (p / "model" / ROUTER_FILE).is_file():  # a `rtdepth route train` run folder
+            return p / "model"
+        raise FileNotFoundError(f"{p}: not a router folder (no {ROUTER_FILE}, nor model/{ROUTER_FILE})")
+    a = asset_path(text)
+    if a is not None and (a / ROUTER_FILE).is_file():
+        return a
+    routers = [n for n in list_assets() if (asset_path(n) / ROUTER_FILE).is_file()]  # type: ignore[operator]
+    raise FileNotFoundError(f"{text}: no such router folder, and not a shipped router (shipped: "
+                            f"{', '.join(routers) or 'none'})")
+
+
+def read_router_config(folder: Path) -> dict[str, Any]:
+    path = folder / ROUTER_FILE
+    try:
+        cfg = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(cfg, dict) or cfg.get("rtdepth_router") != FORMAT_VERSION:
+        raise ValueError(f"{path}: not an rtdepth router config (needs \"rtdepth_router\": {FORMAT_VERSION})")
+    for key in ("experts", "embedding", "policy"):
+        if key not in cfg:
+            raise ValueError(f"{path}: field {key!r} missing")
+    if not isinstance(cfg["experts"], list) or not all(isinstance(e, dict) and "ref" in e for e in cfg["experts"]):
+        raise ValueError(f"{path}: 'experts' must be a list of {{\"name\", \"ref\"}} objects")
+    return cfg
+
+
+def load_router(path_or_name: str | os.PathLike) -> Router:
+    """Open a router from its folder, a ``route train`` run folder, or the name of a shipped router."""
+    from safetensors.torch import load_file
+
+    folder = _router_folder(path_or_name)
+    cfg = read_router_config(folder)
+    experts = [load_expert(e["ref"], e.get("name"), base=folder) for e in cfg["experts"]]
+    embedder = build_embedder(cfg["embedding"], base=folder)
+    pc = cfg["policy"]
+    policy = PolicyNet(int(pc["embed_dim"]), int(pc["num_experts"]), pc.get("hidden", (128,)),
+                       float(pc.get("dropout", 0.0)))
+    weights = folder / POLICY_FILE
+    if not weights.is_file():
+        raise FileNotFoundError(f"{weights}: missing (a router folder holds {ROUTER_FILE} and {POLICY_FILE})")
+    try:
+        policy.load_state_dict(load_file(str(weights)))
+    except RuntimeError as err:
+        raise ValueError(f"{weights}: does not match the policy of {folder / ROUTER_FILE} ({err})") from None
+    router = Router(experts, embedder, policy, input_size=cfg.get("input_size"), min_depth=cfg.get("min_depth"),
+                    max_depth=cfg.get("max_depth"), use_scale=bool(cfg.get("use_scale", True)))
+    return router.eval()

@@ -1,0 +1,150 @@
+"""GRPO's equations (MAV-SLAM §4.3, Eqs. 1–8) on hand-made numbers, and GRPO learning a toy routing problem."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from rtdepth.route import grpo
+from rtdepth.route.cache import FrameCache, frame_stats
+from rtdepth.route.config import GRPOConfig
+from rtdepth.route.policy import PolicyNet
+from rtdepth.route.train import greedy_metrics, train_policy
+
+
+def test_eq1_rmse_by_hand_and_mask():
+    pred = torch.tensor([[1.0, 2.0, 3.0, 9.0]])
+    gt = torch.tensor([[1.0, 4.0, 0.0, 5.0]])  # gt 0 = invalid: errors 0, 2, 4 over three pixels
+    assert float(grpo.rmse(pred, gt)) == pytest.approx(math.sqrt((0 + 4 + 16) / 3))
+    valid = torch.tensor([[True, True, False, False]])
+    assert float(grpo.rmse(pred, gt, valid)) == pytest.approx(math.sqrt(2.0))
+
+
+def test_eq2_scale_is_the_least_squares_closed_form():
+    g = torch.Generator().manual_seed(0)
+    E = torch.rand(3, 50, generator=g) + 0.1
+    G = torch.rand(3, 50, generator=g) * 4
+    s = grpo.lstsq_scale(E, G)
+    for b in range(3):  # the minimiser of ||s·E − G||² from numpy's least squares
+        ref = np.linalg.lstsq(E[b].numpy()[:, None].astype(np.float64), G[b].numpy().astype(np.float64), rcond=None)[0]
+        assert float(s[b]) == pytest.approx(float(ref[0]), rel=1e-5)
+        assert float(s[b]) == pytest.approx(float((E[b] * G[b]).sum() / ((E[b] ** 2).sum() + 1e-8)), rel=1e-6)
+    # hand numbers: E = (1, 2), G = (2, 5): (2 + 10) / (1 + 4) = 2.4; an exact multiple recovers its factor
+    assert float(grpo.lstsq_scale(torch.tensor([[1.0, 2.0]]), torch.tensor([[2.0, 5.0]]))) == pytest.approx(2.4)
+    assert float(grpo.lstsq_scale(E[:1], 3.5 * E[:1])) == pytest.approx(3.5, rel=1e-6)
+    # the cache's sufficient statistics give the same scale and RMSE
+    st = frame_stats(E[0], G[0], torch.ones(50, dtype=torch.bool))
+    c = FrameCache(torch.zeros(1, 1), st.view(1, 1, 4), ["f"], ["d"], ["e"])
+    assert float(c.gt_scale[0, 0]) == pytest.approx(float(s[0]), rel=1e-6)
+    assert float(c.rmse_scaled[0, 0]) == pytest.approx(float(grpo.rmse(s[0] * E[:1], G[:1])), rel=1e-5)
+
+
+def test_rank_rewards_paper_table_ties_and_extension_to_n_experts():
+    r = grpo.rank_rewards(torch.tensor([[0.3, 0.1, 0.2], [0.5, 0.5, 0.1], [float("nan"), 1.0, 2.0]]))
+    assert torch.allclose(r, torch.tensor([[0.2, 1.0, 0.5], [0.5, 0.5, 1.0], [0.2, 1.0, 0.5]]))
+    assert grpo.rank_reward_table(2).tolist() == pytest.approx([1.0, 0.5])
+    assert grpo.rank_reward_table(5).tolist() == pytest.approx([1.0, 0.5, 0.2, 0.08, 0.032])
+    with pytest.raises(ValueError, match="strictly decreasing"):
+        grpo.rank_reward_table(3, (1.0, 1.0, 0.2))
+
+
+def test_eq3_normalisation_by_hand():
+    # mean 5, population std 2
+    r = grpo.normalize_rewards(torch.tensor([2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]))
+    assert r.tolist() == pytest.approx([-1.5, -0.5, -0.5, -0.5, 0.0, 0.0, 1.0, 2.0], abs=1e-6)
+    # the paper's three rewards: mean 17/30, std sqrt(0.98/9)
+    r = grpo.normalize_rewards(torch.tensor([1.0, 0.5, 0.2]))
+    mu, sd = 1.7 / 3, math.sqrt(((1 - 1.7 / 3) ** 2 + (0.5 - 1.7 / 3) ** 2 + (0.2 - 1.7 / 3) ** 2) / 3)
+    assert r.tolist() == pytest.approx([(1 - mu) / sd, (0.5 - mu) / sd, (0.2 - mu) / sd], rel=1e-5)
+    assert grpo.normalize_rewards(torch.ones(4)).tolist() == [0.0] * 4  # ε keeps equal rewards finite
+    assert torch.equal(grpo.grpo_advantage(torch.tensor([1.0, 0.0])), grpo.normalize_rewards(torch.tensor([1.0, 0.0])))
+
+
+def test_eq4_ratio_by_hand():
+    r = grpo.probability_ratio(torch.log(torch.tensor([0.6, 0.25])), torch.log(torch.tensor([0.5, 0.5])))
+    assert r.tolist() == pytest.approx([1.2, 0.5])
+
+
+def test_eq6_clipped_policy_loss_by_hand_and_its_gradient():
+    ratio = torch.tensor([1.5, 0.5, 1.1, 0.7], requires_grad=True)
+    adv = torch.tensor([1.0, -1.0, -2.0, 2.0])
+    # per element −min(rA, clip(r)A): −min(1.5, 1.2) = −1.2; −min(−0.5, −0.8) = 0.8; −(−2.2) = 2.2; −min(1.4, 1.6) = −1.4
+    loss = grpo.policy_loss(ratio, adv, 0.2)
+    assert float(loss.detach()) == pytest.approx((-1.2 + 0.8 + 2.2 - 1.4) / 4)
+    loss.backward()
+    # clipped elements (1 and 2) pass no gradient; the others −A/4
+    assert ratio.grad.tolist() == pytest.approx([0.0, 0.0, 0.5, -0.5])
+
+
+def test_eq7_min_of_two_by_hand_and_gradient_path():
+    s_cur = torch.tensor([1.0, 2.0, 3.0])
+    s_new = torch.tensor([1.5, 3.0, 3.0], requires_grad=True)
+    gt = torch.tensor([2.0, 2.0, 1.0])
+    loss = grpo.scale_loss(s_cur, s_new, gt)
+    assert loss.tolist() == pytest.approx([0.25, 0.0, 4.0])
+    loss.sum().backward()
+    # s_new closer → its gradient 2(s_new − gt); farther → none; tie → s_new's
+    assert s_new.grad.tolist() == pytest.approx([-1.0, 0.0, 4.0])
+
+
+def test_eq8_total_loss_by_hand():
+    assert float(grpo.total_loss(torch.tensor(0.5), torch.tensor([0.3, 0.6, 0.0]))) == pytest.approx(0.8)
+    assert float(grpo.total_loss(torch.tensor(-0.1), torch.tensor([0.2, 0.4]))) == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="per-expert"):
+        grpo.total_loss(torch.tensor(0.5), torch.tensor(0.3))
+
+
+def _toy_cache(M: int = 160, D: int = 12, seed: int = 0) -> tuple[FrameCache, torch.Tensor]:
+    """Two domains; expert 0 is exact on domain 0, expert 1 exact up to a factor 2 on domain 1; on the other
+    domain each predicts a wrong map (the ground truth mirrored)."""
+    g = torch.Generator().manual_seed(seed)
+    dom = torch.arange(M) % 2
+    centers = torch.randn(2, D, generator=g)
+    emb = centers[dom] + 0.8 * torch.randn(M, D, generator=g)
+    gt = 1 + 5 * torch.rand(M, 64, generator=g)
+    wrong = gt.flip(1) * 0.7 + 1
+    e0 = torch.where(dom[:, None] == 0, gt, wrong)
+    e1 = torch.where(dom[:, None] == 1, gt / 2, wrong)
+    valid = torch.ones(64, dtype=torch.bool)
+    stats = torch.stack([torch.stack([frame_stats(e0[i], gt[i], valid), frame_stats(e1[i], gt[i], valid)])
+                         for i in range(M)])
+    return FrameCache(emb, stats, [str(i) for i in range(M)], [f"d{d}" for d in dom.tolist()], ["a", "b"]), dom
+
+
+def test_grpo_routes_each_domain_to_its_exact_expert_and_learns_the_scale():
+    cache, dom = _toy_cache()
+    torch.manual_seed(0)
+    policy = PolicyNet(cache.emb.shape[1], 2, (32,))
+    policy.set_normalization(cache.emb)
+    cfg = GRPOConfig(epochs=12, batch_size=32, lr=3e-3)
+    before = greedy_metrics(policy, cache, cfg)["agree"]
+    train_policy(policy, cache, cfg, seed=0)
+    logits, scales = policy(cache.emb)
+    a = logits.argmax(1)
+    for d in (0, 1):
+        assert float((a[dom == d] == d).float().mean()) >= 0.95
+    assert before <= 0.6  # π starts uniform: argmax picks expert 0 everywhere
+    # expert 1 predicts half the depth on its domain: its scale head learns ≈ 2 (the Eq. 2 scale)
+    assert float(scales[dom == 1, 1].median()) == pytest.approx(2.0, rel=0.1)
+
+
+def test_grpo_resume_continues_exactly():
+    cache, _ = _toy_cache(M=64)
+    cfg = GRPOConfig(epochs=4, batch_size=16)
+    torch.manual_seed(1)
+    straight = PolicyNet(cache.emb.shape[1], 2, (16,))
+    start = {k: v.clone() for k, v in straight.state_dict().items()}
+    full = train_policy(straight, cache, cfg, seed=3)
+    states = []
+    resumed = PolicyNet(cache.emb.shape[1], 2, (16,))
+    resumed.load_state_dict(start)
+    train_policy(resumed, cache, cfg.model_copy(update={"epochs": 2}), seed=3,
+                 on_epoch=lambda row, st: states.append(st))
+    again = PolicyNet(cache.emb.shape[1], 2, (16,))
+    out = train_policy(again, cache, cfg, seed=3, state=states[-1])
+    for k, v in straight.state_dict().items():
+        assert torch.allclose(v, again.state_dict()[k]), k
+    assert [r["reward"] for r in out["log"]] == [r["reward"] for r in full["log"]]
