@@ -102,13 +102,14 @@ class GRPOConfig(_Section):
     batch_size: int = Field(64, ge=2)
     samples_per_frame: int = Field(4, ge=1)  # actions sampled per frame; Eq. 3 normalises over all of them
     inner_steps: int = Field(4, ge=1)  # updates of π_new per rollout of π_old
-    lr: float = Field(1e-3, gt=0.0)
+    lr: float = Field(3e-3, gt=0.0)
     weight_decay: float = Field(1e-4, ge=0.0)
     clip_eps: float = Field(0.2, ge=0.0, lt=1.0)
     rank_rewards: list[float] = Field(default_factory=lambda: [1.0, 0.5, 0.2])
-    rank_by: Literal["gt_scaled", "raw"] = "gt_scaled"  # RMSE of s_gt·D (the oracle's) or of D as predicted
+    # rank the experts by the RMSE of s_gt·D (the oracle's), of D as predicted, or of ŝ·D with the policy's scale
+    rank_by: Literal["gt_scaled", "raw", "policy_scaled"] = "gt_scaled"
     scale_weight: float = Field(1.0, ge=0.0)  # multiplies the 1/N Σ L_scale term of Eq. 8 (paper: 1)
-    grad_clip: float | None = Field(1.0, gt=0.0)
+    grad_clip: float | None = Field(None, gt=0.0)
     log_every: int = Field(5, ge=1)
 
     @field_validator("rank_rewards")

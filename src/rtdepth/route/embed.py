@@ -11,7 +11,7 @@ Backends, chosen by ``spec["kind"]`` (a router folder stores the spec, so it reb
 * ``encoder`` — needs no download: the frozen encoder of a trained rtdepth model (``model``: an asset name or a
   path; anything with an ``encoder`` module and ``normalize``, e.g. SPEED, FastDepth), run at ``input_size``
   (default: the model's own); its deepest feature map ``[B,C,h,w]`` is pooled to mean and standard deviation
-  per channel → ``2C`` values. With ``image_stats`` (default on) nine image statistics are appended, cheap
+  per channel → ``2C`` values. With ``image_stats`` (default on) eight image statistics are appended, cheap
   cues of degradation that a depth encoder learns to ignore: per-channel mean and standard deviation of RGB,
   mean gradient magnitude (sharpness), and mean absolute Laplacian residual (noise).
 
@@ -41,7 +41,7 @@ def _check_image(owner: str, image: torch.Tensor) -> None:
 
 
 def image_statistics(image: torch.Tensor) -> torch.Tensor:
-    """Nine statistics ``[B, 9]`` of RGB ``[B,3,H,W]``: mean and std of each channel, mean |∇I| of the grey image
+    """Eight statistics ``[B, 8]`` of RGB ``[B,3,H,W]``: mean and std of each channel, mean |∇I| of the grey image
     (central differences), mean |I − 3×3 box(I)| (a high-frequency noise cue)."""
     _check_image("image_statistics", image)
     flat = image.flatten(2)
@@ -76,7 +76,7 @@ class EncoderEmbedder(nn.Module):
         self.image_stats = bool(image_stats)
         with torch.no_grad():
             feat = self._features(torch.zeros(1, 3, *self.input_size))
-        self.dim = int(feat.shape[1]) * 2 + (9 if self.image_stats else 0)
+        self.dim = int(feat.shape[1]) * 2 + (8 if self.image_stats else 0)
 
     def _features(self, x: torch.Tensor) -> torch.Tensor:
         out = self.net.encoder(self.net.normalize(x))

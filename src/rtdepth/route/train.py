@@ -39,9 +39,18 @@ LOG_FIELDS = ("epoch", "reward", "policy_loss", "scale_loss", "total_loss", "agr
               "time_s")
 
 
-def frame_rewards(cache: FrameCache, cfg: GRPOConfig) -> torch.Tensor:
-    """Rank rewards ``[M, N]`` of every expert on every cached frame."""
-    err = cache.rmse_scaled if cfg.rank_by == "gt_scaled" else cache.rmse_raw
+def frame_rewards(cache: FrameCache, cfg: GRPOConfig, scales: torch.Tensor | None = None) -> torch.Tensor:
+    """Rank rewards ``[M, N]`` of every expert on every cached frame, ranked by the RMSE of ``s·D_k`` with s the
+    GT scale (``rank_by = gt_scaled``), 1 (``raw``), or the policy's own predicted scale (``policy_scaled``:
+    ``scales [M, N]``, required)."""
+    if cfg.rank_by == "gt_scaled":
+        err = cache.rmse_scaled
+    elif cfg.rank_by == "raw":
+        err = cache.rmse_raw
+    else:
+        if scales is None:
+            raise ValueError("rank_by policy_scaled needs the policy's scales")
+        err = cache.rmse_at(scales.detach().double())
     return rank_rewards(err.float(), cfg.rank_rewards)
 
 
@@ -54,12 +63,12 @@ def greedy_metrics(policy: PolicyNet, cache: FrameCache, cfg: GRPOConfig) -> dic
     logits, scales = policy(cache.emb)
     policy.train(was)
     a = logits.argmax(1)
-    best = frame_rewards(cache, cfg).argmax(1)
+    best = frame_rewards(cache, cfg, scales).argmax(1)
     rm = cache.rmse_at(scales.double()).gather(1, a[:, None]).squeeze(1)
     return {"agree": float((a == best).float().mean()), "rmse": float(rm.mean())}
 
 
-def grpo_epoch(policy: PolicyNet, opt: torch.optim.Optimizer, cache: FrameCache, rewards: torch.Tensor,
+def grpo_epoch(policy: PolicyNet, opt: torch.optim.Optimizer, cache: FrameCache, rewards: torch.Tensor | None,
                cfg: GRPOConfig, gen: torch.Generator) -> dict[str, float]:
     """One epoch of GRPO over ``cache`` (module docstring); returns the epoch's mean figures."""
     policy.train()
@@ -73,9 +82,10 @@ def grpo_epoch(policy: PolicyNet, opt: torch.optim.Optimizer, cache: FrameCache,
         idx = perm[start:start + cfg.batch_size]
         if len(idx) < 2:
             continue
-        e, sg, rf = emb[idx], gt_scale[idx], rewards[idx]
+        e, sg = emb[idx], gt_scale[idx]
         with torch.no_grad():  # rollout with π_old
             logits_old, s_current = policy(e)
+            rf = rewards[idx] if rewards is not None else frame_rewards(cache.subset(idx), cfg, s_current)
             probs = torch.softmax(logits_old, 1)
             actions = torch.multinomial(probs, cfg.samples_per_frame, replacement=True, generator=gen)  # [B, G]
             raw = rf.gather(1, actions)
@@ -121,7 +131,7 @@ def train_policy(policy: PolicyNet, train: FrameCache, cfg: GRPOConfig, seed: in
         gen.set_state(state["generator"])
         log, best, start = list(state["log"]), dict(state["best"]), int(state["epoch"])
         best_state = state["best_state"]
-    rewards = frame_rewards(train, cfg)
+    rewards = None if cfg.rank_by == "policy_scaled" else frame_rewards(train, cfg)  # else per rollout
     for epoch in range(start + 1, cfg.epochs + 1):
         t0 = time.perf_counter()
         row: dict[str, Any] = {"epoch": epoch, **grpo_epoch(policy, opt, train, rewards, cfg, gen)}
