@@ -27,6 +27,8 @@ grpo:
   rank_rewards: [1.0, 0.5, 0.2]
   rank_by: gt_scaled
   scale_weight: 1.0
+  scale_candidate: perturbed
+  scale_noise: 0.05
   log_every: 10
 seed: 0
 out: runs/route_indoor_outdoor

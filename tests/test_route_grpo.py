@@ -114,21 +114,27 @@ def _toy_cache(M: int = 160, D: int = 12, seed: int = 0) -> tuple[FrameCache, to
     return FrameCache(emb, stats, [str(i) for i in range(M)], [f"d{d}" for d in dom.tolist()], ["a", "b"]), dom
 
 
-def test_grpo_routes_each_domain_to_its_exact_expert_and_learns_the_scale():
+@pytest.mark.parametrize("candidate", ["perturbed", "rollout"])
+def test_grpo_routes_each_domain_to_its_exact_expert_and_learns_the_scale(candidate):
     cache, dom = _toy_cache()
     torch.manual_seed(0)
     policy = PolicyNet(cache.emb.shape[1], 2, (32,))
     policy.set_normalization(cache.emb)
-    cfg = GRPOConfig(epochs=12, batch_size=32, lr=3e-3)
+    cfg = GRPOConfig(epochs=12, batch_size=32, lr=3e-3, scale_candidate=candidate)
     before = greedy_metrics(policy, cache, cfg)["agree"]
     train_policy(policy, cache, cfg, seed=0)
-    logits, scales = policy(cache.emb)
+    with torch.no_grad():
+        logits, scales = policy(cache.emb)
     a = logits.argmax(1)
     for d in (0, 1):
         assert float((a[dom == d] == d).float().mean()) >= 0.95
     assert before <= 0.6  # π starts uniform: argmax picks expert 0 everywhere
     # expert 1 predicts half the depth on its domain: its scale head learns ≈ 2 (the Eq. 2 scale)
-    assert float(scales[dom == 1, 1].median()) == pytest.approx(2.0, rel=0.1)
+    s = float(scales[dom == 1, 1].median())
+    if candidate == "perturbed":
+        assert s == pytest.approx(2.0, rel=0.1)
+    else:  # the rollout reading gates updates that overshoot: slower, but on its way from 1 to 2
+        assert 1.5 < s < 2.2
 
 
 def test_grpo_resume_continues_exactly():

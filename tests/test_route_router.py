@@ -203,3 +203,22 @@ def test_clip_embedder_from_a_tiny_random_config(tmp_path):
     assert torch.allclose(e, torch.nn.functional.normalize(ref, dim=-1), atol=1e-5)
     with pytest.raises(FileNotFoundError, match="clip weights"):
         CLIPEmbedder(str(tmp_path / "no_such_clip"))
+
+
+def test_shipped_router_references_shipped_experts_and_routes_a_street_to_the_outdoor_expert(tmp_path):
+    from rtdepth.route.experts import asset_path
+    from rtdepth.route.router import read_router_config
+
+    folder = asset_path("router_indoor_outdoor")
+    assert folder is not None
+    cfg = read_router_config(folder)
+    refs = [e["ref"] for e in cfg["experts"]] + [cfg["embedding"]["model"]]
+    assert all(asset_path(r) is not None for r in refs)  # works from a fresh install
+    r = load_router("router_indoor_outdoor")
+    assert r.experts == ["indoor", "outdoor", "robust"]
+    ds = render_dataset(tmp_path / "street", "outdoor", 1, 1, (192, 256), 9200, split="test", progress=False)
+    from rtdepth.data.readers import load_dataset
+
+    sample = load_dataset("folder", str(ds))[0]
+    (d,) = r.decide(sample["image"][None])
+    assert d.expert == "outdoor" and 0.5 < d.scale < 2.0

@@ -109,6 +109,10 @@ class GRPOConfig(_Section):
     # rank the experts by the RMSE of s_gt·D (the oracle's), of D as predicted, or of ŝ·D with the policy's scale
     rank_by: Literal["gt_scaled", "raw", "policy_scaled"] = "gt_scaled"
     scale_weight: float = Field(1.0, ge=0.0)  # multiplies the 1/N Σ L_scale term of Eq. 8 (paper: 1)
+    # Eq. 7's two candidates: "rollout" — s_current = π_old's scale (no gradient), s_new = π_new's; "perturbed" —
+    # s_current = π_new's scale, s_new = s_current·exp(scale_noise·ξ), ξ ~ N(0, 1) drawn once per rollout
+    scale_candidate: Literal["rollout", "perturbed"] = "perturbed"
+    scale_noise: float = Field(0.05, gt=0.0)
     grad_clip: float | None = Field(None, gt=0.0)
     log_every: int = Field(5, ge=1)
 

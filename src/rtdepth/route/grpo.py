@@ -32,11 +32,18 @@ Eq. (7), scale-consistency loss of expert i on a frame::
 
     L_scale^(i) = min( (s_current^(i) − s_gt^(i))², (s_new^(i) − s_gt^(i))² )
 
-Reading used here (the paper does not define the two candidates further): ``s_current`` is the scale the policy
-predicted when the batch was rolled out (π_old, no gradient), ``s_new`` the scale predicted by the policy being
-updated. The gradient therefore flows through ``s_new`` while it is at least as close to ``s_gt`` as the
-rollout's scale (ties go to ``s_new``), and stops for a frame where an update made it worse, until the next
-rollout — the scale's analogue of the ratio clip in Eq. (6). ``s_gt`` is Eq. (2) for that expert and frame.
+The paper does not define the two candidates further; ``rtdepth.route.train`` offers two readings
+(``grpo.scale_candidate``), both through this one function:
+
+* ``perturbed`` (default): ``s_current`` is the scale the policy being updated predicts, ``s_new`` a candidate
+  drawn around it, ``s_current · exp(σ·ξ)`` with ξ ~ N(0, 1) fixed per rollout (both carry gradient): the loss
+  follows whichever candidate is closer to ``s_gt``, and ``s_current = s_gt`` is its stationary point.
+* ``rollout``: ``s_current`` is the scale predicted when the batch was rolled out (π_old, no gradient), ``s_new``
+  the updated policy's. The gradient flows through ``s_new`` while it is at least as close to ``s_gt`` as the
+  rollout's scale (ties go to ``s_new``) and stops for a frame an update made worse — the scale's analogue of
+  Eq. (6)'s clip. With several updates per rollout it fits the scale markedly worse (docs/ROUTING.md, ablation).
+
+``s_gt`` is Eq. (2) for that expert and frame.
 
 Eq. (8), total loss, generalised from the paper's 1/3 Σ_{i=0..2} to N experts (every expert's scale head is
 trained on every frame, the chosen expert's or not; each L_scale^(i) is its mean over the frames)::

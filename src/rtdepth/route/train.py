@@ -91,11 +91,16 @@ def grpo_epoch(policy: PolicyNet, opt: torch.optim.Optimizer, cache: FrameCache,
             raw = rf.gather(1, actions)
             adv = normalize_rewards(raw)  # Eq. 3 over all B·G samples; A = R̂ (Eq. 5)
             logp_old = torch.log_softmax(logits_old, 1).gather(1, actions)
+            noise = torch.randn(s_current.shape, generator=gen) if cfg.scale_candidate == "perturbed" else None
         for _ in range(cfg.inner_steps):
             logits, s_new = policy(e)
             logp = torch.log_softmax(logits, 1).gather(1, actions)
             lp = policy_loss(probability_ratio(logp, logp_old), adv, cfg.clip_eps)
-            ls = scale_loss(s_current, s_new, sg).mean(0)  # [N]: L_scale^(i), mean over frames
+            if cfg.scale_candidate == "rollout":  # s_current: π_old's scale, s_new: π_new's
+                ls = scale_loss(s_current, s_new, sg).mean(0)  # [N]: L_scale^(i), mean over frames
+            else:  # s_current: π_new's scale, s_new: a log-normal perturbation of it (both differentiable)
+                cand = s_new * torch.exp(cfg.scale_noise * noise)
+                ls = scale_loss(s_new, cand, sg).mean(0)
             loss = total_loss(lp, cfg.scale_weight * ls)
             opt.zero_grad(set_to_none=True)
             loss.backward()
