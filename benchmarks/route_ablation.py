@@ -35,6 +35,10 @@ VARIANTS = [
     ("… ranked by raw RMSE", {"scale_candidate": "perturbed", "scale_noise": 0.05, "rank_by": "raw"}),
     ("… ranked with the policy's own scale", {"scale_candidate": "perturbed", "scale_noise": 0.05,
                                                "rank_by": "policy_scaled"}),
+    ("… + entropy bonus β = 0.01 (not in the paper)", {"scale_candidate": "perturbed", "scale_noise": 0.05,
+                                                       "entropy_coef": 0.01}),
+    ("… + entropy bonus β = 0.03 (not in the paper)", {"scale_candidate": "perturbed", "scale_noise": 0.05,
+                                                       "entropy_coef": 0.03}),
 ]
 
 

@@ -113,6 +113,7 @@ class GRPOConfig(_Section):
     # s_current = π_new's scale, s_new = s_current·exp(scale_noise·ξ), ξ ~ N(0, 1) drawn once per rollout
     scale_candidate: Literal["rollout", "perturbed"] = "perturbed"
     scale_noise: float = Field(0.05, gt=0.0)
+    entropy_coef: float = Field(0.0, ge=0.0)  # β of an optional −β·H(π) term (not in the paper; 0 = Eq. 8 as is)
     grad_clip: float | None = Field(None, gt=0.0)
     log_every: int = Field(5, ge=1)
 

@@ -102,6 +102,8 @@ def grpo_epoch(policy: PolicyNet, opt: torch.optim.Optimizer, cache: FrameCache,
                 cand = s_new * torch.exp(cfg.scale_noise * noise)
                 ls = scale_loss(s_new, cand, sg).mean(0)
             loss = total_loss(lp, cfg.scale_weight * ls)
+            if cfg.entropy_coef > 0:  # not in the paper: keeps π from collapsing onto one expert too early
+                loss = loss - cfg.entropy_coef * torch.distributions.Categorical(logits=logits).entropy().mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip is not None:
