@@ -15,7 +15,7 @@ from rtdepth.cli import app
 from rtdepth.data.io import write_rgb
 from rtdepth.data.synthetic import render_dataset
 from rtdepth.engine import load_any
-from rtdepth.engine.config import ConfigError
+from rtdepth.config import ConfigError
 from rtdepth.models import create_model
 from rtdepth.route import RouteDecision, Router, load_router
 from rtdepth.route.config import load_route_config, validate_route_config

@@ -30,7 +30,7 @@ def route_train(
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Cache the experts' predictions once, train PolicyNet with GRPO, write OUT/model (a router folder)."""
-    from ..engine.config import ConfigError
+    from ..config import ConfigError
     from ..route.config import load_route_config
     from ..route.train import train_router
 

@@ -20,25 +20,21 @@ import os
 from pathlib import Path
 from typing import Any, Literal, Sequence
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from ..engine.config import ConfigError, apply_overrides, read_yaml
-from ..utils import write_bytes_atomic
+from ..config import ConfigError, Section, apply_overrides, config_to_dict, read_yaml, save_yaml, validate
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
-class ExpertRef(_Section):
+class ExpertRef(Section):
     """An expert: ``ref`` (asset name or path) and an optional display ``name``."""
 
     ref: str
     name: str | None = None
 
 
-class EmbeddingConfig(_Section):
+class EmbeddingConfig(Section):
     kind: Literal["encoder", "clip"] = "encoder"
     model: str | None = None  # encoder: an rtdepth model folder or asset name
     input_size: tuple[int, int] | None = None
@@ -60,7 +56,7 @@ class EmbeddingConfig(_Section):
                 "input_size": list(self.input_size) if self.input_size else None, "image_stats": self.image_stats}
 
 
-class PolicyConfig(_Section):
+class PolicyConfig(Section):
     hidden: list[int] = Field(default_factory=lambda: [128])
     dropout: float = Field(0.0, ge=0.0, lt=1.0)
 
@@ -72,7 +68,7 @@ class PolicyConfig(_Section):
         return v
 
 
-class SourceConfig(_Section):
+class SourceConfig(Section):
     """Frames of one dataset: ``data`` is ``KIND:ROOT`` (a bare path = folder), ``split`` a split name or null
     (every frame), ``domain`` the label reported in the routing tables, ``every`` keeps every k-th frame,
     ``limit`` the first n kept."""
@@ -85,7 +81,7 @@ class SourceConfig(_Section):
     options: dict[str, Any] = Field(default_factory=dict)
 
 
-class DataSection(_Section):
+class DataSection(Section):
     train: list[SourceConfig]
     val: list[SourceConfig] = Field(default_factory=list)
 
@@ -97,7 +93,7 @@ class DataSection(_Section):
         return v
 
 
-class GRPOConfig(_Section):
+class GRPOConfig(Section):
     epochs: int = Field(150, ge=1)
     batch_size: int = Field(64, ge=2)
     samples_per_frame: int = Field(4, ge=1)  # actions sampled per frame; Eq. 3 normalises over all of them
@@ -125,7 +121,7 @@ class GRPOConfig(_Section):
         return v
 
 
-class RouteConfig(_Section):
+class RouteConfig(Section):
     experts: list[ExpertRef]
     embedding: EmbeddingConfig
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
@@ -155,22 +151,11 @@ class RouteConfig(_Section):
         return Path(self.cache) if self.cache else Path(self.out) / "cache.pt"
 
 
-def _format(err: ValidationError) -> str:
-    out = []
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
-        out.append(f"{key}: {msg[0].lower() + msg[1:] if msg else msg}")
-    return "; ".join(out)
-
-
 def validate_route_config(data: Any, source: str = "config") -> RouteConfig:
+    """Validate a plain mapping into a :class:`RouteConfig`; errors name ``source`` and each offending key."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping of sections, got {type(data).__name__}")
-    try:
-        return RouteConfig.model_validate(data)
-    except ValidationError as err:
-        raise ConfigError(f"{source}: {_format(err)}") from None
+    return validate(RouteConfig, data, source)
 
 
 def load_route_config(path: str | os.PathLike, overrides: Sequence[str] = ()) -> RouteConfig:
@@ -182,9 +167,8 @@ def load_route_config(path: str | os.PathLike, overrides: Sequence[str] = ()) ->
 
 
 def route_config_dict(cfg: RouteConfig) -> dict[str, Any]:
-    return cfg.model_dump(mode="json")
+    return config_to_dict(cfg)
 
 
 def save_route_config(cfg: RouteConfig, path: str | os.PathLike) -> None:
-    text = yaml.safe_dump(route_config_dict(cfg), sort_keys=False, default_flow_style=None)
-    write_bytes_atomic(path, text.encode())
+    save_yaml(cfg, path)
