@@ -123,8 +123,8 @@ class Router(nn.Module):
             raise ValueError(f"router: {len(decisions)} decisions for a batch of {image.shape[0]}")
         H, W = image.shape[-2:]
         out = image.new_zeros(image.shape[0], 1, H, W)
-        index = torch.tensor([d.index for d in decisions])
-        scale = torch.tensor([d.scale for d in decisions], dtype=out.dtype).view(-1, 1, 1, 1)
+        index = torch.tensor([d.index for d in decisions], device=image.device)
+        scale = torch.tensor([d.scale for d in decisions], dtype=out.dtype, device=image.device).view(-1, 1, 1, 1)
         for k in index.unique().tolist():
             rows = (index == k).nonzero().flatten()
             depth = resize_depth(self.expert_list[k](image[rows]), (H, W))
@@ -145,7 +145,8 @@ class Router(nn.Module):
         """As ``DepthModel.predict``: ``[B,3,H,W]`` (or ``[3,H,W]``) → ``[B,1,H,W]`` at the input's resolution."""
         image = self._check(image)
         H, W = image.shape[-2:]
-        x = image
+        param = next(self.parameters(), None)
+        x = image if param is None else image.to(param.device)
         if resize_input and (H, W) != self.input_size:
             x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
         return resize_depth(self(x), (H, W))
