@@ -150,8 +150,8 @@ def train_policy(policy: PolicyNet, train: FrameCache, cfg: GRPOConfig, seed: in
                 best = {"epoch": epoch, "val_rmse": gm["rmse"], "val_agree": gm["agree"]}
                 best_state = {k: v.clone() for k, v in policy.state_dict().items()}
         else:
-            row["val_rmse"] = row["val_agree"] = float("nan")
-            best = {"epoch": epoch, "val_rmse": float("nan")}
+            row["val_rmse"] = row["val_agree"] = None
+            best = {"epoch": epoch, "val_rmse": None}
             best_state = {k: v.clone() for k, v in policy.state_dict().items()}
         row["time_s"] = time.perf_counter() - t0
         log.append(row)
@@ -220,7 +220,7 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
         if row["epoch"] % cfg.grpo.log_every == 0 or row["epoch"] == cfg.grpo.epochs:
             say(f"epoch {row['epoch']}/{cfg.grpo.epochs}  reward {row['reward']:.3f}  policy {row['policy_loss']:+.4f}"
                 f"  scale {row['scale_loss']:.4f}  agree {row['agree']:.3f}"
-                + (f"  val_rmse {row['val_rmse']:.4f}" if not math.isnan(row["val_rmse"]) else ""))
+                + (f"  val_rmse {row['val_rmse']:.4f}" if row["val_rmse"] is not None else ""))
 
     t1 = time.perf_counter()
     result = train_policy(policy, train, cfg.grpo, cfg.seed, val, state, on_epoch)
