@@ -10,6 +10,11 @@ The cache's 300 frames are split by sequence (rendered sequences with index % 4 
 greedy policy is scored on the held-out frames from the cached statistics: the mean per-frame RMSE of ŝ_a·D_a
 ("routed") and of D_a ("no scale"), the median |ŝ_a − s_gt,a|, and how often a is the oracle's expert. Writes
 ``benchmarks/results/route_ablation.json`` and the table between the ``route-ablation`` markers of ROUTING.md.
+
+``--part cost`` sweeps the optional cost-aware ranking (``grpo.cost_weight`` λ, not in the paper) instead, with
+each expert's time and the embedding's taken from ``benchmarks/results/route_table.json`` (the median times of
+the Table-3 run, same machine, same process); the time per frame of a policy is estimated as embedding + policy
++ its chosen expert, averaged over the held-out frames (``route-cost`` markers, ``route_cost.json``).
 """
 
 from __future__ import annotations
@@ -67,7 +72,11 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=100)
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/route_ablation.json"))
     ap.add_argument("--docs", type=Path, default=Path("docs/ROUTING.md"))
+    ap.add_argument("--part", choices=("design", "cost"), default="design")
+    ap.add_argument("--table", type=Path, default=Path("benchmarks/results/route_table.json"))
     args = ap.parse_args()
+    if args.part == "cost":
+        return cost_sweep(args)
     torch.set_num_threads(1)
     c = FrameCache.load(args.cache)
     test = [i for i, n in enumerate(c.names) if held_out(n)]
@@ -103,6 +112,56 @@ def main() -> None:
     if args.docs.is_file():
         text = args.docs.read_text()
         text = re.sub(r"(<!-- route-ablation:begin -->\n).*?(<!-- route-ablation:end -->)",
+                      lambda m: m.group(1) + md + "\n" + m.group(2), text, flags=re.S)
+        write_bytes_atomic(args.docs, text.encode())
+
+
+def cost_sweep(args: argparse.Namespace) -> None:
+    import json
+
+    torch.set_num_threads(1)
+    c = FrameCache.load(args.cache)
+    table = json.loads(args.table.read_text())
+    c.costs = [float(table["time_ms"][e]) for e in c.experts]
+    overhead = float(table["time_ms"]["embedding"]) + float(table["time_ms"]["policy"])
+    tr = c.subset([i for i, n in enumerate(c.names) if not held_out(n)])
+    te = c.subset([i for i, n in enumerate(c.names) if held_out(n)])
+    rows = []
+    for lam in (0.0, 0.5, 1.0, 2.0):
+        cfg = GRPOConfig(epochs=args.epochs, cost_weight=lam)
+        torch.manual_seed(0)
+        policy = PolicyNet(c.emb.shape[1], len(c.experts), (128,))
+        policy.set_normalization(tr.emb.float())
+        train_policy(policy, tr, cfg, seed=0)
+        with torch.no_grad():
+            logits, s = policy(te.emb.float())
+        a = logits.argmax(1)
+        sc = score(policy, te, cfg)
+        ms = overhead + sum(c.costs[int(k)] for k in a) / len(a)
+        share = {e: float((a == k).float().mean()) for k, e in enumerate(c.experts)}
+        rows.append({"cost_weight": lam, **sc, "time_ms": ms, "share": share})
+        print(rows[-1])
+    mean_ms = sum(c.costs) / len(c.costs)
+    ex = [te.rmse_raw[:, k].mean().item() for k in range(len(c.experts))]
+    result = {"held_out_frames": len(te), "expert_ms": dict(zip(c.experts, c.costs)), "overhead_ms": overhead,
+              "mean_expert_ms": mean_ms, "single_expert_rmse": dict(zip(c.experts, ex)), "rows": rows,
+              "command": "python benchmarks/route_ablation.py --part cost"}
+    write_json_atomic(args.json.with_name("route_cost.json"), result)
+    lines = [f"Held-out frames: {len(te)}; expert times (ms/frame, from the Table-3 run) "
+             + ", ".join(f"`{e}` {t:.0f}" for e, t in zip(c.experts, c.costs))
+             + f" (mean {mean_ms:.0f}); embedding + policy {overhead:.0f}. Best single expert on these frames: "
+             + f"{min(ex):.3f} m.", "",
+             "| λ (cost_weight) | routed RMSE | no-scale RMSE | est. time / frame [ms] | frames per expert |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        share = ", ".join(f"`{e}` {v:.0%}" for e, v in r["share"].items())
+        lines.append(f"| {r['cost_weight']:g} | {r['routed_rmse']:.3f} | {r['no_scale_rmse']:.3f} | "
+                     f"{r['time_ms']:.0f} | {share} |")
+    md = "\n".join(lines)
+    print(md)
+    if args.docs.is_file():
+        text = args.docs.read_text()
+        text = re.sub(r"(<!-- route-cost:begin -->\n).*?(<!-- route-cost:end -->)",
                       lambda m: m.group(1) + md + "\n" + m.group(2), text, flags=re.S)
         write_bytes_atomic(args.docs, text.encode())
 

@@ -154,3 +154,17 @@ def test_grpo_resume_continues_exactly():
     for k, v in straight.state_dict().items():
         assert torch.allclose(v, again.state_dict()[k]), k
     assert [r["reward"] for r in out["log"]] == [r["reward"] for r in full["log"]]
+
+
+def test_cost_aware_ranking_by_hand():
+    from rtdepth.route.train import frame_rewards
+
+    # one frame, two experts: RMSE 1.0 (slow, 100 ms) and 1.2 (fast, 25 ms); n = 1, G = 0 so RMSE = sqrt(ΣE²)
+    stats = torch.tensor([[[1.0, 1.0, 0.0, 0.0], [1.0, 1.44, 0.0, 0.0]]], dtype=torch.float64)
+    c = FrameCache(torch.zeros(1, 2), stats, ["f"], ["d"], ["slow", "fast"], costs=[100.0, 25.0])
+    assert frame_rewards(c, GRPOConfig(rank_by="raw")).tolist() == [[1.0, 0.5]]
+    # λ = 1: 1.0·(1 + 1) = 2.0 against 1.2·(1 + 0.25) = 1.5 → the fast expert ranks first
+    assert frame_rewards(c, GRPOConfig(rank_by="raw", cost_weight=1.0)).tolist() == [[0.5, 1.0]]
+    c.costs = None
+    with pytest.raises(ValueError, match="expert times"):
+        frame_rewards(c, GRPOConfig(rank_by="raw", cost_weight=1.0))

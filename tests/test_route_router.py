@@ -130,6 +130,9 @@ def test_route_train_and_eval_commands(experts_dir, tiny_data, tmp_path):
     assert res.exit_code == 0, res.output
     run = tmp_path / "run"
     assert (run / "model" / "router.json").is_file() and (run / "cache.pt").is_file()
+    from rtdepth.route.cache import FrameCache
+    costs = FrameCache.load(run / "cache.pt").costs
+    assert costs is not None and len(costs) == 2 and min(costs) > 0  # expert times measured while caching
     assert len((run / "log.csv").read_text().strip().splitlines()) == 3  # header + 2 epochs
     res = runner.invoke(app, ["route", "train", str(path), "grpo.epochs=2", "--no-progress"])
     assert res.exit_code == 2 and "--resume" in res.output

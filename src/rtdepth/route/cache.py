@@ -8,12 +8,15 @@ over the frame's valid pixels (gt inside the dataset's depth range)::
 so Eq. (1) at any scale, Eq. (2)'s ``s_gt = ΣE·G / (ΣE² + ε)``, and the rank rewards by raw or by GT-scaled
 RMSE all come from four numbers. Frames go through the router's own path: resized to the router's input size
 (bilinear), embedded, each expert run at its native size and its prediction resized back to the frame's size.
-The file (``torch.save``) records a key (experts, embedding, sources, size); a cache whose key differs is rebuilt.
+Each expert's median time per frame while caching is kept too (``costs``, for the optional cost-aware
+ranking of ``grpo.cost_weight``). The file (``torch.save``) records a key (experts, embedding, sources, size); a cache whose key differs is rebuilt.
 """
 
 from __future__ import annotations
 
 import os
+import statistics
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Sequence
@@ -38,6 +41,8 @@ class FrameCache:
     domains: list[str]
     experts: list[str]
     key: dict[str, Any] = field(default_factory=dict)
+    #: median time per frame of each expert while caching (ms), or None (older caches)
+    costs: list[float] | None = None
 
     def __len__(self) -> int:
         return int(self.emb.shape[0])
@@ -64,19 +69,20 @@ class FrameCache:
     def subset(self, index: torch.Tensor | Sequence[int]) -> "FrameCache":
         idx = torch.as_tensor(index, dtype=torch.long)
         return FrameCache(self.emb[idx], self.stats[idx], [self.names[i] for i in idx.tolist()],
-                          [self.domains[i] for i in idx.tolist()], list(self.experts), dict(self.key))
+                          [self.domains[i] for i in idx.tolist()], list(self.experts), dict(self.key), self.costs)
 
     def save(self, path: str | os.PathLike) -> None:
         with atomic_path(path) as tmp:
             torch.save({"version": CACHE_VERSION, "emb": self.emb, "stats": self.stats, "names": self.names,
-                        "domains": self.domains, "experts": self.experts, "key": self.key}, tmp)
+                        "domains": self.domains, "experts": self.experts, "key": self.key,
+                        "costs": self.costs}, tmp)
 
     @staticmethod
     def load(path: str | os.PathLike) -> "FrameCache":
         d = torch.load(path, map_location="cpu", weights_only=False)
         if not isinstance(d, dict) or d.get("version") != CACHE_VERSION:
             raise ValueError(f"{path}: not a route cache of version {CACHE_VERSION}")
-        return FrameCache(d["emb"], d["stats"], d["names"], d["domains"], d["experts"], d["key"])
+        return FrameCache(d["emb"], d["stats"], d["names"], d["domains"], d["experts"], d["key"], d.get("costs"))
 
 
 def frame_stats(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -133,6 +139,7 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
     names: list[str] = []
     domains: list[str] = []
     pending: list[tuple[str, dict[str, Any]]] = []
+    times: list[list[float]] = [[] for _ in experts]  # ms per frame, per batch
 
     def flush() -> None:
         if not pending:
@@ -141,7 +148,11 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
               for _, s in pending]
         x = torch.cat(xs)
         embs.append(embedder(x).float())
-        preds = [resize_depth(e(x), input_size) for e in experts]  # [B,1,H,W] per expert
+        preds = []
+        for k, e in enumerate(experts):
+            t0 = time.perf_counter()
+            preds.append(resize_depth(e(x), input_size))  # [B,1,H,W]
+            times[k].append((time.perf_counter() - t0) * 1e3 / len(pending))
         for b, (domain, s) in enumerate(pending):
             gt = s["depth"].float()
             valid = valid_pixels(gt, s.get("meta", {}))
@@ -175,8 +186,9 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
         domains = [domains[i] for i in keep.tolist()]
     else:
         emb = torch.cat(embs)
+    costs = [float(statistics.median(t)) for t in times]
     return FrameCache(emb, st, names, domains, [getattr(e, "name", str(i)) for i, e in enumerate(experts)],
-                      dict(key or {}))
+                      dict(key or {}), costs)
 
 
 def load_or_build(path: Path, key: dict[str, Any], build: Any) -> tuple[FrameCache, bool]:

@@ -110,6 +110,9 @@ class GRPOConfig(Section):
     scale_candidate: Literal["rollout", "perturbed"] = "perturbed"
     scale_noise: float = Field(0.05, gt=0.0)
     entropy_coef: float = Field(0.0, ge=0.0)  # β of an optional −β·H(π) term (not in the paper; 0 = Eq. 8 as is)
+    # λ of an optional cost-aware ranking (not in the paper): expert k ranks by (1 + λ·t_k / max t)·RMSE_k, with t
+    # its median time per frame measured while caching; 0 = the paper's ranking by RMSE alone
+    cost_weight: float = Field(0.0, ge=0.0)
     grad_clip: float | None = Field(None, gt=0.0)
     log_every: int = Field(5, ge=1)
 

@@ -51,6 +51,11 @@ def frame_rewards(cache: FrameCache, cfg: GRPOConfig, scales: torch.Tensor | Non
         if scales is None:
             raise ValueError("rank_by policy_scaled needs the policy's scales")
         err = cache.rmse_at(scales.detach().double())
+    if cfg.cost_weight > 0:  # not in the paper: an expert c times as slow as the slowest counts (1 + λc)·RMSE
+        if cache.costs is None:
+            raise ValueError("grpo.cost_weight needs expert times in the cache (rebuild it: delete the cache file)")
+        c = torch.tensor(cache.costs, dtype=err.dtype)
+        err = err * (1 + cfg.cost_weight * c / c.max())
     return rank_rewards(err.float(), cfg.rank_rewards)
 
 
