@@ -105,6 +105,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=Path("benchmarks/results/route_table.json"))
     ap.add_argument("--docs", type=Path, default=Path("docs/ROUTING.md"))
     ap.add_argument("--png", type=Path, default=Path("docs/route_grpo_curves.png"))
+    ap.add_argument("--marker", default="route", help="docs section markers: <!-- MARKER:begin/end -->")
     args = ap.parse_args()
     torch.set_num_threads(1)
     sources = [s for s in TEST if Path(s.data.split(":", 1)[1]).exists()]
@@ -118,8 +119,8 @@ def main() -> None:
     print(md)
     if args.docs.is_file():
         text = args.docs.read_text()
-        new = re.sub(r"(<!-- route:begin -->\n).*?(<!-- route:end -->)", lambda m: m.group(1) + md + "\n" + m.group(2),
-                     text, flags=re.S)
+        pat = rf"(<!-- {re.escape(args.marker)}:begin -->\n).*?(<!-- {re.escape(args.marker)}:end -->)"
+        new = re.sub(pat, lambda m: m.group(1) + md + "\n" + m.group(2), text, flags=re.S)
         write_bytes_atomic(args.docs, new.encode())
     log = args.log or Path(args.router) / "log.csv"
     if not log.is_file() and asset_path(args.router) is not None:

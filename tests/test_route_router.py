@@ -208,16 +208,17 @@ def test_clip_embedder_from_a_tiny_random_config(tmp_path):
         CLIPEmbedder(str(tmp_path / "no_such_clip"))
 
 
-def test_shipped_router_references_shipped_experts_and_routes_a_street_to_the_outdoor_expert(tmp_path):
+@pytest.mark.parametrize("name", ["router_indoor_outdoor", "router_indoor_outdoor_fast"])
+def test_shipped_router_references_shipped_experts_and_routes_a_street_to_the_outdoor_expert(tmp_path, name):
     from rtdepth.route.experts import asset_path
     from rtdepth.route.router import read_router_config
 
-    folder = asset_path("router_indoor_outdoor")
+    folder = asset_path(name)
     assert folder is not None
     cfg = read_router_config(folder)
     refs = [e["ref"] for e in cfg["experts"]] + [cfg["embedding"]["model"]]
     assert all(asset_path(r) is not None for r in refs)  # works from a fresh install
-    r = load_router("router_indoor_outdoor")
+    r = load_router(name)
     assert r.experts == ["indoor", "outdoor", "robust"]
     ds = render_dataset(tmp_path / "street", "outdoor", 1, 1, (192, 256), 9200, split="test", progress=False)
     from rtdepth.data.readers import load_dataset

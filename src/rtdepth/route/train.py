@@ -205,6 +205,8 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
 
     def cache_for(sources: Any, path: Path) -> FrameCache:
         key = cache_key(cfg, sources, input_size)
+        if cfg.grpo.cost_weight > 0 and path.is_file() and FrameCache.load(path).costs is None:
+            path.unlink()  # an older cache without expert times: the cost-aware ranking needs them
         cache, reused = load_or_build(path, key, lambda: build_cache(experts, embedder, sources, input_size,
                                                                     cfg.batch_size, key, progress))
         say(f"{'reused' if reused else 'built'} {path} ({len(cache)} frames)")
