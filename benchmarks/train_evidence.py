@@ -11,9 +11,11 @@ Recipe (the same for every run unless the experiment varies it): synthetic scene
 (indoor 0.1–10 m, outdoor 0.5–80 m), 40 rooms / streets × 4 frames split by sequence (35 train = 140 frames,
 4 held-out test = 16 frames), a 64×96 input for every model (SPEED's native 192×256 and the KITTI sizes of
 MonoDepth/EMTNet are far too slow for this 2-core machine shared by 8 jobs), SPEED's loss, Adam (AMSGrad)
-lr 2e-3 with a cosine schedule to 1e-5, batch 8, 8 epochs of 17 steps (136 steps), ``ori+flip``, the head's
-bias at the training set's median depth, one thread; validation (the test rooms) before and after training. The RMS experiments
-(outdoor) use the RMS ``synth_outdoor`` preset's recipe instead: SigLoss (warm-up 20 steps), lr 3e-3.
+with a one-cycle schedule (warm-up over 20 % of the steps from 8e-5 to 2e-3, cosine down to 8e-9), gradients
+clipped at norm 1 (EMTNet's attention diverges at 2e-3 without the warm-up), batch 8, 8 epochs of 17 steps
+(136 steps), ``ori+flip``, the head's bias at the training set's median depth, one thread; validation (the
+test rooms) before and after training. The RMS experiments (outdoor) use the RMS ``synth_outdoor`` preset's
+loss and peak learning rate instead: SigLoss (warm-up 20 steps), lr 3e-3.
 Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
 
     nice -n 10 python benchmarks/train_evidence.py                 # all experiments, then eval
@@ -44,6 +46,9 @@ MODELS = ("speed", "speed_spp", "speed_050", "fastdepth", "monodepth", "monodept
 INDOOR = {"scene": "indoor", "sequences": 40, "frames": 4, "size": "128x96", "seed": 0}
 OUTDOOR = {"scene": "outdoor", "sequences": 40, "frames": 4, "size": "128x96", "seed": 0}
 RMS_RECIPES = ("ori", "ori+flip", "ori+mask", "ori+flip+mask+cutflip")
+#: the one deviation from the shared recipe: full-width EMTNet's output saturates at max_depth within a few
+#: steps at a peak lr of 2e-3 (Adam; the sigmoid's gradient then vanishes), so it trains at 3e-4
+LR = {"emtnet": ("optim.lr=3e-4",), "emtnet_sa": ("optim.lr=3e-4",)}
 RMS_RECIPE = ("loss.name=sig", "loss.options={warm_iter: 20}", "optim.lr=3e-3")
 
 
@@ -68,7 +73,8 @@ class Run:
             f"data.root={root}", f"data.synthetic={json.dumps(syn)}", "data.train_split=train",
             "data.val_split=test", "data.size=96x64", "data.augment=ori+flip",
             "loss.name=speed", "optim.name=adam", "optim.lr=2e-3", "optim.amsgrad=true",
-            "sched.name=cosine", "sched.min_lr=1e-5", "train.epochs=8", "train.max_steps_per_epoch=17",
+            "sched.name=onecycle", "sched.pct_start=0.2", "train.grad_clip=1.0",
+            "train.epochs=8", "train.max_steps_per_epoch=17",
             "train.batch_size=8", "train.num_workers=0", "train.val_every=8", "train.val_at_start=true",
             f"train.seed={self.seed}", "train.tensorboard=false", "train.log_every=5",
             f"out={RUNS / self.rid}", *self.overrides,
@@ -80,7 +86,7 @@ def experiments() -> dict[str, list[Run]]:
     seeds = (0, 1)
     emt_s_widths = {"widths": [24, 48, 96, 192], "decoder_width": 64}  # emtnet_s's widths, for the ablation
     return {
-        "models": [Run(f"{m}_s0", m, 0) for m in MODELS],
+        "models": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ())) for m in MODELS],
         "rasenet": [Run(f"speed050{tag}_s{s}", "speed_050", s, options={"refine": refine})
                     for tag, refine in (("", []), ("_simam", ["simam"]), ("_seu", ["seu"]),
                                         ("_simam_seu", ["simam", "seu"]))

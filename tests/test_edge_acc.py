@@ -29,7 +29,7 @@ def test_jump_threshold_is_a_relative_depth_jump():
         assert not jump_edges(step(1.05, near=near), ones).any()
     # the strong threshold is log(1 + edge_jump): a 5 % step fires with edge_jump = 4 %
     assert jump_edges(step(1.05), ones, jump=0.04).any()
-    # a step blurred by σ_b responds with log r · σ/√(σ² + σ_b²): 20 % blurred by 4 px is log(1.2)·0.45 < log 1.1
+    # a step blurred by σ_b responds with log r·σ/√(σ² + σ_b²): 20 % blurred by 4 px is log(1.2)·0.45 < log 1.1
     blurred = cv2.GaussianBlur(np.log(step(1.2)), (0, 0), 4.0, borderType=cv2.BORDER_REFLECT)
     assert not jump_edges(np.exp(blurred), ones).any()
 

@@ -4,8 +4,11 @@ baseline (the training set's median depth everywhere).
 A small set keeps each model's run to seconds on one thread: 6 rendered rooms × 6 frames at 96×64; frames 0–4 of
 each room train (30 frames: 7 steps an epoch), frame 5 validates (unseen views of seen rooms: what a few dozen
 steps can learn). Every model
-runs at a 64×96 input with the same recipe (SPEED's loss, Adam 2e-3, batch 4); only the number of steps differs,
-sized so that each model takes about the same time (the slow ones get fewer steps). The 2-minute runs on a larger
+runs at a 64×96 input with the same recipe (SPEED's loss, Adam with a one-cycle schedule peaking at 2e-3 after a
+20 % warm-up — EMTNet's attention diverges without it — gradients clipped at norm 1, batch 4); only the number of
+steps differs,
+sized so that each model takes about the same time (the slow ones get fewer steps), and full-width EMTNet peaks
+at a lower learning rate (``LR``). The 2-minute runs on a larger
 set with held-out rooms are in ``benchmarks/train_evidence.py`` (docs/BENCHMARKS.md).
 """
 
@@ -24,8 +27,11 @@ from rtdepth.models import list_models
 
 #: optimisation steps per model (about the same CPU time each); models not listed get DEFAULT_STEPS
 STEPS = {"speed_050": 120, "speed_96x128": 60, "fastdepth": 60, "monodepth": 40, "monodepth_r50": 24,
-         "emtnet": 30, "emtnet_sa": 30, "emtnet_s": 50}
+         "emtnet": 40, "emtnet_sa": 40, "emtnet_s": 50}
 DEFAULT_STEPS = 60
+#: peak learning rate 2e-3, except full-width EMTNet: at 2e-3 its output saturates at max_depth within a few Adam
+#: steps (the sigmoid's gradient then vanishes and it never recovers)
+LR = {"emtnet": 3e-4, "emtnet_sa": 3e-4}
 REALTIME = list_models(tag="realtime")
 
 
@@ -54,7 +60,8 @@ def test_short_run_lowers_validation_error_below_the_constant_baseline(name, roo
     cfg = load_config(None, [
         f"model.name={name}", "model.options={input_size: [64, 96], min_depth: 0.1, max_depth: 10.0}",
         f"data.root={rooms}", "data.train_split=fit", "data.val_split=heldout", "data.size=96x64",
-        "data.augment=null", "loss.name=speed", "optim.lr=2e-3", "sched.name=cosine", "sched.min_lr=1e-4",
+        "data.augment=null", "loss.name=speed", f"optim.lr={LR.get(name, 2e-3)}", "sched.name=onecycle", "sched.pct_start=0.2",
+        "train.grad_clip=1.0",
         "train.batch_size=4", f"train.epochs={epochs}", f"train.val_every={epochs}", "train.num_workers=0",
         "train.val_at_start=true", "train.tensorboard=false", "train.save_last=false", "train.log_every=1000",
         f"out={tmp_path / 'run'}",

@@ -2,9 +2,9 @@
 
 ``PATH`` is a model folder (``config.json`` + ``model.safetensors``), a run folder written by ``rtdepth train``
 (its best weights, ``model/``; ``last/`` when there is no ``model/``), or the name of a model shipped in
-``rtdepth/assets/models/`` (``model.init=speed_synth_indoor``). The run's model is the source's architecture: ``model.name`` defaults to the
-source's, ``model.options`` are the source's with the config's on top. Fine-tuning keeps the output the
-source was trained for, so a different architecture (name, weights that do not fit) or a different output
+``rtdepth/assets/models/`` (``model.init=speed_synth_indoor``). The run's model is the source's architecture:
+``model.name`` defaults to the source's, ``model.options`` are the source's with the config's on top.
+Fine-tuning keeps the output the source was trained for, so a different architecture (name, weights that do not fit) or a different output
 range (``min_depth``, ``max_depth``, ``depth_map``) is an error that names both sides.
 
 Without ``model.init``, the head's bias is set so that the untrained network outputs the training set's

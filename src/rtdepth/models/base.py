@@ -288,7 +288,8 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
 
     def extra_repr(self) -> str:
         return (f"input_size={self.input_size}, output_stride={self.output_stride}, "
-                f"depth_range=[{self.min_depth}, {self.max_depth}], depth_map={self.depth_map}, refine={list(self.refine)}")
+                f"depth_range=[{self.min_depth}, {self.max_depth}], depth_map={self.depth_map}, "
+                f"refine={list(self.refine)}")
 
 
 def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:

@@ -1,11 +1,11 @@
 # quick: the whole three-step search on a tiny synthetic outdoor set, a few minutes on 2 CPU cores (the demo).
 # Three real-time candidates at 96x128 (speed_96x128, speed_050, fastdepth), 5 synthetic street sequences of
 # 6 frames at 128x96 (3 train, 1 val, 1 test), 4 epochs of at most 12 steps (batch 4, Adam 5e-3), 3 recipes x
-# 2 losses, 4 schemes. 48 steps do not teach a model the scale of 80 m street scenes (Adam moves the depth
-# head's bias by about lr per step from its mid-range start), so REL stays near 2: gamma = 2.5 is set for this
-# budget (a bound some candidates meet and some do not), not for deployment; tau 50 ms and 20 MB are real.
-# As in the paper's expand mode, a recipe with more techniques adds copies of the training set, so it trains
-# more steps per epoch (up to the cap): Ori. alone has 18 frames, 4 steps an epoch.
+# 2 losses, 4 schemes. gamma = 0.65 is 0.8 x the REL of the constant baseline on this preset's validation
+# split (the training set's median depth, 9.5 m, everywhere: REL 0.82; tests/test_rms_quick_gamma.py checks
+# it), so a candidate passes only if it learned something beyond the scene's depth scale; tau 50 ms and
+# 20 MB are real. As in the paper's expand mode, a recipe with more techniques adds copies of the training
+# set, so it trains more steps per epoch (up to the cap): Ori. alone has 18 frames, 4 steps an epoch.
 name: quick
 candidates:
   - {name: speed_96x128, options: {min_depth: 0.5, max_depth: 80.0}}
@@ -24,6 +24,6 @@ losses:
   - {name: berhu, label: BerhuL}
 schemes: [fp32, fp16, prune:0.1, int8]
 compression: {calib_samples: 8}
-budgets: {gamma: 2.5, tau_ms: 50.0, size_mb: 20.0}
+budgets: {gamma: 0.65, tau_ms: 50.0, size_mb: 20.0}
 target: {backend: torch, threads: 1, runs: 20, warmup: 3}
 eval: {batch_size: 4}

@@ -1,0 +1,204 @@
+"""Markdown tables of the training evidence (``benchmarks/results/train/*.json`` written by
+``benchmarks/train_evidence.py``; CPU training speed from ``benchmarks/results/cpu_train_speed.json``), written
+into ``docs/BENCHMARKS.md`` between ``<!-- train:begin -->`` and ``<!-- train:end -->``.
+
+    python benchmarks/train_tables.py            # rewrite the section
+    python benchmarks/train_tables.py --print    # print it instead
+
+Cells with several seeds show ``mean ± half the range`` (with 2 seeds: the two values are mean ± spread) and
+the number of seeds; a run not finished yet shows ``—``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import train_evidence as te  # noqa: E402
+
+DOC = ROOT / "docs" / "BENCHMARKS.md"
+BEGIN, END = "<!-- train:begin -->", "<!-- train:end -->"
+RECIPE = """Recipe, the same for every run unless a table varies it: synthetic scenes rendered at 128×96 (indoor rooms
+0.1–10 m; outdoor streets 0.5–80 m), 40 sequences × 4 frames split by sequence (35 train = 140 frames, 4 held-out
+test = 16 frames); every model at a **64×96 input** (SPEED's native 192×256 and the KITTI sizes of MonoDepth and
+EMTNet are far too slow on this 2-core machine shared by 8 jobs, where one run gets about a tenth of a core);
+SPEED's loss; Adam (AMSGrad) with a one-cycle schedule (20 % warm-up to a peak lr of 2e-3, cosine down),
+gradients clipped at norm 1; batch 8; 8 epochs of 17 steps = **136 steps**; `ori+flip`; the head's bias at the
+training set's median depth; one thread. One deviation: full-width `emtnet` peaks at lr 3e-4 (at 2e-3 its
+output saturates at `max_depth` within three Adam steps and the sigmoid's gradient vanishes). The outdoor
+experiments (output map, RMS recipes) use the RMS `synth_outdoor` preset's loss and peak lr: SigLoss
+(warm-up 20 steps), 3e-3."""
+CMD = "nice -n 10 python benchmarks/train_evidence.py && python benchmarks/train_tables.py"
+
+
+def load(rid: str) -> dict | None:
+    p = te.result_path(rid)
+    if not p.is_file():
+        return None
+    rec = json.loads(p.read_text())
+    return rec if rec.get("done") and "test" in rec else None
+
+
+def cell(values: list[float], fmt: str = "{:.3f}") -> str:
+    values = [v for v in values if v is not None and v == v]
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return fmt.format(values[0])
+    m = statistics.mean(values)
+    half = (max(values) - min(values)) / 2
+    return f"{fmt.format(m)} ± {fmt.format(half)} ({len(values)})"
+
+
+def metric(recs: list[dict], key: str, where: str = "test") -> list[float]:
+    return [r[where][key] for r in recs if r is not None and key in r.get(where, {})]
+
+
+def seeds_of(prefix: str, seeds=(0, 1)) -> list[dict]:
+    return [r for r in (load(f"{prefix}_s{s}") for s in seeds) if r is not None]
+
+
+def models_table() -> list[str]:
+    lines = ["| model | input | steps | val abs_rel before → after | test abs_rel | constant | vs constant | "
+             "test δ1 | test rmse (m) | CPU s |", "|---|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for m in te.MODELS:
+        r = load(f"{m}_s0")
+        if r is None:
+            lines.append(f"| `{m}` | 64×96 | — | — | — | — | — | — | — | — |")
+            continue
+        rel, base = r["test"]["abs_rel"], r["baseline"]["metrics"]["abs_rel"]
+        c = r["curve"]
+        lines.append(f"| `{m}` | 64×96 | {r['steps']} | {c[0]['abs_rel']:.3f} → {c[-1]['abs_rel']:.3f} | "
+                     f"{rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | {r['test']['d1']:.3f} | "
+                     f"{r['test']['rmse']:.3f} | {r['cpu_s']:.0f} |")
+    return lines
+
+
+def rasenet_table() -> list[str]:
+    lines = ["| SPEED-0.5 + | δ1 | δ1-Fg | EdgeAcc | Grad-MAE | abs_rel |", "|---|---|---|---|---|---|"]
+    for tag, label in (("", "base"), ("_simam", "NoEffectSimAM"), ("_seu", "SEU"), ("_simam_seu", "both")):
+        recs = seeds_of(f"speed050{tag}")
+        lines.append(f"| {label} | {cell(metric(recs, 'd1'))} | {cell(metric(recs, 'fg_d1'))} | "
+                     f"{cell(metric(recs, 'edge_acc'))} | {cell(metric(recs, 'grad_mae'), '{:.4f}')} | "
+                     f"{cell(metric(recs, 'abs_rel'))} |")
+    return lines
+
+
+def pair_table(rows: list[tuple[str, str]], extra: str = "") -> list[str]:
+    lines = ["| model | abs_rel | δ1 | rmse (m) | EdgeAcc | CPU s per run |", "|---|---|---|---|---|---|"]
+    for prefix, label in rows:
+        recs = seeds_of(prefix)
+        lines.append(f"| {label} | {cell(metric(recs, 'abs_rel'))} | {cell(metric(recs, 'd1'))} | "
+                     f"{cell(metric(recs, 'rmse'))} | {cell(metric(recs, 'edge_acc'))} | "
+                     f"{cell([r['cpu_s'] for r in recs], '{:.0f}')} |")
+    return lines
+
+
+def rms_table() -> list[str]:
+    lines = ["| recipe (SigLoss) | abs_rel | δ1 | rmse (m) |", "|---|---|---|---|"]
+    for r in te.RMS_RECIPES:
+        recs = seeds_of(f"rms_{r.replace('+', '-')}")
+        lines.append(f"| `{r}` | {cell(metric(recs, 'abs_rel'))} | {cell(metric(recs, 'd1'))} | "
+                     f"{cell(metric(recs, 'rmse'))} |")
+    base = [r["baseline"]["metrics"]["abs_rel"] for r in seeds_of("rms_ori")][:1]
+    if base:
+        lines.append(f"| constant (training median) | {base[0]:.3f} | — | — |")
+    return lines
+
+
+def map_table() -> list[str]:
+    lines = ["| model | depth map | head bias starts at | test abs_rel | δ1 | seeds |", "|---|---|---|---|---|---|"]
+    for m, init in (("sigmoid", "range"), ("log_sigmoid", "range"), ("log_sigmoid", "data")):
+        recs = seeds_of(f"map_{m}_{init}")
+        lines.append(f"| `speed_050` | `{m}` | {_init_label(m, init)} | {cell(metric(recs, 'abs_rel'))} | "
+                     f"{cell(metric(recs, 'd1'))} | {len(recs)} |")
+    for net in ("monodepth", "fastdepth"):
+        for m, init in (("sigmoid", "range"), ("log_sigmoid", "data")):
+            recs = seeds_of(f"map_{net}_{m}_{init}", seeds=(0,))
+            lines.append(f"| `{net}` | `{m}` | {_init_label(m, init)} | {cell(metric(recs, 'abs_rel'))} | "
+                         f"{cell(metric(recs, 'd1'))} | {len(recs)} |")
+    base = [r["baseline"]["metrics"]["abs_rel"] for r in seeds_of("map_sigmoid_range")][:1]
+    if base:
+        lines.append(f"| constant (training median) | — | — | {base[0]:.3f} | — | — |")
+    return lines
+
+
+def _init_label(m: str, init: str) -> str:
+    if init == "data":
+        return "training median"
+    return "(0.5 + 80)/2 = 40.25 m" if m == "sigmoid" else "√(0.5·80) = 6.3 m"
+
+
+def cpu_speed_table() -> list[str]:
+    p = ROOT / "benchmarks" / "results" / "cpu_train_speed.json"
+    if not p.is_file():
+        return ["(not measured yet: `python benchmarks/cpu_train_speed.py --json benchmarks/results/cpu_train_speed.json`)"]
+    r = json.loads(p.read_text())
+    lines = [f"SPEED, {r['input']}, batch {r['batch']}, median of {r['steps']} interleaved steps; PyTorch "
+             f"{r['torch']}, CPU capability `{r['cpu_capability']}`, {r['cores']} cores, load average "
+             f"{r['load_before']:.1f} → {r['load_after']:.1f} (shared machine).", "",
+             "| threads | variant | samples/s (wall) | ms/step (wall) | ms/step (CPU) | vs fp32 |",
+             "|---:|---|---:|---:|---:|---:|"]
+    for t, vs in r["threads"].items():
+        ref = vs["fp32"]["wall_ms_per_step"]
+        for k, v in vs.items():
+            lines.append(f"| {t} | {k} | {v['samples_per_s']:.2f} | {v['wall_ms_per_step']:.0f} | "
+                         f"{v['cpu_ms_per_step']:.0f} | {ref / v['wall_ms_per_step']:.2f}× |")
+    return lines
+
+
+def section() -> str:
+    parts = [
+        BEGIN, "",
+        "Generated by `benchmarks/train_tables.py` from `benchmarks/results/train/*.json`; regenerate with", "",
+        f"```bash\n{CMD}\n```", "",
+        RECIPE, "",
+        "Test metrics are on the 16 frames of the 4 held-out rooms (streets) at 128×96, protocol `none`, the final "
+        "weights (no model selection); the constant baseline predicts the training set's median depth everywhere. "
+        "Cells: mean ± half the range over the seeds (their number in brackets).", "",
+        "### Every real-time model, one recipe (indoor, 1 seed)", "", *models_table(), "",
+        "### Output parametrization on 0.5–80 m streets (RMS recipe)", "", *map_table(), "",
+        "### RASE-Net plug-ins on SPEED-0.5 (indoor)", "", *rasenet_table(), "",
+        "### SPEED: DSPP vs SPP at equal training (indoor)", "",
+        *pair_table([("speed", "`speed` (DSPP, depthwise-separable)"), ("speed_spp", "`speed_spp` (SPP, ordinary 3×3)")]),
+        "",
+        "### EMTNet beside SPEED, and MoSA vs standard self-attention at equal widths (indoor)", "",
+        *pair_table([("speed", "`speed`"), ("emtnet_s", "`emtnet_s` (MoSA)"),
+                     ("emtnet_sa_narrow", "`emtnet_sa` at `emtnet_s`'s widths (standard MHSA)")]), "",
+        "### RMS recipes with SigLoss (outdoor, `speed_050`, equal steps)", "", *rms_table(), "",
+        "### CPU training speed: bf16 autocast and channels-last", "",
+        "```bash\nOMP_NUM_THREADS=1 python benchmarks/cpu_train_speed.py --json benchmarks/results/cpu_train_speed.json\n```",
+        "", *cpu_speed_table(), "",
+        END,
+    ]
+    return "\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--print", action="store_true")
+    args = ap.parse_args(argv)
+    text = section()
+    if args.print:
+        print(text)
+        return 0
+    doc = DOC.read_text()
+    if BEGIN in doc and END in doc:
+        doc = doc[: doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
+    else:
+        doc = doc.rstrip() + "\n\n## Training: every model, the output map, the papers' claims\n\n" + text + "\n"
+    from rtdepth.utils import write_bytes_atomic
+
+    write_bytes_atomic(DOC, doc.encode())
+    print(f"wrote {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
