@@ -203,6 +203,7 @@ def eval_run(rid: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=None, help="comma-separated experiments (default: all)")
+    ap.add_argument("--runs", default=None, help="comma-separated run ids within those experiments (default: all)")
     ap.add_argument("--phase", choices=("train", "eval", "all"), default="all")
     args = ap.parse_args(argv)
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
@@ -216,6 +217,13 @@ def main(argv: list[str] | None = None) -> int:
     for n in names:
         for r in exps[n]:
             runs.setdefault(r.rid, r)
+    if args.runs:
+        wanted = args.runs.split(",")
+        missing = sorted(set(wanted) - set(runs))
+        if missing:
+            print(f"unknown run(s) {missing}", file=sys.stderr)
+            return 2
+        runs = {k: runs[k] for k in wanted}
     failed = 0
     if args.phase in ("train", "all"):
         for i, run in enumerate(runs.values(), 1):
