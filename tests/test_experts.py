@@ -21,7 +21,8 @@ import torch
 
 from rtdepth.models import create_model, list_models, load_model
 from rtdepth.models.experts import (FAMILIES, VARIANTS, Preprocess, postprocess_depth, preprocess_image,
-                                    processor_size, reference_hf_config, tiny_hf_config, zoe_padding)
+                                    processor_size, reference_hf_config, zoe_padding)
+from experts_fixtures import tiny_hf_config
 from rtdepth.models.refine import NoEffectSimAM, seu
 
 IMAGENET_MEAN = [0.485, 0.456, 0.406]
@@ -69,7 +70,7 @@ def grey_levels(a: torch.Tensor, b: torch.Tensor, std) -> torch.Tensor:
 def test_tiny_expert_shape_kind_and_range(tf, name):
     v = VARIANTS[name]
     torch.manual_seed(0)
-    model = create_model(name, weights=None, tiny=True).eval()
+    model = create_model(name, weights=None, hf_config=tiny_hf_config(name)).eval()
     assert model.output_kind == v.output_kind and model.output_stride == 1
     x = to_tensor(smooth_image(48, 64)).repeat(2, 1, 1, 1)
     with torch.no_grad():
@@ -267,11 +268,67 @@ def test_missing_weights_folder_says_where_to_put_them(tf, tmp_path):
 
 
 def test_offline_hub_id_gives_the_clear_error(tf, monkeypatch):
+    import time
+
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    start = time.perf_counter()
     with pytest.raises(FileNotFoundError) as err:
         create_model("zoedepth_nyu_kitti")  # weights="default": the official hub id, not cached here
+    assert time.perf_counter() - start < 10  # HF_HUB_OFFLINE is honoured without asking any server
     msg = str(err.value)
     assert "Intel/zoedepth-nyu-kitti" in msg and "HF_HUB_OFFLINE=1" in msg and "--local-dir" in msg
+
+
+_OFFLINE_SCRIPT = """
+import json, sys, time
+import torch
+torch.set_num_threads(1)
+import transformers
+transformers.DPTForDepthEstimation, transformers.ZoeDepthForDepthEstimation  # import first: time the loading only
+from rtdepth.models import create_model
+out = {}
+t = time.perf_counter()
+try:
+    create_model("zoedepth_nyu")  # its hub id is not in the cache
+    out["uncached"] = "loaded"
+except FileNotFoundError as err:
+    out["uncached"] = str(err)
+out["uncached_s"] = time.perf_counter() - t
+t = time.perf_counter()
+model = create_model("dpt_large")  # its hub id is in the cache: loaded from there
+out["cached_s"] = time.perf_counter() - t
+out["cached_source"] = model.source
+print(json.dumps(out))
+"""
+
+
+def test_unreachable_hub_falls_back_to_the_cache_at_once(tf, tmp_path):
+    """Issue 9, item 7: without network a hub id used to wait for the client's retries (~28 s with a failing
+    DNS, minutes with a silent server). Now one bounded probe decides: an uncached id fails at once with the
+    clear error, a cached one loads from the cache. The hub here is a socket that accepts and never answers."""
+    import os
+    import socket
+
+    snapshot = tmp_path / "hub" / "models--Intel--dpt-large" / "snapshots" / ("0" * 40)
+    _save_tiny_hf(tf, "dpt_large", snapshot)
+    (snapshot.parents[1] / "refs").mkdir()
+    (snapshot.parents[1] / "refs" / "main").write_text("0" * 40)
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(16)
+        env = {k: v for k, v in os.environ.items() if k != "HF_HUB_OFFLINE"}
+        env.update(HF_ENDPOINT=f"http://127.0.0.1:{silent.getsockname()[1]}", HF_HUB_CACHE=str(tmp_path / "hub"),
+                   HF_HOME=str(tmp_path / "home"), HF_HUB_DISABLE_TELEMETRY="1")
+        res = subprocess.run([sys.executable, "-c", _OFFLINE_SCRIPT], capture_output=True, text=True, env=env,
+                             timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert "cannot be reached" in out["uncached"] and "not in the Hugging Face cache" in out["uncached"]
+    assert "Intel/zoedepth-nyu" in out["uncached"] and "--local-dir" in out["uncached"]
+    assert out["cached_source"] == "Intel/dpt-large"
+    # the probe waits at most 3 s; the bound is generous for a loaded machine and far below the hub client's
+    # retries against this server (over two minutes before the fix)
+    assert out["uncached_s"] < 30 and out["cached_s"] < 30, out
 
 
 def test_wrong_checkpoint_kind_is_refused(tf, tmp_path):
@@ -297,17 +354,17 @@ def test_incomplete_checkpoint_is_refused(tf, tmp_path):
 
 def test_bad_options_are_clear_errors(tf, tmp_path):
     with pytest.raises(ValueError, match="not both"):
-        create_model("dpt_large", weights=str(tmp_path), tiny=True)
+        create_model("dpt_large", weights=str(tmp_path), hf_config=tiny_hf_config("dpt_large"))
     with pytest.raises(ValueError, match="cannot build 'dpt_large'"):
         create_model("dpt_large", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"))
     with pytest.raises(ValueError, match=r"unknown field\(s\) \['sise'\]"):
-        create_model("dpt_large", weights=None, tiny=True, preprocess={"sise": 3})
+        create_model("dpt_large", weights=None, hf_config=tiny_hf_config("dpt_large"), preprocess={"sise": 3})
     with pytest.raises(ValueError, match="resample must be one of"):
         Preprocess(10, 10, False, 1, "nearest", False, False, False, (0, 0, 0), (1, 1, 1))
     with pytest.raises(ValueError, match="simam.*not supported for zoedepth"):
-        create_model("zoedepth_nyu", weights=None, tiny=True, refine=["simam"])
+        create_model("zoedepth_nyu", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"), refine=["simam"])
     with pytest.raises(ValueError, match="too small for ZoeDepth"):
-        create_model("zoedepth_nyu", weights=None, tiny=True)(torch.rand(1, 3, 4, 40))
+        create_model("zoedepth_nyu", weights=None, hf_config=tiny_hf_config("zoedepth_nyu"))(torch.rand(1, 3, 4, 40))
 
 
 def test_transformers_is_optional():
@@ -315,7 +372,7 @@ def test_transformers_is_optional():
     code = ("import sys; sys.modules['transformers'] = None\n"
             "import rtdepth.models as m\n"
             "assert 'dpt_large' in m.list_models(tag='expert')\n"
-            "try:\n    m.create_model('dpt_large', weights=None, tiny=True)\n"
+            "try:\n    m.create_model('dpt_large', weights=None)\n"
             "except ImportError as e:\n    print('ERR', e)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -346,7 +403,7 @@ def test_save_load_round_trip_rebuilds_offline_from_the_stored_config(tf, tmp_pa
 
 
 def test_predict_keeps_the_input_size_without_pre_resizing(tf):
-    model = create_model("dpt_hybrid", weights=None, tiny=True)
+    model = create_model("dpt_hybrid", weights=None, hf_config=tiny_hf_config("dpt_hybrid"))
     img = to_tensor(smooth_image(40, 100))[0]
     out = model.predict(img)
     assert out.shape == (1, 1, 40, 100)
@@ -360,8 +417,8 @@ def test_predict_keeps_the_input_size_without_pre_resizing(tf):
                                   "zoedepth_kitti"])
 def test_seu_on_experts(tf, name):
     torch.manual_seed(0)
-    base = create_model(name, weights=None, tiny=True).eval()
-    refined = create_model(name, weights=None, tiny=True, refine=["seu"]).eval()
+    base = create_model(name, weights=None, hf_config=tiny_hf_config(name)).eval()
+    refined = create_model(name, weights=None, hf_config=tiny_hf_config(name), refine=["seu"]).eval()
     refined.load_state_dict(base.state_dict())
     x = to_tensor(smooth_image(48, 64))
     with torch.no_grad():
@@ -378,9 +435,9 @@ def test_seu_on_experts(tf, name):
 @pytest.mark.parametrize("name", ["depth_anything_v2_small", "dpt_large"])
 def test_simam_on_experts_is_identity_at_eval_and_trains(tf, name):
     torch.manual_seed(0)
-    with_simam = create_model(name, weights=None, tiny=True, refine=["simam"])
+    with_simam = create_model(name, weights=None, hf_config=tiny_hf_config(name), refine=["simam"])
     assert isinstance(with_simam.pre_head, NoEffectSimAM)
-    plain = create_model(name, weights=None, tiny=True)
+    plain = create_model(name, weights=None, hf_config=tiny_hf_config(name))
     missing, unexpected = plain.load_state_dict(with_simam.state_dict(), strict=False)
     assert missing == [] and unexpected == ["pre_head.alpha"]
     x = to_tensor(smooth_image(40, 56))

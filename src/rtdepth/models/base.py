@@ -22,7 +22,7 @@ trainer uses the training set's median depth). Refinement plug-ins from RASE-Net
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import os
 from abc import ABCMeta, abstractmethod
@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..utils import atomic_path, write_json_atomic
+from ..utils import atomic_path, read_json_object, write_json_atomic
 from .refine import SEU, NoEffectSimAM, check_refine
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -121,17 +121,22 @@ def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return F.interpolate(depth, size=size, mode="bilinear", align_corners=False)
 
 
-class _DepthModelMeta(ABCMeta):
-    """Calls ``_after_init`` once the subclass's ``__init__`` has built the head (to initialise its bias)."""
-
-    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
-        obj = super().__call__(*args, **kwargs)
-        obj._after_init()
-        return obj
-
-
-class DepthModel(nn.Module, metaclass=_DepthModelMeta):
+class DepthModel(nn.Module, metaclass=ABCMeta):
     """Base class: normalisation, logits→depth mapping, refine plug-ins, save/load, ``predict``."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Wrap each subclass's ``__init__`` so that ``_after_init`` (the head's bias) runs once the concrete
+        class's ``__init__`` has built the head; ``functools.wraps`` keeps its signature for the registry."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__init__
+
+        @functools.wraps(init)
+        def __init__(self: "DepthModel", *args: Any, **kw: Any) -> None:
+            init(self, *args, **kw)
+            if type(self) is cls:
+                self._after_init()
+
+        cls.__init__ = __init__  # type: ignore[method-assign]
 
     #: "metric" (metres) or "relative_inverse" (affine-invariant inverse depth, e.g. relative experts)
     output_kind: str = "metric"
@@ -301,11 +306,8 @@ def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:
     cfg_path = directory / CONFIG_NAME
     if not cfg_path.is_file():
         raise FileNotFoundError(f"{cfg_path}: missing; is {directory} a folder written by save_pretrained?")
-    try:
-        cfg = json.loads(cfg_path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{cfg_path}: not valid JSON ({err})") from err
-    if not isinstance(cfg, dict) or "rtdepth_model" not in cfg or not isinstance(cfg.get("config", {}), dict):
+    cfg = read_json_object(cfg_path)
+    if "rtdepth_model" not in cfg or not isinstance(cfg.get("config", {}), dict):
         raise ValueError(f"{cfg_path}: not an rtdepth model config (needs 'rtdepth_model' and a 'config' object)")
     return upgrade_model_config(cfg)
 
