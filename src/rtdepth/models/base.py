@@ -22,6 +22,7 @@ trainer uses the training set's median depth). Refinement plug-ins from RASE-Net
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from abc import ABCMeta, abstractmethod
@@ -121,17 +122,22 @@ def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return F.interpolate(depth, size=size, mode="bilinear", align_corners=False)
 
 
-class _DepthModelMeta(ABCMeta):
-    """Calls ``_after_init`` once the subclass's ``__init__`` has built the head (to initialise its bias)."""
-
-    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
-        obj = super().__call__(*args, **kwargs)
-        obj._after_init()
-        return obj
-
-
-class DepthModel(nn.Module, metaclass=_DepthModelMeta):
+class DepthModel(nn.Module, metaclass=ABCMeta):
     """Base class: normalisation, logits→depth mapping, refine plug-ins, save/load, ``predict``."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Wrap each subclass's ``__init__`` so that ``_after_init`` (the head's bias) runs once the concrete
+        class's ``__init__`` has built the head; ``functools.wraps`` keeps its signature for the registry."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__init__
+
+        @functools.wraps(init)
+        def __init__(self: "DepthModel", *args: Any, **kw: Any) -> None:
+            init(self, *args, **kw)
+            if type(self) is cls:
+                self._after_init()
+
+        cls.__init__ = __init__  # type: ignore[method-assign]
 
     #: "metric" (metres) or "relative_inverse" (affine-invariant inverse depth, e.g. relative experts)
     output_kind: str = "metric"
@@ -299,7 +305,8 @@ class DepthModel(nn.Module, metaclass=_DepthModelMeta):
 
     def extra_repr(self) -> str:
         return (f"input_size={self.input_size}, output_stride={self.output_stride}, "
-                f"depth_range=[{self.min_depth}, {self.max_depth}], depth_map={self.depth_map}, refine={list(self.refine)}")
+                f"depth_range=[{self.min_depth}, {self.max_depth}], depth_map={self.depth_map}, "
+                f"refine={list(self.refine)}")
 
 
 def read_model_config(directory: str | os.PathLike) -> dict[str, Any]:
