@@ -12,7 +12,7 @@ Real sets (``../shared/data/real`` and ``../shared/fixtures/real``; absent ones 
 fr3/cabinet key frames, TUM fr1/desk (fixture), NYU-like (5 frames, probably NYU v2 raw), NYU v2 (1 fixture
 frame), ICL-NUIM (5 photoreal synthetic frames) and KITTI (1 fixture frame, for the outdoor model).
 
-    python benchmarks/real_zero_shot.py            # all shipped models → benchmarks/results/real_zero_shot.json
+    python benchmarks/real_zero_shot.py            # the shipped depth models → benchmarks/results/real_zero_shot.json
     python benchmarks/real_zero_shot.py --markdown # also rewrite the tables in docs/REAL.md
 """
 
@@ -43,6 +43,8 @@ MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 OUT = REPO / "benchmarks" / "results" / "real_zero_shot.json"
 DOC = REPO / "docs" / "REAL.md"
 METRICS = ("abs_rel", "rmse", "d1")
+#: the shipped depth models measured by default (the assets folder also holds routers and perception models)
+DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "speed_synth_outdoor", "speed_050_synth_outdoor")
 
 
 class FramesDataset(torch.utils.data.Dataset):
@@ -146,6 +148,7 @@ def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
         model = load_any(folder)
         info = model_info(folder)
         scene = info.get("scene_kind", "outdoor" if model.max_depth > 20 else "indoor")
+        # the constant baseline: the training set's median depth, else the range's geometric mean
         median = float(info.get("train_median_depth", (model.min_depth * model.max_depth) ** 0.5))
         train_fx = info.get("train_camera_fx_over_width")
         train_focal = (float(train_fx) * model.input_size[1]
@@ -195,14 +198,14 @@ def write_doc(text: str, begin: str = "<!-- real_zero_shot:begin -->", end: str 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("models", nargs="*", type=Path, help="model folders (default: every shipped model)")
+    ap.add_argument("models", nargs="*", type=Path, help="model folders (default: DEFAULT_MODELS)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the tables in docs/REAL.md")
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all)")
     ap.add_argument("--update", action="store_true", help="keep the other models already in --out (add or replace these)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    models = args.models or sorted(p for p in MODELS.iterdir() if (p / "config.json").is_file())
+    models = args.models or [MODELS / n for n in DEFAULT_MODELS if (MODELS / n / "config.json").is_file()]
     results = run(models, args.sets)
     if args.update and args.out.is_file():
         old = json.loads(args.out.read_text())
