@@ -1,5 +1,5 @@
 """``rtdepth bench MODEL_OR_ARTIFACT``: batch-1 latency (p50/p90/p99), fps, size, parameters, MACs, peak
-memory — each thread count × PyTorch mode in a fresh subprocess."""
+memory — each thread count × PyTorch mode (or backend × precision) in a fresh subprocess."""
 
 from __future__ import annotations
 
@@ -7,17 +7,14 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
 
+from . import console
 from .app import app
-
-_console = Console(stderr=True)
 
 
 def _short(name: str) -> str:
-    """``onnxruntime/CPUExecutionProvider`` → ``ort/CPU``; ``torch/jit`` unchanged."""
+    """``onnxruntime/CPUExecutionProvider`` → ``ort/CPU``; ``torch/jit`` and ``openvino/CPU`` unchanged."""
     if name.startswith("onnxruntime/"):
         return "ort/" + name.split("/", 1)[1].replace("ExecutionProvider", "")
     return name
@@ -33,29 +30,49 @@ def _int_list(text: str, what: str) -> list[int]:
     return values
 
 
+def _check_json_path(path: Optional[Path]) -> None:
+    if path is None:
+        return
+    if path.is_dir():
+        raise ValueError(f"--json {path}: is a folder; give a file name, e.g. {path / 'bench.json'}")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise ValueError(f"--json {path}: {parent} is a file, not a folder")
+
+
 @app.command("bench")
 def bench_command(
-    target: str = typer.Argument(..., help="model folder, .onnx file, artifact folder, or registered model name"),
+    target: str = typer.Argument(..., help="model folder, .onnx file, OpenVINO .xml, artifact folder, or "
+                                           "registered model name"),
     threads: str = typer.Option("1,2", "--threads", help="comma list of thread counts"),
     size: Optional[str] = typer.Option(None, "--size", help="input size WxH (PyTorch models; ONNX is static)"),
     runs: int = typer.Option(100, "--runs", min=1),
     warmup: int = typer.Option(10, "--warmup", min=0),
+    backend: Optional[str] = typer.Option(None, "--backend", help="torch | onnxruntime | openvino, comma list "
+                                                                  "(default: the artifact's own)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8, comma list "
+                                                                      "(default: the artifact's)"),
     mode: str = typer.Option("eager", "--mode", help="PyTorch modes, comma list: eager, channels_last, jit, "
                                                       "compile, bf16, jit_bf16"),
-    provider: Optional[str] = typer.Option(None, "--provider", help="ONNX Runtime provider: cpu, cuda, tensorrt"),
+    provider: Optional[str] = typer.Option(None, "--provider", help="device: cpu, cuda (torch); cpu, cuda, "
+                                                                    "tensorrt (onnxruntime); CPU, GPU (openvino)"),
     json_path: Optional[Path] = typer.Option(None, "--json", help="write a JSON array of results "
                                                                     "(schema rtdepth.bench/1)"),
     in_process: bool = typer.Option(False, "--in-process", help="measure in this process (no fresh "
                                                                  "subprocess: peak memory is then not the model's)"),
 ) -> None:
-    """Benchmark MODEL_OR_ARTIFACT at batch 1 and print one row per (threads, mode)."""
+    """Benchmark MODEL_OR_ARTIFACT at batch 1 and print one row per (backend, precision, mode, threads)."""
     from ..deploy.artifact import read_artifact
-    from ..deploy.bench import benchmark, benchmark_subprocess
-    from ..deploy.runtime import TORCH_MODES
+    from ..deploy.backends import default_backend, get_backend
+    from ..deploy.backends.pytorch import TORCH_MODES
+    from ..deploy.bench import BenchError, benchmark, benchmark_subprocess
     from ..models import list_models
     from ..utils import parse_size, write_json_atomic
 
     try:
+        _check_json_path(json_path)
         thread_list = _int_list(threads, "--threads")
         modes = [m.strip() for m in mode.split(",") if m.strip()]
         bad = [m for m in modes if m not in TORCH_MODES]
@@ -63,29 +80,37 @@ def bench_command(
             raise ValueError(f"--mode: unknown mode(s) {bad}; choose from {', '.join(TORCH_MODES)}")
         hw = parse_size(size) if size else None
         if Path(target).exists():
-            if read_artifact(target).format == "onnx":
-                if modes != ["eager"]:
-                    raise ValueError(f"{target}: --mode applies to PyTorch models, this is an ONNX artifact")
-        elif target not in list_models():
+            fmt = read_artifact(target).format  # resolved here once, so a bad file fails before any subprocess
+        elif target in list_models():
+            fmt = "torch"
+        else:
             raise FileNotFoundError(f"{target}: neither a model/artifact path nor a registered model name")
-    except (FileNotFoundError, ValueError) as err:
-        _console.print(f"[red]error:[/] {escape(str(err))}", soft_wrap=True)
-        raise typer.Exit(2) from None
+        backends = [b.strip() for b in backend.split(",") if b.strip()] if backend else [default_backend(fmt)]
+        for b in backends:
+            get_backend(b)  # unknown or not installed: say so now
+        precisions: list[Optional[str]] = ([p.strip() for p in precision.split(",") if p.strip()]
+                                           if precision else [None])
+        if modes != ["eager"] and backends != ["torch"]:
+            raise ValueError(f"--mode applies to the torch backend; {target} runs on {', '.join(backends)}")
+    except (FileNotFoundError, ValueError, ImportError) as err:  # ArtifactError, RuntimeConfigError too
+        console.fail(err, console.EXIT_USAGE)
     results = []
-    for m in modes:
-        for t in thread_list:
-            _console.print(f"benchmarking {target}: {m if not target.endswith('.onnx') else 'onnxruntime'}, "
-                           f"{t} thread(s), {runs} runs after {warmup} warm-up …", highlight=False)
-            try:
-                if in_process:
-                    r = benchmark(target, threads=t, size=hw, runs=runs, warmup=warmup, mode=m, provider=provider)
-                else:
-                    r = benchmark_subprocess(target, threads=t, size=hw, runs=runs, warmup=warmup, mode=m,
-                                             provider=provider)
-            except (RuntimeError, ValueError, FileNotFoundError) as err:
-                _console.print(f"[red]error:[/] {escape(str(err))}", soft_wrap=True)
-                raise typer.Exit(1) from None
-            results.append(r)
+    for b in backends:
+        for p in precisions:
+            for m in modes:
+                for t in thread_list:
+                    what = f"torch/{m}" if b == "torch" else b
+                    console.info(f"benchmarking {target}: {what}{' ' + p if p else ''}, {t} thread(s), {runs} runs "
+                                 f"after {warmup} warm-up …")
+                    kw = dict(threads=t, size=hw, runs=runs, warmup=warmup, mode=m, provider=provider, backend=b,
+                              precision=p)
+                    try:
+                        r = benchmark(target, **kw) if in_process else benchmark_subprocess(target, **kw)
+                    except (BenchError, ValueError, FileNotFoundError, ImportError) as err:
+                        console.fail(err, console.EXIT_SOME_FAILED)
+                    for note in r.notes:
+                        console.warn(note)
+                    results.append(r)
     sizes = sorted({f"{r.input_size[1]}x{r.input_size[0]}" for r in results})
     table = Table(title=f"{target}: batch 1, input {', '.join(sizes)}", title_justify="left")
     for col in ("runtime", "prec", "thr", "p50 ms", "p90 ms", "p99 ms", "fps", "MiB", "Mparam", "GMAC",
@@ -99,9 +124,14 @@ def bench_command(
                       "-" if r.macs is None else f"{r.macs / 1e9:.3f}",
                       "-" if r.gflops is None else f"{r.gflops:.1f}",
                       "-" if r.peak_rss_mb is None else f"{r.peak_rss_mb:.0f}")
-    Console(width=max(Console().width, 110)).print(table)
+    from rich.console import Console
+
+    Console(width=max(console.out.width, 110)).print(table)
     if results and results[0].rss_source:
-        _console.print(f"RSS = peak resident memory ({results[0].rss_source}) of "
-                       f"{'this process' if in_process else 'a fresh process per row'}", highlight=False)
+        console.info(f"RSS = peak resident memory ({results[0].rss_source}) of "
+                     f"{'this process' if in_process else 'a fresh process per row'}")
     if json_path is not None:
-        write_json_atomic(json_path, [r.to_dict() for r in results])
+        try:
+            write_json_atomic(json_path, [r.to_dict() for r in results])
+        except OSError as err:
+            console.fail(f"--json {json_path}: cannot write ({err.strerror or err})", console.EXIT_SOME_FAILED)

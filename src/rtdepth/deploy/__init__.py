@@ -1,10 +1,11 @@
-"""Deploy: artifacts, ONNX export (verified on real samples), one runtime for PyTorch and ONNX Runtime,
-the benchmark harness, and compression (FP16, INT8, pruning; ``compress``/``quantize``/``prune``).
+"""Deploy: artifacts, ONNX export (verified on real samples), one runtime interface over a table of backends
+(PyTorch, ONNX Runtime, OpenVINO: :mod:`rtdepth.deploy.backends`), the benchmark harness, and compression
+(FP16, INT8 for ONNX Runtime and through NNCF for OpenVINO, bf16, pruning; ``compress``/``quantize``/``prune``).
 
-Imports are lazy (PEP 562 ``__getattr__``) so that ``import rtdepth.deploy`` works without ``onnx`` or
-``onnxruntime`` installed; the error comes when a function that needs them is used. Importing this package
-registers the ``.onnx`` loader of :func:`rtdepth.engine.load_any`, so ``eval``/``predict`` accept ONNX files
-and artifact folders.
+Imports are lazy (PEP 562 ``__getattr__``) so that ``import rtdepth.deploy`` works without ``onnx``,
+``onnxruntime`` or ``openvino`` installed; the error comes when a function that needs them is used. Importing
+this package registers the ``.onnx``/``.xml`` loaders of :func:`rtdepth.engine.load_any`, so ``eval``/``predict``
+accept ONNX files, OpenVINO IRs and artifact folders.
 """
 
 from __future__ import annotations
@@ -26,12 +27,18 @@ _NAMES = {
     "verify_onnx": "export",
     "Verification": "export",
     "Runtime": "runtime",
-    "TorchRuntime": "runtime",
-    "OnnxRuntime": "runtime",
+    "TorchRuntime": "backends.pytorch",
+    "OnnxRuntime": "backends.onnxruntime",
+    "OpenVinoRuntime": "backends.openvino",
     "RuntimeConfigError": "runtime",
     "load_runtime": "runtime",
-    "available_providers": "runtime",
+    "available_providers": "backends.onnxruntime",
+    "list_backends": "backends",
+    "available_backends": "backends",
+    "select_runtime": "auto",
     "BenchResult": "bench",
+    "BenchError": "bench",
+    "build_runtime": "bench",
     "benchmark": "bench",
     "benchmark_subprocess": "bench",
     "onnx_macs": "bench",
@@ -39,7 +46,7 @@ _NAMES = {
 }
 # compression modules: their public names (``__all__``) are re-exported when they exist, except a name
 # equal to a module's (use ``rtdepth.deploy.compress.compress`` for the function)
-_OPTIONAL_MODULES = ("compress", "quantize", "prune", "sparse")
+_OPTIONAL_MODULES = ("compress", "quantize", "ov_quantize", "prune", "sparse")
 
 
 def __getattr__(name: str) -> Any:
@@ -77,6 +84,7 @@ def _register_engine_loaders() -> None:
         return load_runtime(path)
 
     register_loader(".onnx", _load)
+    register_loader(".xml", _load)  # an OpenVINO IR
     register_loader(".json", _load)  # artifact.json / model.onnx.json given directly
 
 

@@ -1,11 +1,18 @@
 """Deployment artifacts: what ``export``/``compress`` write and what :func:`rtdepth.deploy.load_runtime` reads.
 
-Three layouts are artifacts:
+Four layouts are artifacts:
 
 * an ONNX file ``NAME.onnx`` (fp32, fp16 or INT8 QDQ), optionally with a sidecar ``NAME.onnx.json``;
-* a folder artifact ``DIR/`` with ``DIR/artifact.json`` and either ``DIR/model.onnx`` (``"format": "onnx"``)
-  or a PyTorch model folder ``DIR/model/`` (``config.json`` + ``model.safetensors``, ``"format": "torch"``);
+* an OpenVINO IR ``NAME.xml`` + ``NAME.bin`` (fp32, or INT8 from NNCF), optionally with ``NAME.xml.json``;
+* a folder artifact ``DIR/`` with ``DIR/artifact.json`` and either ``DIR/model.onnx`` (``"format": "onnx"``),
+  ``DIR/model.xml`` + ``DIR/model.bin`` (``"format": "openvino"``) or a PyTorch model folder ``DIR/model/``
+  (``config.json`` + ``model.safetensors``, ``"format": "torch"``);
 * a plain PyTorch model folder (``config.json`` + ``model.safetensors``) as written by ``save_pretrained``.
+
+``precision`` is what the artifact computes in: ``fp32``, ``fp16``, ``int8`` (stored so) or ``bf16`` (an fp32
+graph that its runtime is asked to run in bfloat16, e.g. OpenVINO's ``INFERENCE_PRECISION_HINT``).
+:func:`read_artifact` is the one step that turns a path into an :class:`ArtifactInfo`; the backends
+(:mod:`rtdepth.deploy.backends`) build a runtime from that, never from the path again.
 
 The metadata (``artifact.json`` or the sidecar) is one JSON object::
 
@@ -33,10 +40,11 @@ from ..utils import write_json_atomic
 ARTIFACT_NAME = "artifact.json"
 SIDECAR_SUFFIX = ".json"  # appended to the ONNX file name: model.onnx -> model.onnx.json
 ONNX_META_PREFIX = "rtdepth."
-FORMATS = ("onnx", "torch")
-PRECISIONS = ("fp32", "fp16", "int8")
+FORMATS = ("onnx", "openvino", "torch")
+PRECISIONS = ("fp32", "fp16", "bf16", "int8")
 OUTPUT_KINDS = ("metric", "relative_inverse")
-DEFAULT_FILES = {"onnx": "model.onnx", "torch": "model"}
+DEFAULT_FILES = {"onnx": "model.onnx", "openvino": "model.xml", "torch": "model"}
+FILE_SUFFIXES = {".onnx": "onnx", ".xml": "openvino"}
 _KNOWN_KEYS = ("scheme", "source_model", "calibration", "format", "file", "input_size", "min_depth",
                "max_depth", "output_kind", "precision")
 
@@ -73,6 +81,8 @@ class ArtifactInfo:
         beside it, or the model folder's config and weights) — what "size on disk" counts."""
         if self.format == "torch":
             return [p for p in (self.file / CONFIG_NAME, self.file / WEIGHTS_NAME) if p.is_file()]
+        if self.format == "openvino":
+            return [p for p in (self.file, self.file.with_suffix(".bin")) if p.is_file()]
         out = [self.file]
         out.extend(_onnx_external_files(self.file))
         return out
@@ -198,7 +208,7 @@ def write_artifact(
 
 
 def write_sidecar(
-    onnx_path: str | os.PathLike,
+    model_path: str | os.PathLike,
     *,
     scheme: str | None = None,
     precision: str = "fp32",
@@ -211,8 +221,12 @@ def write_sidecar(
     model: Any = None,
     extra: Mapping[str, Any] | None = None,
 ) -> ArtifactInfo:
-    """Write ``NAME.onnx.json`` beside the existing ONNX file ``onnx_path`` (fields as :func:`write_artifact`)."""
-    onnx_path = Path(onnx_path)
+    """Write ``NAME.onnx.json`` (``NAME.xml.json``) beside the existing ONNX file (OpenVINO IR) ``model_path``
+    (fields as :func:`write_artifact`)."""
+    onnx_path = Path(model_path)
+    fmt_of_file = FILE_SUFFIXES.get(onnx_path.suffix.lower())
+    if fmt_of_file is None:
+        raise ArtifactError(f"{onnx_path}: a sidecar describes an .onnx or an OpenVINO .xml file")
     fields = _model_fields(model) if model is not None else {}
     input_size = input_size if input_size is not None else fields.get("input_size")
     min_depth = min_depth if min_depth is not None else fields.get("min_depth")
@@ -221,7 +235,7 @@ def write_sidecar(
     side = sidecar_path(onnx_path)
     if input_size is not None:
         input_size = tuple(int(v) for v in input_size)  # type: ignore[assignment]
-    fmt, precision, size, lo, hi, kind = _check_fields(str(side), "onnx", precision, input_size, min_depth,
+    fmt, precision, size, lo, hi, kind = _check_fields(str(side), fmt_of_file, precision, input_size, min_depth,
                                                        max_depth, output_kind)
     _check_target(str(side), fmt, onnx_path)
     meta = _metadata(scheme=scheme, source_model=source_model, calibration=calibration, fmt=fmt,
@@ -232,7 +246,7 @@ def write_sidecar(
 
 
 def sidecar_path(onnx_path: str | os.PathLike) -> Path:
-    """``model.onnx`` → ``model.onnx.json``."""
+    """``model.onnx`` → ``model.onnx.json`` (``model.xml`` → ``model.xml.json``)."""
     p = Path(onnx_path)
     return p.with_name(p.name + SIDECAR_SUFFIX)
 
@@ -241,6 +255,10 @@ def _check_target(where: str, fmt: str, target: Path) -> None:
     if fmt == "onnx":
         if not target.is_file():
             raise ArtifactError(f"{where}: ONNX file {target} does not exist (write the model before its metadata)")
+    elif fmt == "openvino":
+        if not target.is_file() or not target.with_suffix(".bin").is_file():
+            raise ArtifactError(f"{where}: OpenVINO IR {target} (+ {target.with_suffix('.bin').name}) does not "
+                                f"exist (write the model before its metadata)")
     else:
         if not (target / CONFIG_NAME).is_file() or not (target / WEIGHTS_NAME).is_file():
             raise ArtifactError(f"{where}: {target} is not a PyTorch model folder (needs {CONFIG_NAME} and "
@@ -264,18 +282,20 @@ def read_artifact(path: str | os.PathLike) -> ArtifactInfo:
         if (path / CONFIG_NAME).is_file():
             return _read_torch_folder(path)
         raise ArtifactError(f"{path}: a folder with neither {ARTIFACT_NAME} nor {CONFIG_NAME}; not an artifact")
-    if path.suffix.lower() == ".onnx":
+    if path.suffix.lower() in FILE_SUFFIXES:
+        if path.stat().st_size == 0:
+            raise ArtifactError(f"{path}: the file is empty (0 bytes), not a model")
         side = sidecar_path(path)
         if side.is_file():
             info = _read_meta(path, side)
             if info.file.resolve() != path.resolve():
-                raise ArtifactError(f"{side}: 'file' names {info.file}, not the ONNX file {path} beside it")
+                raise ArtifactError(f"{side}: 'file' names {info.file}, not the model file {path} beside it")
             return info
-        return _read_bare_onnx(path)
+        return _read_bare_onnx(path) if path.suffix.lower() == ".onnx" else _read_bare_ir(path)
     if path.suffix.lower() == ".json":
         return _read_meta(path, path)
-    raise ArtifactError(f"{path}: not an artifact (expected an .onnx file, an artifact folder, a model "
-                        f"folder, or artifact metadata .json)")
+    raise ArtifactError(f"{path}: not an artifact (expected an .onnx file, an OpenVINO .xml, an artifact folder, "
+                        f"a model folder, or artifact metadata .json)")
 
 
 def _read_meta(given: Path, meta_path: Path) -> ArtifactInfo:
@@ -341,6 +361,8 @@ def _read_bare_onnx(path: Path) -> ArtifactInfo:
         proto = onnx.load(str(path), load_external_data=False)
     except Exception as err:  # onnx raises DecodeError and friends
         raise ArtifactError(f"{path}: not a readable ONNX model ({err})") from err
+    if not proto.graph.node or not proto.graph.input:
+        raise ArtifactError(f"{path}: not an ONNX model (the file parses to an empty graph)")
     props = {p.key[len(ONNX_META_PREFIX):]: p.value for p in proto.metadata_props
              if p.key.startswith(ONNX_META_PREFIX)}
     size = None
@@ -358,6 +380,64 @@ def _read_bare_onnx(path: Path) -> ArtifactInfo:
         props.get("output_kind", "metric"))
     known = {"input_size", "min_depth", "max_depth", "output_kind", "precision", "scheme", "source_model"}
     return ArtifactInfo(path=path, format="onnx", file=path, precision=precision,
+                        scheme=props.get("scheme"), source_model=props.get("source_model"),
+                        input_size=size_t, min_depth=lo, max_depth=hi, output_kind=kind,
+                        extra={k: v for k, v in props.items() if k not in known})
+
+
+def read_ir_metadata(path: Path) -> tuple[dict[str, str], list[int] | None, set[str]]:
+    """``(rtdepth.* rt_info, the first Parameter's shape, the layer types)`` of an OpenVINO IR ``.xml``, read
+    with the standard library (no openvino import): the IR is XML with ``<layers>`` and ``<rt_info>``."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as err:
+        raise ArtifactError(f"{path}: not a readable OpenVINO IR ({err})") from err
+    if root.tag != "net" or root.find("layers") is None:
+        raise ArtifactError(f"{path}: not an OpenVINO IR (no <net><layers>)")
+    layers = root.find("layers")
+    types = {layer.get("type", "") for layer in layers}
+    shape = None
+    for layer in layers:
+        if layer.get("type") == "Parameter":
+            data = layer.find("data")
+            text = data.get("shape", "") if data is not None else ""
+            try:
+                shape = [int(v) for v in text.split(",")] if text else None
+            except ValueError:  # dynamic dimensions ("?", "1..8")
+                shape = None
+            break
+    props: dict[str, str] = {}
+    rt = root.find("rt_info")
+    if rt is not None:
+        framework = rt.find("framework")  # ONNX metadata_props carried over by the converter
+        for el in (framework if framework is not None else []):
+            if el.tag.startswith(ONNX_META_PREFIX) and el.get("value") is not None:
+                props[el.tag[len(ONNX_META_PREFIX):]] = el.get("value")
+        ours = rt.find("rtdepth")
+        for el in (ours if ours is not None else []):
+            if el.get("value") is not None:
+                props[el.tag] = el.get("value")
+    return props, shape, types
+
+
+def _read_bare_ir(path: Path) -> ArtifactInfo:
+    """An OpenVINO IR without sidecar: fields from its ``rtdepth`` rt_info and its input shape."""
+    if not path.with_suffix(".bin").is_file():
+        raise ArtifactError(f"{path}: the IR's weights {path.with_suffix('.bin').name} are missing beside it")
+    props, shape, types = read_ir_metadata(path)
+    size = json.loads(props["input_size"]) if "input_size" in props else (
+        shape[2:] if shape is not None and len(shape) == 4 else None)
+    # an NNCF-quantized IR keeps the ONNX export's "precision: fp32" in its framework rt_info: the graph decides
+    precision = "int8" if "FakeQuantize" in types else (props.get("precision") or "fp32")
+    fmt, precision, size_t, lo, hi, kind = _check_fields(
+        str(path), "openvino", precision, size,
+        float(props["min_depth"]) if "min_depth" in props else None,
+        float(props["max_depth"]) if "max_depth" in props else None,
+        props.get("output_kind", "metric"))
+    known = {"input_size", "min_depth", "max_depth", "output_kind", "precision", "scheme", "source_model"}
+    return ArtifactInfo(path=path, format="openvino", file=path, precision=precision,
                         scheme=props.get("scheme"), source_model=props.get("source_model"),
                         input_size=size_t, min_depth=lo, max_depth=hi, output_kind=kind,
                         extra={k: v for k, v in props.items() if k not in known})

@@ -21,16 +21,19 @@ deployment's peak only when ``fresh_process`` is true.
 
 JSON schema (``BenchResult.to_dict()``, ``"schema": "rtdepth.bench/1"``)::
 
-    schema, model (what was loaded), name (runtime: torch/jit, onnxruntime/CPUExecutionProvider),
-    backend ("torch"|"onnxruntime"), mode (PyTorch mode or null), provider (ONNX Runtime provider or null),
-    precision ("fp32"|"fp16"|"int8"|"bf16"), threads, input_size [H, W], batch (1), runs, warmup,
+    schema, model (what was loaded), name (runtime: torch/jit, onnxruntime/CPUExecutionProvider, openvino/CPU),
+    backend ("torch"|"onnxruntime"|"openvino"), mode (PyTorch mode or null), provider (ONNX Runtime provider,
+    OpenVINO device, or null), device ("cpu"|"cuda"|OpenVINO device),
+    precision ("fp32"|"fp16"|"int8"|"bf16": what ran), requested_precision (what was asked, null: the
+    artifact's), notes [why they differ], threads, input_size [H, W], batch (1), runs, warmup,
     p50_ms, p90_ms, p99_ms, mean_ms, min_ms, max_ms, std_ms, fps,
     cpu_p50_ms (median CPU time of this process per call, all threads: on a shared machine the time the
     work itself took, without waiting for a core),
     size_bytes (files loaded; null for an in-memory model), files [paths],
-    params, params_source ("torch"|"onnx_graph"), macs, macs_source ("torch"|"onnx_graph"), gflops,
+    params, params_source ("torch"|"onnx_graph"|"ir_graph"), macs, macs_source (the same), gflops,
     peak_rss_mb, baseline_rss_mb, rss_source ("VmHWM"|"ru_maxrss"), fresh_process (bool),
-    load_s (building the runtime, incl. tracing/compiling), host {cpu, cores, python, torch, onnxruntime},
+    load_s (building the runtime, incl. tracing/compiling/exporting), host {cpu, cores, isa (the CPU's
+    AVX-512 / AMX / bf16 flags), python, torch, onnxruntime, openvino},
     timestamp (ISO 8601, UTC)
 """
 
@@ -55,6 +58,10 @@ import numpy as np
 import torch
 
 SCHEMA = "rtdepth.bench/1"
+
+
+class BenchError(RuntimeError):
+    """A benchmark could not run (bad target or option, or its subprocess failed); the message is one line."""
 
 
 @dataclass
@@ -92,6 +99,9 @@ class BenchResult:
     fresh_process: bool
     load_s: float
     cpu_p50_ms: float | None = None
+    device: str = "cpu"
+    requested_precision: str | None = None
+    notes: list[str] = field(default_factory=list)
     batch: int = 1
     host: dict[str, Any] = field(default_factory=dict)
     timestamp: str = ""
@@ -163,14 +173,29 @@ def host_info() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    try:
-        import onnxruntime as ort
+    versions: dict[str, str | None] = {}
+    for lib in ("onnxruntime", "openvino"):
+        try:
+            versions[lib] = __import__(lib).__version__
+        except ImportError:
+            versions[lib] = None
+    return {"cpu": cpu, "cores": os.cpu_count(), "isa": cpu_isa(), "python": platform.python_version(),
+            "torch": torch.__version__, **versions}
 
-        ort_version = ort.__version__
-    except ImportError:
-        ort_version = None
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__,
-            "onnxruntime": ort_version}
+
+ISA_FLAGS = ("avx2", "avx512f", "avx512_vnni", "avx512_bf16", "avx512_fp16", "amx_tile", "amx_bf16", "amx_int8")
+
+
+def cpu_isa() -> list[str]:
+    """The vector / matrix extensions of this CPU that decide int8 and bf16 speed (from /proc/cpuinfo)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                return [f for f in ISA_FLAGS if f in flags]
+    except OSError:
+        pass
+    return []
 
 
 # --- MACs of an ONNX graph ----------------------------------------------------------------------------------
@@ -290,54 +315,94 @@ def gemm_roof(threads: int | None = None, n: int = 2048, runs: int = 10, dtype: 
 
 # --- the benchmark ------------------------------------------------------------------------------------------
 def _resolve_target(target: Any) -> Any:
-    """A path, a registered model name (built with its default configuration), a model or a runtime."""
-    if isinstance(target, (str, os.PathLike)) and not Path(target).exists():
-        from ..models import create_model, list_models
+    """A path (resolved once into an ``ArtifactInfo``), a registered model name (built with its default
+    configuration), a model or a runtime."""
+    if isinstance(target, (str, os.PathLike)):
+        if not Path(target).exists():
+            from ..models import create_model, list_models
 
-        if str(target) in list_models():
-            return create_model(str(target))
-        raise FileNotFoundError(f"{target}: neither a model/artifact path nor a registered model name")
+            if str(target) in list_models():
+                return create_model(str(target))
+            raise FileNotFoundError(f"{target}: neither a model/artifact path nor a registered model name")
+        from .artifact import read_artifact
+
+        return read_artifact(target)
     return target
+
+
+def build_runtime(target: Any, *, threads: int | None = 1, size: tuple[int, int] | None = None,
+                  mode: str = "eager", provider: str | None = None, backend: str | None = None,
+                  precision: str | None = None) -> Any:
+    """The :class:`~rtdepth.deploy.runtime.Runtime` that :func:`benchmark` measures: ``target`` resolved once
+    (:func:`_resolve_target`), built by its backend. ``size`` re-sizes a PyTorch model (an ONNX graph or IR
+    has a static size: re-export it)."""
+    from .artifact import ArtifactInfo
+    from .backends import default_backend, get_backend
+    from .runtime import Runtime, load_runtime
+
+    source = _resolve_target(target)
+    if isinstance(source, Runtime):
+        if threads is not None and source.threads != threads:
+            raise ValueError(f"{source.name}: the runtime was built with {source.threads} threads, not {threads}")
+        return source
+    fmt = source.format if isinstance(source, ArtifactInfo) else "torch"
+    name = backend or default_backend(fmt)
+    if size is not None and name == "torch":
+        return get_backend("torch").build(source, threads=threads, device=provider, precision=precision,
+                                          mode=mode, input_size=tuple(size))
+    rt = load_runtime(source, threads=threads, provider=provider, mode=mode, backend=name, precision=precision)
+    if size is not None and tuple(size) != rt.input_size:
+        raise ValueError(f"{getattr(source, 'path', target)}: the {fmt} graph's input is static at "
+                         f"{rt.input_size[1]}x{rt.input_size[0]}; re-export it with --size {size[1]}x{size[0]} "
+                         f"to benchmark that size")
+    return rt
 
 
 def benchmark(path_or_model: Any, threads: int | None = 1, size: tuple[int, int] | None = None,
               runs: int = 100, warmup: int = 10, mode: str = "eager", provider: str | None = None,
-              fresh_process: bool = False) -> BenchResult:
+              fresh_process: bool = False, *, backend: str | None = None,
+              precision: str | None = None) -> BenchResult:
     """Benchmark ``path_or_model`` (a model/artifact path, a registered model name, a ``DepthModel`` or a
     :class:`~rtdepth.deploy.runtime.Runtime`) in this process at batch 1.
 
-    ``size = (H, W)`` benchmarks a PyTorch model at another input size (an ONNX graph has a static size:
-    re-export it). ``mode``: the PyTorch mode (:data:`rtdepth.deploy.runtime.TORCH_MODES`); ``provider``: the
-    ONNX Runtime execution provider. ``fresh_process`` only labels the result (set by the subprocess worker).
+    ``backend`` (``torch``, ``onnxruntime``, ``openvino``; ``None``: the artifact's own) and ``precision``
+    choose the runtime (:func:`rtdepth.deploy.load_runtime`); ``size = (H, W)`` benchmarks a PyTorch model at
+    another input size. ``mode``: the PyTorch mode; ``provider``: the device or ONNX Runtime execution
+    provider. ``fresh_process`` only labels the result (set by the subprocess worker).
     """
-    from ..models import count_macs, count_parameters
-    from .runtime import Runtime, TorchRuntime, load_runtime
-
     if runs < 1 or warmup < 0:
         raise ValueError(f"need runs >= 1 and warmup >= 0, got runs={runs}, warmup={warmup}")
     baseline = current_rss_mb()
-    target = _resolve_target(path_or_model)
-    label = str(target) if isinstance(target, (str, os.PathLike)) else getattr(target, "model_name",
-                                                                               type(target).__name__)
+    label = str(path_or_model) if isinstance(path_or_model, (str, os.PathLike)) else getattr(
+        path_or_model, "model_name", type(path_or_model).__name__)
     t0 = time.perf_counter()
-    if isinstance(target, Runtime):
-        rt = target
-        if threads is not None and rt.threads != threads:
-            raise ValueError(f"{rt.name}: the runtime was built with {rt.threads} threads, not {threads}")
-    elif size is not None and not _is_onnx(target):
-        model = target if isinstance(target, torch.nn.Module) else None
-        if model is None:
-            from .artifact import read_artifact
-            from .runtime import load_torch_model
-
-            model = load_torch_model(read_artifact(target).file)
-        rt = TorchRuntime(model, mode=mode, threads=threads, input_size=size)
-    else:
-        rt = load_runtime(target, threads=threads, provider=provider, mode=mode)
-    if size is not None and tuple(size) != rt.input_size:
-        raise ValueError(f"{label}: the ONNX graph's input is static at {rt.input_size[1]}x{rt.input_size[0]}; "
-                         f"re-export it with --size {size[1]}x{size[0]} to benchmark that size")
+    rt = build_runtime(path_or_model, threads=threads, size=size, mode=mode, provider=provider, backend=backend,
+                       precision=precision)
     load_s = time.perf_counter() - t0
+    times, cpu = time_runtime(rt, runs, warmup)
+    stats = latency_stats(times)
+    peak, source = peak_rss_mb()
+    g = rt.graph_stats()
+    files = [str(p) for p in rt.files()]
+    size_bytes = sum(Path(p).stat().st_size for p in files) if files else None
+    return BenchResult(
+        model=label, name=rt.name, backend=rt.backend, mode=getattr(rt, "mode", None) if rt.backend == "torch"
+        else None, provider=getattr(rt, "provider", None) or (rt.device if rt.backend == "openvino" else None),
+        precision=rt.precision, threads=rt.threads, input_size=tuple(rt.input_size), runs=runs, warmup=warmup,
+        **stats, size_bytes=size_bytes, files=files, params=g["params"], params_source=g["params_source"],
+        macs=g["macs"], macs_source=g["macs_source"],
+        gflops=2.0 * g["macs"] / (stats["p50_ms"] * 1e6) if g["macs"] else None,
+        cpu_p50_ms=float(np.median(cpu)), device=str(getattr(rt, "device", "cpu")),
+        requested_precision=precision, notes=list(getattr(rt, "notes", [])),
+        peak_rss_mb=peak, baseline_rss_mb=baseline, rss_source=source, fresh_process=fresh_process,
+        load_s=load_s, host=host_info(),
+        timestamp=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    )
+
+
+def time_runtime(rt: Any, runs: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(wall ms, process CPU ms)`` per call of ``rt.forward`` on one fixed rendered-noise input at its native
+    size, after ``warmup`` untimed calls."""
     gen = torch.Generator().manual_seed(0)
     x = torch.rand(1, 3, *rt.input_size, generator=gen)
     for _ in range(warmup):
@@ -350,46 +415,17 @@ def benchmark(path_or_model: Any, threads: int | None = 1, size: tuple[int, int]
         rt.forward(x)
         times[i] = (time.perf_counter_ns() - t) / 1e6
         cpu[i] = (time.process_time_ns() - c) / 1e6
-    stats = latency_stats(times)
-    peak, source = peak_rss_mb()
-
-    if rt.backend == "torch":
-        params, params_source = count_parameters(rt.model), "torch"
-        macs, macs_source = count_macs(rt.model, rt.input_size), "torch"
-        mode_name, prov = rt.mode, None
-        precision = "bf16" if rt.mode in ("bf16", "jit_bf16") else rt.precision
-    else:
-        params, params_source = onnx_params(rt.path), "onnx_graph"
-        macs, macs_source = onnx_macs(rt.path), "onnx_graph"
-        mode_name, prov, precision = None, rt.provider, rt.precision
-    files = [str(p) for p in rt.files()]
-    size_bytes = sum(Path(p).stat().st_size for p in files) if files else None
-    return BenchResult(
-        model=label, name=rt.name, backend=rt.backend, mode=mode_name, provider=prov, precision=precision,
-        threads=rt.threads, input_size=tuple(rt.input_size), runs=runs, warmup=warmup, **stats,
-        size_bytes=size_bytes, files=files, params=params, params_source=params_source, macs=macs,
-        macs_source=macs_source, gflops=2.0 * macs / (stats["p50_ms"] * 1e6) if macs else None,
-        cpu_p50_ms=float(np.median(cpu)),
-        peak_rss_mb=peak, baseline_rss_mb=baseline, rss_source=source, fresh_process=fresh_process,
-        load_s=load_s, host=host_info(),
-        timestamp=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-    )
-
-
-def _is_onnx(target: Any) -> bool:
-    if not isinstance(target, (str, os.PathLike)):
-        return False
-    from .artifact import read_artifact
-
-    return read_artifact(target).format == "onnx"
+    return times, cpu
 
 
 def benchmark_subprocess(path_or_model: Any, threads: int = 1, size: tuple[int, int] | None = None,
                          runs: int = 100, warmup: int = 10, mode: str = "eager", provider: str | None = None,
-                         timeout: float | None = None) -> BenchResult:
+                         timeout: float | None = None, *, backend: str | None = None,
+                         precision: str | None = None) -> BenchResult:
     """:func:`benchmark` in a fresh ``python -m rtdepth.deploy.bench`` process with ``threads`` threads
     (``OMP_NUM_THREADS``/``MKL_NUM_THREADS`` set too); an in-memory model is saved to a temporary folder.
-    The result's ``peak_rss_mb`` is then that process's high-water mark."""
+    The result's ``peak_rss_mb`` is then that process's high-water mark. A failure raises :class:`BenchError`
+    with the worker's one-line reason (an unexpected crash: the last line of its traceback)."""
     with tempfile.TemporaryDirectory(prefix="rtdepth-bench-") as tmp:
         target = path_or_model
         if isinstance(target, torch.nn.Module):
@@ -401,15 +437,26 @@ def benchmark_subprocess(path_or_model: Any, threads: int = 1, size: tuple[int, 
             cmd += ["--size", f"{size[1]}x{size[0]}"]
         if provider is not None:
             cmd += ["--provider", provider]
+        if backend is not None:
+            cmd += ["--backend", backend]
+        if precision is not None:
+            cmd += ["--precision", precision]
         env = dict(os.environ)
         for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
             env[var] = str(threads)
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
-        if proc.returncode != 0 or not out.is_file():
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-5:]
-            raise RuntimeError(f"benchmark of {target} ({mode}, {threads} threads) failed in its subprocess "
-                               f"(exit {proc.returncode}): " + " | ".join(tail))
-        return BenchResult.from_dict(json.loads(out.read_text()))
+        try:
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise BenchError(f"benchmark of {target}: no result after {timeout:g} s") from None
+        data = json.loads(out.read_text()) if out.is_file() else None
+        if proc.returncode != 0 or data is None or "error" in data:
+            if data is not None and "error" in data:
+                reason = data["error"]
+            else:  # a crash: the exception line of the traceback, not the whole of it
+                lines = [ln for ln in (proc.stderr or proc.stdout or "").strip().splitlines() if ln.strip()]
+                reason = lines[-1] if lines else f"exit status {proc.returncode}"
+            raise BenchError(f"{target}: {reason}")
+        return BenchResult.from_dict(data)
 
 
 def _main(argv: list[str] | None = None) -> int:
@@ -423,11 +470,22 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=int, default=10)
     p.add_argument("--mode", default="eager")
     p.add_argument("--provider", default=None)
+    p.add_argument("--backend", default=None)
+    p.add_argument("--precision", default=None)
     p.add_argument("--size", default=None)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
-    res = benchmark(a.target, threads=a.threads, size=parse_size(a.size) if a.size else None, runs=a.runs,
-                    warmup=a.warmup, mode=a.mode, provider=a.provider, fresh_process=True)
+    try:
+        res = benchmark(a.target, threads=a.threads, size=parse_size(a.size) if a.size else None, runs=a.runs,
+                        warmup=a.warmup, mode=a.mode, provider=a.provider, fresh_process=True, backend=a.backend,
+                        precision=a.precision)
+    except (ValueError, FileNotFoundError, ImportError, OSError) as err:  # ArtifactError, RuntimeConfigError too
+        write_json_atomic(a.out, {"error": " ".join(str(err).split())})
+        return 2
+    except Exception as err:  # noqa: BLE001 - a model that loads but fails to run: one line to the parent
+        msg = " ".join(str(err).split())[:500]
+        write_json_atomic(a.out, {"error": f"{type(err).__name__}: {msg}"})
+        return 1
     write_json_atomic(a.out, res.to_dict())
     return 0
 

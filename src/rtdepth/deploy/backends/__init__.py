@@ -1,0 +1,109 @@
+"""The table of runtime backends: each turns an :class:`~rtdepth.deploy.artifact.ArtifactInfo` (or an in-memory
+``DepthModel``) into a :class:`~rtdepth.deploy.runtime.Runtime`.
+
+=============  ====================================  ===================================  =========================
+backend        runs (artifact formats)               precisions                           devices
+=============  ====================================  ===================================  =========================
+``torch``      PyTorch folder, ``DepthModel``        fp32, bf16 (autocast); fp16 on CUDA  ``cpu``, ``cuda``
+``onnxruntime``ONNX; a PyTorch folder (exported)     the ONNX file's (fp32, fp16, int8)   ``cpu``, ``cuda``,
+                                                                                          ``tensorrt`` (providers)
+``openvino``   IR, ONNX; a PyTorch folder (exported) fp32, bf16 (precision hint), the     ``CPU``, ``GPU``
+                                                     graph's int8 (NNCF)
+=============  ====================================  ===================================  =========================
+
+A backend is one module of this package with
+
+* ``NAME`` (the backend's name), ``FORMATS`` (artifact formats it runs directly), ``PRECISIONS``;
+* ``is_available() -> bool`` (its library imports);
+* ``build(source, *, threads, device, precision, mode, **options) -> Runtime`` where ``source`` is an
+  ``ArtifactInfo`` or a ``DepthModel``; it raises :class:`~rtdepth.deploy.runtime.RuntimeConfigError` naming
+  what it cannot honour (a precision, a device, a format).
+
+Adding a backend is adding a module and one line to :data:`BACKENDS` (or :func:`register_backend`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import tempfile
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+#: backend name -> module (relative to this package, or absolute for a plug-in)
+BACKENDS: dict[str, str] = {"torch": ".pytorch", "onnxruntime": ".onnxruntime", "openvino": ".openvino"}
+#: the backend that runs each artifact format when none is asked for
+DEFAULT_FOR_FORMAT = {"torch": "torch", "onnx": "onnxruntime", "openvino": "openvino"}
+#: what ``pip install`` brings each backend's library
+EXTRAS = {"torch": None, "onnxruntime": "rtdepth[onnx]", "openvino": "rtdepth[openvino]"}
+
+
+def register_backend(name: str, module: str) -> None:
+    """Add (or replace) backend ``name`` implemented by the importable ``module``."""
+    BACKENDS[name] = module
+
+
+def list_backends() -> list[str]:
+    """Every registered backend, installed or not."""
+    return list(BACKENDS)
+
+
+def _module(name: str) -> ModuleType:
+    from ..runtime import RuntimeConfigError
+
+    if name not in BACKENDS:
+        raise RuntimeConfigError(f"unknown backend {name!r}; choose one of {list(BACKENDS)}")
+    mod = BACKENDS[name]
+    return importlib.import_module(mod, __name__) if mod.startswith(".") else importlib.import_module(mod)
+
+
+def get_backend(name: str) -> ModuleType:
+    """The module of backend ``name``; a backend whose library is not installed raises
+    :class:`~rtdepth.deploy.runtime.RuntimeConfigError` saying what to install."""
+    from ..runtime import RuntimeConfigError
+
+    module = _module(name)
+    if not module.is_available():
+        extra = EXTRAS.get(name)
+        raise RuntimeConfigError(f"backend {name!r} is not installed here" +
+                                 (f" (pip install '{extra}')" if extra else ""))
+    return module
+
+
+def available_backends() -> list[str]:
+    """The registered backends whose library imports here, in :data:`BACKENDS` order."""
+    return [n for n in BACKENDS if _module(n).is_available()]
+
+
+def default_backend(fmt: str) -> str:
+    """The backend that runs artifact format ``fmt`` by default."""
+    return DEFAULT_FOR_FORMAT[fmt]
+
+
+def onnx_source(source: Any, where: str) -> tuple[Path, tempfile.TemporaryDirectory | None, Any]:
+    """``(ONNX file, temporary folder holding it or None, the PyTorch model or None)`` for a backend that runs
+    ONNX: an ONNX artifact as is; a PyTorch folder or ``DepthModel`` exported (and verified against PyTorch) into
+    a temporary folder that the caller keeps alive as long as the runtime."""
+    from ..artifact import ArtifactInfo
+    from ..runtime import RuntimeConfigError, load_torch_model
+
+    if isinstance(source, ArtifactInfo) and source.format == "onnx":
+        return source.file, None, None
+    if isinstance(source, ArtifactInfo) and source.format != "torch":
+        raise RuntimeConfigError(f"{source.path}: {where} cannot run a {source.format!r} artifact")
+    from ..export import export_onnx
+
+    model = load_torch_model(source.file) if isinstance(source, ArtifactInfo) else source
+    tmp = tempfile.TemporaryDirectory(prefix="rtdepth-export-")
+    path = Path(tmp.name) / "model.onnx"
+    try:
+        export_onnx(model, path, num_samples=1,
+                    source_model=str(source.path) if isinstance(source, ArtifactInfo) else None)
+    except Exception:
+        tmp.cleanup()
+        raise
+    return path, tmp, model
+
+
+__all__ = ["BACKENDS", "DEFAULT_FOR_FORMAT", "available_backends", "default_backend", "get_backend",
+           "list_backends", "onnx_source", "register_backend"]
