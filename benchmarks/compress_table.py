@@ -120,38 +120,16 @@ def measure_latency(paths: dict[str, str], threads: int, rounds: int, warmup: in
 def _profile_worker(paths: dict[str, str], runs: int) -> dict:
     """ONNX Runtime's per-node profiler (1 thread) per artifact, summed by operator type (convolutions split
     into depthwise and dense), and a 1024³ GEMM in fp32 (MatMul) vs u8×s8 (MatMulInteger)."""
-    import collections
-
     import numpy as np
-    import onnx
     import onnxruntime as ort
     from onnx import TensorProto, helper, numpy_helper
 
+    from rtdepth.deploy.bench import ort_op_profile
+
     out: dict = {"ops": {}}
     for label, path in paths.items():
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = 1
-        so.enable_profiling = True
-        so.log_severity_level = 3
-        opt = Path(path).with_suffix(".optimized.onnx")
-        so.optimized_model_filepath = str(opt)
-        sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
-        inp = sess.get_inputs()[0]
-        x = np.random.rand(*inp.shape).astype(np.float32)
-        for _ in range(runs):
-            sess.run(None, {inp.name: x})
-        events = json.loads(Path(sess.end_profiling()).read_text())
-        graph = onnx.load(str(opt)).graph
-        groups = {n.name: next((a.i for a in n.attribute if a.name == "group"), 1) for n in graph.node}
-        opt.unlink()
-        agg: dict[str, float] = collections.Counter()
-        for e in events:
-            if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
-                op, name = e["args"]["op_name"], e["name"][:-len("_kernel_time")]
-                if "Conv" in op and op != "ConvTranspose":
-                    op += " depthwise" if groups.get(name, 1) > 1 else " dense"
-                agg[op] += e["dur"] / runs / 1000.0
-        out["ops"][label] = dict(sorted(agg.items(), key=lambda kv: -kv[1]))
+        prof = ort_op_profile(path, threads=1, runs=runs, warmup=0, split_conv=True)
+        out["ops"][label] = {op: ms for op, ms, _ in prof["ops"]}
     n = 1024
     rng = np.random.default_rng(0)
     gemm = {}

@@ -24,8 +24,8 @@ How it measures (see ``rtdepth.deploy.bench`` for the harness):
   Runtime's own per-node profiler, one thread.
 
 The tables replace the text between ``<!-- deploy:begin -->`` and ``<!-- deploy:end -->`` in ``--out``;
-everything else in that file is kept, and so is the hand-written "What limits SPEED" part of the section
-unless ``--analysis FILE`` replaces it. Raw results go to ``--json`` (if given).
+everything else in that file is kept. The "What limits SPEED" findings are generated from the results
+(:func:`generated_analysis`), so the prose always agrees with the tables. Raw results go to ``--json``.
 """
 
 from __future__ import annotations
@@ -248,22 +248,9 @@ for e in prof.key_averages():
 rows.sort(key=lambda r: -r[1])
 out["torch"] = {{"mode": {best_mode!r}, "total_ms": sum(r[1] for r in rows), "ops": rows[:12]}}
 if {('onnx_fp32' in info['targets'])!r}:
-    import onnxruntime as ort, tempfile, os
-    so = ort.SessionOptions(); so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    so.intra_op_num_threads = {threads}; so.inter_op_num_threads = 1; so.enable_profiling = True
-    so.profile_file_prefix = os.path.join(tempfile.mkdtemp(), "ort")
-    s = ort.InferenceSession({info['targets'].get('onnx_fp32')!r}, so, providers=["CPUExecutionProvider"])
-    xn = x.numpy()
-    for _ in range(10): s.run(None, {{"image": xn}})
-    for _ in range({runs}): s.run(None, {{"image": xn}})
-    ev = json.load(open(s.end_profiling()))
-    agg = collections.defaultdict(float); cnt = collections.Counter()
-    for e in ev:
-        if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
-            op = e["args"].get("op_name"); agg[op] += e["dur"]; cnt[op] += 1
-    n = {runs} + 10
-    rows = sorted(((k, v / n / 1000.0, cnt[k] // n) for k, v in agg.items()), key=lambda r: -r[1])
-    out["onnxruntime"] = {{"total_ms": sum(r[1] for r in rows), "ops": rows[:12]}}
+    from rtdepth.deploy.bench import ort_op_profile
+    prof = ort_op_profile({info['targets'].get('onnx_fp32')!r}, threads={threads}, runs={runs})
+    out["onnxruntime"] = {{"total_ms": prof["total_ms"], "ops": prof["ops"][:12]}}
 print(json.dumps(out))
 """
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
@@ -415,8 +402,9 @@ def render(results: dict[str, Any]) -> str:
               for t, lat in m["latency"].items() for k, e in lat.get("errors", {}).items()]
     if notes:
         L += ["", "### Not measured", ""] + notes
-    if results.get("analysis"):
-        L += ["", ANALYSIS_HEAD, "", results["analysis"]]
+    analysis = generated_analysis(results)
+    if analysis:
+        L += ["", ANALYSIS_HEAD, "", *analysis]
     L += ["", END]
     return "\n".join(L)
 
@@ -424,18 +412,48 @@ def render(results: dict[str, Any]) -> str:
 ANALYSIS_HEAD = "### What limits SPEED"
 
 
-def previous_analysis(path: Path) -> str | None:
-    """The hand-written 'What limits SPEED' text of the section already in ``path`` (kept by a re-run
-    without ``--analysis``)."""
-    if not path.is_file():
-        return None
-    text = path.read_text()
-    if BEGIN not in text or END not in text:
-        return None
-    section = text.split(BEGIN, 1)[1].split(END, 1)[0]
-    if ANALYSIS_HEAD not in section:
-        return None
-    return section.split(ANALYSIS_HEAD, 1)[1].strip() or None
+def generated_analysis(results: dict[str, Any]) -> list[str]:
+    """The "What limits SPEED" findings, every number computed from ``results`` (so the prose cannot disagree
+    with the tables above it)."""
+    sp = results["models"].get("speed")
+    if not sp:
+        return []
+    out: list[str] = []
+    macs = sp["info"].get("macs")
+    for t in results["meta"]["threads"]:
+        lat = sp["latency"].get(str(t), {})
+        c = lat.get("configs", {})
+        ort32, ort8 = c.get("onnx_fp32"), c.get("onnx_int8")
+        bm, bd = best_of(c, TORCH_FP32_MODES)
+        parts = []
+        if ort32 and bd:
+            parts.append(f"ONNX Runtime fp32 {ort32['p50_ms']:.1f} ms is {bd['p50_ms'] / ort32['p50_ms']:.1f}x "
+                         f"faster than the best PyTorch fp32 path ({bm}, {bd['p50_ms']:.1f} ms)")
+        if ort32 and ort8:
+            parts.append(f"ORT INT8 {ort8['p50_ms']:.1f} ms is {ort32['p50_ms'] / ort8['p50_ms']:.2f}x ORT fp32")
+        if ort32 and macs and lat.get("roof_before"):
+            roof = (lat["roof_before"] + lat["roof_after"]) / 2
+            g = 2 * macs / (ort32["p50_ms"] * 1e6)
+            parts.append(f"ORT fp32 achieves {g:.0f} GFLOP/s, {100 * g / roof:.0f} % of the fp32 GEMM roof "
+                         f"({roof:.0f} GFLOP/s): at the roof it would take {2 * macs / roof / 1e6:.1f} ms")
+        if parts:
+            out.append(f"- **{t} thread(s)**: " + "; ".join(parts) + ".")
+    prof = sp.get("profile", {}).get("onnxruntime")
+    if prof and prof.get("ops"):
+        conv = sum(ms for op, ms, _ in prof["ops"] if "Conv" in op)
+        tconv = sum(ms for op, ms, _ in prof["ops"] if op == "ConvTranspose")
+        out.append(f"- **Where ONNX Runtime's time goes** (profile above, 1 thread): convolutions "
+                   f"{conv:.1f} of {prof['total_ms']:.1f} ms ({100 * conv / prof['total_ms']:.0f} %), of which "
+                   f"the transposed convolutions {tconv:.1f} ms; everything else (layout reorders, concatenation, "
+                   f"resize, pooling) {prof['total_ms'] - conv:.1f} ms.")
+    tp = sp.get("profile", {}).get("torch")
+    if tp and tp.get("ops"):
+        top = tp["ops"][0]
+        out.append(f"- **PyTorch `{tp['mode']}`**: its largest operator is `{top[0]}` ({top[1]:.1f} of "
+                   f"{tp['total_ms']:.1f} ms per call, {top[2]} calls).")
+    out.append("- The OpenVINO runtimes (bf16, NNCF INT8) are measured in the next section "
+               "(`benchmarks/deploy_runtimes.py`).")
+    return out
 
 
 def write_section(path: Path, section: str) -> None:
@@ -481,10 +499,8 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "docs" / "BENCHMARKS.md"))
     ap.add_argument("--json", default=None, help="also write the raw results here (written after each model, "
                                                  "so an interrupted run keeps what it measured)")
-    ap.add_argument("--analysis", default=None, help="a markdown file of conclusions to include under "
-                                                     "'What limits SPEED'")
     ap.add_argument("--from-json", default=None, help="re-render --out from a results JSON of an earlier run "
-                                                      "(e.g. to add --analysis) without measuring")
+                                                      "without measuring")
     ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -492,10 +508,7 @@ def main() -> None:
         return
     if args.from_json:
         results = json.loads(Path(args.from_json).read_text())
-        if args.analysis:
-            results["analysis"] = Path(args.analysis).read_text().strip()
-        elif not results.get("analysis"):
-            results["analysis"] = previous_analysis(Path(args.out))
+        results.pop("analysis", None)  # findings are generated from the results now
         write_section(Path(args.out), render(results))
         print(f"wrote {args.out}", file=sys.stderr)
         return
@@ -573,13 +586,6 @@ def main() -> None:
     results["meta"]["load_end"] = load_end
     # before anything of ours ran: a 1-minute load above 0.5 means other work shared the cores
     results["meta"]["shared"] = load_start == "n/a" or float(load_start.split()[0]) > 0.5
-    if args.analysis:
-        results["analysis"] = Path(args.analysis).read_text().strip()
-    else:
-        old = previous_analysis(Path(args.out))
-        if old:  # the conclusions of an earlier run, kept until rewritten (they quote that run's numbers)
-            note = "*(Written for an earlier run; update it for the numbers above.)*\n\n"
-            results["analysis"] = old if old.startswith("*(Written") else note + old
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     write_section(Path(args.out), render(results))

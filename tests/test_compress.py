@@ -20,7 +20,8 @@ from torch import nn
 
 from rtdepth.deploy.compress import (CompressReport, Finetune, SchemeError, Step, compress, format_scheme,
                                      parse_scheme)
-from rtdepth.deploy.prune import (FinetuneSpec, apply_masks, channel_plan, finetune_model, load_pruned_model,
+from rtdepth.deploy.finetune import finetune_model
+from rtdepth.deploy.prune import (apply_masks, channel_plan, load_pruned_model,
                                   load_sparse_model, magnitude_masks, magnitude_prune, prunable_weights,
                                   save_pruned_model, sparsity_schedule, structured_prune)
 from rtdepth.deploy.quantize import head_nodes, load_onnx, run_onnx, weight_quant_axes
@@ -201,7 +202,7 @@ def test_magnitude_prune_keeps_mask_fixed_during_finetuning(tiny_model, tiny_dat
     model = create_model("speed", input_size=SIZE, width=0.5)
     model.load_state_dict(tiny_model[0].state_dict())
     before = {k: v.detach().clone() for k, v in prunable_weights(model).items()}
-    spec = FinetuneSpec(dataset=tiny_data[1], steps=4, lr=1e-3, batch_size=4)
+    spec = Finetune(data=tiny_data[1], steps=4, lr=1e-3, batch_size=4)
     res = magnitude_prune(model, 0.2, steps=2, finetune=spec)
     assert res.finetune_steps == 4 and len(res.losses) == 4 and all(math.isfinite(v) for v in res.losses)
     assert res.schedule == pytest.approx([0.2 * (1 - 0.5 ** 3), 0.2])
@@ -220,7 +221,7 @@ def test_finetune_loop_leaves_masked_weights_zero(tiny_model, tiny_data):
     weights = prunable_weights(model)
     masks = magnitude_masks(weights, 0.5, "layer")
     apply_masks(weights, masks)
-    losses = finetune_model(model, FinetuneSpec(dataset=tiny_data[1], steps=3, lr=1e-2), 3, masks=masks,
+    losses = finetune_model(model, Finetune(data=tiny_data[1], steps=3, lr=1e-2), 3, masks=masks,
                             weights=weights)
     assert len(losses) == 3
     for k, w in weights.items():
@@ -319,7 +320,7 @@ def test_structured_prune_round_to_aligns_group_channels(tiny_model):
 def test_structured_prune_with_refine_plugin_and_finetuning(tiny_data):
     torch.manual_seed(0)
     model = create_model("speed", input_size=SIZE, width=0.25, refine=["simam"]).eval()
-    spec = FinetuneSpec(dataset=tiny_data[1], steps=2, lr=1e-4)
+    spec = Finetune(data=tiny_data[1], steps=2, lr=1e-4)
     res = structured_prune(model, 0.25, steps=2, finetune=spec)
     assert res.finetune_steps == 2 and res.params_after < res.params_before
     alpha = model.pre_head.alpha

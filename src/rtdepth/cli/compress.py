@@ -21,12 +21,14 @@ def _mb(n: Optional[int]) -> str:
 @app.command("compress")
 def compress_command(
     model: str = typer.Argument(..., help="model folder (save_pretrained) or training run folder"),
-    scheme: str = typer.Option(..., "--scheme", help="fp32 | fp16 | int8[:percentile|minmax|entropy] | prune:R | "
-                                                     "sprune:R, joined by '+', e.g. prune:0.1+fp16"),
+    scheme: str = typer.Option(..., "--scheme", help="fp32 | fp16 | int8[:percentile|minmax|entropy] | "
+                                                     "ov_int8[:mixed|performance] | ov_bf16 | prune:R | sprune:R, "
+                                                     "joined by '+', e.g. prune:0.1+fp16"),
     out: Path = typer.Option(..., "--out", help="artifact folder to write"),
     calib: Optional[str] = typer.Option(None, "--calib", help="INT8 calibration data KIND:ROOT "
                                                               "(default: a rendered synthetic set)"),
-    calib_split: Optional[str] = typer.Option(None, "--calib-split", help="split of --calib (default: all)"),
+    calib_split: Optional[str] = typer.Option(None, "--calib-split", help="split of --calib ('' or default: the "
+                                                                          "whole dataset, as eval --split '')"),
     calib_samples: int = typer.Option(32, "--calib-samples", min=1, help="calibration images"),
     finetune_data: Optional[str] = typer.Option(None, "--finetune-data", help="fine-tune between pruning "
                                                                               "steps on KIND:ROOT"),
@@ -38,7 +40,7 @@ def compress_command(
     eval_data: Optional[str] = typer.Option(None, "--eval", help="REL measured on KIND:ROOT (default: a freshly "
                                                                  "rendered synthetic test set)"),
     eval_split: Optional[str] = typer.Option(None, "--eval-split", help="split of --eval (default: all)"),
-    fmt: Optional[str] = typer.Option(None, "--format", help="onnx (default) | torch"),
+    fmt: Optional[str] = typer.Option(None, "--format", help="onnx (default) | openvino (default of ov_*) | torch"),
     prune_scope: str = typer.Option("layer", "--prune-scope", help="magnitude ranking per layer | global"),
     prune_steps: Optional[int] = typer.Option(None, "--prune-steps", min=1, help="gradual pruning steps"),
     exclude: str = typer.Option("head", "--int8-exclude", help="INT8 nodes kept float: head | none | "
@@ -92,7 +94,12 @@ def compress_command(
     if report.calibration is not None:
         c = report.calibration
         table.add_row("calibration", "", f"{c['method']}, {c['samples']} images of {c['data']}")
+    rt = report.steps.get("runtime", {})
+    if rt:
+        table.add_row("measured on", "", f"{rt.get('name')} ({rt.get('precision')})")
     Console().print(table)
+    for note in rt.get("notes", []):
+        _console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
     _console.print(f"artifact → {out} ({report.seconds:.1f} s)")
     if json_path is not None:
         write_json_atomic(json_path, report.to_dict())

@@ -51,11 +51,15 @@ def eval_command(
     num_workers: int = typer.Option(0, "--num-workers", min=0, help="DataLoader worker processes"),
     min_depth: Optional[float] = typer.Option(None, "--min-depth", help="override the protocol's range"),
     max_depth: Optional[float] = typer.Option(None, "--max-depth"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
+                                                                  "fastest installed within 1 % of fp32, named)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment."""
     from ..data.readers import load_dataset, parse_data_spec
-    from ..engine import evaluate, load_any
+    from ..deploy.auto import open_model
+    from ..engine import evaluate
     from ..engine.evaluate import ALIGNS, PROTOCOLS
     from ..utils import write_json_atomic
 
@@ -66,7 +70,9 @@ def eval_command(
         _console.print(f"[red]error:[/] --align must be one of median, lstsq, scale_shift, got {align!r}")
         raise typer.Exit(2)
     try:
-        net = load_any(model)
+        net, runtime_note = open_model(model, backend, precision)
+        if runtime_note:
+            _console.print(runtime_note, soft_wrap=True, markup=False, highlight=False)
         kind, root = parse_data_spec(data)
         dataset = load_dataset(kind, root, split=split or None)
         result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,

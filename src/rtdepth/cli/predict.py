@@ -28,14 +28,20 @@ def predict_command(
     batch_size: int = typer.Option(4, "--batch-size", min=1),
     overwrite: bool = typer.Option(False, "--overwrite", help="recompute outputs that already exist"),
     ply_stride: int = typer.Option(1, "--ply-stride", min=1, help="keep every k-th pixel in point clouds"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
+                                                                  "fastest installed within 1 % of fp32, named)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json."""
-    from ..engine import load_any, make_camera, predict_paths
+    from ..deploy.auto import open_model
+    from ..engine import make_camera, predict_paths
 
     try:
         camera = make_camera(fx, fy, cx, cy, fov)
-        net = load_any(model)
+        net, runtime_note = open_model(model, backend, precision)
+        if runtime_note:
+            _console.print(runtime_note, soft_wrap=True, markup=False, highlight=False)
         result = predict_paths(net, inputs, out, save=save, colormap=colormap, camera=camera,
                                batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress)
     except (FileNotFoundError, ValueError) as err:

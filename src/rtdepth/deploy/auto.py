@@ -153,10 +153,37 @@ def select_runtime(path_or_model: Any, *, backend: str = "auto", precision: str 
             tmp.cleanup()
 
 
+def open_model(model: Any, backend: str | None = None, precision: str | None = None,
+               threads: int | None = None, device: str | None = None) -> tuple[Any, str | None]:
+    """What ``predict``/``eval`` run: ``(model or runtime, a sentence naming the runtime or None)``.
+
+    ``backend`` ``None`` keeps :func:`rtdepth.engine.load_any` (a PyTorch folder runs eager, an ONNX file on ONNX
+    Runtime); a named backend or ``"auto"`` goes through :func:`select_runtime`, with an artifact path resolved
+    once (a training run folder, a hub id or a registered name is loaded by ``load_any`` first)."""
+    from pathlib import Path
+
+    from ..engine import load_any
+    from .artifact import ArtifactError, read_artifact
+
+    if backend is None:
+        if precision is not None:
+            raise ValueError("--precision needs --backend (torch, onnxruntime, openvino or auto)")
+        return load_any(model), None
+    source: Any = None
+    if isinstance(model, (str, Path)) and Path(model).exists():
+        try:
+            source = read_artifact(model)
+        except ArtifactError:
+            source = None  # a run folder and the like: load_any knows them
+    if source is None:
+        source = load_any(model)
+    return select_runtime(source, backend=backend, precision=precision, threads=threads, device=device)
+
+
 def _input_size(info: Any) -> tuple[int, int]:
     if info.input_size is None:
         raise ValueError(f"{info.path}: the artifact does not record its input size")
     return tuple(info.input_size)
 
 
-__all__ = ["DEFAULT_TOLERANCE", "select_runtime"]
+__all__ = ["DEFAULT_TOLERANCE", "open_model", "select_runtime"]

@@ -294,6 +294,57 @@ def onnx_params(model: Any) -> int:
     return total
 
 
+# --- ONNX Runtime's operator profile ------------------------------------------------------------------------
+def ort_op_profile(path: str | os.PathLike, threads: int = 1, runs: int = 30, warmup: int = 10,
+                   split_conv: bool = False) -> dict[str, Any]:
+    """Where an ONNX model's time goes in ONNX Runtime (CPU provider, ``ORT_ENABLE_ALL``): the per-node kernel
+    times of ORT's own profiler, summed by operator type over ``warmup + runs`` calls and divided by them.
+
+    Returns ``{"total_ms", "calls", "ops": [[op type, ms per call, nodes per call], …]}`` (slowest first).
+    ``split_conv`` names convolutions ``Conv depthwise`` / ``Conv dense`` (``FusedConv`` too) by their
+    ``group`` attribute in the optimised graph. One parser for every benchmark script."""
+    import collections
+
+    import onnx
+    import onnxruntime as ort
+
+    with tempfile.TemporaryDirectory(prefix="rtdepth-prof-") as tmp:
+        so = ort.SessionOptions()
+        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        so.intra_op_num_threads = int(threads)
+        so.inter_op_num_threads = 1
+        so.log_severity_level = 3
+        so.enable_profiling = True
+        so.profile_file_prefix = str(Path(tmp) / "ort")
+        opt = Path(tmp) / "optimized.onnx"
+        if split_conv:
+            so.optimized_model_filepath = str(opt)
+        sess = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        inp = sess.get_inputs()[0]
+        shape = [d if isinstance(d, int) else 1 for d in inp.shape]
+        dtype = np.float16 if inp.type == "tensor(float16)" else np.float32
+        x = np.random.default_rng(0).random(shape).astype(dtype)
+        calls = int(warmup) + int(runs)
+        for _ in range(calls):
+            sess.run(None, {inp.name: x})
+        events = json.loads(Path(sess.end_profiling()).read_text())
+        groups: dict[str, int] = {}
+        if split_conv:
+            graph = onnx.load(str(opt)).graph
+            groups = {n.name: next((a.i for a in n.attribute if a.name == "group"), 1) for n in graph.node}
+    ms: dict[str, float] = collections.defaultdict(float)
+    nodes: collections.Counter = collections.Counter()
+    for e in events:
+        if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
+            op, name = e["args"]["op_name"], e["name"][:-len("_kernel_time")]
+            if split_conv and "Conv" in op and op != "ConvTranspose":
+                op += " depthwise" if groups.get(name, 1) > 1 else " dense"
+            ms[op] += e["dur"] / calls / 1000.0
+            nodes[op] += 1
+    rows = sorted(([op, v, nodes[op] // calls] for op, v in ms.items()), key=lambda r: -r[1])
+    return {"total_ms": float(sum(ms.values())), "calls": calls, "ops": rows}
+
+
 # --- the GEMM roof ------------------------------------------------------------------------------------------
 def gemm_roof(threads: int | None = None, n: int = 2048, runs: int = 10, dtype: torch.dtype = torch.float32
               ) -> float:

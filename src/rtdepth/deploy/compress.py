@@ -7,19 +7,30 @@ A scheme is steps joined by ``+``, applied left to right (:func:`parse_scheme`):
 ``fp16``       half-precision weights (ONNX, or PyTorch safetensors with ``format="torch"``)
 ``int8[:M]``   ONNX Runtime static INT8 (QDQ, per-channel weights), calibrated with method M = percentile
                (default), minmax or entropy on real samples (:mod:`rtdepth.deploy.quantize`)
+``ov_int8[:P]``OpenVINO INT8 through NNCF post-training quantization (preset P = mixed, default, or
+               performance), calibrated on real samples (:mod:`rtdepth.deploy.ov_quantize`); an IR artifact
+``ov_bf16``    an OpenVINO IR run in bfloat16 (``INFERENCE_PRECISION_HINT``; fp32 where the CPU lacks bf16)
 ``prune:R``    the RMS paper's magnitude pruning to sparsity R ∈ (0, 1), gradual, optional fine-tuning
 ``sprune:R``   structured channel pruning of the fraction R of the channels (torch-pruning)
 =============  ==============================================================================================
 
 Pruning steps act on the PyTorch model, so they come first; then at most one precision step (``fp32``,
-``fp16`` or ``int8``); each kind appears once. The artifact is a folder (:mod:`rtdepth.deploy.artifact`):
-``artifact.json`` + ``model.onnx`` (default) or ``model/`` (a PyTorch model folder, ``format="torch"``, not for
-``int8`` or ``sprune``); schemes with ``prune`` add ``weights.sparse.safetensors`` (the pruned weights stored as
+``fp16``, ``int8``, ``ov_int8`` or ``ov_bf16``); each kind appears once. The artifact is a folder
+(:mod:`rtdepth.deploy.artifact`): ``artifact.json`` + ``model.onnx`` (default), ``model.xml`` + ``model.bin``
+(``format="openvino"``, the format of the ``ov_*`` schemes; ``fp32`` can be written so too) or ``model/`` (a
+PyTorch model folder, ``format="torch"``, not for ``int8`` or ``sprune``); schemes with ``prune`` add ``weights.sparse.safetensors`` (the pruned weights stored as
 bit mask + non-zeros, :mod:`rtdepth.deploy.sparse`: the true compressed size; rebuild the model with
 :func:`rtdepth.deploy.prune.load_sparse_model`); schemes with ``sprune`` add ``pruned_torch/`` (the pruned
 PyTorch model with its channel plan, :func:`rtdepth.deploy.prune.load_pruned_model`). ``artifact.json``
 records the scheme, source model, calibration set and the report: REL (abs_rel) before and after on the
 evaluation set, sizes, parameters, MACs, sparsity, and what each step did.
+
+:func:`compress` runs named steps, each a function a reader (or a test) can take alone:
+:func:`plan_compression` (validate the scheme against the options) → :func:`open_sets` (evaluation set and
+fine-tuning data) → :func:`measure_model` (REL before) → :func:`apply_model_steps` (pruning, with
+fine-tuning) → :func:`write_pruned_forms` (sparse / channel-plan files) → :func:`write_precision` (export,
+then fp16 / INT8 / OpenVINO) → :func:`measure_artifact` (REL after, as :func:`~rtdepth.deploy.load_runtime`
+runs it) → ``artifact.json``.
 """
 
 from __future__ import annotations
@@ -36,13 +47,18 @@ from typing import Any, Sequence
 
 import torch
 
+from ..metrics import DEPTH_KEYS
 from ..models import count_macs, count_parameters
 from ..models.base import DepthModel
+from .finetune import Finetune, open_data
 
-STEP_KINDS = ("fp32", "fp16", "int8", "prune", "sprune")
+STEP_KINDS = ("fp32", "fp16", "int8", "ov_int8", "ov_bf16", "prune", "sprune")
 MODEL_STEPS = ("prune", "sprune")
-PRECISION_STEPS = ("fp32", "fp16", "int8")
-FORMATS = ("onnx", "torch")
+PRECISION_STEPS = ("fp32", "fp16", "int8", "ov_int8", "ov_bf16")
+OPENVINO_STEPS = ("ov_int8", "ov_bf16")
+#: the artifact precision each precision step writes
+STEP_PRECISION = {"fp32": "fp32", "fp16": "fp16", "int8": "int8", "ov_int8": "int8", "ov_bf16": "bf16"}
+FORMATS = ("onnx", "openvino", "torch")
 SPARSE_NAME = "weights.sparse.safetensors"
 PRUNED_TORCH_NAME = "pruned_torch"
 CALIB_SEED, EVAL_SEED = 2000, 1000  # synthetic scenes disjoint from the training sets (seed 0)
@@ -91,6 +107,7 @@ def parse_scheme(text: str) -> list[Step]:
     ratio, an argument where none is allowed, a repeated step, two precision steps, or a pruning step after a
     precision step.
     """
+    from .ov_quantize import PRESETS
     from .quantize import CALIBRATION_METHODS
 
     if not isinstance(text, str):
@@ -107,7 +124,7 @@ def parse_scheme(text: str) -> list[Step]:
         name, arg = name.strip(), arg.strip()
         if name not in STEP_KINDS:
             raise SchemeError(f"scheme {scheme!r}: unknown step {part!r}; steps are fp32, fp16, int8[:minmax|"
-                              f"entropy|percentile], prune:R and sprune:R")
+                              f"entropy|percentile], ov_int8[:mixed|performance], ov_bf16, prune:R and sprune:R")
         if name in MODEL_STEPS:
             if not sep or not arg:
                 raise SchemeError(f"scheme {scheme!r}: step {part!r} needs a ratio, e.g. {name}:0.1")
@@ -116,6 +133,11 @@ def parse_scheme(text: str) -> list[Step]:
             if sep and arg not in CALIBRATION_METHODS:
                 raise SchemeError(f"scheme {scheme!r}: step {part!r}: calibration method must be one of "
                                   f"{list(CALIBRATION_METHODS)}, got {arg!r}")
+            step = Step(name, method=arg if sep else None)
+        elif name == "ov_int8":
+            if sep and arg not in PRESETS:
+                raise SchemeError(f"scheme {scheme!r}: step {part!r}: NNCF preset must be one of {list(PRESETS)}, "
+                                  f"got {arg!r}")
             step = Step(name, method=arg if sep else None)
         else:
             if sep:
@@ -139,41 +161,7 @@ def format_scheme(steps: Sequence[Step]) -> str:
 
 
 # --- data ---------------------------------------------------------------------------------------------------
-@dataclass
-class Finetune:
-    """Fine-tuning between pruning steps: ``epochs`` passes over ``data`` (a ``"KIND:ROOT"`` spec or a dataset
-    of contract samples; ``split`` for a spec) with Adam at ``lr``, batch ``batch_size``, loss ``loss``."""
-
-    data: Any
-    epochs: float = 1.0
-    lr: float = 1e-4
-    batch_size: int = 4
-    loss: str = "sig"
-    split: str | None = None
-
-    def __post_init__(self) -> None:
-        if not self.epochs >= 0:
-            raise ValueError(f"fine-tuning epochs must be >= 0, got {self.epochs}")
-
-
-def _open_data(data: Any, split: str | None, what: str) -> tuple[Any, str]:
-    """``(dataset, description)`` from a ``"KIND:ROOT"`` spec or a dataset."""
-    if isinstance(data, (str, os.PathLike)):
-        from ..data.readers import load_dataset, parse_data_spec
-
-        kind, root = parse_data_spec(str(data))
-        try:
-            ds = load_dataset(kind, root, split=split)
-        except (FileNotFoundError, ValueError, KeyError) as err:
-            raise ValueError(f"{what} data {data!r}: {err}") from err
-        desc = f"{kind}:{root}" + (f" [{split}]" if split else "")
-    else:
-        if not hasattr(data, "__len__") or not hasattr(data, "__getitem__"):
-            raise TypeError(f"{what} data must be a 'KIND:ROOT' spec or a dataset, got {type(data).__name__}")
-        ds, desc = data, f"{type(data).__name__} ({len(data)} samples)"
-    if len(ds) == 0:
-        raise ValueError(f"{what} data {desc}: the dataset is empty")
-    return ds, desc
+_open_data = open_data  # the one opener of "KIND:ROOT" specs for evaluation, calibration and fine-tuning data
 
 
 def _scene_for(model: DepthModel) -> str:
@@ -252,14 +240,16 @@ class CompressReport:
 
 
 # --- helpers ------------------------------------------------------------------------------------------------
-_METRIC_KEYS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "silog", "mae", "d1", "d2", "d3")
-
-
-def _evaluate(model: Any, dataset: Any, progress: bool, what: str) -> dict[str, float]:
+def measure_model(model: Any, dataset: Any, progress: bool = False, what: str = "eval") -> dict[str, float]:
+    """The depth metrics (:data:`rtdepth.metrics.DEPTH_KEYS`) of ``model`` (or a runtime) on ``dataset``,
+    protocol ``none``."""
     from ..engine import evaluate
 
     res = evaluate(model, dataset, protocol="none", batch_size=4, progress=progress, description=what)
-    return {k: float(res[k]) for k in _METRIC_KEYS if k in res}
+    return {k: float(res[k]) for k in DEPTH_KEYS if k in res}
+
+
+_evaluate = measure_model
 
 
 @torch.no_grad()
@@ -307,14 +297,10 @@ def _load_source(model_or_path: Any) -> tuple[DepthModel, str | None, int]:
     return net.float().eval(), str(path), size
 
 
-def _default_steps(kind: str, finetune: Any) -> int:
-    return DEFAULT_PRUNE_STEPS[kind] if finetune is not None and finetune.steps > 0 else 1
-
-
 def _prepare_out(out: Path, overwrite: bool) -> None:
     from .artifact import ARTIFACT_NAME
 
-    owned = [ARTIFACT_NAME, "model.onnx", "model", SPARSE_NAME, PRUNED_TORCH_NAME]
+    owned = [ARTIFACT_NAME, "model.onnx", "model.xml", "model.bin", "model", SPARSE_NAME, PRUNED_TORCH_NAME]
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out}: exists and is not a folder")
     if out.is_dir() and any(out.iterdir()):
@@ -329,45 +315,228 @@ def _prepare_out(out: Path, overwrite: bool) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
 
-def _write_onnx(model: DepthModel, file: Path, step: Step, scheme: str, source: str | None, eval_set: Any,
-                details: dict[str, Any], *, calib: Any, calib_split: str | None, calib_samples: int,
-                exclude: str | Sequence[str], activation_type: str) -> dict[str, Any] | None:
-    """Export ``model`` (verified on evaluation images), apply the precision ``step`` and write ``file`` with
-    the ``rtdepth.*`` metadata; returns the calibration record (INT8) or ``None``."""
+# --- the steps of compress ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CompressOptions:
+    """How :func:`compress` applies a scheme (every field has the default the command line uses).
+
+    ``format``: ``"onnx"`` (default), ``"openvino"`` (default of the ``ov_*`` schemes) or ``"torch"``.
+    ``calib_samples`` calibration images, evenly spaced over the calibration data, of split ``calib_split``
+    (``None``/``""``: the whole dataset, the rule of ``eval --split ''``); ``eval_split`` likewise.
+    ``prune_scope``: ``"layer"`` or ``"global"`` magnitude ranking; ``prune_steps``: gradual steps (default with
+    fine-tuning :data:`DEFAULT_PRUNE_STEPS`, without 1). ``exclude``: INT8 nodes kept in float (``"head"``,
+    ``"none"`` or node names); ``activation_type``: ONNX Runtime INT8 activations ``"quint8"`` or
+    ``"qint8"``; ``importance``: structured-pruning importance (``"balanced"``/``"magnitude"``); ``round_to``:
+    structured pruning keeps channel counts that are multiples of this (default 16, the floats of an AVX-512
+    register, which ONNX Runtime's NCHWc kernels block by; ``None`` prunes exactly ``R``; docs/BENCHMARKS.md
+    compares both).
+    """
+
+    format: str | None = None
+    calib_samples: int = 32
+    calib_split: str | None = None
+    eval_split: str | None = None
+    prune_scope: str = "layer"
+    prune_steps: int | None = None
+    exclude: str | Sequence[str] = "head"
+    activation_type: str = "quint8"
+    importance: str = "balanced"
+    round_to: int | None = 16
+
+
+@dataclass
+class CompressPlan:
+    """A validated scheme: its steps, canonical text, artifact format and precision step."""
+
+    steps: list[Step]
+    text: str
+    format: str
+    precision_step: Step
+    options: CompressOptions
+
+    @property
+    def kinds(self) -> dict[str, Step]:
+        return {s.kind: s for s in self.steps}
+
+    @property
+    def precision(self) -> str:
+        """The artifact's precision (``fp32``, ``fp16``, ``int8``, ``bf16``)."""
+        return STEP_PRECISION[self.precision_step.kind]
+
+
+def plan_compression(scheme: str | Sequence[Step], options: CompressOptions) -> CompressPlan:
+    """Step 1: parse ``scheme`` and check it against ``options`` (format, pruning steps, calibration count)."""
+    steps = parse_scheme(scheme) if isinstance(scheme, str) else list(scheme)
+    if not steps or not all(isinstance(s, Step) for s in steps):
+        raise SchemeError(f"scheme must be a string or a non-empty list of Step, got {scheme!r}")
+    text = format_scheme(steps)
+    kinds = {s.kind for s in steps}
+    openvino = bool(kinds & set(OPENVINO_STEPS))
+    fmt = options.format or ("openvino" if openvino else "onnx")
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {list(FORMATS)}, got {fmt!r}")
+    if openvino and fmt != "openvino":
+        raise ValueError(f"scheme {text!r}: writes an OpenVINO IR; format {fmt!r} is not possible")
+    if fmt == "openvino" and kinds & {"fp16", "int8"}:
+        raise ValueError(f"scheme {text!r}: format 'openvino' takes fp32, ov_int8 or ov_bf16 (fp16 and int8 are "
+                         f"ONNX Runtime schemes; OpenVINO runs those ONNX artifacts too)")
+    if fmt == "torch" and "int8" in kinds:
+        raise ValueError(f"scheme {text!r}: format 'torch' is not possible (INT8 runs in ONNX Runtime)")
+    if fmt == "torch" and "sprune" in kinds:
+        raise ValueError(f"scheme {text!r}: format 'torch' is not possible (a channel-pruned model no longer fits "
+                         f"its registry config; its PyTorch form is written to {PRUNED_TORCH_NAME}/ beside the ONNX "
+                         f"artifact)")
+    ps = options.prune_steps
+    if ps is not None and (int(ps) != ps or ps < 1):
+        raise ValueError(f"prune_steps must be a positive integer, got {ps!r}")
+    if options.calib_samples < 1:
+        raise ValueError(f"calib_samples must be >= 1, got {options.calib_samples}")
+    precision_step = next((s for s in steps if s.kind in PRECISION_STEPS), Step("fp32"))
+    return CompressPlan(steps=steps, text=text, format=fmt, precision_step=precision_step, options=options)
+
+
+def open_sets(model: DepthModel, plan: CompressPlan, eval_data: Any, finetune: Any
+              ) -> tuple[Any, str, Finetune | None]:
+    """Step 2: ``(evaluation set, its description, the fine-tuning record or None)``. ``eval_data`` ``None``
+    renders a fresh synthetic test set; ``finetune`` is a :class:`~rtdepth.deploy.finetune.Finetune`, or data
+    for one epoch, and applies only to schemes that prune."""
+    if eval_data is None:
+        eval_set, eval_desc = render_synthetic(model, EVAL_SEED)
+    else:
+        eval_set, eval_desc = open_data(eval_data, plan.options.eval_split, "evaluation")
+    ft = None
+    if finetune is not None and any(s.kind in MODEL_STEPS for s in plan.steps):
+        ft = finetune if isinstance(finetune, Finetune) else Finetune(data=finetune)
+        ft.open()  # a bad spec fails here, before any work
+    return eval_set, eval_desc, ft
+
+
+def _default_steps(kind: str, finetune: Finetune | None) -> int:
+    return DEFAULT_PRUNE_STEPS[kind] if finetune is not None and finetune.total_steps() > 0 else 1
+
+
+def apply_model_steps(model: DepthModel, plan: CompressPlan, finetune: Finetune | None,
+                      progress: bool = False) -> tuple[dict[str, Any], Any]:
+    """Step 3: the pruning steps, in place, with fine-tuning between their gradual steps;
+    ``(what each did, the magnitude-pruning result or None)``."""
+    from . import prune as P
+
+    o = plan.options
+    details: dict[str, Any] = {}
+    if finetune is not None:
+        details["finetune"] = finetune.describe()
+    prune_result = None
+    for step in plan.steps:
+        if step.kind == "sprune":
+            res = P.structured_prune(model, step.ratio, steps=o.prune_steps or _default_steps("sprune", finetune),
+                                     finetune=finetune, importance=o.importance, round_to=o.round_to,
+                                     progress=progress)
+            details["sprune"] = res.to_dict()
+        elif step.kind == "prune":
+            prune_result = P.magnitude_prune(model, step.ratio, scope=o.prune_scope,
+                                             steps=o.prune_steps or _default_steps("prune", finetune),
+                                             finetune=finetune, progress=progress)
+            details["prune"] = prune_result.to_dict()
+    model.eval()
+    return details, prune_result
+
+
+def write_pruned_forms(model: DepthModel, plan: CompressPlan, out: Path, prune_result: Any,
+                       details: dict[str, Any]) -> int | None:
+    """Step 4: the channel-pruned PyTorch folder (``sprune``) and the sparse weights file (``prune``); returns
+    the sparse file's size in bytes (or ``None``)."""
+    from . import prune as P
+
+    if "sprune" in plan.kinds:
+        P.save_pruned_model(model, out / PRUNED_TORCH_NAME)
+    if prune_result is None:
+        return None
+    info = P.save_sparse_model(model, out / SPARSE_NAME,
+                               dtype=torch.float16 if plan.precision == "fp16" else None)
+    details["sparse_file"] = {"file": SPARSE_NAME, **info}
+    return int(info["file_bytes"])
+
+
+def _calibration_set(model: DepthModel, calib: Any, split: str | None, samples: int) -> tuple[Any, list[str], str]:
+    from .quantize import calibration_images
+
+    if calib is None:
+        cal_set, cal_desc = render_synthetic(model, CALIB_SEED)
+    else:
+        cal_set, cal_desc = open_data(calib, split, "calibration")
+    images, names = calibration_images(cal_set, tuple(model.input_size), samples)
+    return images, names, cal_desc
+
+
+def write_precision(model: DepthModel, plan: CompressPlan, out: Path, source: str | None, eval_set: Any,
+                    details: dict[str, Any], calib: Any = None) -> tuple[Path, dict[str, Any] | None]:
+    """Step 5: write the model file of the artifact — the PyTorch folder, or the ONNX export (verified on
+    evaluation images) with the precision step applied (fp16, ONNX Runtime INT8), or the OpenVINO IR (fp32,
+    bf16, NNCF INT8) — with the ``rtdepth.*`` metadata; ``(file, calibration record or None)``."""
     from .artifact import onnx_metadata
     from .export import export_onnx
-    from .quantize import (DEFAULT_METHOD, calibration_images, convert_fp16, load_onnx, quantize_int8, save_onnx,
-                           set_metadata)
+    from .quantize import DEFAULT_METHOD, convert_fp16, load_onnx, quantize_int8, save_onnx, set_metadata
 
+    step, o = plan.precision_step, plan.options
+    if plan.format == "torch":
+        file = out / "model"
+        (copy.deepcopy(model).half() if plan.precision == "fp16" else model).save_pretrained(file)
+        return file, None
     calibration = None
+    meta = onnx_metadata(model, source_model=source, precision=plan.precision, scheme=plan.text)
     verify_imgs = [eval_set[i]["image"] for i in range(min(4, len(eval_set)))]
     with tempfile.TemporaryDirectory(prefix="rtdepth-compress-") as tmp:
         fp32 = Path(tmp) / "fp32.onnx"
         exp = export_onnx(model, fp32, verify=True, samples=verify_imgs, source_model=source)
         details["export"] = {"exporter": exp.exporter, "opset": exp.opset, "fp32_bytes": exp.size_bytes,
                              "max_rel_error": exp.verification.max_rel if exp.verification else None}
+        if step.kind in ("int8", "ov_int8"):
+            images, names, cal_desc = _calibration_set(model, calib, o.calib_split, o.calib_samples)
+            calibration = {"data": cal_desc, "samples": len(names),
+                           "names": names[:8] + (["…"] if len(names) > 8 else [])}
+        if plan.format == "openvino":
+            from .ov_quantize import quantize_ov_int8, read_ov_model, save_ir, set_rt_metadata
+
+            file = out / "model.xml"
+            if step.kind == "ov_int8":
+                q = quantize_ov_int8(fp32, file, images, exclude=o.exclude, preset=step.method or "mixed")
+                calibration.update({"method": f"nncf ptq ({q.preset})", "ops_excluded": q.excluded,
+                                    "fake_quantize": q.fake_quantize})
+                details["ov_int8"] = {"fake_quantize": q.fake_quantize, "excluded": len(q.excluded)}
+            else:
+                save_ir(read_ov_model(fp32), file)  # fp32 weights; bf16 is the runtime's precision hint
+            ir = read_ov_model(file)
+            set_rt_metadata(ir, meta)
+            save_ir(ir, file)
+            return file, calibration
+        file = out / "model.onnx"
         if step.kind == "fp16":
             convert_fp16(fp32, file)
         elif step.kind == "int8":
-            if calib is None:
-                cal_set, cal_desc = render_synthetic(model, CALIB_SEED)
-            else:
-                cal_set, cal_desc = _open_data(calib, calib_split, "calibration")
-            images, names = calibration_images(cal_set, tuple(model.input_size), calib_samples)
             method = step.method or DEFAULT_METHOD
-            q = quantize_int8(fp32, file, images, method=method, activation_type=activation_type, exclude=exclude)
-            calibration = {"data": cal_desc, "samples": len(names), "method": method,
-                           "activation_type": q.activation_type, "weight_type": q.weight_type,
-                           "per_channel": q.per_channel, "nodes_excluded": q.nodes_excluded,
-                           "names": names[:8] + (["…"] if len(names) > 8 else [])}
+            q = quantize_int8(fp32, file, images, method=method, activation_type=o.activation_type,
+                              exclude=o.exclude)
+            calibration.update({"method": method, "activation_type": q.activation_type,
+                                "weight_type": q.weight_type, "per_channel": q.per_channel,
+                                "nodes_excluded": q.nodes_excluded})
             details["int8"] = {"ops_after": q.ops_after}
         else:
             shutil.copyfile(fp32, file)
     proto = load_onnx(file)
-    precision = "fp32" if step.kind == "fp32" else step.kind
-    set_metadata(proto, onnx_metadata(model, source_model=source, precision=precision, scheme=scheme))
+    set_metadata(proto, meta)
     save_onnx(proto, file)
-    return calibration
+    return file, calibration
+
+
+def measure_artifact(file: Path, original: DepthModel, eval_set: Any, progress: bool = False
+                     ) -> tuple[dict[str, float], float, Any]:
+    """Step 6: ``(metrics, deviation from the original model, the runtime)`` of the written artifact, run as
+    :func:`~rtdepth.deploy.load_runtime` runs it (its own backend and precision)."""
+    from .runtime import load_runtime
+
+    runtime = load_runtime(file)
+    metrics = measure_model(runtime, eval_set, progress, "eval (after)")
+    return metrics, _deviation(original, runtime, eval_set), runtime
 
 
 # --- compress -----------------------------------------------------------------------------------------------
@@ -379,149 +548,82 @@ def compress(
     finetune: Finetune | Any = None,
     eval_data: Any = None,
     *,
-    format: str | None = None,
-    calib_samples: int = 32,
-    calib_split: str | None = None,
-    eval_split: str | None = None,
-    prune_scope: str = "layer",
-    prune_steps: int | None = None,
-    exclude: str | Sequence[str] = "head",
-    activation_type: str = "quint8",
-    importance: str = "balanced",
-    round_to: int | None = 16,
+    options: CompressOptions | None = None,
     overwrite: bool = False,
     progress: bool = False,
+    **option_values: Any,
 ) -> CompressReport:
     """Compress ``model_or_path`` (a ``DepthModel``, model folder or run folder) by ``scheme`` into the artifact
-    folder ``out`` and measure REL before and after.
+    folder ``out`` and measure REL before and after (the steps are in the module docstring).
 
-    ``calib``: INT8 calibration data (``"KIND:ROOT"`` or a dataset; ``None`` renders a synthetic set);
-    ``calib_samples`` images are used, evenly spaced over it. ``finetune``: a :class:`Finetune` (or data, for
-    one epoch) to fine-tune between pruning steps. ``eval_data``: where REL is measured (``None`` renders a
-    fresh synthetic test set). ``format``: ``"onnx"`` (default) or ``"torch"``. ``prune_scope``: ``"layer"``
-    or ``"global"`` magnitude ranking; ``prune_steps``: gradual steps (default with fine-tuning 10 for prune,
-    5 for sprune; without, 1).
-    ``exclude``: INT8 nodes kept in float (``"head"``, ``"none"`` or node names); ``activation_type``:
-    ``"quint8"`` or ``"qint8"``; ``importance``: structured-pruning importance (``"balanced"``/``"magnitude"``);
-    ``round_to``: structured pruning keeps channel counts that are multiples of this (default 16, the floats in
-    an AVX-512 register, which ONNX Runtime's NCHWc kernels block by: SPEED ``sprune:0.3`` at 192×256 runs in
-    12.4 ms with it and 14.7 ms without, the unpruned model 13.8 ms; ``None`` prunes exactly ``R``).
+    ``calib``: INT8 calibration data (``"KIND:ROOT"`` or a dataset; ``None`` renders a synthetic set).
+    ``finetune``: a :class:`~rtdepth.deploy.finetune.Finetune` (or data, for one epoch) to fine-tune between
+    pruning steps. ``eval_data``: where REL is measured (``None`` renders a fresh synthetic test set).
+    ``options`` (:class:`CompressOptions`), or its fields as keywords (``format="torch"``, ``calib_samples=16``…).
     """
-    from . import prune as P
-    from .artifact import write_artifact
+    from dataclasses import fields, replace
 
     t0 = time.perf_counter()
-    steps = parse_scheme(scheme) if isinstance(scheme, str) else list(scheme)
-    if not steps or not all(isinstance(s, Step) for s in steps):
-        raise SchemeError(f"scheme must be a string or a non-empty list of Step, got {scheme!r}")
-    text = format_scheme(steps)
-    kinds = {s.kind: s for s in steps}
-    fmt = format or "onnx"
-    if fmt not in FORMATS:
-        raise ValueError(f"format must be one of {list(FORMATS)}, got {fmt!r}")
-    if fmt == "torch" and "int8" in kinds:
-        raise ValueError(f"scheme {text!r}: format 'torch' is not possible (INT8 runs in ONNX Runtime)")
-    if fmt == "torch" and "sprune" in kinds:
-        raise ValueError(f"scheme {text!r}: format 'torch' is not possible (a channel-pruned model no longer fits "
-                         f"its registry config; its PyTorch form is written to {PRUNED_TORCH_NAME}/ beside the ONNX "
-                         f"artifact)")
-    if prune_steps is not None and (int(prune_steps) != prune_steps or prune_steps < 1):
-        raise ValueError(f"prune_steps must be a positive integer, got {prune_steps!r}")
-    if calib_samples < 1:
-        raise ValueError(f"calib_samples must be >= 1, got {calib_samples}")
+    names = {f.name for f in fields(CompressOptions)}
+    unknown = sorted(set(option_values) - names)
+    if unknown:
+        raise TypeError(f"compress() got unknown option(s) {unknown}; options are {sorted(names)}")
+    opts = replace(options or CompressOptions(), **option_values)
+    plan = plan_compression(scheme, opts)
     out = Path(out)
 
     model, source, size_before = _load_source(model_or_path)
     _prepare_out(out, overwrite)
+    eval_set, eval_desc, ft = open_sets(model, plan, eval_data, finetune)
 
-    # --- data: evaluation, fine-tuning, calibration --------------------------------------------------------
-    if eval_data is None:
-        eval_set, eval_desc = render_synthetic(model, EVAL_SEED)
-    else:
-        eval_set, eval_desc = _open_data(eval_data, eval_split, "evaluation")
-    ft_spec = None
-    if finetune is not None and any(s.kind in MODEL_STEPS for s in steps):
-        ft = finetune if isinstance(finetune, Finetune) else Finetune(data=finetune)
-        ft_set, ft_desc = _open_data(ft.data, ft.split, "fine-tuning")
-        n_steps = math.ceil(ft.epochs * len(ft_set) / min(ft.batch_size, len(ft_set)))
-        ft_spec = P.FinetuneSpec(dataset=ft_set, steps=n_steps, lr=ft.lr, batch_size=ft.batch_size,
-                                 loss=ft.loss, describe=ft_desc)
-
-    metrics_before = _evaluate(model, eval_set, progress, "eval (before)")
+    metrics_before = measure_model(model, eval_set, progress, "eval (before)")
     original = copy.deepcopy(model)  # the uncompressed model, to measure the deviation
     params_before = count_parameters(model)
     macs_before = count_macs(model, tuple(model.input_size))
-    details: dict[str, Any] = {}
-    if ft_spec is not None:
-        details["finetune"] = {"data": ft_spec.describe, "steps": ft_spec.steps, "lr": ft_spec.lr,
-                               "batch_size": ft_spec.batch_size, "loss": ft_spec.loss}
 
-    # --- model steps -------------------------------------------------------------------------------------
-    prune_result = None
-    for step in steps:
-        if step.kind == "sprune":
-            res = P.structured_prune(model, step.ratio, steps=prune_steps or _default_steps("sprune", ft_spec),
-                                     finetune=ft_spec, importance=importance, round_to=round_to, progress=progress)
-            details["sprune"] = res.to_dict()
-        elif step.kind == "prune":
-            prune_result = P.magnitude_prune(model, step.ratio, scope=prune_scope,
-                                             steps=prune_steps or _default_steps("prune", ft_spec), finetune=ft_spec,
-                                             progress=progress)
-            details["prune"] = prune_result.to_dict()
-    model.eval()
-    precision_step = next((s for s in steps if s.kind in PRECISION_STEPS), Step("fp32"))
-    precision = "fp32" if precision_step.kind == "fp32" else precision_step.kind
-
-    sparse_bytes = None
-    if "sprune" in kinds:
-        P.save_pruned_model(model, out / PRUNED_TORCH_NAME)
-    if prune_result is not None:
-        info = P.save_sparse_model(model, out / SPARSE_NAME, dtype=torch.float16 if precision == "fp16" else None)
-        sparse_bytes = info["file_bytes"]
-        details["sparse_file"] = {"file": SPARSE_NAME, **info}
+    details, prune_result = apply_model_steps(model, plan, ft, progress)
+    sparse_bytes = write_pruned_forms(model, plan, out, prune_result, details)
     nonzero = sum(int(torch.count_nonzero(p)) for p in model.parameters())
     params_after = count_parameters(model)
     macs_after = count_macs(model, tuple(model.input_size))
 
-    # --- precision steps / writing -----------------------------------------------------------------------
-    calibration = None
-    if fmt == "torch":
-        file = out / "model"
-        (copy.deepcopy(model).half() if precision == "fp16" else model).save_pretrained(file)
-    else:
-        file = out / "model.onnx"
-        calibration = _write_onnx(model, file, precision_step, text, source, eval_set, details, calib=calib,
-                                  calib_split=calib_split, calib_samples=calib_samples, exclude=exclude,
-                                  activation_type=activation_type)
-
-    # --- after: evaluate the artifact as a runtime loads it ---------------------------------------------------
-    from .runtime import load_runtime
-
-    runtime = load_runtime(file)
-    metrics_after = _evaluate(runtime, eval_set, progress, "eval (after)")
-    deviation = _deviation(original, runtime, eval_set)
-    size_bytes = _folder_bytes(file) if fmt == "torch" else file.stat().st_size
+    file, calibration = write_precision(model, plan, out, source, eval_set, details, calib)
+    metrics_after, deviation, runtime = measure_artifact(file, original, eval_set, progress)
+    details["runtime"] = {"name": runtime.name, "precision": runtime.precision,
+                          "notes": list(getattr(runtime, "notes", []))}
+    size_bytes = sum(p.stat().st_size for p in runtime.files()) if plan.format != "torch" else _folder_bytes(file)
     report = CompressReport(
-        scheme=text, out=out, format=fmt, precision=precision, source_model=source, calibration=calibration,
-        eval_data=eval_desc, rel_before=metrics_before["abs_rel"], rel_after=metrics_after["abs_rel"],
-        deviation=deviation,
+        scheme=plan.text, out=out, format=plan.format, precision=plan.precision, source_model=source,
+        calibration=calibration, eval_data=eval_desc, rel_before=metrics_before["abs_rel"],
+        rel_after=metrics_after["abs_rel"], deviation=deviation,
         metrics_before=metrics_before, metrics_after=metrics_after, size_before_bytes=int(size_before),
         size_bytes=int(size_bytes), sparse_size_bytes=sparse_bytes, params_before=params_before,
         params_after=params_after, nonzero_params_after=nonzero, macs_before=macs_before, macs_after=macs_after,
         sparsity=prune_result.sparsity if prune_result is not None else None, steps=details)
     report.seconds = time.perf_counter() - t0
-    write_artifact(out, format=fmt, scheme=text, precision=precision, file=file.name, source_model=source,
-                   calibration=calibration, model=model, extra=report.extra())
+    from .artifact import write_artifact
+
+    write_artifact(out, format=plan.format, scheme=plan.text, precision=plan.precision, file=file.name,
+                   source_model=source, calibration=calibration, model=model, extra=report.extra())
     return report
 
 
 __all__ = [
+    "CompressOptions",
+    "CompressPlan",
     "CompressReport",
     "Finetune",
     "SchemeError",
     "Step",
+    "apply_model_steps",
     "compress",
     "format_scheme",
+    "measure_artifact",
+    "measure_model",
+    "open_sets",
     "parse_scheme",
+    "plan_compression",
     "render_synthetic",
+    "write_precision",
+    "write_pruned_forms",
 ]

@@ -1,5 +1,5 @@
-"""Pruning: the RMS paper's magnitude pruning (unstructured), structured channel pruning (torch-pruning), the
-short fine-tuning loop used between pruning steps, and saving/loading pruned models.
+"""Pruning: the RMS paper's magnitude pruning (unstructured), structured channel pruning (torch-pruning), with
+optional fine-tuning between the steps (:mod:`rtdepth.deploy.finetune`), and saving/loading pruned models.
 
 **Magnitude pruning** (RMS paper §3.3, after its reference [80], TF-MOT's ``prune_low_magnitude``): the
 prunable weights are the kernels of every convolution, transposed convolution and linear layer (not biases,
@@ -52,6 +52,7 @@ from torch import nn
 from ..models import count_macs, count_parameters
 from ..models.base import CONFIG_NAME, WEIGHTS_NAME, DepthModel
 from ..utils import write_json_atomic
+from .finetune import Finetune, finetune_model
 
 SCOPES = ("layer", "global")
 IMPORTANCES = ("balanced", "magnitude")
@@ -172,10 +173,11 @@ class PruneResult:
 
 
 def magnitude_prune(model: nn.Module, ratio: float, *, scope: str = "layer", steps: int = 1,
-                    finetune: "FinetuneSpec | None" = None, exclude: Sequence[str] = (),
+                    finetune: Finetune | None = None, exclude: Sequence[str] = (),
                     progress: bool = False) -> PruneResult:
     """Prune ``model`` in place to sparsity ``ratio`` in ``steps`` gradual steps (module docstring), fine-tuning
-    ``finetune.steps`` optimiser steps in all (spread evenly over the pruning steps) with the masks fixed."""
+    ``finetune.total_steps()`` optimiser steps in all (spread evenly over the pruning steps) with the masks
+    fixed."""
     ratio = check_ratio(ratio)
     if scope not in SCOPES:
         raise ValueError(f"prune scope must be one of {list(SCOPES)}, got {scope!r}")
@@ -185,7 +187,7 @@ def magnitude_prune(model: nn.Module, ratio: float, *, scope: str = "layer", ste
     schedule = sparsity_schedule(ratio, steps)
     masks: dict[str, torch.Tensor] | None = None
     losses: list[float] = []
-    total_ft = finetune.steps if finetune is not None else 0
+    total_ft = finetune.total_steps() if finetune is not None else 0
     done = 0
     for i, s in enumerate(schedule, start=1):
         masks = magnitude_masks(weights, s, scope, masks)
@@ -200,90 +202,6 @@ def magnitude_prune(model: nn.Module, ratio: float, *, scope: str = "layer", ste
     per_layer = {n: [w.numel(), int((w == 0).sum())] for n, w in weights.items()}
     return PruneResult(ratio=ratio, scope=scope, steps=len(schedule), schedule=schedule, prunable=total,
                        zeros=zeros, per_layer=per_layer, finetune_steps=done, losses=losses)
-
-
-# --- fine-tuning ------------------------------------------------------------------------------------------
-@dataclass
-class FinetuneSpec:
-    """A short fine-tuning run: ``steps`` Adam steps of ``loss`` on ``dataset`` (contract samples, resized to
-    the model's input size), batch ``batch_size``, learning rate ``lr``. ``describe`` names the data."""
-
-    dataset: Any
-    steps: int
-    lr: float = 1e-4
-    batch_size: int = 4
-    loss: str = "sig"
-    seed: int = 0
-    describe: str = "dataset"
-
-    def __post_init__(self) -> None:
-        if int(self.steps) != self.steps or self.steps < 0:
-            raise ValueError(f"fine-tuning steps must be an integer >= 0, got {self.steps!r}")
-        if self.batch_size < 1:
-            raise ValueError(f"fine-tuning batch_size must be >= 1, got {self.batch_size}")
-        if not self.lr > 0:
-            raise ValueError(f"fine-tuning lr must be > 0, got {self.lr}")
-        if len(self.dataset) == 0:
-            raise ValueError(f"fine-tuning data {self.describe}: the dataset is empty")
-
-
-def finetune_model(model: nn.Module, spec: FinetuneSpec, steps: int, *,
-                   masks: Mapping[str, torch.Tensor] | None = None,
-                   weights: Mapping[str, torch.Tensor] | None = None, progress: bool = False,
-                   description: str = "fine-tune", seed_offset: int = 0) -> list[float]:
-    """Train ``model`` for ``steps`` optimiser steps (a small local loop: the engine's ``Trainer`` builds its own
-    model from a config, so it cannot continue a pruned one). With ``masks``, pruned weights (``weights[name]``)
-    and their gradients are zeroed at every step, so the sparsity pattern stays fixed. Returns the step losses."""
-    from torch.utils.data import DataLoader
-
-    from ..engine.data import FitDataset, collate_samples, valid_mask
-    from ..engine.progress import make_progress
-    from ..losses import create_loss
-
-    if steps <= 0:
-        return []
-    loss_opts = {"warm_up": False} if spec.loss == "sig" else {}
-    loss_fn = create_loss(spec.loss, **loss_opts)
-    data = FitDataset(spec.dataset, tuple(model.input_size), mode="resize", seed=spec.seed)
-    gen = torch.Generator().manual_seed(spec.seed * 1000 + seed_offset)
-    loader = DataLoader(data, batch_size=min(spec.batch_size, len(data)), shuffle=True, drop_last=True,
-                        collate_fn=collate_samples, generator=gen)
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=spec.lr)
-    device = next(model.parameters()).device
-    masked = [(weights[n], m.to(device)) for n, m in masks.items()] if masks is not None and weights else []
-    was_training = model.training
-    model.train()
-    losses: list[float] = []
-    try:
-        with make_progress(progress) as bar:
-            task = bar.add_task(description, total=steps)
-            it = iter(loader)
-            for _ in range(steps):
-                try:
-                    batch = next(it)
-                except StopIteration:
-                    it = iter(loader)
-                    batch = next(it)
-                image = batch["image"].to(device)
-                depth = batch["depth"].to(device)
-                loss = loss_fn(model(image), depth, valid_mask(depth, batch["meta"]))
-                if not torch.isfinite(loss):
-                    raise FloatingPointError(f"fine-tuning: non-finite loss {float(loss)} (lower the lr)")
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                for w, m in masked:
-                    if w.grad is not None:
-                        w.grad.masked_fill_(~m, 0.0)
-                opt.step()
-                with torch.no_grad():
-                    for w, m in masked:
-                        w.masked_fill_(~m, 0.0)
-                losses.append(float(loss.detach()))
-                bar.advance(task)
-    finally:
-        model.train(was_training)
-    return losses
 
 
 # --- structured (channel) pruning -------------------------------------------------------------------------
@@ -400,11 +318,11 @@ class StructuredPruneResult:
         return d
 
 
-def structured_prune(model: DepthModel, ratio: float, *, steps: int = 1, finetune: FinetuneSpec | None = None,
+def structured_prune(model: DepthModel, ratio: float, *, steps: int = 1, finetune: Finetune | None = None,
                      importance: str = "balanced", round_to: int | None = None,
                      progress: bool = False) -> StructuredPruneResult:
     """Remove the fraction ``ratio`` of the channels of every prunable layer group of ``model`` (in place) with
-    torch-pruning, in ``steps`` iterative steps (linear ratio schedule), fine-tuning ``finetune.steps`` in all
+    torch-pruning, in ``steps`` iterative steps (linear ratio schedule), fine-tuning ``finetune.total_steps()`` in all
     between them. The single-channel head is ignored. ``round_to`` keeps each group's channel count a multiple of
     it (torch-pruning rounds a group as a whole: the inputs of a concatenation are not aligned one by one)."""
     import torch_pruning as tp
@@ -424,7 +342,7 @@ def structured_prune(model: DepthModel, ratio: float, *, steps: int = 1, finetun
                                       unwrapped_parameters=_unwrapped_parameters(model) or None, round_to=round_to,
                                       forward_fn=_train_mode_forward)
     losses: list[float] = []
-    total_ft = finetune.steps if finetune is not None else 0
+    total_ft = finetune.total_steps() if finetune is not None else 0
     done = 0
     for i in range(1, int(steps) + 1):
         with _frozen_buffers(model):
@@ -589,14 +507,12 @@ def load_sparse_model(path: str | os.PathLike) -> DepthModel:
 
 
 __all__ = [
-    "FinetuneSpec",
     "PruneResult",
     "StructuredPruneResult",
     "apply_channel_plan",
     "apply_masks",
     "build_model",
     "channel_plan",
-    "finetune_model",
     "head_layers",
     "load_pruned_model",
     "load_sparse_model",

@@ -241,12 +241,16 @@ class BudgetConfig(_Section):
 
 
 class TargetConfig(_Section):
-    """Where latency is measured: ``backend`` ``torch`` (eager), ``jit`` (TorchScript, frozen) or
-    ``onnxruntime``; ``threads`` intra-op threads; ``runs``/``warmup`` timed and untimed runs (batch 1);
-    ``provider`` the ONNX Runtime execution provider (or ``cuda`` for PyTorch); ``fresh_process`` measures each
-    model in a new Python process (``rtdepth.deploy.bench.benchmark_subprocess``; slower, exact peak memory)."""
+    """Where latency is measured — the runtime that deploys the model, and on which step 3 compares every
+    scheme: ``backend`` ``torch`` (eager), ``jit`` (TorchScript, frozen), ``onnxruntime`` or ``openvino``;
+    ``precision`` the runtime precision of fp32 artifacts (``bf16`` for OpenVINO / PyTorch autocast; ``null``:
+    the artifact's); ``threads`` intra-op threads; ``runs``/``warmup`` timed and untimed runs (batch 1);
+    ``provider`` the device or ONNX Runtime execution provider (``cuda``, ``tensorrt``; ``GPU`` for OpenVINO);
+    ``fresh_process`` measures each model in a new Python process
+    (``rtdepth.deploy.bench.benchmark_subprocess``; slower, exact peak memory)."""
 
-    backend: Literal["torch", "jit", "onnxruntime"] = "torch"
+    backend: Literal["torch", "jit", "onnxruntime", "openvino"] = "torch"
+    precision: Literal["fp32", "bf16", "fp16"] | None = None
     threads: int = Field(1, ge=1)
     runs: int = Field(50, ge=1)
     warmup: int = Field(5, ge=0)
@@ -264,7 +268,8 @@ class EvalSpec(_Section):
 
 
 class FinetuneConfig(_Section):
-    """Fine-tuning between pruning steps (``rtdepth.deploy.compress.Finetune``) on the training split."""
+    """Fine-tuning between pruning steps on the training split: the YAML form of
+    :class:`rtdepth.deploy.finetune.Finetune` (its data is the search's training split)."""
 
     epochs: float = Field(1.0, ge=0.0)
     lr: float = Field(1e-4, gt=0.0)

@@ -49,12 +49,11 @@ def machine_fingerprint(provider: str | None = None) -> dict[str, Any]:
         pass
     fp: dict[str, Any] = {"cpu": cpu, "cpu_count": os.cpu_count(), "machine": platform.machine(),
                           "system": platform.system(), "torch": torch.__version__}
-    try:
-        import onnxruntime
-
-        fp["onnxruntime"] = onnxruntime.__version__
-    except ImportError:
-        fp["onnxruntime"] = None
+    for lib in ("onnxruntime", "openvino"):
+        try:
+            fp[lib] = __import__(lib).__version__
+        except ImportError:
+            fp[lib] = None
     if provider is not None and "cuda" in provider.lower() and torch.cuda.is_available():
         fp["gpu"] = torch.cuda.get_device_name(0)
     return fp
@@ -192,11 +191,22 @@ def _eval(spec: Mapping[str, Any], job: Mapping[str, Any], tdir: Path) -> dict[s
 
 # --- compress ------------------------------------------------------------------------------------------------
 def artifact_format(scheme: str, backend: str) -> str:
-    """The artifact format of ``scheme`` for a target ``backend``: PyTorch (``torch``) when the target runs
-    PyTorch and the scheme can stay a PyTorch model, else ONNX (INT8 and structured pruning are ONNX-only)."""
-    if backend in ("torch", "jit") and "int8" not in scheme and "sprune" not in scheme:
+    """The artifact format of ``scheme`` for a target ``backend``: an OpenVINO IR for the ``ov_*`` schemes and
+    for the OpenVINO target's fp32 and pruning schemes; PyTorch (``torch``) when the target runs PyTorch and the
+    scheme can stay a PyTorch model; else ONNX (INT8, fp16 and structured pruning are ONNX-only)."""
+    steps = {s.split(":")[0] for s in scheme.split("+")}
+    if steps & {"ov_int8", "ov_bf16"}:
+        return "openvino"
+    if backend == "openvino" and not steps & {"int8", "fp16"}:
+        return "openvino"
+    if backend in ("torch", "jit") and "int8" not in steps and "sprune" not in steps:
         return "torch"
     return "onnx"
+
+
+#: the artifact formats each target backend runs (a PyTorch folder is exported to ONNX for the ONNX runtimes)
+RUNS_FORMATS = {"torch": ("torch",), "jit": ("torch",), "onnxruntime": ("onnx", "torch"),
+                "openvino": ("openvino", "onnx", "torch")}
 
 
 def _compress(spec: Mapping[str, Any], job: Mapping[str, Any], tdir: Path) -> dict[str, Any]:
@@ -238,22 +248,22 @@ def _bench(spec: Mapping[str, Any], job: Mapping[str, Any], tdir: Path) -> dict[
     from ..deploy.artifact import read_artifact
     from ..deploy.bench import benchmark, benchmark_subprocess
 
+    from ..deploy.backends import default_backend
+
     target = spec["target"]
     path = resolve_model_path(job["trials_root"], spec["parent"])
     info = read_artifact(path)
     measured = path
-    if info.format == "onnx":
-        used = "onnxruntime"  # an ONNX artifact (e.g. INT8) runs on ONNX Runtime whatever the target backend
-    elif target["backend"] == "onnxruntime":
-        from ..deploy import export_onnx
-
-        measured = tdir / "model.onnx"
-        export_onnx(str(info.file), str(measured))
-        used = "onnxruntime"
-    else:
-        used = target["backend"]
+    # one backend per comparison: every artifact is measured on the target runtime when that runtime can run
+    # it (a PyTorch folder is exported to ONNX for ONNX Runtime / OpenVINO on load); only an artifact the
+    # target cannot run (an INT8 ONNX file for a PyTorch target) falls back to its own runtime, flagged
+    wanted = target["backend"]
+    same = info.format in RUNS_FORMATS[wanted]
+    used = wanted if same else default_backend(info.format)
     kwargs: dict[str, Any] = dict(threads=target["threads"], runs=target["runs"], warmup=target["warmup"],
-                                  mode="jit" if used == "jit" else "eager", provider=target.get("provider"))
+                                  mode="jit" if used == "jit" else "eager", provider=target.get("provider"),
+                                  backend="torch" if used == "jit" else used,
+                                  precision=target.get("precision") if info.precision == "fp32" else None)
     if target.get("fresh_process"):
         res = benchmark_subprocess(str(measured), **kwargs)
     else:
@@ -266,6 +276,7 @@ def _bench(spec: Mapping[str, Any], job: Mapping[str, Any], tdir: Path) -> dict[
     return {"latency_ms": float(d["p50_ms"]),
             "latency": {k: float(d[f"{k}_ms"]) for k in ("p50", "p90", "p99", "mean", "min", "max", "std")},
             "backend": used, "runtime": d.get("name"), "threads": d.get("threads"),
+            "precision": d.get("precision"), "target_backend": same,
             "size_bytes": model_size_bytes(path), "params": d.get("params"), "macs": d.get("macs"),
             "bench": json.loads(json.dumps(d, default=str))}
 

@@ -113,11 +113,15 @@ def _step2_table(result: Mapping[str, Any]) -> Table | None:
 def _step3_table(result: Mapping[str, Any]) -> Table:
     s3 = result["steps"]["3"]
     chosen = s3["selection"]["chosen"]
+    target = (result.get("target") or {}).get("backend")
     rows, bold = [], []
     for i, r in enumerate(s3["trials"]):
         c = r.get("checks") or {}
+        backend = r.get("backend") or "–"
+        if target and r.get("backend") and r["backend"] != target:  # one backend per comparison, or say so
+            backend += f" (target {target} cannot run it)"
         rows.append([r["scheme"], _num(r["rel"]), _mb(r["size_bytes"]), _num(r["latency_ms"], ".2f"),
-                     r.get("backend") or "–", r.get("format") or "–", _mark(c.get("rel<=gamma")),
+                     backend, r.get("format") or "–", _mark(c.get("rel<=gamma")),
                      _mark(c.get("latency<=tau")), _mark(c.get("size<=budget")),
                      r["status"] if r["status"] == "ok" else f"failed: {r.get('error')}"])
         if r["hash"] == chosen:

@@ -1,15 +1,12 @@
 """The table of runtime backends: each turns an :class:`~rtdepth.deploy.artifact.ArtifactInfo` (or an in-memory
 ``DepthModel``) into a :class:`~rtdepth.deploy.runtime.Runtime`.
 
-=============  ====================================  ===================================  =========================
-backend        runs (artifact formats)               precisions                           devices
-=============  ====================================  ===================================  =========================
-``torch``      PyTorch folder, ``DepthModel``        fp32, bf16 (autocast); fp16 on CUDA  ``cpu``, ``cuda``
-``onnxruntime``ONNX; a PyTorch folder (exported)     the ONNX file's (fp32, fp16, int8)   ``cpu``, ``cuda``,
-                                                                                          ``tensorrt`` (providers)
-``openvino``   IR, ONNX; a PyTorch folder (exported) fp32, bf16 (precision hint), the     ``CPU``, ``GPU``
-                                                     graph's int8 (NNCF)
-=============  ====================================  ===================================  =========================
+* ``torch`` — runs a PyTorch folder or a ``DepthModel``; precisions fp32, bf16 (autocast), fp16 (CUDA only);
+  devices ``cpu``, ``cuda``.
+* ``onnxruntime`` — runs ONNX (a PyTorch folder is exported on load); the graph's precision (fp32, fp16,
+  INT8 QDQ); providers ``cpu``, ``cuda``, ``tensorrt`` (fp16 engines from an fp32 graph).
+* ``openvino`` — runs an IR or ONNX (a PyTorch folder is exported on load); fp32, bf16 (precision hint),
+  fp16 (hint, GPU/ARM), the graph's INT8 (NNCF); devices ``CPU``, ``GPU``.
 
 A backend is one module of this package with
 

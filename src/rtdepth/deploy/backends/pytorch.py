@@ -54,7 +54,7 @@ def resolve_device(device: str | None) -> str:
             raise RuntimeConfigError(f"device {device!r}: CUDA is not available to this PyTorch "
                                      f"({torch.__version__}, no GPU or a CPU-only build)")
         return "cuda" if d == "cudaexecutionprovider" else d
-    raise RuntimeConfigError(f"device {device!r} does not apply to PyTorch (use 'cpu' or 'cuda'; execution "
+    raise RuntimeConfigError(f"device {device!r} does not apply to a PyTorch model (use 'cpu' or 'cuda'; execution "
                              f"providers such as TensorRT need --backend onnxruntime)")
 
 
@@ -76,7 +76,7 @@ def build(source: Any, *, threads: int | None = None, device: str | None = None,
           mode: str = "eager", input_size: tuple[int, int] | None = None, **options: Any) -> "TorchRuntime":
     """A :class:`TorchRuntime` of a ``DepthModel`` or a PyTorch-folder :class:`ArtifactInfo`."""
     if options:
-        raise RuntimeConfigError(f"options {sorted(options)} do not apply to the PyTorch backend")
+        raise RuntimeConfigError(f"options {sorted(options)} apply to ONNX Runtime or OpenVINO, not to a PyTorch model")
     dev = resolve_device(device)
     if isinstance(source, nn.Module):
         return TorchRuntime(source, mode=mode, threads=threads, device=dev, precision=precision,
