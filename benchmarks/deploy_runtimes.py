@@ -401,8 +401,13 @@ def render(results: list[dict[str, Any]]) -> str:
             rb = (lat["roof_before"]["bf16"] + lat["roof_after"]["bf16"]) / 2
             g = 2 * m["info"]["macs"] / (v["p50_ms"] * 1e6)
             L.append(f"| {name} | {lat['threads']} | {lat['roof_before']['fp32']:.0f} / {lat['roof_after']['fp32']:.0f} "
-                     f"| {lat['roof_before']['bf16']:.0f} / {lat['roof_after']['bf16']:.0f} | {LABELS[k]} | "
+                     f"| {lat['roof_before']['bf16']:.3g} / {lat['roof_after']['bf16']:.3g} | {LABELS[k]} | "
                      f"{v['p50_ms']:.1f} | {g:.1f} | {100 * g / rf:.0f}% | {100 * g / rb:.0f}% |")
+    isa = set(results[-1]["meta"]["isa"]) if results else set()
+    if results and not isa & {"avx512_bf16", "amx_bf16"}:
+        L += ["", "This CPU has no native bf16 (neither AVX-512-BF16 nor AMX): PyTorch's bf16 matmul is emulated "
+              "(the bf16 roof above is far below the fp32 one) and OpenVINO runs bf16 requests in fp32. The bf16 "
+              "goals of issue 10 were stated for a Xeon with AMX; rerun there for them."]
     notes = [f"- {name}: {n}" for name, m in models.items() for n in m["info"].get("notes", [])]
     notes += [f"- {name}, {lat['threads']} thr: {p} not measured: {e}" for name, m in models.items()
               for lat in m["latency"] for p, e in lat.get("errors", {}).items()]

@@ -53,7 +53,7 @@ def speed(tmp_path_factory, frames):
 
 
 # --- the table (no openvino needed) ------------------------------------------------------------------------
-def test_backend_table_errors_name_the_problem(speed):
+def test_backend_table_errors_name_the_problem(speed, frames):
     model, folder, onnx = speed
     assert list_backends() == ["torch", "onnxruntime", "openvino"]
     assert "torch" in available_backends()
@@ -311,3 +311,23 @@ def test_open_data_empty_split_is_the_whole_dataset(tmp_path):
     whole, desc = open_data(f"folder:{root}", "", "calibration")
     assert len(whole) == 3 and "[" not in desc
     assert len(open_data(f"folder:{root}", None, "calibration")[0]) == 3
+
+
+def test_rms_step3_measures_every_scheme_on_the_target_backend():
+    from rtdepth.rms.config import TargetConfig
+    from rtdepth.rms.jobs import RUNS_FORMATS, artifact_format
+
+    for backend in ("torch", "jit", "onnxruntime", "openvino"):
+        for scheme in ("fp32", "fp16", "int8", "prune:0.1", "sprune:0.3+int8", "ov_int8", "ov_bf16"):
+            fmt = artifact_format(scheme, backend)
+            runs_here = fmt in RUNS_FORMATS[backend]
+            # an ONNX / OpenVINO target runs every scheme but the other's own (ov_* is OpenVINO's); a PyTorch
+            # target runs every scheme that can stay a PyTorch model
+            if scheme.startswith("ov_"):
+                assert runs_here == (backend == "openvino"), (backend, scheme)
+            elif backend in ("onnxruntime", "openvino") or "int8" not in scheme and "sprune" not in scheme:
+                assert runs_here, (backend, scheme)
+    assert artifact_format("ov_int8", "onnxruntime") == "openvino"
+    assert artifact_format("fp32", "openvino") == "openvino" and artifact_format("int8", "openvino") == "onnx"
+    t = TargetConfig(backend="openvino", precision="bf16")
+    assert (t.backend, t.precision) == ("openvino", "bf16")

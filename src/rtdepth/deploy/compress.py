@@ -499,15 +499,15 @@ def write_precision(model: DepthModel, plan: CompressPlan, out: Path, source: st
 
             file = out / "model.xml"
             if step.kind == "ov_int8":
-                q = quantize_ov_int8(fp32, file, images, exclude=o.exclude, preset=step.method or "mixed")
+                q = quantize_ov_int8(fp32, file, images, exclude=o.exclude, preset=step.method or "mixed",
+                                     metadata=meta)
                 calibration.update({"method": f"nncf ptq ({q.preset})", "ops_excluded": q.excluded,
                                     "fake_quantize": q.fake_quantize})
                 details["ov_int8"] = {"fake_quantize": q.fake_quantize, "excluded": len(q.excluded)}
-            else:
-                save_ir(read_ov_model(fp32), file)  # fp32 weights; bf16 is the runtime's precision hint
-            ir = read_ov_model(file)
-            set_rt_metadata(ir, meta)
-            save_ir(ir, file)
+            else:  # fp32 weights; bf16 is the runtime's precision hint
+                ir = read_ov_model(fp32)
+                set_rt_metadata(ir, meta)
+                save_ir(ir, file)
             return file, calibration
         file = out / "model.onnx"
         if step.kind == "fp16":

@@ -204,8 +204,8 @@ def export_onnx(
     ``size = (H, W)`` is the static input size (default: the model's native ``input_size``); ``batch`` the
     static batch. ``exporter``: ``"legacy"`` (TorchScript tracing), ``"dynamo"`` (``torch.export``), or
     ``"auto"`` (legacy, falling back to dynamo where tracing fails — e.g. transformers' ``round(tensor)``; the
-    legacy exporter is tried first because it exports SPEED-sized models ~5× faster and ONNX Runtime runs both
-    graphs at the same speed; ``report.notes`` says why a fallback happened). ``samples``: a list of ``[3,H,W]`` images,
+    legacy exporter is tried first because it exports SPEED-sized models several times faster and ONNX Runtime
+    runs both graphs at the same speed; ``report.notes`` says why a fallback happened). ``samples``: a list of ``[3,H,W]`` images,
     a dataset, a ``"KIND:ROOT"`` spec, or ``None`` for ``num_samples`` rendered synthetic frames.
     Raises :class:`ExportError` when the export fails or verification exceeds ``tol`` (the file is kept,
     and the error's ``.report`` says by how much).

@@ -85,7 +85,9 @@ def set_rt_metadata(model: Any, values: dict[str, str]) -> None:
 
 
 def save_ir(model: Any, path: str | os.PathLike, *, compress_to_fp16: bool = False) -> Path:
-    """Write ``model`` as ``path`` (.xml) + its .bin; fp32 weights unless ``compress_to_fp16``."""
+    """Write ``model`` as ``path`` (.xml) + its .bin; fp32 weights unless ``compress_to_fp16``. Never over the
+    IR the model was read from: OpenVINO memory-maps the weights it reads, and rewriting that .bin under the
+    mapping crashes the process."""
     import openvino as ov
 
     path = Path(path)
@@ -98,10 +100,11 @@ def save_ir(model: Any, path: str | os.PathLike, *, compress_to_fp16: bool = Fal
 
 def quantize_ov_int8(src: str | os.PathLike, dst: str | os.PathLike, images: np.ndarray, *,
                      exclude: str | Sequence[str] = "head", preset: str = "mixed",
-                     fast_bias_correction: bool = True) -> OvQuantReport:
+                     fast_bias_correction: bool = True, metadata: dict[str, str] | None = None) -> OvQuantReport:
     """Quantize the ONNX/IR model ``src`` to INT8 with NNCF, calibrated on ``images`` (``[N,3,H,W]`` float32 in
     [0, 1], at the model's input size), and write the IR ``dst`` (.xml). ``exclude``: ``"head"``, ``"none"`` or
-    op names kept in float; ``preset``: ``mixed`` (asymmetric activations) or ``performance`` (symmetric)."""
+    op names kept in float; ``preset``: ``mixed`` (asymmetric activations) or ``performance`` (symmetric);
+    ``metadata``: ``rtdepth.*`` values stored in the IR's rt_info (:func:`set_rt_metadata`)."""
     import nncf
 
     if preset not in PRESETS:
@@ -124,6 +127,8 @@ def quantize_ov_int8(src: str | os.PathLike, dst: str | os.PathLike, images: np.
     if scope is not None:
         kwargs["ignored_scope"] = scope
     quantized = nncf.quantize(model, dataset, **kwargs)
+    if metadata:
+        set_rt_metadata(quantized, metadata)
     save_ir(quantized, dst)
     return OvQuantReport(samples=len(images), preset=preset, excluded=names,
                          fake_quantize=count_op_types(quantized).get("FakeQuantize", 0), subset_size=len(images))

@@ -11,8 +11,8 @@ not faster (measured in ``docs/BENCHMARKS.md``).
 ``quant_pre_process`` (shape inference + graph optimisation), calibrated on real images through
 :func:`calibration_reader`. Weights are ``QInt8`` per output channel (symmetric), activations ``QUInt8``
 (asymmetric) by default: u8 × s8 is the operand pair of the VNNI instruction (``vpdpbusd``) and of AMX-INT8
-``tdpbusd``, and ORT's x86 QLinearConv kernels run it natively, whereas s8 × s8 takes a slower path (measured:
-SPEED 192×256, 1 thread: u8s8 11.0 ms, s8s8 15.1 ms, fp32 13.6 ms; docs/BENCHMARKS.md). Activation ranges come
+``tdpbusd``, and ORT's x86 QLinearConv kernels run it natively, whereas s8 × s8 takes a slower path (slower than
+fp32 on SPEED: the ``int8 s8s8`` rows of docs/BENCHMARKS.md). Activation ranges come
 from Percentile (default: the 99.999th percentile of |x|), MinMax or Entropy calibration
 (:func:`calibrate_ranges`). The depth head — the last convolution and everything after it (the logits → depth
 mapping ``min + (max − min)·σ(z)``) — is kept in float by default: an 8-bit depth has a step of (max − min)/255 ≈
