@@ -518,7 +518,7 @@ def write_precision(model: DepthModel, plan: CompressPlan, out: Path, source: st
                               exclude=o.exclude)
             calibration.update({"method": method, "activation_type": q.activation_type,
                                 "weight_type": q.weight_type, "per_channel": q.per_channel,
-                                "nodes_excluded": q.nodes_excluded})
+                                "reduce_range": q.reduce_range, "nodes_excluded": q.nodes_excluded})
             details["int8"] = {"ops_after": q.ops_after}
         else:
             shutil.copyfile(fp32, file)

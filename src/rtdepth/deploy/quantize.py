@@ -259,19 +259,35 @@ class QuantizeReport:
     nodes_excluded: list[str]
     ops_before: dict[str, int]
     ops_after: dict[str, int] = field(default_factory=dict)
+    reduce_range: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
+def cpu_has_vnni() -> bool:
+    """Whether this x86 CPU has an 8-bit dot-product instruction (AVX-512-VNNI, AVX-VNNI or AMX-INT8); ``True``
+    where /proc/cpuinfo cannot be read (not an x86 Linux: no saturation issue to work around)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                return bool(flags & {"avx512_vnni", "avx_vnni", "amx_int8"}) or "avx2" not in flags
+    except OSError:
+        pass
+    return True
+
+
 def quantize_int8(src: str | os.PathLike, dst: str | os.PathLike, images: np.ndarray, *,
                   method: str = DEFAULT_METHOD, per_channel: bool = True, activation_type: str = "quint8",
                   weight_type: str = "qint8", exclude: str | Sequence[str] = "head",
-                  percentile: float = 99.999) -> QuantizeReport:
+                  percentile: float = 99.999, reduce_range: bool | None = None) -> QuantizeReport:
     """Statically quantise the float32 ONNX model ``src`` to INT8 (QDQ) at ``dst``, calibrated on ``images``.
 
     ``exclude``: ``"head"`` (default: :func:`head_nodes` stay float), ``"none"``, or a list of node names.
-    ``percentile`` is used by ``method="percentile"``.
+    ``percentile`` is used by ``method="percentile"``. ``reduce_range`` quantizes weights to 7 bits; ``None``
+    turns it on where the CPU has no VNNI (:func:`cpu_has_vnni`): there ORT's u8×s8 kernels multiply-add pairs
+    with ``vpmaddubsw``, whose int16 sums saturate at full 8-bit range (ORT's documented remedy).
     """
     import tempfile
 
@@ -304,9 +320,12 @@ def quantize_int8(src: str | os.PathLike, dst: str | os.PathLike, images: np.nda
         out = Path(tmp) / "int8.onnx"
         # BatchNormalization (SPEED keeps three, after the raw depthwise skips) has rank-1 weights: channel axis 0
         extra = {"QDQOpTypePerChannelSupportToAxis": {"BatchNormalization": 0}}
+        if reduce_range is None:
+            reduce_range = activation_type == "quint8" and not cpu_has_vnni()
         quantize_static(str(pre), str(out), None, quant_format=QuantFormat.QDQ, per_channel=per_channel,
-                        activation_type=act, weight_type=wt, calibrate_method=cal_method,
-                        nodes_to_exclude=excluded, calibration_cache_path=cache, extra_options=extra)
+                        reduce_range=bool(reduce_range), activation_type=act, weight_type=wt,
+                        calibrate_method=cal_method, nodes_to_exclude=excluded, calibration_cache_path=cache,
+                        extra_options=extra)
         q = load_onnx(out)
     meta = {p.key: p.value for p in proto.metadata_props}
     meta["rtdepth.precision"] = "int8"
@@ -314,7 +333,7 @@ def quantize_int8(src: str | os.PathLike, dst: str | os.PathLike, images: np.nda
     save_onnx(q, dst)
     return QuantizeReport(method=method, activation_type=activation_type, weight_type=weight_type,
                           per_channel=per_channel, samples=int(len(images)), nodes_excluded=excluded,
-                          ops_before=ops_before, ops_after=count_ops(q))
+                          ops_before=ops_before, ops_after=count_ops(q), reduce_range=bool(reduce_range))
 
 
 def weight_quant_axes(proto: Any) -> dict[str, tuple[int | None, int]]:
