@@ -116,13 +116,27 @@ def build(name: str, work: Path, calib: int) -> dict[str, Any]:
     info: dict[str, Any] = {"name": name, "input_size": list(model.input_size), "params": count_parameters(model),
                             "macs": count_macs(model, model.input_size), "notes": [], "weights":
                             "shipped (trained)" if name == "speed" else "random", "paths": {}}
-    rep = export_onnx(model, out / "fp32.onnx", num_samples=1)
-    info["exporter"] = rep.exporter
-    files = {"torch_fp32": str(out / "model"), "torch_bf16": str(out / "model"), "ort_fp32": str(out / "fp32.onnx"),
-             "ov_fp32": str(out / "fp32.onnx"), "ov_bf16": str(out / "fp32.onnx")}
+    from rtdepth.deploy.bench import cpu_isa
+
+    files = {"torch_fp32": str(out / "model"), "torch_bf16": str(out / "model")}
+    h, w = model.input_size
+    if not set(cpu_isa()) & {"avx512_bf16", "amx_bf16"} and h * w > 256 * 256:
+        del files["torch_bf16"]  # emulated bf16: minutes per frame at this size (the worker skips it too)
+        info["notes"].append("PyTorch bf16 not run: this CPU has no native bf16 and PyTorch emulates it")
+    try:
+        rep = export_onnx(model, out / "fp32.onnx", num_samples=1)
+        info["exporter"] = rep.exporter
+        files.update({"ort_fp32": str(out / "fp32.onnx"), "ov_fp32": str(out / "fp32.onnx"),
+                      "ov_bf16": str(out / "fp32.onnx")})
+    except Exception as err:  # noqa: BLE001 - the PyTorch paths still mean something
+        info["exporter"] = None
+        info["notes"].append(f"ONNX export failed ({type(err).__name__}: {str(err).splitlines()[0]}): "
+                             f"PyTorch paths only")
     calib_imgs = np.stack([f.numpy() for f in frames[:calib]]).astype(np.float32)
     n_cal = calib if name != DA_NAME else min(calib, 2)
-    if name == DA_NAME:
+    if info["exporter"] is None:
+        pass
+    elif name == DA_NAME:
         info["notes"].append("INT8 not built: ONNX Runtime's calibrator needs > 23 GB for this ViT at 518²; "
                              "NNCF was not tried on it in the time budget")
     else:
@@ -167,7 +181,7 @@ def build(name: str, work: Path, calib: int) -> dict[str, Any]:
         for acc in info["paths"].values():
             if "rel" in acc:
                 acc["rel_change"] = (acc["rel"] - base) / base
-    log(f"  {name}: built in {info['build_s']:.0f} s ({rep.exporter} export); deviations "
+    log(f"  {name}: built in {info['build_s']:.0f} s ({info['exporter']} export); deviations "
         + ", ".join(f"{k} {v.get('deviation', float('nan')):.4f}" for k, v in info["paths"].items()))
     return info
 
@@ -205,8 +219,16 @@ def worker(spec_json: str) -> None:
     torch.set_num_threads(threads)
     res: dict[str, Any] = {"threads": threads, "paths": {}, "errors": {}, "load_start": _load()}
     res["roof_before"] = roofs()
+    from rtdepth.deploy.bench import cpu_isa
+
+    native_bf16 = bool(set(cpu_isa()) & {"avx512_bf16", "amx_bf16"})
+    h, w = spec["input_size"]
     rts = {}
     for path, f in spec["files"].items():
+        if path == "torch_bf16" and not native_bf16 and h * w > 256 * 256:
+            res["errors"][path] = ("not timed: this CPU has no native bf16, PyTorch emulates it (seconds per call "
+                                   "already at SPEED's size)")
+            continue
         try:
             rts[path] = _make_runtime(path, f, threads)
         except Exception as err:  # noqa: BLE001

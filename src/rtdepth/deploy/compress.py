@@ -2,24 +2,25 @@
 
 A scheme is steps joined by ``+``, applied left to right (:func:`parse_scheme`):
 
-=============  ==============================================================================================
-``fp32``       no compression: the float32 ONNX export (the RMS paper's FP32 baseline)
-``fp16``       half-precision weights (ONNX, or PyTorch safetensors with ``format="torch"``)
-``int8[:M]``   ONNX Runtime static INT8 (QDQ, per-channel weights), calibrated with method M = percentile
-               (default), minmax or entropy on real samples (:mod:`rtdepth.deploy.quantize`)
-``ov_int8[:P]``OpenVINO INT8 through NNCF post-training quantization (preset P = mixed, default, or
-               performance), calibrated on real samples (:mod:`rtdepth.deploy.ov_quantize`); an IR artifact
-``ov_bf16``    an OpenVINO IR run in bfloat16 (``INFERENCE_PRECISION_HINT``; fp32 where the CPU lacks bf16)
-``prune:R``    the RMS paper's magnitude pruning to sparsity R ∈ (0, 1), gradual, optional fine-tuning
-``sprune:R``   structured channel pruning of the fraction R of the channels (torch-pruning)
-=============  ==============================================================================================
+===============  ============================================================================================
+``fp32``         no compression: the float32 ONNX export (the RMS paper's FP32 baseline)
+``fp16``         half-precision weights (ONNX, or PyTorch safetensors with ``format="torch"``)
+``int8[:M]``     ONNX Runtime static INT8 (QDQ, per-channel weights), calibrated with method M = percentile
+                 (default), minmax or entropy on real samples (:mod:`rtdepth.deploy.quantize`)
+``ov_int8[:P]``  OpenVINO INT8 through NNCF post-training quantization (preset P = mixed, default, or
+                 performance), calibrated on real samples (:mod:`rtdepth.deploy.ov_quantize`); an IR
+``ov_bf16``      an OpenVINO IR run in bfloat16 (``INFERENCE_PRECISION_HINT``; fp32 where the CPU lacks it)
+``prune:R``      the RMS paper's magnitude pruning to sparsity R ∈ (0, 1), gradual, optional fine-tuning
+``sprune:R``     structured channel pruning of the fraction R of the channels (torch-pruning)
+===============  ============================================================================================
 
 Pruning steps act on the PyTorch model, so they come first; then at most one precision step (``fp32``,
 ``fp16``, ``int8``, ``ov_int8`` or ``ov_bf16``); each kind appears once. The artifact is a folder
 (:mod:`rtdepth.deploy.artifact`): ``artifact.json`` + ``model.onnx`` (default), ``model.xml`` + ``model.bin``
 (``format="openvino"``, the format of the ``ov_*`` schemes; ``fp32`` can be written so too) or ``model/`` (a
-PyTorch model folder, ``format="torch"``, not for ``int8`` or ``sprune``); schemes with ``prune`` add ``weights.sparse.safetensors`` (the pruned weights stored as
-bit mask + non-zeros, :mod:`rtdepth.deploy.sparse`: the true compressed size; rebuild the model with
+PyTorch model folder, ``format="torch"``, not for ``int8`` or ``sprune``); schemes with ``prune`` add
+``weights.sparse.safetensors`` (the pruned weights stored as bit mask + non-zeros, :mod:`rtdepth.deploy.sparse`:
+the true compressed size; rebuild the model with
 :func:`rtdepth.deploy.prune.load_sparse_model`); schemes with ``sprune`` add ``pruned_torch/`` (the pruned
 PyTorch model with its channel plan, :func:`rtdepth.deploy.prune.load_pruned_model`). ``artifact.json``
 records the scheme, source model, calibration set and the report: REL (abs_rel) before and after on the
