@@ -149,8 +149,13 @@ def ov_artifacts(ov, speed, tmp_path_factory, frames):
 
     _, folder, _ = speed
     root = tmp_path_factory.mktemp("ov_art")
-    calib = [{"image": f, "depth": torch.ones(1, *SIZE), "meta": {"name": f"f{i}"}} for i, f in enumerate(frames)]
-    reps = {s: compress(folder, s, root / s.replace(":", "_"), calib=calib, calib_samples=4)
+    # the rendered frames with the fp32 model's depth as ground truth: calibration and evaluation set in one
+    with torch.no_grad():
+        gt = speed[0](frames)
+    gt = torch.nn.functional.interpolate(gt, size=SIZE, mode="bilinear", align_corners=False)
+    data = [{"image": f, "depth": d, "meta": {"name": f"f{i}", "min_depth": 0.1, "max_depth": 10.0}}
+            for i, (f, d) in enumerate(zip(frames, gt))]
+    reps = {s: compress(folder, s, root / s.replace(":", "_"), calib=data, calib_samples=4, eval_data=data)
             for s in ("ov_int8", "ov_bf16", "fp32")}
     return root, reps
 
@@ -172,6 +177,7 @@ def test_ov_int8_artifact_round_trips_through_load_runtime(ov_artifacts, speed, 
     d = rt.forward(frames)
     dev = _mean_rel(d, model(frames).detach())
     assert 1e-5 < dev <= INT8_TOL  # quantized: close, not equal
+    assert rep.rel_before < 0.05 and abs(rep.rel_after - rep.rel_before) <= INT8_TOL  # GT = the fp32 model
     # the bare IR carries the same metadata in its rt_info
     bare = read_artifact(out / "model.xml")
     assert (bare.format, bare.precision, bare.input_size, bare.scheme) == ("openvino", "int8", SIZE, "ov_int8")
