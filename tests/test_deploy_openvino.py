@@ -160,6 +160,7 @@ def ov_artifacts(ov, speed, tmp_path_factory, frames):
     return root, reps
 
 
+@pytest.mark.slow
 def test_ov_int8_artifact_round_trips_through_load_runtime(ov_artifacts, speed, frames):
     root, reps = ov_artifacts
     model = speed[0]
@@ -188,6 +189,7 @@ def test_ov_int8_artifact_round_trips_through_load_runtime(ov_artifacts, speed, 
         load_runtime(out, backend="onnxruntime")
 
 
+@pytest.mark.slow
 def test_ov_bf16_and_fp32_artifacts(ov_artifacts, speed, frames):
     root, reps = ov_artifacts
     model = speed[0]

@@ -267,14 +267,29 @@ class EvalSpec(_Section):
     max_depth: float | None = Field(None, gt=0.0)
 
 
-class FinetuneConfig(_Section):
-    """Fine-tuning between pruning steps on the training split: the YAML form of
-    :class:`rtdepth.deploy.finetune.Finetune` (its data is the search's training split)."""
+def _finetune_default(name: str) -> Any:
+    """The default of field ``name`` of the one fine-tuning record, :class:`rtdepth.deploy.finetune.Finetune`."""
+    import dataclasses
 
-    epochs: float = Field(1.0, ge=0.0)
-    lr: float = Field(1e-4, gt=0.0)
-    batch_size: int = Field(4, ge=1)
-    loss: str = "sig"
+    from ..deploy.finetune import Finetune
+
+    return next(f.default for f in dataclasses.fields(Finetune) if f.name == name)
+
+
+class FinetuneConfig(_Section):
+    """Fine-tuning between pruning steps: the YAML form of :class:`rtdepth.deploy.finetune.Finetune` (same
+    fields and defaults; its data is the search's training split), turned into one by :meth:`to_finetune`."""
+
+    epochs: float = Field(_finetune_default("epochs"), ge=0.0)
+    lr: float = Field(_finetune_default("lr"), gt=0.0)
+    batch_size: int = Field(_finetune_default("batch_size"), ge=1)
+    loss: str = _finetune_default("loss")
+
+    def to_finetune(self, data: Any) -> Any:
+        """The :class:`~rtdepth.deploy.finetune.Finetune` of this section on ``data``."""
+        from ..deploy.finetune import Finetune
+
+        return Finetune(data=data, **self.model_dump())
 
 
 class CompressionSettings(_Section):
