@@ -318,8 +318,9 @@ def render(results: list[dict[str, Any]]) -> str:
               f"min) at start / end: {meta['load_start']} / {meta['load_end']}"
               + (" — **the machine was shared with other jobs**: absolute times are noisy, ratios within a row "
                  "were measured interleaved and are fair." if meta.get("shared") else "."), ""]
-    L += ["Batch 1, native input size. Cells: median [p90] ms of calls interleaved over rounds in one fresh process "
-          "per model × thread count. *bf16* cells say `(ran fp32)` where the CPU has no bf16 and the runtime "
+    L += ["Batch 1, native input size. Cells: median [p90] wall ms of calls interleaved over rounds in one fresh "
+          "process per model × thread count (the CPU time per call is in the JSON; on an oversubscribed machine it "
+          "is closer to what an idle core would take). *bf16* cells say `(ran fp32)` where the CPU has no bf16 and the runtime "
           "computed in fp32 (OpenVINO falls back silently; the runtime reads the precision back). Models other "
           "than SPEED have random weights (latency does not depend on weight values); Depth Anything V2 Small is "
           "its published architecture at 518×518.", ""]
@@ -363,7 +364,8 @@ def render(results: list[dict[str, Any]]) -> str:
                 continue
             L.append(f"| SPEED 256×192, {t} thread(s): fastest path with REL change ≤ 1 % ≤ {SPEED_GOALS_MS[t]} ms "
                      f"(Keras reference {KERAS_REF_MS[t]} ms) | {LABELS[k]} {v['p50_ms']:.2f} ms "
-                     f"({v['precision']}) | {'✅' if v['p50_ms'] <= SPEED_GOALS_MS[t] else '❌'} |")
+                     f"({v['precision']}; CPU time {v['cpu_p50_ms']:.2f} ms per call) | "
+                     f"{'✅' if v['p50_ms'] <= SPEED_GOALS_MS[t] else '❌'} |")
     for name, m in models.items():
         info = m["info"]
         for lat in m["latency"]:

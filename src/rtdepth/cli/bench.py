@@ -30,18 +30,6 @@ def _int_list(text: str, what: str) -> list[int]:
     return values
 
 
-def _check_json_path(path: Optional[Path]) -> None:
-    if path is None:
-        return
-    if path.is_dir():
-        raise ValueError(f"--json {path}: is a folder; give a file name, e.g. {path / 'bench.json'}")
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if parent.exists() and not parent.is_dir():
-        raise ValueError(f"--json {path}: {parent} is a file, not a folder")
-
-
 @app.command("bench")
 def bench_command(
     target: str = typer.Argument(..., help="model folder, .onnx file, OpenVINO .xml, artifact folder, or "
@@ -70,9 +58,10 @@ def bench_command(
     from ..deploy.bench import BenchError, benchmark, benchmark_subprocess
     from ..models import list_models
     from ..utils import parse_size, write_json_atomic
+    from .paths import check_output_file
 
+    check_output_file(json_path, "--json", "bench.json")
     try:
-        _check_json_path(json_path)
         thread_list = _int_list(threads, "--threads")
         modes = [m.strip() for m in mode.split(",") if m.strip()]
         bad = [m for m in modes if m not in TORCH_MODES]

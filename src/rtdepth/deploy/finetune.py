@@ -65,17 +65,19 @@ class Finetune:
 
 
 def open_data(data: Any, split: str | None, what: str) -> tuple[Any, str]:
-    """``(dataset, description)`` from a ``"KIND:ROOT"`` spec (``split`` ``None``/``""``: the whole dataset) or a
-    dataset; errors name ``what`` the data is for."""
+    """``(dataset, description)`` from a ``"KIND:ROOT"`` spec or a dataset; ``split`` follows
+    :func:`rtdepth.data.readers.resolve_split` (``None``/``""``: the whole dataset; a dataset without splits is
+    used whole, said in the description) — the rule of ``eval --split``. Errors name ``what`` the data is for."""
     if isinstance(data, (str, os.PathLike)):
-        from ..data.readers import load_dataset, parse_data_spec
+        from ..data.readers import load_dataset, parse_data_spec, resolve_split
 
         kind, root = parse_data_spec(str(data))
         try:
-            ds = load_dataset(kind, root, split=split or None)
+            used, notice = resolve_split(kind, root, split)  # the rule of eval --split: '' is the whole dataset
+            ds = load_dataset(kind, root, split=used)
         except (FileNotFoundError, ValueError, KeyError) as err:
             raise ValueError(f"{what} data {data!r}: {err}") from err
-        desc = f"{kind}:{root}" + (f" [{split}]" if split else "")
+        desc = f"{kind}:{root}" + (f" [{used}]" if used else "") + (f" ({notice})" if notice else "")
     else:
         if not hasattr(data, "__len__") or not hasattr(data, "__getitem__"):
             raise TypeError(f"{what} data must be a 'KIND:ROOT' spec or a dataset, got {type(data).__name__}")

@@ -50,10 +50,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from .base import DepthModel, check_int_tuple
-from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, conv3x3,
+from .blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2d, same_conv3x3,
                      count_bn_statistics, hpo2, init_keras_)
 from .profile import count_parameters
-from .registry import register_model
+from .registry import Variant, register_variants
 
 PYRAMID_BINS = (2, 4, 6, 8)
 PYRAMID_CONVS = ("separable", "standard")
@@ -108,7 +108,7 @@ class DSPP(nn.Module):
         super().__init__()
         self.bins = tuple(int(b) for b in bins)
         self.branch_channels = channels // 4 if branch_channels is None else branch_channels
-        self.branches = nn.ModuleList(conv3x3(channels, self.branch_channels, bias=True, separable=separable)
+        self.branches = nn.ModuleList(same_conv3x3(channels, self.branch_channels, bias=True, separable=separable)
                                       for _ in self.bins)
         self.out_channels = channels + len(self.bins) * self.branch_channels
 
@@ -127,9 +127,9 @@ class MDSPP(nn.Module):
             raise ValueError(f"MDSPP mixes exactly four branches (even, odd pairs), got bins {tuple(bins)}")
         self.bins = tuple(int(b) for b in bins)
         q, h = filters // 4, filters // 2
-        self.branches = nn.ModuleList(conv3x3(channels, q, bias=False, separable=separable) for _ in self.bins)
-        self.even = conv3x3(2 * q, h, bias=False, separable=separable)
-        self.odd = conv3x3(2 * q, h, bias=False, separable=separable)
+        self.branches = nn.ModuleList(same_conv3x3(channels, q, bias=False, separable=separable) for _ in self.bins)
+        self.even = same_conv3x3(2 * q, h, bias=False, separable=separable)
+        self.odd = same_conv3x3(2 * q, h, bias=False, separable=separable)
         self.out_channels = 2 * h + channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -260,37 +260,14 @@ class SPEED(DepthModel):
                 "pre_head": n(self.pre_head), "total": n(self)}
 
 
-# --- entry points (their keyword arguments are the configuration) ---------------------------------------
-@register_model
-def speed(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-          refine: Sequence[str] = (), width: float = 1.0, pyramid_conv: str = "separable",
-          bn_momentum: float = 0.1) -> SPEED:
-    """SPEED (2.66 M trainable parameters, 0.42 GMACs): 192×256 → 48×64, NYU range 0.1–10 m."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_spp(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-              refine: Sequence[str] = (), width: float = 1.0, bn_momentum: float = 0.1) -> SPEED:
-    """SPEED_Plite, the paper's SPP ablation: ordinary 3×3 convs inside DSPP and MDSPP (4.79 M parameters)."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv="standard", bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_96x128(input_size: Sequence[int] = (96, 128), min_depth: float = 0.1, max_depth: float = 10.0,
-                 refine: Sequence[str] = (), width: float = 1.0, pyramid_conv: str = "separable",
-                 bn_momentum: float = 0.1) -> SPEED:
-    """SPEED at native 96×128 input → 24×32 depth (same weights shape as ``speed``, ¼ of the compute)."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
-
-
-@register_model
-def speed_050(input_size: Sequence[int] = (192, 256), min_depth: float = 0.1, max_depth: float = 10.0,
-              refine: Sequence[str] = (), width: float = 0.5, pyramid_conv: str = "separable",
-              bn_momentum: float = 0.1) -> SPEED:
-    """SPEED with MobileNet width multiplier α = 0.5 (the reference encoder's ``alpha``): 192×256 → 48×64."""
-    return SPEED(input_size=input_size, min_depth=min_depth, max_depth=max_depth, refine=refine, width=width,
-                 pyramid_conv=pyramid_conv, bn_momentum=bn_momentum)
+# --- registered variants (data, not code): the defaults that differ from ``SPEED``'s ----------------------
+VARIANTS = {
+    "speed": Variant("SPEED (2.66 M trainable parameters, 0.42 GMACs): 192×256 → 48×64, NYU range 0.1–10 m."),
+    "speed_spp": Variant("SPEED_Plite, the paper's SPP ablation: ordinary 3×3 convs inside DSPP and MDSPP "
+                         "(4.79 M parameters).", fixed={"pyramid_conv": "standard"}),
+    "speed_96x128": Variant("SPEED at native 96×128 input → 24×32 depth (same weights shape as ``speed``, ¼ of "
+                            "the compute).", defaults={"input_size": (96, 128)}),
+    "speed_050": Variant("SPEED with MobileNet width multiplier α = 0.5 (the reference encoder's ``alpha``): "
+                         "192×256 → 48×64.", defaults={"width": 0.5}),
+}
+register_variants(SPEED, VARIANTS)
