@@ -169,8 +169,8 @@ def build(name: str, work: Path, calib: int) -> dict[str, Any]:
         try:
             rt = _make_runtime(path, f, threads=1)
             d = rt.forward(test_frames)
-            acc = {"deviation": float(((d - ref).abs() / ref.clamp_min(1e-6)).mean()), "precision": rt.precision,
-                   "notes": list(getattr(rt, "notes", []))}
+            acc = {"deviation": float((d - ref).abs().mean() / ref.abs().mean().clamp_min(1e-12)),
+                   "precision": rt.precision, "notes": list(getattr(rt, "notes", []))}
             if test_set is not None:
                 acc["rel"] = _rel_of(rt, test_set)
             info["paths"][path] = acc
@@ -233,6 +233,18 @@ def worker(spec_json: str) -> None:
             rts[path] = _make_runtime(path, f, threads)
         except Exception as err:  # noqa: BLE001
             res["errors"][path] = f"{type(err).__name__}: {str(err).splitlines()[0]}"
+    # accuracy where it is timed: relative L1 error against fp32 PyTorch on two rendered frames,
+    # mean |d − d_ref| / mean d_ref (robust where a random-weight model predicts depths near zero)
+    from rtdepth.deploy import verification_samples
+
+    imgs, _ = verification_samples(tuple(spec["input_size"]), 2)
+    xa = torch.stack(imgs)
+    res["accuracy"] = {}
+    if "torch_fp32" in rts:
+        ref = rts["torch_fp32"].forward(xa)
+        for path, rt in rts.items():
+            d = rt.forward(xa)
+            res["accuracy"][path] = float((d - ref).abs().mean() / ref.abs().mean().clamp_min(1e-12))
     x = torch.rand(1, 3, *spec["input_size"], generator=torch.Generator().manual_seed(0))
     per_call: dict[str, float] = {}
     for path, rt in rts.items():  # warm up, and size the calls per round from one call's time
@@ -284,14 +296,22 @@ def _fastest(lat: dict[str, Any], ok: set[str] | None = None, prefix: str = "") 
     return min(cands, key=lambda kv: kv[1]["p50_ms"]) if cands else (None, None)
 
 
-def _accurate(info: dict[str, Any]) -> set[str]:
-    """Paths whose REL changes by at most 1 % (SPEED) or whose deviation from fp32 is at most 1 % (others)."""
+def _deviation(info: dict[str, Any], path: str, lat: dict[str, Any] | None = None) -> float | None:
+    """The relative L1 error of ``path`` against fp32 PyTorch (the worker's measurement where it made one)."""
+    if lat and path in lat.get("accuracy", {}):
+        return lat["accuracy"][path]
+    return info["paths"].get(path, {}).get("deviation")
+
+
+def _accurate(info: dict[str, Any], lat: dict[str, Any] | None = None) -> set[str]:
+    """Paths whose REL changes by at most 1 % (SPEED, the trained model) or, for random-weight models, whose
+    relative L1 error against fp32 PyTorch is at most 1 %."""
     ok = set()
     for k, a in info["paths"].items():
         if "error" in a:
             continue
-        change = abs(a["rel_change"]) if "rel_change" in a else a["deviation"]
-        if change <= REL_TOL:
+        change = abs(a["rel_change"]) if "rel_change" in a else _deviation(info, k, lat)
+        if change is not None and change <= REL_TOL:
             ok.add(k)
     return ok
 
@@ -337,13 +357,17 @@ def render(results: list[dict[str, Any]]) -> str:
                 continue
             h, w = info["input_size"]
             L.append(f"| {name} | {w}x{h} | {lat['threads']} | " + " | ".join(_cell(lat, p) for p in PATHS) + " |")
-    L += ["", "### Accuracy of each path (mean relative deviation from fp32 PyTorch on rendered frames)", "",
+    L += ["", "### Accuracy of each path: relative L1 error against fp32 PyTorch on rendered frames", "",
+          "mean |d − d_fp32| / mean d_fp32 (robust to random-weight models that predict depths near zero).", "",
           "| model | " + " | ".join(LABELS[p] for p in PATHS) + " |", "|---|" + "---|" * len(PATHS)]
     for name, m in models.items():
+        lat = next((x for x in m["latency"] if x.get("accuracy")), None)
         row = []
         for p in PATHS:
             a = m["info"]["paths"].get(p)
-            row.append("—" if a is None else ("error" if "error" in a else f"{a['deviation']:.4f}"))
+            dev = _deviation(m["info"], p, lat)
+            row.append("—" if a is None else ("error" if "error" in a else
+                                                ("—" if dev is None else f"{dev:.4f}")))
         L.append(f"| {name} | " + " | ".join(row) + " |")
     sp = models.get("speed")
     if sp and any("rel" in a for a in sp["info"]["paths"].values()):
@@ -376,10 +400,10 @@ def render(results: list[dict[str, Any]]) -> str:
                 if not a or not b:
                     continue
                 speedup = a["p50_ms"] / b["p50_ms"]
-                acc = info["paths"].get(i8, {})
-                change = acc.get("rel_change")
-                what = f"REL {change:+.2%}" if change is not None else f"deviation {acc.get('deviation', float('nan')):.2%}"
-                good = speedup >= 2.0 and abs(change if change is not None else acc.get("deviation", 1)) <= REL_TOL
+                change = info["paths"].get(i8, {}).get("rel_change")
+                dev = _deviation(info, i8, lat)
+                what = f"REL {change:+.2%}" if change is not None else f"L1 error {dev if dev is not None else 1:.2%}"
+                good = speedup >= 2.0 and abs(change if change is not None else (dev or 1.0)) <= REL_TOL
                 if name in ("speed", "fastdepth"):
                     L.append(f"| {name}, {lat['threads']} thr: INT8 ≥ 2× fp32 on {rt}, REL change ≤ 1 % | "
                              f"{speedup:.2f}× ({b['p50_ms']:.1f} vs {a['p50_ms']:.1f} ms), {what} | "
@@ -391,7 +415,7 @@ def render(results: list[dict[str, Any]]) -> str:
         for lat in m["latency"]:
             if "error" in lat:
                 continue
-            k, v = _fastest(lat, _accurate(m["info"]))
+            k, v = _fastest(lat, _accurate(m["info"], lat))
             if v is not None:
                 h, w = m["info"]["input_size"]
                 L.append(f"| {name} ({h}×{w}) real-time (≤ {REALTIME_MS:g} ms), {lat['threads']} thr | "
@@ -402,8 +426,8 @@ def render(results: list[dict[str, Any]]) -> str:
             lat_sp = next((x for x in sp["latency"] if x["threads"] == lat_da["threads"] and "error" not in x), None)
             if "error" in lat_da or lat_sp is None:
                 continue
-            kd, vd = _fastest(lat_da, _accurate(da["info"]))
-            ks, vs = _fastest(lat_sp, _accurate(sp["info"]))
+            kd, vd = _fastest(lat_da, _accurate(da["info"], lat_da))
+            ks, vs = _fastest(lat_sp, _accurate(sp["info"], lat_sp))
             if vd and vs:
                 L.append(f"| Depth Anything V2 Small 518×518, {lat_da['threads']} thr: fastest path; SPEED/DA-V2 "
                          f"latency ratio | {LABELS[kd]} {vd['p50_ms']:.0f} ms; SPEED {vs['p50_ms']:.2f} ms = "
@@ -418,7 +442,7 @@ def render(results: list[dict[str, Any]]) -> str:
         for lat in m["latency"]:
             if "error" in lat:
                 continue
-            k, v = _fastest(lat, _accurate(m["info"]))
+            k, v = _fastest(lat, _accurate(m["info"], lat))
             if v is None:
                 continue
             rf = (lat["roof_before"]["fp32"] + lat["roof_after"]["fp32"]) / 2
