@@ -461,6 +461,10 @@ def render(results: list[dict[str, Any]]) -> str:
               for lat in m["latency"] for p, e in lat.get("errors", {}).items()]
     notes += [f"- {name}: {p}: {n}" for name, m in models.items() for p, a in m["info"]["paths"].items()
               for n in a.get("notes", [])[:1]]
+    missing = [m for m in GOAL_MODELS if m not in models]
+    if missing:
+        notes.append(f"- not in the results: {', '.join(missing)} (the run was stopped before them; "
+                     f"`python benchmarks/deploy_runtimes.py` measures every goal model)")
     if notes:
         L += ["", "### Notes", ""] + sorted(set(notes))
     L += ["", "GPU rows: no GPU was lent to this work; the CUDA / TensorRT providers and PyTorch CUDA bf16/fp16 "
