@@ -51,6 +51,7 @@ GOAL_MODELS = ("speed", "fastdepth", "emtnet_s", DA_NAME)
 SPEED_GOALS_MS = {1: 2.5, 2: 1.8}  # issue 10: fastest SPEED path with REL change <= 1 %
 KERAS_REF_MS = {1: 15.9, 2: 21.4}  # the reference Keras implementation (NOTES.md)
 REALTIME_MS = 33.0
+MAX_CALL_S = 10.0  # a path slower than this per call is reported, not timed (keeps the run within minutes)
 REL_TOL = 0.01
 PATHS = ("torch_fp32", "torch_bf16", "ort_fp32", "ort_int8", "ov_fp32", "ov_bf16", "ov_int8")
 LABELS = {"torch_fp32": "PyTorch fp32", "torch_bf16": "PyTorch bf16", "ort_fp32": "ORT fp32",
@@ -247,11 +248,14 @@ def worker(spec_json: str) -> None:
             res["accuracy"][path] = float((d - ref).abs().mean() / ref.abs().mean().clamp_min(1e-12))
     x = torch.rand(1, 3, *spec["input_size"], generator=torch.Generator().manual_seed(0))
     per_call: dict[str, float] = {}
-    for path, rt in rts.items():  # warm up, and size the calls per round from one call's time
+    for path, rt in list(rts.items()):  # warm up, and size the calls per round from one call's time
         rt.forward(x)
         t = time.perf_counter()
         rt.forward(x)
         per_call[path] = time.perf_counter() - t
+        if per_call[path] > MAX_CALL_S:  # e.g. emulated bf16, or 2 PyTorch threads on a busy machine
+            res["errors"][path] = f"not timed: one call took {per_call[path]:.1f} s (> {MAX_CALL_S:g} s)"
+            del rts[path]
     times = {p: [] for p in rts}
     cpu = {p: [] for p in rts}
     for _ in range(spec["rounds"]):
