@@ -49,6 +49,9 @@ def eval_command(
     num_workers: int = typer.Option(0, "--num-workers", min=0, help="DataLoader worker processes"),
     min_depth: Optional[float] = typer.Option(None, "--min-depth", help="override the protocol's range"),
     max_depth: Optional[float] = typer.Option(None, "--max-depth"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
+                                                                  "fastest installed within 1 % of fp32, named)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment.
@@ -57,7 +60,8 @@ def eval_command(
     notice. Exits 2 on bad usage (unknown --data kind, protocol, missing model or data).
     """
     from ..data.readers import load_dataset, parse_data_spec, resolve_split
-    from ..engine import evaluate, load_any
+    from ..deploy.auto import open_model
+    from ..engine import evaluate
     from ..engine.evaluate import ALIGNS, PROTOCOLS
     from ..utils import write_json_atomic
     from .console import fail, info, out, warn
@@ -74,7 +78,9 @@ def eval_command(
         used_split, notice = resolve_split(kind, root, split)
         if notice:
             info(f"note: {notice}")
-        net = load_any(model)
+        net, runtime_note = open_model(model, backend, precision)
+        if runtime_note:
+            info(runtime_note)
         dataset = load_dataset(kind, root, split=used_split)
         result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,
                           min_depth=min_depth, max_depth=max_depth, per_image=csv_path is not None,

@@ -31,6 +31,9 @@ def predict_command(
     batch_size: int = typer.Option(4, "--batch-size", min=1),
     overwrite: bool = typer.Option(False, "--overwrite", help="recompute outputs even when they are up to date"),
     ply_stride: int = typer.Option(1, "--ply-stride", min=1, help="keep every k-th pixel in point clouds"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
+                                                                  "fastest installed within 1 % of fp32, named)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json.
@@ -38,7 +41,7 @@ def predict_command(
     Frames already predicted by the same model from the same source with the same options are skipped;
     anything else is recomputed. Exits 1 when some inputs failed, 2 on bad usage.
     """
-    from ..engine import load_any
+    from ..deploy.auto import open_model
     from ..engine.predict import OptionError, OutputPathError, make_camera, predict_paths, prepare_output_folder
 
     def flag(name: str) -> str:
@@ -47,7 +50,9 @@ def predict_command(
     try:
         camera = make_camera(fx, fy, cx, cy, fov)
         prepare_output_folder(out)  # fail before the model loads
-        net = load_any(model)
+        net, runtime_note = open_model(model, backend, precision)
+        if runtime_note:
+            info(runtime_note)
         result = predict_paths(net, inputs, out, save=save, colormap=colormap, camera=camera,
                                batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress)
     except OptionError as err:

@@ -224,12 +224,16 @@ class BudgetConfig(Section):
 
 
 class TargetConfig(Section):
-    """Where latency is measured: ``backend`` ``torch`` (eager), ``jit`` (TorchScript, frozen) or
-    ``onnxruntime``; ``threads`` intra-op threads; ``runs``/``warmup`` timed and untimed runs (batch 1);
-    ``provider`` the ONNX Runtime execution provider (or ``cuda`` for PyTorch); ``fresh_process`` measures each
-    model in a new Python process (``rtdepth.deploy.bench.benchmark_subprocess``; slower, exact peak memory)."""
+    """Where latency is measured — the runtime that deploys the model, and on which step 3 compares every
+    scheme: ``backend`` ``torch`` (eager), ``jit`` (TorchScript, frozen), ``onnxruntime`` or ``openvino``;
+    ``precision`` the runtime precision of fp32 artifacts (``bf16`` for OpenVINO / PyTorch autocast; ``null``:
+    the artifact's); ``threads`` intra-op threads; ``runs``/``warmup`` timed and untimed runs (batch 1);
+    ``provider`` the device or ONNX Runtime execution provider (``cuda``, ``tensorrt``; ``GPU`` for OpenVINO);
+    ``fresh_process`` measures each model in a new Python process
+    (``rtdepth.deploy.bench.benchmark_subprocess``; slower, exact peak memory)."""
 
-    backend: Literal["torch", "jit", "onnxruntime"] = "torch"
+    backend: Literal["torch", "jit", "onnxruntime", "openvino"] = "torch"
+    precision: Literal["fp32", "bf16", "fp16"] | None = None
     threads: int = Field(1, ge=1)
     runs: int = Field(50, ge=1)
     warmup: int = Field(5, ge=0)
@@ -246,13 +250,29 @@ class EvalSpec(Section):
     max_depth: float | None = Field(None, gt=0.0)
 
 
-class FinetuneConfig(Section):
-    """Fine-tuning between pruning steps (``rtdepth.deploy.compress.Finetune``) on the training split."""
+def _finetune_default(name: str) -> Any:
+    """The default of field ``name`` of the one fine-tuning record, :class:`rtdepth.deploy.finetune.Finetune`."""
+    import dataclasses
 
-    epochs: float = Field(1.0, ge=0.0)
-    lr: float = Field(1e-4, gt=0.0)
-    batch_size: int = Field(4, ge=1)
-    loss: str = "sig"
+    from ..deploy.finetune import Finetune
+
+    return next(f.default for f in dataclasses.fields(Finetune) if f.name == name)
+
+
+class FinetuneConfig(Section):
+    """Fine-tuning between pruning steps: the YAML form of :class:`rtdepth.deploy.finetune.Finetune` (same
+    fields and defaults; its data is the search's training split), turned into one by :meth:`to_finetune`."""
+
+    epochs: float = Field(_finetune_default("epochs"), ge=0.0)
+    lr: float = Field(_finetune_default("lr"), gt=0.0)
+    batch_size: int = Field(_finetune_default("batch_size"), ge=1)
+    loss: str = _finetune_default("loss")
+
+    def to_finetune(self, data: Any) -> Any:
+        """The :class:`~rtdepth.deploy.finetune.Finetune` of this section on ``data``."""
+        from ..deploy.finetune import Finetune
+
+        return Finetune(data=data, **self.model_dump())
 
 
 class CompressionSettings(Section):
