@@ -1,7 +1,7 @@
 """Dataset readers: ``load_dataset(kind, root, split=None, **options)`` → a ``torch.utils.data.Dataset``.
 
-Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``) and exposes a
-Dataset class whose items follow the sample contract (``rtdepth.data.sample``). :func:`resolve_split`
+Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``, ``sevenscenes``) and
+exposes a Dataset class whose items follow the sample contract (``rtdepth.data.sample``). :func:`resolve_split`
 (``splits``) is the one rule for which split a command opens (``''`` = all; no split structure = all, with
 a notice).
 """
@@ -23,6 +23,7 @@ DATASET_KINDS: dict[str, str] = {
     "nyu": "nyu:NyuDataset",
     "diml": "diml:DimlDataset",
     "tum": "tum:TumDataset",
+    "7scenes": "sevenscenes:SevenScenesDataset",
 }
 
 
