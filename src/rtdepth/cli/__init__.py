@@ -12,6 +12,7 @@ from . import compress  # noqa: F401
 from . import rms  # noqa: F401
 from . import demo  # noqa: F401
 from . import assess, degrade, restore  # noqa: F401
+from . import route  # noqa: F401
 # -- end command modules --
 
 
