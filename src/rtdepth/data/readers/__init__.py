@@ -18,6 +18,7 @@ DATASET_KINDS: dict[str, str] = {
     "nyu": "nyu:NyuDataset",
     "diml": "diml:DimlDataset",
     "tum": "tum:TumDataset",
+    "7scenes": "sevenscenes:SevenScenesDataset",
 }
 
 

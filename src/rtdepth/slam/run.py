@@ -1,0 +1,301 @@
+"""The SLAM driver: depth source → (restoration) → odometry → TSDF fusion, per frame, then errors, map,
+rendered views and a report.
+
+:class:`SlamRunner` is the per-frame API (``step(frame)``) that ``run_slam`` and the agents use;
+``run_slam(input, depth, out)`` runs a whole sequence and writes ``OUT/``:
+
+- ``trajectory.txt`` (TUM format), ``groundtruth.txt`` (the reference, when the input has one);
+- ``frames.jsonl`` — one line per frame: ok, keyframe, matches, inliers, reason, per-stage ms;
+- ``metrics.json`` — ATE (SE(3), Sim(3)), RPE, tracked / lost / bad frames, per-stage ms/frame (median),
+  map quality at held-out views;
+- ``map/mesh.ply``, ``map/cloud.ply``; ``views/*.png`` (frame | render | rendered depth | reference depth);
+- ``trajectory.png`` and ``report.md``.
+
+Every ``eval_every``-th frame is *held out* of the fusion and the map is rendered at its estimated pose.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..utils import atomic_path, write_json_atomic
+from .errors import trajectory_errors
+from .sequence import FrameSequence, SlamFrame, open_sequence
+from .sources import DepthSource, Restorer, load_depth_source
+from .trajectory import Trajectory, write_tum
+from .vo import TrackResult, VisualOdometry, VOConfig
+
+MAPS = ("tsdf", "gs", "none")
+
+
+@dataclass
+class SlamConfig:
+    """Driver options. ``voxel_size``/``depth_trunc`` ``None`` = chosen from the sequence's depth range
+    (``depth_trunc = min(max_depth, 4 m indoor-scale, 30 m)``, ``voxel = depth_trunc / 200``)."""
+
+    vo: VOConfig = field(default_factory=VOConfig)
+    map: str = "tsdf"
+    voxel_size: float | None = None
+    depth_trunc: float | None = None
+    fuse_every: int = 1
+    eval_every: int = 10
+    n_views: int = 4
+    restore: bool = False
+
+    def __post_init__(self) -> None:
+        if self.map not in MAPS:
+            raise ValueError(f"map must be one of {MAPS}, got {self.map!r}")
+        if self.fuse_every < 1:
+            raise ValueError(f"fuse_every must be >= 1, got {self.fuse_every}")
+        if self.eval_every < 0 or self.eval_every == 1:
+            raise ValueError(f"eval_every must be 0 (no held-out views) or >= 2, got {self.eval_every}")
+
+
+def gs_unavailable() -> None:
+    """``--map gs``: Gaussian splatting needs gsplat's CUDA rasterizer, which this build does not ship."""
+    raise RuntimeError("--map gs needs gsplat and a CUDA GPU (gsplat's rasterizer has no CPU path); it is not "
+                       "implemented in this build — use --map tsdf")
+
+
+@dataclass
+class FrameLog:
+    index: int
+    name: str
+    timestamp: float
+    ok: bool
+    keyframe: bool
+    n_matches: int
+    n_inliers: int
+    reason: str | None
+    bad: bool
+    held_out: bool
+    fused: bool
+    ms: dict[str, float]
+    restored: str | None = None
+
+
+class SlamRunner:
+    """Per-frame SLAM: ``step(frame) -> (TrackResult | None, FrameLog)``; ``finish(out)`` writes the outputs."""
+
+    def __init__(self, K: np.ndarray, size: tuple[int, int], depth: DepthSource | Any = "sensor",
+                 config: SlamConfig | None = None, depth_range: tuple[float, float] = (0.1, 10.0),
+                 restorer: Restorer | None = None, initial_pose: np.ndarray | None = None) -> None:
+        self.config = config or SlamConfig()
+        if self.config.map == "gs":
+            gs_unavailable()
+        self.K = np.asarray(K, dtype=np.float64)
+        self.size = tuple(size)
+        self.source = load_depth_source(depth)
+        self.restorer = restorer if restorer is not None else (Restorer() if self.config.restore else None)
+        self.depth_range = depth_range
+        self.vo: VisualOdometry | None = None
+        self._initial_pose = initial_pose
+        self.map = None
+        if self.config.map == "tsdf":
+            from .tsdf import TSDFMap
+
+            trunc = self.config.depth_trunc or float(min(depth_range[1], 30.0) if depth_range[1] > 12 else
+                                                     min(depth_range[1], 4.0))
+            voxel = self.config.voxel_size or max(trunc / 200.0, 0.01)
+            self.map = TSDFMap(self.K, self.size[1], self.size[0], voxel_size=voxel, depth_trunc=trunc)
+        self.logs: list[FrameLog] = []
+        self.ref_times: list[float] = []
+        self.ref_poses: list[np.ndarray] = []
+        self.held_out: list[dict[str, Any]] = []
+
+    def _vo(self, frame: SlamFrame) -> VisualOdometry:
+        if self.vo is None:
+            init = self._initial_pose if self._initial_pose is not None else frame.pose
+            self.vo = VisualOdometry(self.K, self.config.vo, initial_pose=init)
+        return self.vo
+
+    def step(self, frame: SlamFrame) -> tuple[TrackResult | None, FrameLog]:
+        """Process one frame: restore (optional), depth, odometry, fusion (unless held out)."""
+        ms: dict[str, float] = {}
+        c = self.config
+        held = c.eval_every >= 2 and frame.index % c.eval_every == c.eval_every // 2
+        if frame.pose is not None:
+            self.ref_times.append(frame.timestamp)
+            self.ref_poses.append(frame.pose)
+        if frame.rgb is None:
+            # keep the trajectory dense: the unreadable frame gets the predicted pose
+            res = self.vo.skip(f"unreadable frame: {frame.error}", frame.timestamp) if self.vo is not None else None
+            log = FrameLog(frame.index, frame.name, frame.timestamp, False, False, 0, 0,
+                           f"unreadable frame: {frame.error}", True, False, False, ms)
+            self.logs.append(log)
+            return res, log
+        rgb = frame.rgb
+        restored = None
+        if self.restorer is not None:
+            t = time.perf_counter()
+            rgb, restored = self.restorer(rgb)
+            ms["restore"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        try:
+            depth = self.source(rgb, frame)
+        except ValueError as err:
+            raise ValueError(f"depth source {self.source.name}: {err}") from None
+        ms["depth"] = (time.perf_counter() - t) * 1e3
+        res = self._vo(frame).track(rgb, depth, frame.timestamp)
+        ms["vo"] = res.ms
+        fused = False
+        if self.map is not None:
+            if held:
+                ref = frame.depth if frame.depth is not None else None
+                self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": ref,
+                                      "depth_used": depth, "pose": res.pose.copy(), "ok": res.ok})
+            elif res.ok and frame.index % c.fuse_every == 0:
+                t = time.perf_counter()
+                self.map.integrate(rgb, depth, res.pose)
+                ms["fusion"] = (time.perf_counter() - t) * 1e3
+                fused = True
+        bad = res.reason is not None and not res.ok and res.reason.split(" (")[0] in (
+            "blank image", "no valid depth", "too few features")
+        log = FrameLog(frame.index, frame.name, frame.timestamp, res.ok, res.keyframe, res.n_matches,
+                       res.n_inliers, res.reason, bad, held, fused, {k: round(v, 3) for k, v in ms.items()},
+                       restored)
+        self.logs.append(log)
+        return res, log
+
+    # -- results ---------------------------------------------------------------------------------------
+    @property
+    def trajectory(self) -> Trajectory:
+        return self.vo.trajectory if self.vo is not None else Trajectory()
+
+    @property
+    def reference(self) -> Trajectory | None:
+        if len(self.ref_poses) < 3:
+            return None
+        return Trajectory(np.asarray(self.ref_times), np.asarray(self.ref_poses))
+
+    def summary(self) -> dict[str, Any]:
+        """Counts, per-stage median ms/frame and trajectory errors (when a reference exists)."""
+        logs = self.logs
+        stages: dict[str, float] = {}
+        for key in ("restore", "depth", "vo", "fusion"):
+            vals = [lg.ms[key] for lg in logs if key in lg.ms]
+            if vals:
+                stages[key] = round(statistics.median(vals), 3)
+        per_frame = [sum(lg.ms.get(k, 0.0) for k in ("restore", "depth", "vo", "fusion")) for lg in logs if lg.ms]
+        out: dict[str, Any] = {
+            "frames": len(logs), "tracked": sum(lg.ok for lg in logs), "lost": sum(not lg.ok for lg in logs),
+            "bad_frames": [{"index": lg.index, "name": lg.name, "reason": lg.reason} for lg in logs if lg.bad],
+            "lost_frames": [{"index": lg.index, "reason": lg.reason} for lg in logs if not lg.ok and not lg.bad],
+            "keyframes": sum(lg.keyframe for lg in logs), "ms_per_frame": stages,
+            "ms_per_frame_total_median": round(statistics.median(per_frame), 3) if per_frame else None,
+            "fps_median": round(1e3 / statistics.median(per_frame), 2) if per_frame and statistics.median(per_frame) > 0 else None,
+            "depth_source": self.source.name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
+            "vo_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.config.vo).items()},
+        }
+        ref = self.reference
+        est = self.trajectory
+        if ref is not None and len(est) >= 3:
+            try:
+                out["errors"] = trajectory_errors(est, ref)
+            except ValueError as err:
+                out["errors"] = {"error": str(err)}
+        return out
+
+    def evaluate_map(self, views_dir: Path | None = None) -> dict[str, Any]:
+        """Render the map at every held-out frame's estimated pose; PSNR/SSIM/depth L1 (see mapeval)."""
+        from .mapeval import merge_view_stats, view_stats
+
+        if self.map is None or not self.held_out:
+            return {"views": 0}
+        stats = []
+        picks = set(np.linspace(0, len(self.held_out) - 1, min(self.config.n_views, len(self.held_out)))
+                    .round().astype(int).tolist())
+        for k, h in enumerate(self.held_out):
+            r_rgb, r_depth = self.map.render(h["pose"])
+            ref = h["depth_ref"]
+            s = view_stats(r_rgb, r_depth, h["rgb"], ref)
+            s["index"] = h["index"]
+            stats.append(s)
+            if views_dir is not None and k in picks:
+                from .report import write_view
+
+                write_view(views_dir / f"view_{h['index']:05d}.png", h["rgb"], r_rgb, r_depth,
+                           ref if ref is not None else h["depth_used"])
+        out = merge_view_stats(stats)
+        out["per_view"] = stats
+        out["depth_reference"] = "sensor/GT" if any(h["depth_ref"] is not None for h in self.held_out) else "none"
+        return out
+
+    def finish(self, out: str | os.PathLike, input_name: str = "", progress: bool = False) -> dict[str, Any]:
+        """Write trajectory, frame log, map, views, metrics and report into ``out``; return the metrics."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        metrics = self.summary()
+        metrics["input"] = input_name
+        est = self.trajectory
+        if len(est):
+            write_tum(out / "trajectory.txt", est)
+        ref = self.reference
+        if ref is not None:
+            write_tum(out / "groundtruth.txt", ref)
+        with atomic_path(out / "frames.jsonl") as tmp:
+            with open(tmp, "w", encoding="utf-8") as f:
+                for lg in self.logs:
+                    f.write(json.dumps(asdict(lg)) + "\n")
+        if self.map is not None:
+            t = time.perf_counter()
+            metrics["map"] = self.evaluate_map(out / "views")
+            metrics["map"]["voxel_size"] = self.map.voxel_size
+            metrics["map"]["depth_trunc"] = self.map.depth_trunc
+            metrics["map"]["files"] = {k: str(v.relative_to(out)) for k, v in self.map.save(out / "map").items()}
+            metrics["map"]["seconds"] = round(time.perf_counter() - t, 2)
+        write_json_atomic(out / "metrics.json", metrics)
+        from .report import write_report
+
+        write_report(out, metrics, est, ref)
+        return metrics
+
+
+def run_slam(input: str | os.PathLike | FrameSequence, depth: Any = "sensor", out: str | os.PathLike | None = None,
+             config: SlamConfig | None = None, *, size: tuple[int, int] | None = None, stride: int = 1,
+             max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
+             runtime: str = "auto", threads: int | None = None, progress: bool = False,
+             on_frame: Any = None) -> dict[str, Any]:
+    """Run SLAM over a whole sequence (a path for :func:`open_sequence`, or a ``FrameSequence``) with depth
+    from ``depth`` (``"sensor"``, a model path, ``"route:PATH"`` or an object with ``predict``); write ``out``
+    (when given) and return the metrics. ``on_frame(result, log)`` is called after each frame."""
+    seq = input if isinstance(input, FrameSequence) else open_sequence(
+        input, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride, max_frames=max_frames)
+    config = config or SlamConfig()
+    source = load_depth_source(depth, runtime=runtime, threads=threads,
+                               cache_dir=(Path(out) / "cache") if out is not None else None)
+    if source.needs_sensor and not seq.has_depth:
+        raise ValueError(f"{seq.name}: the input has no depth (a video); pass a model with --depth")
+    if config.vo.max_depth > seq.depth_range[1] * 1.5:
+        config.vo.max_depth = float(seq.depth_range[1] * 1.5)
+    runner = SlamRunner(seq.K, seq.size, source, config, depth_range=seq.depth_range)
+    from ..engine.progress import make_progress
+    from rich.progress import TextColumn
+
+    t0 = time.perf_counter()
+    with make_progress(progress, TextColumn("{task.fields[status]}")) as bar:
+        task = bar.add_task(f"slam {Path(seq.name).name}", total=len(seq), status="")
+        for k, frame in enumerate(seq):
+            res, log = runner.step(frame)
+            if on_frame is not None:
+                on_frame(res, log)
+            fps = (k + 1) / max(time.perf_counter() - t0, 1e-9)
+            bar.update(task, advance=1, status=f"{fps:5.1f} fps  lost {sum(not lg.ok for lg in runner.logs)}")
+    wall = time.perf_counter() - t0
+    if out is None:
+        metrics = runner.summary()
+    else:
+        metrics = runner.finish(out, input_name=str(seq.name))
+    metrics["wall_seconds"] = round(wall, 2)
+    metrics["wall_fps"] = round(len(seq) / max(wall, 1e-9), 2)
+    if out is not None:
+        write_json_atomic(Path(out) / "metrics.json", metrics)
+    return metrics

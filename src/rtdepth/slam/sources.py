@@ -1,0 +1,141 @@
+"""Depth sources for odometry and mapping: the sensor's depth, a depth model (any runtime), a router.
+
+A source maps ``(rgb uint8 [H,W,3], frame)`` to depth ``[H,W]`` float32 metres (0 = invalid):
+
+- ``sensor`` (or ``gt``): the frame's own depth (sensor or ground truth);
+- a model: anything :func:`rtdepth.deploy.load_runtime` opens (model folder, ONNX file, artifact folder) or a
+  ``DepthModel``; ``runtime="onnx"`` exports a PyTorch model to ONNX once (cached beside the run) and runs
+  it with ONNX Runtime, the fastest CPU runtime measured in docs/BENCHMARKS.md;
+- ``route:PATH``: a router from ``rtdepth.route`` (``load_router``), which honours the model contract.
+
+Models predict at their native size; the prediction is resized to the frame with
+:func:`rtdepth.models.resize_depth` (through ``Runtime.predict``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+SENSOR_NAMES = ("sensor", "gt")
+
+
+class DepthSource:
+    """``source(rgb, frame) -> depth``; ``name`` says what it is; ``needs_sensor`` when it reads the frame's
+    depth."""
+
+    name = "depth"
+    needs_sensor = False
+
+    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class SensorDepth(DepthSource):
+    name = "sensor"
+    needs_sensor = True
+
+    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
+        if frame.depth is None:
+            raise ValueError(f"{frame.name}: the input has no depth; pass a model with --depth")
+        return frame.depth
+
+
+class ModelDepth(DepthSource):
+    """A depth model or runtime with ``predict(image [1,3,H,W]) -> [1,1,H,W]`` (the ``DepthModel`` contract)."""
+
+    def __init__(self, model: Any, name: str) -> None:
+        if not hasattr(model, "predict"):
+            raise TypeError(f"{name}: a depth source needs a predict(image) method (the DepthModel contract)")
+        self.model = model
+        self.name = name
+
+    @torch.inference_mode()
+    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
+        d = self.model.predict(x)
+        d = d.detach().float().cpu().numpy().reshape(rgb.shape[:2])
+        return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
+
+
+def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None = None,
+                      cache_dir: str | os.PathLike | None = None) -> DepthSource:
+    """A :class:`DepthSource` from ``"sensor"``/``"gt"``, ``"route:PATH"``, a model path, or an object with
+    ``predict``. ``runtime``: ``auto`` (ONNX Runtime for PyTorch model folders, as given otherwise),
+    ``torch`` or ``onnx``."""
+    if isinstance(spec, DepthSource):
+        return spec
+    if not isinstance(spec, (str, os.PathLike)):
+        return ModelDepth(spec, type(spec).__name__)
+    text = os.fspath(spec)
+    if text in SENSOR_NAMES:
+        return SensorDepth()
+    if text.startswith("route:") or text == "route":
+        return _router(text.split(":", 1)[1] if ":" in text else "")
+    if runtime not in ("auto", "torch", "onnx"):
+        raise ValueError(f"runtime must be auto, torch or onnx, got {runtime!r}")
+    from ..deploy import load_runtime
+
+    path = Path(text)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: --depth is neither 'sensor' nor a model folder / ONNX file / artifact")
+    if path.is_dir() and (path / "config.json").is_file() and runtime in ("auto", "onnx"):
+        onnx_path = _export_once(path, cache_dir)
+        return ModelDepth(load_runtime(onnx_path, threads=threads), f"{path.name} (onnxruntime)")
+    rt = load_runtime(path, threads=threads)
+    return ModelDepth(rt, f"{path.name} ({rt.backend})")
+
+
+def _export_once(model_dir: Path, cache_dir: str | os.PathLike | None) -> Path:
+    """Export a PyTorch model folder to ONNX (verified against PyTorch) once; re-use it when it exists."""
+    from ..deploy.export import export_onnx
+    from ..models import load_model
+
+    cache = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "rtdepth-slam-onnx"
+    cache.mkdir(parents=True, exist_ok=True)
+    weights = model_dir / "model.safetensors"
+    stamp = int(weights.stat().st_mtime) if weights.is_file() else 0
+    out = cache / f"{model_dir.name}-{stamp}.onnx"
+    if not out.is_file():
+        export_onnx(load_model(model_dir), out)
+    return out
+
+
+def _router(path: str) -> DepthSource:
+    try:
+        from ..route import load_router  # type: ignore[attr-defined]
+    except ImportError as err:
+        raise ImportError("--depth route:PATH needs the rtdepth.route package (the expert router), which is not "
+                          f"installed in this checkout ({err})") from None
+    if not path:
+        raise ValueError("--depth route:PATH: name the router folder")
+    return ModelDepth(load_router(path), f"router {Path(path).name}")
+
+
+class Restorer:
+    """``--restore``: assess each frame with ``rtdepth.perception.assess`` and restore it with ``restore``
+    (a clean frame passes through). Imported lazily: the perception layer is optional here."""
+
+    def __init__(self, method: str = "auto") -> None:
+        try:
+            from ..perception import assess, restore  # type: ignore[attr-defined]
+        except ImportError as err:
+            raise ImportError("--restore needs the rtdepth.perception package (assess/restore), which is not "
+                              f"installed in this checkout ({err})") from None
+        self._assess: Callable = assess
+        self._restore: Callable = restore
+        self.method = method
+
+    def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, str]:
+        report = self._assess(rgb)
+        out = np.asarray(self._restore(rgb, report, method=self.method))
+        if out.dtype != np.uint8:
+            out = (np.clip(out, 0, 1) * 255 + 0.5).astype(np.uint8) if out.max() <= 1.0 + 1e-6 else \
+                np.clip(out, 0, 255).astype(np.uint8)
+        label = getattr(report, "label", None) or getattr(report, "kind", None) or str(report)[:40]
+        return out, str(label)
