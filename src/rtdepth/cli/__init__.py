@@ -13,6 +13,7 @@ from . import rms  # noqa: F401
 from . import demo  # noqa: F401
 from . import assess, degrade, restore  # noqa: F401
 from . import route  # noqa: F401
+from . import perceive  # noqa: F401
 # -- end command modules --
 
 

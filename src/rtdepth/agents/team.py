@@ -1,0 +1,139 @@
+"""The four agents of MAV-SLAM (Fig. 1) on the OpenAI Agents SDK, and one decision = one SDK run.
+
+The Orchestrator hands off to the Assessor (``assess_quality``), the Augmenter (``restore_image``) and the
+Estimator (``estimate_depth``); each hands back to the Orchestrator, which calls ``vo_step`` and
+``map_update`` when SLAM is on and answers with the segment's plan. The agents are the same for every
+backend; only their ``model`` differs: :class:`EmbeddedPolicyModel` (offline, deterministic) or the server's
+chat-completions model wrapped in :class:`FallbackModel`. The SDK's own trace export is disabled (no network):
+the steps go to the JSONL trace through :class:`TraceHooks`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from typing import Any
+
+from agents import Agent, RunConfig, Runner, set_tracing_disabled
+
+from ..perception import DEGRADATIONS
+from .backends import DecisionState, FallbackModel, llm_model
+from .plan import Plan
+from .policy import EmbeddedPolicyModel
+from .tools import (FrameContext, assess_quality_tool, estimate_depth_tool, map_update_tool, restore_image_tool,
+                    vo_step_tool)
+from .trace import TraceHooks, TraceWriter
+
+set_tracing_disabled(True)
+
+INSTRUCTIONS = {
+    "orchestrator": (
+        "You are the Orchestrator of a robot's depth-perception pipeline. The user message is JSON with the "
+        "frame index, why a decision is due and whether SLAM is on. First hand off to the Assessor to assess "
+        "image quality. If the frame is degraded, hand off to the Augmenter to restore it. Then hand off to the "
+        "Estimator for depth. If slam is true, call vo_step and then map_update for the frame. Finally answer "
+        "with the plan as one sentence. Use each tool once per decision; always pass the frame index given."),
+    "assessor": ("You are the Assessor. Call assess_quality for the frame, then hand back to the Orchestrator."),
+    "augmenter": (
+        "You are the Augmenter. If assess_quality reported a degradation (primary is not 'clean'), call "
+        f"restore_image with that degradation (one of {', '.join(DEGRADATIONS)}) and method 'auto'; then hand "
+        "back to the Orchestrator."),
+    "estimator": ("You are the Estimator. Call estimate_depth for the frame with expert 'auto' (the learned "
+                  "router picks the expert and scale), then hand back to the Orchestrator."),
+}
+
+
+def build_agents(models: dict[str, Any], slam: bool) -> Agent:
+    """The Orchestrator (with handoffs to the three specialists, each handing back) for ``models[role]``."""
+    orch_tools = [vo_step_tool, map_update_tool] if slam else []
+    orch = Agent(name="Orchestrator", instructions=INSTRUCTIONS["orchestrator"], model=models["orchestrator"],
+                 tools=orch_tools)
+    assessor = Agent(name="Assessor", instructions=INSTRUCTIONS["assessor"], model=models["assessor"],
+                     tools=[assess_quality_tool], handoffs=[orch],
+                     handoff_description="assesses image quality (degradation class and severity)")
+    augmenter = Agent(name="Augmenter", instructions=INSTRUCTIONS["augmenter"], model=models["augmenter"],
+                      tools=[restore_image_tool], handoffs=[orch],
+                      handoff_description="restores a degraded frame (denoise, deblur, dehaze, low light ...)")
+    estimator = Agent(name="Estimator", instructions=INSTRUCTIONS["estimator"], model=models["estimator"],
+                      tools=[estimate_depth_tool], handoffs=[orch],
+                      handoff_description="estimates metric depth with the routed expert")
+    orch.handoffs = [assessor, augmenter, estimator]
+    return orch
+
+
+class Team:
+    """One backend's agents; :meth:`decide` runs one decision on the context's current frame → :class:`Plan`.
+
+    ``llm``: ``None`` for the embedded policy, else ``(base_url, model)`` of an OpenAI-compatible server.
+    Anything that goes wrong in a server-backed decision (a failed model turn is handled per turn by
+    :class:`FallbackModel`; a run error or an incomplete plan here) reruns the decision on the embedded
+    policy, traced; the frame loop never sees an exception from the LLM side."""
+
+    def __init__(self, trace: TraceWriter, slam: bool = False, llm: tuple[str, str] | None = None,
+                 timeout_s: float = 20.0, max_turns: int = 16) -> None:
+        self.trace, self.slam, self.max_turns = trace, bool(slam), int(max_turns)
+        self.state = DecisionState()
+        self.backend = "embedded" if llm is None else f"llm:{llm[1]}"
+        embedded = {r: EmbeddedPolicyModel(r) for r in INSTRUCTIONS}
+        self.embedded = build_agents(embedded, self.slam)
+        if llm is None:
+            self.entry = self.embedded
+        else:
+            primary = llm_model(llm[0], llm[1], timeout_s=timeout_s)
+            self.entry = build_agents({r: FallbackModel(primary, r, self.state, timeout_s) for r in INSTRUCTIONS},
+                                      self.slam)
+        self.hooks = TraceHooks(trace, self.state)
+        self.loop = asyncio.new_event_loop()
+        self.run_config = RunConfig(tracing_disabled=True, workflow_name="rtdepth perceive")
+
+    def close(self) -> None:
+        self.loop.close()
+
+    def _run(self, agent: Agent, ctx: FrameContext, request: dict[str, Any]) -> Any:
+        return self.loop.run_until_complete(Runner.run(agent, json.dumps(request), context=ctx, hooks=self.hooks,
+                                                       max_turns=self.max_turns, run_config=self.run_config))
+
+    @staticmethod
+    def _complete(ctx: FrameContext, slam: bool) -> str | None:
+        if ctx.report is None:
+            return "the frame was never assessed"
+        if ctx.decision is None or ctx.depth is None:
+            return "no depth was estimated"
+        if not ctx.report.clean and ctx.restored is None:
+            pass  # a model may decide not to restore a degraded frame: its plan, not an error
+        if slam and ctx.track is None:
+            return "vo_step was not called"
+        return None
+
+    def decide(self, ctx: FrameContext, reason: str) -> Plan:
+        """Run the agents on the current frame; the frame's outputs are left in ``ctx``; the plan returned."""
+        t0 = time.perf_counter()
+        self.state.reset()
+        frame = ctx.frame.index
+        self.trace.frame = frame
+        request = {"frame": frame, "reason": reason, "slam": self.slam}
+        final = None
+        try:
+            final = self._run(self.entry, ctx, request).final_output
+            missing = self._complete(ctx, self.slam)
+        except Exception as err:  # noqa: BLE001 - the loop must go on; the reason is traced
+            missing = f"{type(err).__name__}: {str(err)[:200]}"
+        backend = self.backend if not self.state.events else "embedded (fallback)"
+        if missing is not None:
+            self.state.events.append({"role": "team", "reason": f"decision rerun on the embedded policy: {missing}",
+                                      "ms": round((time.perf_counter() - t0) * 1e3, 1)})
+            self.hooks._fallbacks()
+            self.state.fallback = True
+            ctx.rgb, ctx.restored, ctx.decision, ctx.depth = ctx.frame.rgb, None, None, None
+            final = self._run(self.embedded, ctx, request).final_output
+            backend = "embedded (fallback)"
+        r = ctx.restored
+        plan = Plan(restore=r["degradation"] if r and r["method"] != "none" else None,
+                    method=r["method"] if r else "none", expert=ctx.decision.expert, scale=ctx.decision.scale,
+                    quality=ctx.report.primary, backend=backend, frame=frame,
+                    fallbacks=[e["reason"] for e in self.state.events])
+        ms = (time.perf_counter() - t0) * 1e3
+        self.trace.write("decision", reason=reason, plan=plan.to_dict(), backend=backend,
+                         answer=str(final)[:300] if final is not None else None, ms=round(ms, 2))
+        return plan

@@ -1,0 +1,324 @@
+"""The agents' tools: the real rtdepth functions on the current frame, with typed arguments.
+
+Each tool is a plain function on a :class:`FrameContext` (so the frame loop calls the very same code for the
+frames between decisions) and a ``function_tool`` wrapper the SDK exposes to the agents, whose JSON schema
+comes from the type hints. Tools answer the model with a short JSON observation (never the arrays).
+
+- ``assess_quality(frame)`` — :func:`rtdepth.perception.assess` (the shipped assessor by default);
+- ``restore_image(frame, degradation, method)`` — :func:`rtdepth.perception.restore` for that kind;
+- ``estimate_depth(frame, expert)`` — the router: ``"auto"`` = its policy (:meth:`Router.decide`), or a
+  named expert at the policy's scale for it; then :meth:`Router.run`;
+- ``vo_step(frame)`` — one :class:`rtdepth.slam.SlamRunner` odometry step on the restored frame and depth;
+- ``map_update(frame)`` — TSDF fusion of the frame at its estimated pose (held-out frames are not fused).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from agents import RunContextWrapper, function_tool
+
+from ..perception import DEGRADATIONS, QualityReport, assess, restore
+from ..perception.report import one_hot
+from ..route import RouteDecision, Router
+from ..slam.sources import DepthSource
+
+Degradation = Literal["noise", "motion_blur", "defocus", "low_light", "haze", "rain", "jpeg"]
+RestoreMethod = Literal["auto", "classical", "learned", "none"]
+assert set(Degradation.__args__) == set(DEGRADATIONS), "tool schema out of step with rtdepth.perception"
+
+
+class ToolError(ValueError):
+    """A tool call the model got wrong (its message goes back to the model as the observation)."""
+
+
+@dataclass
+class FrameContext:
+    """The state the tools share: resources (assessor, router, SLAM runner) and the current frame's results."""
+
+    router: Router
+    assessor: Any = "learned"
+    slam: Any = None  # rtdepth.slam.run.SlamRunner or None
+    frame: Any = None  # rtdepth.slam.sequence.SlamFrame
+    report: QualityReport | None = None
+    rgb: np.ndarray | None = None  # the frame after restoration (uint8 [H,W,3])
+    restored: dict[str, Any] | None = None
+    depth: np.ndarray | None = None
+    decision: RouteDecision | None = None
+    track: Any = None
+    fused: bool = False
+    mapped: bool = False
+    ms: dict[str, float] = field(default_factory=dict)
+    calls: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+
+    def start(self, frame: Any) -> None:
+        """A new frame: forget the previous frame's results."""
+        self.frame, self.report, self.rgb, self.restored = frame, None, frame.rgb, None
+        self.depth, self.decision, self.track, self.fused, self.mapped = None, None, None, False, False
+        self.ms, self.calls = {}, []
+
+    def _check_frame(self, frame: int) -> None:
+        if self.frame is None:
+            raise ToolError("no frame is loaded")
+        if int(frame) != self.frame.index:
+            raise ToolError(f"frame {frame} is not the current frame ({self.frame.index})")
+
+
+def _timed(ctx: FrameContext, stage: str, t0: float) -> float:
+    ms = (time.perf_counter() - t0) * 1e3
+    ctx.ms[stage] = ctx.ms.get(stage, 0.0) + ms
+    return ms
+
+
+# -- the tool functions (plain; the frame loop calls them directly) ---------------------------------------
+def assess_quality(ctx: FrameContext, frame: int) -> dict[str, Any]:
+    """Assess the frame: ``primary`` label, ``severity`` 0..5, ``score`` (1 = clean), top probabilities."""
+    ctx._check_frame(frame)
+    t0 = time.perf_counter()
+    if ctx.report is None:  # once per frame: the frame loop's class check and the Assessor share it
+        ctx.report = assess(ctx.frame.rgb, ctx.assessor)
+    ms = _timed(ctx, "assess", t0)
+    ctx.calls.append(("assess_quality", {"frame": int(frame)}))
+    top = sorted(ctx.report.probs.items(), key=lambda kv: -kv[1])[:3]
+    return {"frame": ctx.frame.index, "primary": ctx.report.primary, "severity": ctx.report.severity,
+            "score": round(ctx.report.score, 3), "top": {k: round(v, 3) for k, v in top}, "ms": round(ms, 1)}
+
+
+def restore_image(ctx: FrameContext, frame: int, degradation: str, method: str = "auto") -> dict[str, Any]:
+    """Restore the frame as ``degradation`` with ``method``; the assessed severity is kept when it matches."""
+    ctx._check_frame(frame)
+    if degradation not in DEGRADATIONS:
+        raise ToolError(f"degradation must be one of {list(DEGRADATIONS)}, got {degradation!r}")
+    if method not in ("auto", "classical", "learned", "none"):
+        raise ToolError(f"method must be auto, classical, learned or none, got {method!r}")
+    rep = ctx.report
+    if rep is None or rep.primary != degradation:
+        sev = rep.severity if rep is not None and rep.severity > 0 else 3
+        rep = QualityReport(score=1.0 - sev / 5.0, probs=one_hot(degradation), primary=degradation,
+                            severity=sev, source="plan")
+    t0 = time.perf_counter()
+    src = ctx.frame.rgb
+    ctx.rgb = restore(src, rep, method=method)
+    ms = _timed(ctx, "restore", t0)
+    change = float(np.abs(ctx.rgb.astype(np.float32) - src.astype(np.float32)).mean() / 255.0)
+    ctx.restored = {"degradation": degradation, "method": method, "severity": rep.severity}
+    ctx.calls.append(("restore_image", {"frame": int(frame), "degradation": degradation, "method": method}))
+    return {"frame": ctx.frame.index, "restored": degradation, "method": method, "severity": rep.severity,
+            "mean_abs_change": round(change, 4), "ms": round(ms, 1)}
+
+
+def _tensor(rgb: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
+
+
+def _router_input(router: Router, x: torch.Tensor) -> torch.Tensor:
+    if tuple(x.shape[-2:]) != router.input_size:
+        x = torch.nn.functional.interpolate(x, size=router.input_size, mode="bilinear", align_corners=False)
+    return x
+
+
+@torch.inference_mode()
+def choose_expert(router: Router, rgb: np.ndarray, expert: str = "auto") -> RouteDecision:
+    """The router's decision for ``rgb``: its policy (``"auto"``) or the named expert at the policy's scale."""
+    x = _router_input(router, _tensor(rgb))
+    if expert == "auto":
+        return router.decide(x)[0]
+    if expert not in router.experts:
+        raise ToolError(f"expert must be 'auto' or one of {router.experts}, got {expert!r}")
+    probs, scales = router.policy_outputs(x)
+    k = router.experts.index(expert)
+    return RouteDecision(expert, k, float(scales[0, k]) if router.use_scale else 1.0,
+                         [float(p) for p in probs[0]])
+
+
+@torch.inference_mode()
+def run_expert(router: Router, rgb: np.ndarray, decision: RouteDecision) -> np.ndarray:
+    """Depth ``[H,W]`` (metres) at the frame's resolution from ``decision``'s expert and scale."""
+    from ..models import resize_depth
+
+    x = _tensor(rgb)
+    H, W = x.shape[-2:]
+    d = resize_depth(router.run(_router_input(router, x), [decision]), (H, W))
+    d = d.float().cpu().numpy().reshape(H, W)
+    return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
+
+
+def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[str, Any]:
+    """Routed depth for the (restored) frame; the observation names the expert, scale and depth range."""
+    ctx._check_frame(frame)
+    t0 = time.perf_counter()
+    ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
+    ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision)
+    ms = _timed(ctx, "depth", t0)
+    ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))
+    valid = ctx.depth[ctx.depth > 0]
+    return {"frame": ctx.frame.index, "expert": ctx.decision.expert, "scale": round(ctx.decision.scale, 4),
+            "confidence": round(max(ctx.decision.probs), 3),
+            "depth_median_m": round(float(np.median(valid)), 3) if valid.size else None, "ms": round(ms, 1)}
+
+
+def vo_step(ctx: FrameContext, frame: int) -> dict[str, Any]:
+    """One odometry step on the restored frame with the estimated depth (``estimate_depth`` first)."""
+    ctx._check_frame(frame)
+    if ctx.slam is None:
+        raise ToolError("SLAM is off for this run (perceive --slam turns it on)")
+    if ctx.depth is None:
+        raise ToolError("no depth for this frame yet: call estimate_depth first")
+    if ctx.track is None:
+        _track(ctx)
+    res, log = ctx.track
+    ctx.calls.append(("vo_step", {"frame": int(frame)}))
+    return {"frame": ctx.frame.index, "ok": bool(log.ok), "keyframe": bool(log.keyframe),
+            "inliers": int(log.n_inliers), "reason": log.reason}
+
+
+def _track(ctx: FrameContext) -> None:
+    """One SlamRunner step (odometry only) on the restored frame with the given depth; once per frame."""
+    t0 = time.perf_counter()
+    runner = ctx.slam
+    depth = ctx.depth
+    frame_r = dataclasses.replace(ctx.frame, rgb=ctx.rgb)
+    kept, runner.map = runner.map, None  # fusion is the map_update tool's job
+    try:
+        res, log = _step(runner, frame_r, depth)
+    finally:
+        runner.map = kept
+    ctx.track = (res, log)
+    _timed(ctx, "vo", t0)
+
+
+class GivenDepth(DepthSource):
+    """The SLAM runner's depth source in ``perceive``: the depth this frame's tools already estimated."""
+
+    name = "agents (routed)"
+    needs_sensor = False
+
+    def __init__(self) -> None:
+        self.depth: np.ndarray | None = None
+
+    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
+        if self.depth is None:
+            raise ValueError("no depth was estimated for this frame")
+        return self.depth
+
+
+def _step(runner: Any, frame: Any, depth: np.ndarray) -> tuple[Any, Any]:
+    kept = runner.source
+    runner.source = GivenDepth() if not isinstance(kept, GivenDepth) else kept
+    runner.source.depth = depth
+    try:
+        return runner.step(frame)
+    finally:
+        runner.source.depth = None
+        runner.source = kept
+
+
+def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
+    """Fuse the frame into the TSDF map at its estimated pose (``vo_step`` first; held-out frames are kept
+    out of the map for the map-quality views)."""
+    ctx._check_frame(frame)
+    if ctx.slam is None or ctx.slam.map is None:
+        raise ToolError("there is no map in this run (perceive --slam turns it on)")
+    if ctx.track is None:
+        raise ToolError("the frame has no pose yet: call vo_step first")
+    res, log = ctx.track
+    runner = ctx.slam
+    c = runner.config
+    if ctx.mapped:  # idempotent: a repeated call does not fuse the frame twice
+        ctx.calls.append(("map_update", {"frame": int(frame)}))
+        return {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(log.held_out)}
+    ctx.mapped = True
+    held = c.eval_every >= 2 and log.index % c.eval_every == c.eval_every // 2
+    t0 = time.perf_counter()
+    if held:
+        runner.held_out.append({"index": log.index, "name": log.name, "rgb": ctx.rgb,
+                                "depth_ref": ctx.frame.depth, "depth_used": ctx.depth,
+                                "pose": res.pose.copy(), "ok": res.ok})
+        log.held_out = True
+    elif res.ok and log.index % c.fuse_every == 0:
+        runner.map.integrate(ctx.rgb, ctx.depth, res.pose)
+        log.fused = ctx.fused = True
+    ms = _timed(ctx, "fusion", t0)
+    if log.fused:
+        log.ms["fusion"] = round(ms, 3)
+    ctx.calls.append(("map_update", {"frame": int(frame)}))
+    return {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(held)}
+
+
+# -- the SDK tools ------------------------------------------------------------------------------------
+def _observe(fn, *args: Any) -> str:
+    """The tool's JSON observation; a wrong call or a failure inside the tool becomes ``{"error": ...}``
+    (the model sees it and the frame loop goes on)."""
+    try:
+        return json.dumps(fn(*args))
+    except ToolError as err:
+        return json.dumps({"error": str(err)})
+    except Exception as err:  # noqa: BLE001 - reported to the model and the trace, never raised into the run
+        return json.dumps({"error": f"{fn.__name__} failed: {type(err).__name__}: {str(err)[:300]}"})
+
+
+@function_tool
+def assess_quality_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+    """Assess the image quality of a frame (degradation class, severity 0-5, quality score in [0,1]).
+
+    Args:
+        frame: index of the current frame.
+    """
+    return _observe(assess_quality, ctx.context, frame)
+
+
+@function_tool
+def restore_image_tool(ctx: RunContextWrapper[FrameContext], frame: int, degradation: Degradation,
+                       method: RestoreMethod = "auto") -> str:
+    """Restore a degraded frame before depth estimation.
+
+    Args:
+        frame: index of the current frame.
+        degradation: the degradation to remove (as reported by assess_quality).
+        method: restoration method: auto (best measured per kind), classical, learned or none.
+    """
+    return _observe(restore_image, ctx.context, frame, degradation, method)
+
+
+@function_tool
+def estimate_depth_tool(ctx: RunContextWrapper[FrameContext], frame: int, expert: str = "auto") -> str:
+    """Estimate metric depth for the (restored) frame with a routed depth expert.
+
+    Args:
+        frame: index of the current frame.
+        expert: 'auto' lets the learned router pick the expert and scale; or an expert name.
+    """
+    return _observe(estimate_depth, ctx.context, frame, expert)
+
+
+@function_tool
+def vo_step_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+    """Track the camera for this frame (visual odometry on the restored image and estimated depth).
+
+    Args:
+        frame: index of the current frame.
+    """
+    return _observe(vo_step, ctx.context, frame)
+
+
+@function_tool
+def map_update_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+    """Fuse the tracked frame into the 3D map (TSDF).
+
+    Args:
+        frame: index of the current frame.
+    """
+    return _observe(map_update, ctx.context, frame)
+
+
+for _t, _n in ((assess_quality_tool, "assess_quality"), (restore_image_tool, "restore_image"),
+               (estimate_depth_tool, "estimate_depth"), (vo_step_tool, "vo_step"), (map_update_tool, "map_update")):
+    _t.name = _n
+
+TOOL_NAMES = ("assess_quality", "restore_image", "estimate_depth", "vo_step", "map_update")
