@@ -118,6 +118,26 @@ def _ensure_valid_rotations(runner: Any) -> None:
         T[:3, :3] = R
 
 
+def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str | None]:
+    """``runner.finish(out)``; when the SLAM layer cannot finish (evo rejects a degenerate trajectory, e.g.
+    every frame lost; an empty TSDF map cannot be meshed) the trajectory and the odometry summary are still
+    written and the reason returned, so a perceive run never ends in a traceback."""
+    from ..slam.trajectory import write_tum
+
+    _ensure_valid_rotations(runner)
+    try:
+        return runner.finish(out, input_name=name), None
+    except Exception as err:  # noqa: BLE001 - reported in summary.json
+        why = f"the SLAM outputs are partial: {type(err).__name__}: {str(err).strip()[:300]}"
+    out.mkdir(parents=True, exist_ok=True)
+    if len(runner.trajectory):
+        write_tum(out / "trajectory.txt", runner.trajectory)
+    runner.ref_poses, runner.ref_times = [], []  # the errors are what failed; the counts are still good
+    m = runner.summary()
+    write_json_atomic(out / "metrics.json", {**m, "error": why})
+    return m, why
+
+
 def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str, str] | None = None,
              slam: bool = False, every: int = 30, router: str = DEFAULT_ROUTER, assessor: str = "learned",
              fixed: str | None = None, size: tuple[int, int] | None = None, stride: int = 1,
@@ -188,9 +208,10 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     summary.update(input=str(seq.name), router=str(router), assessor=str(assessor),
                    wall_seconds=round(wall, 2), wall_fps=round(len(seq) / max(wall, 1e-9), 2))
     if runner is not None:
-        _ensure_valid_rotations(runner)
-        m = runner.finish(out / "slam", input_name=str(seq.name))
+        m, why = _finish_slam(runner, out / "slam", str(seq.name))
         summary["slam"] = {k: m.get(k) for k in ("frames", "tracked", "lost", "keyframes")}
+        if why:
+            summary["slam"]["error"] = why
         err = m.get("errors") or {}
         summary["slam"]["ate_se3_rmse"] = (err.get("ate_se3") or {}).get("rmse")
         summary["slam"]["ate_sim3_rmse"] = (err.get("ate_sim3") or {}).get("rmse")

@@ -110,6 +110,7 @@ class Team:
         """Run the agents on the current frame; the frame's outputs are left in ``ctx``; the plan returned."""
         t0 = time.perf_counter()
         self.state.reset()
+        self.hooks.reset()
         frame = ctx.frame.index
         self.trace.frame = frame
         request = {"frame": frame, "reason": reason, "slam": self.slam}
@@ -123,7 +124,7 @@ class Team:
         if missing is not None:
             self.state.events.append({"role": "team", "reason": f"decision rerun on the embedded policy: {missing}",
                                       "ms": round((time.perf_counter() - t0) * 1e3, 1)})
-            self.hooks._fallbacks()
+            self.hooks.flush_fallbacks()
             self.state.fallback = True
             ctx.rgb, ctx.restored, ctx.decision, ctx.depth = ctx.frame.rgb, None, None, None
             final = self._run(self.embedded, ctx, request).final_output

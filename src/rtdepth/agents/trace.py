@@ -60,6 +60,15 @@ class TraceHooks(RunHooks):
         self._tool_t0: dict[str, float] = {}
         self._seen_fallbacks = 0
 
+    def reset(self) -> None:
+        """A new decision (its :class:`DecisionState` was reset)."""
+        self._llm_t0.clear()
+        self._tool_t0.clear()
+        self._seen_fallbacks = 0
+
+    def flush_fallbacks(self) -> None:
+        self._fallbacks()
+
     def _fallbacks(self) -> None:
         for ev in self.state.events[self._seen_fallbacks:]:
             self.trace.write("fallback", agent=ev["role"], reason=ev["reason"], ms=ev["ms"])
