@@ -11,6 +11,7 @@ from . import bench, export  # noqa: F401
 from . import compress  # noqa: F401
 from . import rms  # noqa: F401
 from . import demo  # noqa: F401
+from . import slam  # noqa: F401
 # -- end command modules --
 
 

@@ -2,7 +2,9 @@
 
 from .errors import ate, ate_direct, rpe, trajectory_errors
 from .trajectory import Trajectory, read_tum, write_tum
+from .tsdf import TSDFMap
+from .run import SlamConfig, SlamRunner, run_slam
 from .vo import TrackResult, VisualOdometry, VOConfig
 
-__all__ = ["VisualOdometry", "VOConfig", "TrackResult", "Trajectory", "ate", "ate_direct", "rpe",
-           "trajectory_errors", "read_tum", "write_tum"]
+__all__ = ["VisualOdometry", "VOConfig", "TrackResult", "Trajectory", "TSDFMap", "ate", "ate_direct", "rpe",
+           "trajectory_errors", "read_tum", "write_tum", "SlamConfig", "SlamRunner", "run_slam"]

@@ -85,11 +85,29 @@ class FrameSequence:
         self._loader = loader
         self.has_depth = has_depth
         self.depth_range = depth_range
+        self._maps: Any = None
+        self.distortion: list[float] | None = None
 
     def __len__(self) -> int:
         return len(self.indices)
 
+    def set_distortion(self, coeffs: list[float] | None, K_native: np.ndarray) -> None:
+        """Undistort every frame (OpenCV model ``k1 k2 p1 p2 k3``) onto the pinhole ``K_native`` before any
+        resize: colour bilinearly, depth with the nearest neighbour (no mixed depths at edges)."""
+        if coeffs is None or not np.any(np.asarray(coeffs, dtype=np.float64)):
+            self._maps = None
+            return
+        H, W = self.native
+        self._maps = cv2.initUndistortRectifyMap(K_native, np.asarray(coeffs, dtype=np.float64), None, K_native,
+                                                 (W, H), cv2.CV_32FC1)
+        self.distortion = list(coeffs)
+
     def _resize(self, rgb: np.ndarray, depth: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        maps = self._maps
+        if maps is not None and rgb.shape[:2] == self.native:
+            rgb = cv2.remap(rgb, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+            if depth is not None:
+                depth = cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
         if rgb.shape[:2] == self.size:
             return rgb, depth
         H, W = self.size
@@ -111,7 +129,7 @@ class FrameSequence:
 
 
 def _dataset_frames(ds: Any, kind: str, name: str, indices: list[int], size, stride: int,
-                    max_frames: int | None) -> FrameSequence:
+                    max_frames: int | None, undistort: bool = True) -> FrameSequence:
     indices = indices[::stride]
     if max_frames is not None:
         indices = indices[:max_frames]
@@ -132,13 +150,17 @@ def _dataset_frames(ds: Any, kind: str, name: str, indices: list[int], size, str
         return SlamFrame(k, ts, rgb, depth, pose, s["meta"].get("name", str(i)))
 
     rng = (float(first["meta"].get("min_depth", 0.1)), float(first["meta"].get("max_depth", 10.0)))
-    return FrameSequence(kind, name, K, native, indices, load, True, size, rng)
+    seq = FrameSequence(kind, name, K, native, indices, load, True, size, rng)
+    if undistort:
+        seq.set_distortion(first["meta"].get("distortion"), K)
+    return seq
 
 
 def open_sequence(path: str | os.PathLike, *, kind: str | None = None, sequence: str | None = None,
                   intrinsics: str | np.ndarray | None = None, size: tuple[int, int] | None = None,
-                  stride: int = 1, max_frames: int | None = None) -> FrameSequence:
-    """Open ``path`` (see the module docstring); ``kind`` forces ``tum``/``7scenes``/``folder``/``video``."""
+                  stride: int = 1, max_frames: int | None = None, undistort: bool = True) -> FrameSequence:
+    """Open ``path`` (see the module docstring); ``kind`` forces ``tum``/``7scenes``/``folder``/``video``.
+    Frames whose reader gives lens distortion (TUM fr1/fr2) are undistorted unless ``undistort=False``."""
     from ..data.readers import load_dataset
 
     path = Path(path)
@@ -170,7 +192,7 @@ def open_sequence(path: str | os.PathLike, *, kind: str | None = None, sequence:
         path = path / str(chosen)
     else:
         raise ValueError(f"unknown sequence kind {kind!r}; choose tum, 7scenes, folder or video")
-    seq = _dataset_frames(ds, kind, str(path), indices, size, stride, max_frames)
+    seq = _dataset_frames(ds, kind, str(path), indices, size, stride, max_frames, undistort)
     if intrinsics is not None:
         K = parse_intrinsics(intrinsics) if not isinstance(intrinsics, np.ndarray) else intrinsics
         seq.K = scale_intrinsics(K, seq.native, seq.size)

@@ -46,6 +46,7 @@ class TSDFMap:
             block_count=block_count, device=self.device)
         self.intrinsic = o3c.Tensor(self.K, o3c.float64)
         self.frames = 0
+        self.range_map_down_factor = 4
 
     def _check(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         if rgb.shape != (self.height, self.width, 3) or rgb.dtype != np.uint8:
@@ -85,7 +86,7 @@ class TSDFMap:
                                  extrinsic=o3c.Tensor(inverse(pose), o3c.float64), width=int(W), height=int(H),
                                  render_attributes=["depth", "color"], depth_scale=1.0, depth_min=0.01,
                                  depth_max=self.depth_trunc * 1.5, weight_threshold=weight_threshold,
-                                 range_map_down_factor=8)
+                                 range_map_down_factor=self.range_map_down_factor)
         depth = out["depth"].numpy().reshape(H, W).astype(np.float32)
         color = out["color"].numpy().reshape(H, W, 3)
         depth[~np.isfinite(depth)] = 0

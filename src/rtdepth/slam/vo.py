@@ -16,7 +16,10 @@ Per frame ``track(rgb, depth, t)``:
    when it converges and stays within ``refine_max_change`` (m, degrees) of PnP.
 5. **Keyframes**: a new keyframe when inliers fall below ``kf_min_inliers`` or the motion from the keyframe
    exceeds ``kf_translation`` / ``kf_rotation_deg``.
-6. **Loss**: too few matches/inliers is a tracking loss (pose predicted, ``ok=False``); the keyframe is kept
+6. **Dense fallback**: when PnP fails (repetitive or weak texture), the dense refinement alone, started from
+   the constant-velocity prediction, tracks the frame if it converges within ``dense_max_change`` of the
+   prediction (the frame becomes a keyframe).
+7. **Loss**: otherwise too few matches/inliers is a tracking loss (pose predicted, ``ok=False``); the keyframe is kept
    for ``max_lost`` frames (so that a few corrupt frames do not poison it), then the next frame with
    features and depth becomes a new keyframe at the predicted pose ("reinitialised").
 
@@ -49,7 +52,7 @@ class VOConfig:
     ratio: float = 0.8
     two_way: bool = True
     min_matches: int = 20
-    min_inliers: int = 15
+    min_inliers: int = 25
     ransac_reproj_px: float = 2.0
     ransac_iterations: int = 200
     refine: str = "icp"
@@ -57,6 +60,7 @@ class VOConfig:
     refine_scale: float = 1.0
     refine_iterations: tuple[int, ...] = (10, 5, 3)
     refine_depth_diff: float = 0.07
+    dense_max_change: tuple[float, float] = (0.3, 15.0)
     kf_min_inliers: int = 100
     kf_translation: float = 0.15
     kf_rotation_deg: float = 10.0
@@ -106,11 +110,12 @@ class TrackResult:
     timestamp: float = 0.0
     index: int = 0
     refined: bool = False
+    method: str = "none"
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "timestamp": self.timestamp, "ok": self.ok, "keyframe": self.keyframe,
                 "n_matches": self.n_matches, "n_inliers": self.n_inliers, "reason": self.reason,
-                "refined": self.refined, "ms": round(self.ms, 3)}
+                "refined": self.refined, "method": self.method, "ms": round(self.ms, 3)}
 
 
 @dataclass
@@ -239,7 +244,7 @@ class VisualOdometry:
             pose = self._predicted()
             self._new_keyframe(index, pose, gray, depth, uv, desc)
             self._lost_run = 0
-            return TrackResult(pose, True, True, 0, 0, None if index == 0 else "initialised")
+            return TrackResult(pose, True, True, 0, 0, None if index == 0 else "initialised", method="init")
 
         kf = self.keyframe
         matches = self._match(kf.descriptors, desc)
@@ -272,6 +277,10 @@ class VisualOdometry:
                 dt, dr = motion_size(inverse(T_kf_cur) @ T_ref)
                 if dt <= c.refine_max_change[0] and dr <= c.refine_max_change[1]:
                     T_kf_cur, refined = T_ref, True
+            if not refined:  # PnP and the dense term disagree: trust dense odometry from the prediction
+                dense = self._dense_fallback(index, gray, depth, uv, desc, len(sel), n_in)
+                if dense is not None:
+                    return dense
         pose = kf.pose @ T_kf_cur
         step = inverse(self._predicted()) @ pose
         if motion_size(step)[1] > c.max_step_rotation_deg:
@@ -283,10 +292,35 @@ class VisualOdometry:
         is_kf = n_in < c.kf_min_inliers or dt > c.kf_translation or dr > c.kf_rotation_deg
         if is_kf:
             self._new_keyframe(index, pose, gray, depth, uv, desc)
-        return TrackResult(pose, True, is_kf, len(sel), n_in, None, refined=refined)
+        return TrackResult(pose, True, is_kf, len(sel), n_in, None, refined=refined,
+                           method="pnp+" + c.refine if refined else "pnp")
+
+    def _dense_fallback(self, index: int, gray, depth, uv, desc, n_matches: int, n_inliers: int
+                        ) -> TrackResult | None:
+        """When PnP fails (repetitive or weak texture), dense odometry from the constant-velocity prediction;
+        accepted within ``dense_max_change`` (m, degrees) of the prediction."""
+        c, kf = self.config, self.keyframe
+        if c.refine == "none" or kf is None:
+            return None
+        pred = self._predicted()
+        T = self._refine(kf, gray, depth, inverse(kf.pose) @ pred)
+        if T is None:
+            return None
+        pose = kf.pose @ T
+        dt, dr = motion_size(inverse(pred) @ pose)
+        if dt > c.dense_max_change[0] or dr > c.dense_max_change[1]:
+            return None
+        self._update_velocity(pose)
+        self._lost_run = 0
+        # the keyframe's features no longer match: this frame becomes the keyframe
+        self._new_keyframe(index, pose, gray, depth, uv, desc)
+        return TrackResult(pose, True, True, n_matches, n_inliers, None, refined=True, method="dense")
 
     def _lost_or_reinit(self, reason: str, index: int, gray, depth, uv, desc, n_matches: int = 0,
                         n_inliers: int = 0) -> TrackResult:
+        dense = self._dense_fallback(index, gray, depth, uv, desc, n_matches, n_inliers)
+        if dense is not None:
+            return dense
         res = self._lost(reason, n_matches, n_inliers)
         if self._lost_run > self.config.max_lost:
             self._new_keyframe(index, res.pose, gray, depth, uv, desc)

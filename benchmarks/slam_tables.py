@@ -1,0 +1,185 @@
+"""ATE / RPE / map quality of rtdepth.slam per sequence and depth source, and per-stage speed → docs/SLAM.md.
+
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_tables.py run      # resumable: one JSON per run
+    OMP_NUM_THREADS=2 nice -n 10 python benchmarks/slam_tables.py speed    # depth + VO + TSDF at 256x192
+    python benchmarks/slam_tables.py tables                                # rewrite the tables in docs/SLAM.md
+
+Runs: synthetic sequences rendered with exact poses (data/slam_bench/, ignored by git), the TUM fr1/desk
+fixture, 7-Scenes (400 frames, processed at 320x240) and TUM fr3/cabinet key frames, each with the sensor /
+ground-truth depth and with the shipped SPEED model (ONNX Runtime). Raw results: benchmarks/results/slam/.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+RESULTS = REPO / "benchmarks" / "results" / "slam"
+DATA = REPO / "data" / "slam_bench"
+SPEED = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+DOC = REPO / "docs" / "SLAM.md"
+
+# name -> (input path, options for run_slam)
+SYNTH = {"synth_indoor_s0": ("indoor", 0, 60), "synth_indoor_s1": ("indoor", 1, 60),
+         "synth_outdoor_s0": ("outdoor", 0, 40)}
+REAL = {
+    "tum_fr1_desk_fixture": (SHARED / "fixtures" / "real" / "tum_fr1_desk", {}),
+    "7scenes_400": (SHARED / "data" / "real" / "7scenes_400", {"size": (240, 320)}),
+    "tum_fr3_cabinet_keyframes": (SHARED / "data" / "real" / "tum_fr3_cabinet_keyframes", {}),
+}
+SOURCES = {"sensor": "sensor", "speed": str(SPEED)}
+
+
+def synth_input(kind: str, seed: int, frames: int) -> Path:
+    from rtdepth.data.synthetic import render_dataset
+
+    out = DATA / f"{kind}_s{seed}_{frames}"
+    if not (out / "dataset.json").is_file() or len(list((out / "meta").glob("*.json"))) < frames:
+        render_dataset(out, scene=kind, sequences=1, frames=frames, size=(192, 256), seed=seed, progress=False,
+                       resume=True)
+    return out
+
+
+def machine() -> dict:
+    return {"cpu": platform.processor() or platform.machine(), "cores_visible": os.cpu_count(),
+            "omp_threads": os.environ.get("OMP_NUM_THREADS"), "load_avg": os.getloadavg(),
+            "python": platform.python_version(), "time_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}
+
+
+def one(name: str, source: str, inp: Path, opts: dict) -> None:
+    from rtdepth.slam.run import SlamConfig, run_slam
+
+    path = RESULTS / f"{name}__{source}.json"
+    if path.is_file():
+        return
+    out = DATA / "runs" / f"{name}__{source}"
+    t0 = time.perf_counter()
+    metrics = run_slam(inp, SOURCES[source], out, SlamConfig(), threads=1, **opts)
+    metrics.pop("vo_config", None)
+    for key in ("ate_se3", "ate_sim3"):
+        for k in ("rotation", "translation"):
+            metrics.get("errors", {}).get(key, {}).pop(k, None)
+    metrics.get("map", {}).pop("per_view", None)
+    metrics.update({"name": name, "source": source, "options": {k: list(v) for k, v in opts.items()},
+                    "seconds": round(time.perf_counter() - t0, 1), "machine": machine()})
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    from rtdepth.utils import write_json_atomic
+
+    write_json_atomic(path, metrics)
+    print(f"{name:28s} {source:7s} ATE {metrics.get('errors', {}).get('ate_se3', {}).get('rmse')}", flush=True)
+
+
+def run(only: list[str]) -> None:
+    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in SOURCES]
+    jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in SOURCES]
+    for n, s, p, o in jobs:
+        if not only or n in only or f"{n}__{s}" in only:
+            one(n, s, p, o)
+
+
+def speed(frames: int = 60) -> None:
+    """Per-stage ms/frame at 256x192 on the synthetic indoor sequence: SPEED (ONNX Runtime, 2 threads) +
+    VO + TSDF, for a few VO / fusion settings, run side by side in one process."""
+    import torch
+
+    from rtdepth.slam import VOConfig
+    from rtdepth.slam.run import SlamConfig, run_slam
+
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))
+    inp = synth_input("indoor", 0, 60)
+    settings = {
+        "icp, fuse every frame": SlamConfig(eval_every=0),
+        "icp at half size, fuse every 2nd": SlamConfig(vo=VOConfig(refine_scale=0.5), fuse_every=2, eval_every=0),
+        "pnp only, fuse every 2nd": SlamConfig(vo=VOConfig(refine="none"), fuse_every=2, eval_every=0),
+    }
+    rows = []
+    for label, cfg in settings.items():
+        for src in ("sensor", "speed"):
+            m = run_slam(inp, SOURCES[src], None, cfg, threads=2, max_frames=frames)
+            err = m.get("errors", {})
+            rows.append({"setting": label, "source": src, "ms": m["ms_per_frame"],
+                         "total_ms": m["ms_per_frame_total_median"], "fps": m["fps_median"],
+                         "wall_fps": m["wall_fps"], "ate": err.get("ate_se3", {}).get("rmse"),
+                         "ate_sim3": err.get("ate_sim3", {}).get("rmse")})
+            print(rows[-1], flush=True)
+    from rtdepth.utils import write_json_atomic
+
+    write_json_atomic(RESULTS / "speed.json", {"rows": rows, "frames": frames, "size": "256x192",
+                                               "machine": machine()})
+
+
+# --- published anchors (RGB-D ATE RMSE, m) -----------------------------------------------------------------
+ANCHORS = {
+    "tum_fr1_desk_fixture": "full fr1/desk (573 frames): ORB-SLAM2 0.016, DVO-SLAM 0.021 (Mur-Artal & Tardós, "
+                            "T-RO 2017, Table III) — not comparable to a 9-frame excerpt",
+    "7scenes_400": "none: neither ORB-SLAM2 nor DVO-SLAM report 7-Scenes",
+    "tum_fr3_cabinet_keyframes": "none for key frames 0.67 s apart (ORB-SLAM2 Table III and DVO-SLAM do not "
+                                 "list fr3/cabinet)",
+}
+
+
+def _f(v, nd=4):
+    return "—" if v is None else f"{v:.{nd}f}"
+
+
+def tables() -> None:
+    runs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*__*.json"))]
+    lines = ["| sequence | depth | frames | tracked | keyframes | ATE SE(3) m | ATE Sim(3) m | Sim(3) scale | "
+             "RPE m/frame | RPE °/frame | PSNR dB | SSIM | depth L1 m | ms/frame depth / VO / fusion | "
+             "published (RGB-D, sensor depth) |", "|" + "---|" * 15]
+    order = list(SYNTH) + list(REAL)
+    runs.sort(key=lambda r: (order.index(r["name"]) if r["name"] in order else 99, r["source"]))
+    for r in runs:
+        e = r.get("errors", {})
+        m = r.get("map", {})
+        ms = r.get("ms_per_frame", {})
+        src = "sensor / GT" if r["source"] == "sensor" else "SPEED (shipped, ORT)"
+        lines.append(
+            f"| {r['name']} | {src} | {r['frames']} | {r['tracked']} | {r['keyframes']} | "
+            f"{_f(e.get('ate_se3', {}).get('rmse'))} | {_f(e.get('ate_sim3', {}).get('rmse'))} | "
+            f"{_f(e.get('ate_sim3', {}).get('scale'), 3)} | {_f(e.get('rpe', {}).get('trans_rmse'))} | "
+            f"{_f(e.get('rpe', {}).get('rot_rmse'), 3)} | {_f(m.get('psnr'), 2)} | {_f(m.get('ssim'), 3)} | "
+            f"{_f(m.get('depth_l1'))} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / {_f(ms.get('fusion'), 1)} | "
+            f"{ANCHORS.get(r['name'], 'none (synthetic)') if r['source'] == 'sensor' else ''} |")
+    loads = sorted({tuple(round(x, 1) for x in r["machine"]["load_avg"]) for r in runs})
+    lines += ["", f"Machine: {runs[0]['machine']['cpu'] if runs else '?'}, {runs[0]['machine']['cores_visible'] if runs else '?'} "
+              f"cores visible, 1 thread; 1/5/15-min load averages at the start of the runs: "
+              f"{', '.join(str(list(x)) for x in loads)} (a shared, oversubscribed machine: the ms columns are "
+              f"inflated several-fold and only comparable within a row)."] if runs else []
+    sp = RESULTS / "speed.json"
+    if sp.is_file():
+        s = json.loads(sp.read_text())
+        lines += ["", f"Speed at {s['size']}, {s['frames']} frames of synth_indoor_s0, depth threads 2, "
+                  f"load {[round(x, 1) for x in s['machine']['load_avg']]} at the start:", "",
+                  "| setting | depth | depth ms | VO ms | fusion ms | total ms (median) | frames/s (median) | "
+                  "wall frames/s | ATE SE(3) m | ATE Sim(3) m |", "|" + "---|" * 10]
+        for r in s["rows"]:
+            ms = r["ms"]
+            lines.append(f"| {r['setting']} | {r['source']} | {_f(ms.get('depth'), 1)} | {_f(ms.get('vo'), 1)} | "
+                         f"{_f(ms.get('fusion'), 1)} | {_f(r['total_ms'], 1)} | {_f(r['fps'], 1)} | "
+                         f"{_f(r['wall_fps'], 1)} | {_f(r['ate'])} | {_f(r['ate_sim3'])} |")
+    text = DOC.read_text(encoding="utf-8")
+    start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
+    i, j = text.index(start) + len(start), text.index(end)
+    DOC.write_text(text[:i] + "\n" + "\n".join(lines) + "\n" + text[j:], encoding="utf-8")
+    print(f"wrote tables into {DOC}")
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(REPO / "src"))
+    cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
+    if cmd == "run":
+        run(sys.argv[2:])
+    elif cmd == "speed":
+        speed()
+    elif cmd == "tables":
+        tables()
+    else:
+        raise SystemExit(f"unknown command {cmd!r}: run | speed | tables")

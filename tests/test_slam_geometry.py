@@ -1,0 +1,135 @@
+"""Pure parts of rtdepth.slam: Umeyama, evo's ATE/RPE against direct computations, TUM files, 7-Scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from rtdepth.slam import Trajectory, VOConfig, VisualOdometry, ate, ate_direct, read_tum, rpe, write_tum
+from rtdepth.slam.geometry import (backproject, inverse, matrix_to_rodrigues, project, rodrigues_to_matrix,
+                                   umeyama)
+
+
+def _random_trajectory(n: int, seed: int = 0) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    pos = np.cumsum(rng.normal(0, 0.05, (n, 3)), axis=0)
+    rots = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.03, (n, 3)), axis=0)).as_matrix()
+    poses[:, :3, :3], poses[:, :3, 3] = rots, pos
+    return Trajectory(np.arange(n) * 0.1, poses)
+
+
+def test_umeyama_recovers_a_known_similarity():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(50, 3))
+    R = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
+    t, s = np.array([1.0, -2.0, 0.5]), 1.7
+    y = s * x @ R.T + t
+    R2, t2, s2 = umeyama(x, y, with_scale=True)
+    np.testing.assert_allclose(R2, R, atol=1e-10)
+    np.testing.assert_allclose(t2, t, atol=1e-10)
+    assert s2 == pytest.approx(s, abs=1e-10)
+    assert umeyama(x, y)[2] == 1.0  # no scale without with_scale
+
+
+def test_evo_ate_matches_direct_umeyama_rmse():
+    ref = _random_trajectory(40)
+    rng = np.random.default_rng(2)
+    est_poses = ref.poses.copy()
+    G = rodrigues_to_matrix([0.2, 0.1, -0.4], [3.0, 1.0, -2.0])
+    est_poses = np.einsum("ij,njk->nik", G, est_poses)
+    est_poses[:, :3, 3] = 0.6 * est_poses[:, :3, 3] + rng.normal(0, 0.005, (40, 3))
+    est = Trajectory(ref.timestamps, est_poses)
+    for align, scale in (("se3", False), ("sim3", True)):
+        direct = ate_direct(est.positions, ref.positions, with_scale=scale)
+        assert ate(est, ref, align)["rmse"] == pytest.approx(direct, rel=1e-9)
+    # with a scale error, only Sim(3) alignment removes it
+    assert ate(est, ref, "sim3")["rmse"] < 0.02 < ate(est, ref, "se3")["rmse"]
+    assert ate(est, ref, "sim3")["scale"] == pytest.approx(1 / 0.6, rel=0.02)
+
+
+def test_rpe_zero_under_a_global_transform_and_one_rotation_jump():
+    n = 11
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, :3, 3] = np.stack([np.arange(n) * 0.1, np.zeros(n), np.zeros(n)], 1)  # pure translations
+    ref = Trajectory(np.arange(n, dtype=float), poses)
+    G = rodrigues_to_matrix([0.0, 0.7, 0.2], [1.0, 2.0, 3.0])
+    moved = Trajectory(ref.timestamps, np.einsum("ij,njk->nik", G, poses))
+    r = rpe(moved, ref)
+    assert r["trans_rmse"] < 1e-12 and r["rot_rmse"] < 1e-6
+    theta = 3.0  # degrees, applied from frame k on (est_i = ref_i · R for i >= k)
+    R = rodrigues_to_matrix([0, 0, np.radians(theta)], [0, 0, 0])
+    jumped = poses.copy()
+    jumped[5:] = jumped[5:] @ R
+    r = rpe(Trajectory(ref.timestamps, jumped), ref)
+    # only the step 4→5 has a rotation error θ; the others' errors are pure translations
+    assert r["rot_rmse"] == pytest.approx(theta / np.sqrt(n - 1), rel=1e-6)
+
+
+def test_tum_round_trip(tmp_path):
+    traj = _random_trajectory(12, seed=3)
+    path = write_tum(tmp_path / "t.txt", traj)
+    back = read_tum(path)
+    np.testing.assert_allclose(back.timestamps, traj.timestamps, atol=1e-6)
+    np.testing.assert_allclose(back.poses, traj.poses, atol=1e-7)
+    assert ate(path, traj)["rmse"] < 1e-6  # a TUM path is accepted wherever a trajectory is
+    (tmp_path / "bad.txt").write_text("0 1 2 3 0 0 0\n")
+    with pytest.raises(ValueError, match=r"bad.txt:1: expected 8 fields"):
+        read_tum(tmp_path / "bad.txt")
+
+
+def test_projection_round_trip_and_rodrigues():
+    K = np.array([[200.0, 0, 127.5], [0, 210.0, 95.5], [0, 0, 1]])
+    uv = np.array([[0.0, 0.0], [100.3, 50.7], [255.0, 191.0]])
+    z = np.array([1.0, 2.5, 7.0])
+    np.testing.assert_allclose(project(backproject(uv, z, K), K), uv, atol=1e-12)
+    T = rodrigues_to_matrix([0.1, -0.2, 0.3], [1, 2, 3])
+    rv, tv = matrix_to_rodrigues(T)
+    np.testing.assert_allclose(rodrigues_to_matrix(rv, tv), T, atol=1e-12)
+    np.testing.assert_allclose(inverse(T) @ T, np.eye(4), atol=1e-12)
+
+
+def test_config_and_input_checks():
+    with pytest.raises(ValueError, match="refine"):
+        VOConfig(refine="magic")
+    with pytest.raises(ValueError, match="min_inliers"):
+        VOConfig(min_inliers=3)
+    with pytest.raises(ValueError, match="unknown VOConfig option"):
+        VOConfig.from_dict({"n_feature": 10})
+    vo = VisualOdometry(np.array([[100.0, 0, 32], [0, 100.0, 24], [0, 0, 1]]))
+    with pytest.raises(ValueError, match="rgb must be a uint8 HxWx3"):
+        vo.track(np.zeros((48, 64), np.uint8), np.zeros((48, 64), np.float32), 0.0)
+    with pytest.raises(ValueError, match="depth must be an HxW array matching rgb"):
+        vo.track(np.zeros((48, 64, 3), np.uint8), np.zeros((40, 64), np.float32), 0.0)
+    # bad content is a reported loss, never an exception
+    r = vo.track(np.zeros((48, 64, 3), np.uint8), np.ones((48, 64), np.float32), 0.0)
+    assert not r.ok and "blank image" in r.reason
+    noise = np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    r = vo.track(noise, np.zeros((48, 64), np.float32), 1.0)
+    assert not r.ok and "no valid depth" in r.reason
+    assert len(vo.trajectory) == 2
+
+
+def test_sevenscenes_reader(tmp_path):
+    import cv2
+
+    from rtdepth.data.readers import load_dataset
+
+    seq = tmp_path / "seq-01"
+    seq.mkdir()
+    rgb = np.full((6, 8, 3), 120, np.uint8)
+    depth = np.full((6, 8), 1500, np.uint16)
+    depth[0, 0], depth[1, 1] = 65535, 0
+    pose = rodrigues_to_matrix([0.1, 0.2, 0.3], [1, 2, 3])
+    for i in range(2):
+        cv2.imwrite(str(seq / f"frame-{i:06d}.color.png"), rgb)
+        cv2.imwrite(str(seq / f"frame-{i:06d}.depth.png"), depth)
+        np.savetxt(seq / f"frame-{i:06d}.pose.txt", pose)
+    ds = load_dataset("7scenes", str(tmp_path))
+    assert len(ds) == 2
+    s = ds[1]
+    d = s["depth"][0].numpy()
+    assert d[0, 0] == 0 and d[1, 1] == 0 and d[2, 2] == pytest.approx(1.5)
+    np.testing.assert_allclose(s["pose"].numpy(), pose, atol=1e-6)
+    assert s["K"][0, 0] == 585.0 and s["meta"]["timestamp"] == pytest.approx(1 / 30)
