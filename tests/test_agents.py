@@ -356,3 +356,28 @@ def test_perceive_cli_bad_input_is_one_clear_error(tmp_path):
     assert res.exit_code == 2 and "no such folder or video" in res.output
     res = _cli(["perceive", str(tmp_path), "--out", str(tmp_path / "o"), "--llm-model", "m"])
     assert res.exit_code == 2 and "go together" in res.output
+
+
+def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendered, monkeypatch):
+    from rtdepth.agents.tools import GivenDepth
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.vo import VisualOdometry
+
+    real = VisualOdometry.track
+
+    def track(self, rgb, depth, timestamp=None):
+        if len(self.results) == 1:
+            raise ValueError("array must not contain infs or NaNs")
+        return real(self, rgb, depth, timestamp)
+
+    monkeypatch.setattr(VisualOdometry, "track", track)
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(rendered)
+    runner = SlamRunner(seq.K, seq.size, GivenDepth(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0), slam=runner)
+    recs = [p.process(f) for f in frames[:3]]
+    assert [r.ok for r in recs[:2]] == [True, False] and recs[2].ok is not None
+    assert runner.logs[1].reason.startswith("odometry failed: ValueError") and len(runner.trajectory) == 3
+

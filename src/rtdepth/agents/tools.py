@@ -187,6 +187,15 @@ def _track(ctx: FrameContext) -> None:
     kept, runner.map = runner.map, None  # fusion is the map_update tool's job
     try:
         res, log = _step(runner, frame_r, depth)
+    except Exception as err:  # noqa: BLE001 - an odometry failure is a lost frame, not the end of the run
+        from ..slam.run import FrameLog
+
+        f = ctx.frame
+        reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
+        # lost at the constant-velocity prediction (the runner already recorded the reference pose)
+        res = runner.vo.skip(reason, f.timestamp) if runner.vo is not None else None
+        log = FrameLog(f.index, f.name, f.timestamp, False, False, 0, 0, reason, True, False, False, {})
+        runner.logs.append(log)
     finally:
         runner.map = kept
     ctx.track = (res, log)
@@ -236,7 +245,9 @@ def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
     ctx.mapped = True
     held = c.eval_every >= 2 and log.index % c.eval_every == c.eval_every // 2
     t0 = time.perf_counter()
-    if held:
+    if res is None:  # odometry failed on the very first frame: there is no pose to fuse at
+        held = False
+    elif held:
         runner.held_out.append({"index": log.index, "name": log.name, "rgb": ctx.rgb,
                                 "depth_ref": ctx.frame.depth, "depth_used": ctx.depth,
                                 "pose": res.pose.copy(), "ok": res.ok})

@@ -1,0 +1,150 @@
+"""Evidence for the agents' pipeline (docs/AGENTS.md): the plan switches where conditions change, and the
+agents' plan against a fixed plan (no restoration, one expert) in depth error and ATE.
+
+    python benchmarks/agents_pipeline.py [--runs synthetic,real] [--work /tmp/rtdepth_agents_bench] [--out benchmarks/results]
+
+Sequences (conditions change mid-way with ``rtdepth.perception.degrade``, severity 3, seed = frame index;
+haze uses the frame's own depth as the scattering model's depth):
+
+- ``synthetic``: an indoor sequence rendered with ``render_dataset(scene="indoor", frames=40, size=(192, 256),
+  seed=3)``; frames 0-9 clean, 10-19 low light, 20-29 haze, 30-39 clean;
+- ``real``: 7-Scenes (``../shared/data/real/7scenes_400``) frames 300-399 (held out from the perception
+  models' training, which used frames 0-299) at 320x240; 0-24 clean, 25-49 low light, 50-74 haze, 75-99 clean.
+
+Each sequence runs three times through ``rtdepth.agents.run.perceive`` with ``slam=True``: the agents
+(embedded policy; decisions on start and on a change of quality class, ``every=0``), and two fixed plans
+(``fixed=indoor``, ``fixed=robust``: no assessment, no restoration, that expert at the router's scale for the
+first frame). Depth errors are against the sequence's depth (ground truth / Kinect), per frame then averaged
+per segment. Writes ``agents.json`` to ``--out`` (decisions, per-segment depth errors, ATE, per-frame cost).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rtdepth.agents.run import perceive
+from rtdepth.perception import degrade
+from rtdepth.perception.degradations import to_uint8
+from rtdepth.utils import write_json_atomic
+
+REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real" / "7scenes_400" / "data"
+SEVERITY = 3
+
+
+def schedule(n: int) -> list[str]:
+    """clean → low light → haze → clean, in four equal segments of ``n`` frames."""
+    q = n // 4
+    return ["clean"] * q + ["low_light"] * q + ["haze"] * q + ["clean"] * (n - 3 * q)
+
+
+def make_transform(kinds: list[str]):
+    def transform(frame):
+        kind = kinds[frame.index]
+        if kind == "clean":
+            return frame
+        depth = frame.depth if kind == "haze" else None
+        return dataclasses.replace(frame, rgb=to_uint8(degrade(frame.rgb, kind, SEVERITY, seed=frame.index,
+                                                                depth=depth)))
+    return transform
+
+
+def open_synthetic(work: Path):
+    from rtdepth.data.synthetic import render_dataset
+    from rtdepth.slam.sequence import open_sequence
+
+    root = work / "synthetic_indoor"
+    if not (root / "dataset.json").is_file():
+        render_dataset(root, scene="indoor", sequences=1, frames=40, size=(192, 256), seed=3)
+    return open_sequence(root)
+
+
+def open_real():
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(REAL, size=(240, 320))
+    seq.indices = seq.indices[300:400]
+    return seq
+
+
+def segment_errors(frames_jsonl: Path, kinds: list[str]) -> dict[str, dict[str, float]]:
+    """Mean abs_rel and δ1 per segment (the segments in order: clean_a, low_light, haze, clean_b)."""
+    recs = [json.loads(line) for line in frames_jsonl.read_text().splitlines()]
+    names, out, start = [], {}, 0
+    for k in range(1, len(kinds) + 1):
+        if k == len(kinds) or kinds[k] != kinds[start]:
+            name = kinds[start] + ("_a" if kinds[start] == "clean" and start == 0 else
+                                   "_b" if kinds[start] == "clean" else "")
+            seg = [r["depth"] for r in recs[start:k] if r["depth"]]
+            out[name] = {"abs_rel": round(statistics.mean(d["abs_rel"] for d in seg), 4),
+                         "delta1": round(statistics.mean(d["delta1"] for d in seg), 4), "frames": len(seg),
+                         "restored": dict(_count(r["restored"] for r in recs[start:k])),
+                         "experts": dict(_count(r["expert"] for r in recs[start:k])),
+                         "assessed": dict(_count(r["quality"] for r in recs[start:k]))}
+            names.append(name)
+            start = k
+    return out
+
+
+def _count(items):
+    from collections import Counter
+
+    return Counter(i for i in items if i is not None)
+
+
+def run_one(name: str, seq, kinds: list[str], work: Path, fixed: str | None) -> dict:
+    out = work / f"{name}_{fixed or 'agents'}"
+    t0 = time.perf_counter()
+    s = perceive(None, out, frames=seq, slam=True, every=0, fixed=fixed, transform=make_transform(kinds),
+                 save=(), progress=False)
+    wall = time.perf_counter() - t0
+    trace = [json.loads(line) for line in (out / "trace.jsonl").read_text().splitlines()]
+    return {"plan": fixed or "agents (embedded)", "wall_s": round(wall, 1), "decisions": s["decisions"],
+            "fallbacks": s["fallbacks"], "depth_all": s["depth"], "segments": segment_errors(out / "frames.jsonl", kinds),
+            "slam": s.get("slam"), "ms_per_stage_median": s["ms_per_stage_median"],
+            "ms_per_frame_median": s["ms_per_frame_median"],
+            "trace_events": dict(_count(r["event"] for r in trace)),
+            "decision_steps": [[r["event"], r.get("agent"), r.get("tool") or r.get("to")] for r in trace
+                               if r["frame"] == (s["decisions"][1]["frame"] if len(s["decisions"]) > 1 else 0)
+                               and r["event"] in ("tool", "handoff")]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="synthetic,real")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/rtdepth_agents_bench"))
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    args.work.mkdir(parents=True, exist_ok=True)
+    path = args.out / "agents.json"
+    results = json.loads(path.read_text()) if path.is_file() else {}
+    results["machine"] = {"cpu": platform.processor() or platform.machine(), "torch_threads": 1,
+                          "note": "shared 2-core machine; timings are medians of one run each"}
+    for name in args.runs.split(","):
+        if name == "real" and not REAL.is_dir():
+            print(f"skipping real: {REAL} not found")
+            continue
+        seq = open_synthetic(args.work) if name == "synthetic" else open_real()
+        kinds = schedule(len(seq))
+        res = {"sequence": str(seq.name), "frames": len(seq), "size": list(seq.size), "severity": SEVERITY,
+               "schedule": {k: kinds.count(k) for k in dict.fromkeys(kinds)}, "runs": []}
+        for fixed in (None, "indoor", "robust"):
+            r = run_one(name, seq, kinds, args.work, fixed)
+            print(name, r["plan"], json.dumps(r["segments"]), r["slam"], flush=True)
+            res["runs"].append(r)
+        results[name] = res
+        write_json_atomic(path, results)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
