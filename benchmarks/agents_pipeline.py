@@ -8,13 +8,12 @@ haze uses the frame's own depth as the scattering model's depth):
 
 - ``synthetic``: an indoor sequence rendered with ``render_dataset(scene="indoor", frames=40, size=(192, 256),
   seed=3)``; frames 0-9 clean, 10-19 low light, 20-29 haze, 30-39 clean;
-- ``real``: 7-Scenes (``../shared/data/real/7scenes_400``) frames 300-399 (held out from the perception
-  models' training, which used frames 0-299) at 320x240; 0-24 clean, 25-49 low light, 50-74 haze, 75-99 clean.
+- ``real``: 7-Scenes (``../shared/data/real/7scenes_400``) frames 300 to 300 + ``--real-frames`` (held out
+  from the perception models' training, which used frames 0-299) at 320x240, in the same four segments.
 
-Each sequence runs three times through ``rtdepth.agents.run.perceive`` with ``slam=True``: the agents
-(embedded policy; decisions on start and on a change of quality class, ``every=0``), and two fixed plans
-(``fixed=indoor``, ``fixed=robust``: no assessment, no restoration, that expert at the router's scale for the
-first frame). Depth errors are against the sequence's depth (ground truth / Kinect), per frame then averaged
+Each sequence runs through ``rtdepth.agents.run.perceive`` with ``slam=True``: the agents (embedded policy;
+decisions on start and on a change of quality class, ``every=0``), and the fixed plans of ``--fixed``
+(e.g. ``fixed=indoor``: no assessment, no restoration, that expert at the router's scale for the first frame). Depth errors are against the sequence's depth (ground truth / Kinect), per frame then averaged
 per segment. Writes ``agents.json`` to ``--out`` (decisions, per-segment depth errors, ATE, per-frame cost).
 """
 
@@ -67,11 +66,11 @@ def open_synthetic(work: Path):
     return open_sequence(root)
 
 
-def open_real():
+def open_real(n: int = 100):
     from rtdepth.slam.sequence import open_sequence
 
     seq = open_sequence(REAL, size=(240, 320))
-    seq.indices = seq.indices[300:400]
+    seq.indices = seq.indices[300:300 + n]
     return seq
 
 
@@ -101,7 +100,7 @@ def _count(items):
 
 
 def run_one(name: str, seq, kinds: list[str], work: Path, fixed: str | None) -> dict:
-    out = work / f"{name}_{fixed or 'agents'}"
+    out = work / "runs" / f"{name}_{fixed or 'agents'}"
     t0 = time.perf_counter()
     s = perceive(None, out, frames=seq, slam=True, every=0, fixed=fixed, transform=make_transform(kinds),
                  save=(), progress=False)
@@ -117,13 +116,54 @@ def run_one(name: str, seq, kinds: list[str], work: Path, fixed: str | None) -> 
                                and r["event"] in ("tool", "handoff")]}
 
 
+def tables(results: dict) -> str:
+    """The Markdown tables of docs/AGENTS.md from ``agents.json``."""
+    lines = []
+    for name in ("synthetic", "real"):
+        res = results.get(name)
+        if not res:
+            continue
+        segs = list(res["runs"][0]["segments"])
+        lines += [f"### {name}: {res['sequence']} ({res['frames']} frames, {res['size'][1]}x{res['size'][0]}, "
+                  f"severity {res['severity']})", "",
+                  "Decisions of the agents' run (frame: reason → plan):", ""]
+        lines += [f"- {d['frame']}: {d['reason']} → {d['plan']}" for d in res["runs"][0]["decisions"]]
+        lines += ["", "| plan | " + " | ".join(f"abs_rel {s}" for s in segs) + " | abs_rel all | δ1 all | tracked "
+                  "| ATE SE(3) m | ATE Sim(3) m | ms/frame (no decision) | ms/frame (decision) |",
+                  "|---" * (len(segs) + 8) + "|"]
+        for r in res["runs"]:
+            sl = r["slam"] or {}
+            ms = r["ms_per_frame_median"]
+
+            def f(v, nd=3):
+                return "–" if v is None else ("inf" if v == float("inf") else f"{v:.{nd}f}")
+            lines.append(f"| {r['plan']} | " + " | ".join(f(r['segments'][s]['abs_rel']) for s in segs) +
+                         f" | {f(r['depth_all']['abs_rel'])} | {f(r['depth_all']['delta1'])} | "
+                         f"{sl.get('tracked')}/{sl.get('frames')} | {f(sl.get('ate_se3_rmse'))} | "
+                         f"{f(sl.get('ate_sim3_rmse'))} | {f(ms['without_decision'], 0)} | {f(ms['with_decision'], 0)} |")
+        a = res["runs"][0]
+        lines += ["", "Agents' run, per segment — assessed class, restorations, experts:", "",
+                  "| segment | assessed | restored | experts |", "|---|---|---|---|"]
+        for s, v in a["segments"].items():
+            lines.append(f"| {s} | {v['assessed']} | {v['restored']} | {v['experts']} |")
+        lines += ["", f"Agents' run, median ms per stage: {a['ms_per_stage_median']}", ""]
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", default="synthetic,real")
     ap.add_argument("--work", type=Path, default=Path("/tmp/rtdepth_agents_bench"))
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
+    ap.add_argument("--fixed", default="indoor,robust", help="experts of the fixed-plan baselines")
+    ap.add_argument("--real-frames", type=int, default=100, help="7-Scenes frames from 300 on")
+    ap.add_argument("--tables-only", action="store_true", help="only rewrite agents_tables.md from agents.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    path = args.out / "agents.json"
+    if args.tables_only:
+        (args.out / "agents_tables.md").write_text(tables(json.loads(path.read_text())) + "\n")
+        return
     args.work.mkdir(parents=True, exist_ok=True)
     path = args.out / "agents.json"
     results = json.loads(path.read_text()) if path.is_file() else {}
@@ -133,17 +173,18 @@ def main() -> None:
         if name == "real" and not REAL.is_dir():
             print(f"skipping real: {REAL} not found")
             continue
-        seq = open_synthetic(args.work) if name == "synthetic" else open_real()
+        seq = open_synthetic(args.work) if name == "synthetic" else open_real(args.real_frames)
         kinds = schedule(len(seq))
         res = {"sequence": str(seq.name), "frames": len(seq), "size": list(seq.size), "severity": SEVERITY,
                "schedule": {k: kinds.count(k) for k in dict.fromkeys(kinds)}, "runs": []}
-        for fixed in (None, "indoor", "robust"):
+        for fixed in (None, *[e for e in args.fixed.split(",") if e]):
             r = run_one(name, seq, kinds, args.work, fixed)
             print(name, r["plan"], json.dumps(r["segments"]), r["slam"], flush=True)
             res["runs"].append(r)
         results[name] = res
         write_json_atomic(path, results)
-    print(f"wrote {path}")
+    (args.out / "agents_tables.md").write_text(tables(results) + "\n")
+    print(f"wrote {path} and agents_tables.md")
 
 
 if __name__ == "__main__":
