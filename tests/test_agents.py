@@ -289,7 +289,9 @@ def test_check_response_rejects_refusals_and_schema_violations():
 
     from rtdepth.agents.backends import MalformedCall
     from rtdepth.agents.policy import response
-    from rtdepth.agents.tools import restore_image_tool
+    from rtdepth.agents.tools import sdk_tools
+
+    restore_image_tool = sdk_tools()["restore_image"]
 
     ok = response("restore", "restore_image", {"frame": 1, "degradation": "haze", "method": "auto"})
     check_response(ok, [restore_image_tool], [])
@@ -359,7 +361,7 @@ def test_perceive_cli_bad_input_is_one_clear_error(tmp_path):
 
 
 def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendered, monkeypatch):
-    from rtdepth.agents.tools import GivenDepth
+    from rtdepth.agents.tools import given_depth_source
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.vo import VisualOdometry
 
@@ -374,7 +376,7 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
     from rtdepth.slam.sequence import open_sequence
 
     seq = open_sequence(rendered)
-    runner = SlamRunner(seq.K, seq.size, GivenDepth(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0), slam=runner)
     recs = [p.process(f) for f in frames[:3]]

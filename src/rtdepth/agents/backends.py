@@ -16,10 +16,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import jsonschema
-from agents import Model, ModelResponse
-from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputRefusal
-
+from ._sdk import Model, require_sdk
 from .policy import EmbeddedPolicyModel
 
 API_KEY_ENV = ("RTDEPTH_LLM_API_KEY", "OPENAI_API_KEY")
@@ -41,8 +38,12 @@ class MalformedCall(ValueError):
     pass
 
 
-def check_response(resp: ModelResponse, tools: list[Any], handoffs: list[Any]) -> None:
-    """Raise :class:`MalformedCall` on a refusal, an empty answer or a tool call the tools cannot take."""
+def check_response(resp: Any, tools: list[Any], handoffs: list[Any]) -> None:
+    """Raise :class:`MalformedCall` on a refusal, an empty answer or a tool call the tools cannot take
+    (``resp`` is the SDK's ``ModelResponse``)."""
+    import jsonschema
+    from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputRefusal
+
     schemas = {t.name: getattr(t, "params_json_schema", None) for t in tools}
     names = set(schemas) | {h.tool_name for h in handoffs}
     calls = [o for o in resp.output if isinstance(o, ResponseFunctionToolCall)]
@@ -75,7 +76,8 @@ def check_response(resp: ModelResponse, tools: list[Any], handoffs: list[Any]) -
 class FallbackModel(Model):
     """The server's model for one role, falling back to :class:`EmbeddedPolicyModel` (see module docstring)."""
 
-    def __init__(self, primary: Model, role: str, state: DecisionState, timeout_s: float = 20.0) -> None:
+    def __init__(self, primary: Any, role: str, state: DecisionState, timeout_s: float = 20.0) -> None:
+        require_sdk()
         self.primary = primary
         self.fallback = EmbeddedPolicyModel(role)
         self.role = role
@@ -83,7 +85,7 @@ class FallbackModel(Model):
         self.timeout_s = float(timeout_s)
 
     async def get_response(self, system_instructions, input, model_settings, tools, output_schema, handoffs,
-                           tracing, *, previous_response_id=None, conversation_id=None, prompt=None) -> ModelResponse:
+                           tracing, *, previous_response_id=None, conversation_id=None, prompt=None) -> Any:
         args = (system_instructions, input, model_settings, tools, output_schema, handoffs, tracing)
         kw = dict(previous_response_id=previous_response_id, conversation_id=conversation_id, prompt=prompt)
         if not self.state.fallback:
@@ -110,9 +112,10 @@ class FallbackModel(Model):
         raise NotImplementedError("the perceive pipeline does not stream")
 
 
-def llm_model(base_url: str, model: str, timeout_s: float = 20.0, api_key: str | None = None) -> Model:
+def llm_model(base_url: str, model: str, timeout_s: float = 20.0, api_key: str | None = None) -> Any:
     """``OpenAIChatCompletionsModel`` for ``model`` at ``base_url`` (key from ``RTDEPTH_LLM_API_KEY`` or
     ``OPENAI_API_KEY``; local servers take any key). No retries: a failure falls back at once."""
+    require_sdk()
     from agents import OpenAIChatCompletionsModel
     from openai import AsyncOpenAI
 

@@ -16,9 +16,7 @@ import json
 import uuid
 from typing import Any
 
-from agents import Model, ModelResponse, Usage
-from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputText
-
+from ._sdk import Model, require_sdk
 from .history import History
 
 ROLES = ("orchestrator", "assessor", "augmenter", "estimator")
@@ -64,8 +62,11 @@ def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]
     return "Plan for this segment: " + json.dumps(plan), None, {}
 
 
-def response(thought: str, call: str | None, arguments: dict[str, Any]) -> ModelResponse:
+def response(thought: str, call: str | None, arguments: dict[str, Any]) -> Any:
     """A ``ModelResponse`` with the thought as a message and (optionally) one function call."""
+    from agents import ModelResponse, Usage
+    from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputText
+
     out: list[Any] = [ResponseOutputMessage(
         id=f"msg_{uuid.uuid4().hex[:12]}", type="message", role="assistant", status="completed",
         content=[ResponseOutputText(type="output_text", text=thought, annotations=[])])]
@@ -82,12 +83,13 @@ class EmbeddedPolicyModel(Model):
     name = "embedded"
 
     def __init__(self, role: str) -> None:
+        require_sdk()
         if role not in ROLES:
             raise ValueError(f"unknown role {role!r}; choose from {ROLES}")
         self.role = role
 
     async def get_response(self, system_instructions, input, model_settings, tools, output_schema, handoffs,
-                           tracing, *, previous_response_id=None, conversation_id=None, prompt=None) -> ModelResponse:
+                           tracing, *, previous_response_id=None, conversation_id=None, prompt=None) -> Any:
         thought, call, args = next_action(self.role, History.read(input))
         offered = {t.name for t in tools} | {h.tool_name for h in handoffs}
         if call is not None and call not in offered:

@@ -165,11 +165,11 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     runner = None
     if slam:
         from ..slam.run import SlamConfig, SlamRunner
-        from .tools import GivenDepth
+        from .tools import given_depth_source
 
         cfg = SlamConfig()
         cfg.vo.max_depth = min(cfg.vo.max_depth, float(seq.depth_range[1]) * 1.5)
-        runner = SlamRunner(seq.K, seq.size, GivenDepth(), cfg, depth_range=seq.depth_range)
+        runner = SlamRunner(seq.K, seq.size, given_depth_source(), cfg, depth_range=seq.depth_range)
     trace = TraceWriter(out / "trace.jsonl")
     team = Team(trace, slam=slam, llm=llm, timeout_s=timeout_s) if fixed is None else None
     p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed)

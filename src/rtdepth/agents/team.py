@@ -15,17 +15,13 @@ import json
 import time
 from typing import Any
 
-from agents import Agent, RunConfig, Runner, set_tracing_disabled
-
 from ..perception import DEGRADATIONS
 from .backends import DecisionState, FallbackModel, llm_model
 from .plan import Plan
 from .policy import EmbeddedPolicyModel
-from .tools import (FrameContext, assess_quality_tool, estimate_depth_tool, map_update_tool, restore_image_tool,
-                    vo_step_tool)
+from ._sdk import require_sdk
+from .tools import FrameContext, sdk_tools
 from .trace import TraceHooks, TraceWriter
-
-set_tracing_disabled(True)
 
 INSTRUCTIONS = {
     "orchestrator": (
@@ -44,19 +40,24 @@ INSTRUCTIONS = {
 }
 
 
-def build_agents(models: dict[str, Any], slam: bool) -> Agent:
-    """The Orchestrator (with handoffs to the three specialists, each handing back) for ``models[role]``."""
-    orch_tools = [vo_step_tool, map_update_tool] if slam else []
+def build_agents(models: dict[str, Any], slam: bool) -> Any:
+    """The Orchestrator ``Agent`` (with handoffs to the three specialists, each handing back) for
+    ``models[role]``."""
+    require_sdk()
+    from agents import Agent
+
+    t = sdk_tools()
+    orch_tools = [t["vo_step"], t["map_update"]] if slam else []
     orch = Agent(name="Orchestrator", instructions=INSTRUCTIONS["orchestrator"], model=models["orchestrator"],
                  tools=orch_tools)
     assessor = Agent(name="Assessor", instructions=INSTRUCTIONS["assessor"], model=models["assessor"],
-                     tools=[assess_quality_tool], handoffs=[orch],
+                     tools=[t["assess_quality"]], handoffs=[orch],
                      handoff_description="assesses image quality (degradation class and severity)")
     augmenter = Agent(name="Augmenter", instructions=INSTRUCTIONS["augmenter"], model=models["augmenter"],
-                      tools=[restore_image_tool], handoffs=[orch],
+                      tools=[t["restore_image"]], handoffs=[orch],
                       handoff_description="restores a degraded frame (denoise, deblur, dehaze, low light ...)")
     estimator = Agent(name="Estimator", instructions=INSTRUCTIONS["estimator"], model=models["estimator"],
-                      tools=[estimate_depth_tool], handoffs=[orch],
+                      tools=[t["estimate_depth"]], handoffs=[orch],
                       handoff_description="estimates metric depth with the routed expert")
     orch.handoffs = [assessor, augmenter, estimator]
     return orch
@@ -72,6 +73,10 @@ class Team:
 
     def __init__(self, trace: TraceWriter, slam: bool = False, llm: tuple[str, str] | None = None,
                  timeout_s: float = 20.0, max_turns: int = 16) -> None:
+        require_sdk()
+        from agents import RunConfig, set_tracing_disabled
+
+        set_tracing_disabled(True)  # the SDK's exporter would send traces to api.openai.com
         self.trace, self.slam, self.max_turns = trace, bool(slam), int(max_turns)
         self.state = DecisionState()
         self.backend = "embedded" if llm is None else f"llm:{llm[1]}"
@@ -90,7 +95,9 @@ class Team:
     def close(self) -> None:
         self.loop.close()
 
-    def _run(self, agent: Agent, ctx: FrameContext, request: dict[str, Any]) -> Any:
+    def _run(self, agent: Any, ctx: FrameContext, request: dict[str, Any]) -> Any:
+        from agents import Runner
+
         return self.loop.run_until_complete(Runner.run(agent, json.dumps(request), context=ctx, hooks=self.hooks,
                                                        max_turns=self.max_turns, run_config=self.run_config))
 
@@ -100,8 +107,6 @@ class Team:
             return "the frame was never assessed"
         if ctx.decision is None or ctx.depth is None:
             return "no depth was estimated"
-        if not ctx.report.clean and ctx.restored is None:
-            pass  # a model may decide not to restore a degraded frame: its plan, not an error
         if slam and ctx.track is None:
             return "vo_step was not called"
         return None

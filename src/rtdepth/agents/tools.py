@@ -17,17 +17,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from functools import lru_cache
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 import torch
-from agents import RunContextWrapper, function_tool
 
 from ..perception import DEGRADATIONS, QualityReport, assess, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
-from ..slam.sources import DepthSource
+from ._sdk import RunContextWrapper  # noqa: F401 - resolves the tools' annotations
 
 Degradation = Literal["noise", "motion_blur", "defocus", "low_light", "haze", "rain", "jpeg"]
 RestoreMethod = Literal["auto", "classical", "learned", "none"]
@@ -202,24 +202,35 @@ def _track(ctx: FrameContext) -> None:
     _timed(ctx, "vo", t0)
 
 
-class GivenDepth(DepthSource):
-    """The SLAM runner's depth source in ``perceive``: the depth this frame's tools already estimated."""
+@lru_cache(maxsize=1)
+def _given_depth_class() -> type:
+    from ..slam.sources import DepthSource
 
-    name = "agents (routed)"
-    needs_sensor = False
+    class GivenDepth(DepthSource):
+        """The SLAM runner's depth source in ``perceive``: the depth this frame's tools already estimated."""
 
-    def __init__(self) -> None:
-        self.depth: np.ndarray | None = None
+        name = "agents (routed)"
+        needs_sensor = False
 
-    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
-        if self.depth is None:
-            raise ValueError("no depth was estimated for this frame")
-        return self.depth
+        def __init__(self) -> None:
+            self.depth: np.ndarray | None = None
+
+        def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
+            if self.depth is None:
+                raise ValueError("no depth was estimated for this frame")
+            return self.depth
+
+    return GivenDepth
+
+
+def given_depth_source() -> Any:
+    """A ``rtdepth.slam`` depth source that returns the depth the tools estimated for the current frame."""
+    return _given_depth_class()()
 
 
 def _step(runner: Any, frame: Any, depth: np.ndarray) -> tuple[Any, Any]:
     kept = runner.source
-    runner.source = GivenDepth() if not isinstance(kept, GivenDepth) else kept
+    runner.source = kept if isinstance(kept, _given_depth_class()) else given_depth_source()
     runner.source.depth = depth
     try:
         return runner.step(frame)
@@ -274,62 +285,62 @@ def _observe(fn, *args: Any) -> str:
         return json.dumps({"error": f"{fn.__name__} failed: {type(err).__name__}: {str(err)[:300]}"})
 
 
-@function_tool
-def assess_quality_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-    """Assess the image quality of a frame (degradation class, severity 0-5, quality score in [0,1]).
+@lru_cache(maxsize=1)
+def sdk_tools() -> dict[str, Any]:
+    """The five tools as SDK ``FunctionTool`` objects (JSON schemas from the type hints), by name."""
+    from agents import function_tool
 
-    Args:
-        frame: index of the current frame.
-    """
-    return _observe(assess_quality, ctx.context, frame)
+    @function_tool(name_override="assess_quality")
+    def assess_quality_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+        """Assess the image quality of a frame (degradation class, severity 0-5, quality score in [0,1]).
 
+        Args:
+            frame: index of the current frame.
+        """
+        return _observe(assess_quality, ctx.context, frame)
 
-@function_tool
-def restore_image_tool(ctx: RunContextWrapper[FrameContext], frame: int, degradation: Degradation,
-                       method: RestoreMethod = "auto") -> str:
-    """Restore a degraded frame before depth estimation.
+    @function_tool(name_override="restore_image")
+    def restore_image_tool(ctx: RunContextWrapper[FrameContext], frame: int, degradation: Degradation,
+                           method: RestoreMethod = "auto") -> str:
+        """Restore a degraded frame before depth estimation.
 
-    Args:
-        frame: index of the current frame.
-        degradation: the degradation to remove (as reported by assess_quality).
-        method: restoration method: auto (best measured per kind), classical, learned or none.
-    """
-    return _observe(restore_image, ctx.context, frame, degradation, method)
+        Args:
+            frame: index of the current frame.
+            degradation: the degradation to remove (as reported by assess_quality).
+            method: restoration method: auto (best measured per kind), classical, learned or none.
+        """
+        return _observe(restore_image, ctx.context, frame, degradation, method)
 
+    @function_tool(name_override="estimate_depth")
+    def estimate_depth_tool(ctx: RunContextWrapper[FrameContext], frame: int, expert: str = "auto") -> str:
+        """Estimate metric depth for the (restored) frame with a routed depth expert.
 
-@function_tool
-def estimate_depth_tool(ctx: RunContextWrapper[FrameContext], frame: int, expert: str = "auto") -> str:
-    """Estimate metric depth for the (restored) frame with a routed depth expert.
+        Args:
+            frame: index of the current frame.
+            expert: 'auto' lets the learned router pick the expert and scale; or an expert name.
+        """
+        return _observe(estimate_depth, ctx.context, frame, expert)
 
-    Args:
-        frame: index of the current frame.
-        expert: 'auto' lets the learned router pick the expert and scale; or an expert name.
-    """
-    return _observe(estimate_depth, ctx.context, frame, expert)
+    @function_tool(name_override="vo_step")
+    def vo_step_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+        """Track the camera for this frame (visual odometry on the restored image and estimated depth).
 
+        Args:
+            frame: index of the current frame.
+        """
+        return _observe(vo_step, ctx.context, frame)
 
-@function_tool
-def vo_step_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-    """Track the camera for this frame (visual odometry on the restored image and estimated depth).
+    @function_tool(name_override="map_update")
+    def map_update_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
+        """Fuse the tracked frame into the 3D map (TSDF).
 
-    Args:
-        frame: index of the current frame.
-    """
-    return _observe(vo_step, ctx.context, frame)
+        Args:
+            frame: index of the current frame.
+        """
+        return _observe(map_update, ctx.context, frame)
 
+    tools = (assess_quality_tool, restore_image_tool, estimate_depth_tool, vo_step_tool, map_update_tool)
+    return {t.name: t for t in tools}
 
-@function_tool
-def map_update_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-    """Fuse the tracked frame into the 3D map (TSDF).
-
-    Args:
-        frame: index of the current frame.
-    """
-    return _observe(map_update, ctx.context, frame)
-
-
-for _t, _n in ((assess_quality_tool, "assess_quality"), (restore_image_tool, "restore_image"),
-               (estimate_depth_tool, "estimate_depth"), (vo_step_tool, "vo_step"), (map_update_tool, "map_update")):
-    _t.name = _n
 
 TOOL_NAMES = ("assess_quality", "restore_image", "estimate_depth", "vo_step", "map_update")

@@ -12,9 +12,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents import RunHooks
-from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage
-
+from ._sdk import RunHooks
 from .backends import DecisionState
 
 
@@ -78,6 +76,8 @@ class TraceHooks(RunHooks):
         self._llm_t0[agent.name] = time.perf_counter()
 
     async def on_llm_end(self, context, agent, response) -> None:
+        from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage
+
         ms = (time.perf_counter() - self._llm_t0.pop(agent.name, time.perf_counter())) * 1e3
         self._fallbacks()
         thought = " ".join(getattr(c, "text", "") for o in response.output if isinstance(o, ResponseOutputMessage)
