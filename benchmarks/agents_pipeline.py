@@ -11,7 +11,9 @@ haze uses the frame's own depth as the scattering model's depth):
 - ``real``: 7-Scenes (``../shared/data/real/7scenes_400``) frames 300 to 300 + ``--real-frames`` (held out
   from the perception models' training, which used frames 0-299) at 320x240, in the same four segments.
 
-Each sequence runs through ``rtdepth.agents.run.perceive`` with ``slam=True``: the agents (embedded policy;
+Each sequence runs through ``rtdepth.agents.run.perceive`` with ``slam=True`` and no map (odometry and ATE
+only: with a fixed plan the odometry can diverge on the degraded frames, and fusing a diverged trajectory
+into the TSDF took longer than this machine could give): the agents (embedded policy;
 decisions on start and on a change of quality class, ``every=0``), and the fixed plans of ``--fixed``
 (e.g. ``fixed=indoor``: no assessment, no restoration, that expert at the router's scale for the first frame). Depth errors are against the sequence's depth (ground truth / Kinect), per frame then averaged
 per segment. Writes ``agents.json`` to ``--out`` (decisions, per-segment depth errors, ATE, per-frame cost).
@@ -102,7 +104,7 @@ def _count(items):
 def run_one(name: str, seq, kinds: list[str], work: Path, fixed: str | None) -> dict:
     out = work / "runs" / f"{name}_{fixed or 'agents'}"
     t0 = time.perf_counter()
-    s = perceive(None, out, frames=seq, slam=True, every=0, fixed=fixed, transform=make_transform(kinds),
+    s = perceive(None, out, frames=seq, slam=True, slam_map="none", every=0, fixed=fixed, transform=make_transform(kinds),
                  save=(), progress=False)
     wall = time.perf_counter() - t0
     trace = [json.loads(line) for line in (out / "trace.jsonl").read_text().splitlines()]

@@ -347,10 +347,15 @@ def test_perceive_cli_offline_on_a_real_sequence(tmp_path):
         pytest.skip(f"7-Scenes frames not found at {SEVEN_SCENES}")
     out = tmp_path / "real"
     res = _cli(["perceive", str(SEVEN_SCENES), "--out", str(out), "--max-frames", "4", "--size", "160x120",
-                "--save", "png16", "--no-progress"])
+                "--save", "png16", "--slam", "--map", "none", "--no-progress"])
     assert res.exit_code == 0, res.output
     s = json.loads((out / "summary.json").read_text())
     assert s["frames"] == 4 and s["depth"]["frames"] == 4 and 0 < s["depth"]["abs_rel"] < 2
+    assert s["slam"]["frames"] == 4 and (out / "slam" / "trajectory.txt").is_file()
+    trace = [json.loads(line) for line in (out / "trace.jsonl").read_text().splitlines()]
+    tools = [r["tool"] for r in trace if r["event"] == "tool" and r["frame"] == 0]
+    assert tools == ["assess_quality", "estimate_depth", "vo_step"]  # no map: the Orchestrator has no map tool
+    assert len(list((out / "depth").glob("*_depth.png"))) == 4
 
 
 def test_perceive_cli_bad_input_is_one_clear_error(tmp_path):

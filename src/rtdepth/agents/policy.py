@@ -26,6 +26,7 @@ def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]
     """``(thought, call name or None for the final answer, arguments)`` for ``role`` after history ``h``."""
     frame = int(h.request.get("frame", 0))
     slam = bool(h.request.get("slam", False))
+    mapping = bool(h.request.get("map", slam))
     q = h.observations.get("assess_quality")
     if role == "assessor":
         if q is None:
@@ -53,7 +54,7 @@ def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]
         return "The image is ready; the Estimator routes it to a depth expert.", "transfer_to_estimator", {}
     if slam and not h.done("vo_step"):
         return "Depth is ready; track the camera.", "vo_step", {"frame": frame}
-    if slam and not h.done("map_update"):
+    if slam and mapping and not h.done("map_update"):
         return "Tracked; fuse the frame into the map.", "map_update", {"frame": frame}
     e = h.observations["estimate_depth"]
     r = h.observations.get("restore_image")

@@ -139,14 +139,15 @@ def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str
 
 
 def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str, str] | None = None,
-             slam: bool = False, every: int = 30, router: str = DEFAULT_ROUTER, assessor: str = "learned",
+             slam: bool = False, slam_map: str = "tsdf", every: int = 30, router: str = DEFAULT_ROUTER, assessor: str = "learned",
              fixed: str | None = None, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              timeout_s: float = 20.0, save: Iterable[str] = ("color", "png16"), progress: bool = True,
              transform: Callable[[Any], Any] | None = None, frames: Any = None) -> dict[str, Any]:
     """Run the pipeline on ``input`` (or on ``frames``, an already opened sequence) and write ``out``; return
     the summary. ``transform(frame) -> frame`` alters frames before the pipeline (benchmarks degrade with it).
-    ``fixed`` names an expert for the baseline plan (no agents, no restoration)."""
+    ``fixed`` names an expert for the baseline plan (no agents, no restoration); ``slam_map`` is
+    ``tsdf`` or ``none`` (odometry only)."""
     from rich.progress import TextColumn
 
     from ..data.io import write_depth_png, write_rgb
@@ -167,11 +168,12 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
         from ..slam.run import SlamConfig, SlamRunner
         from .tools import given_depth_source
 
-        cfg = SlamConfig()
+        cfg = SlamConfig(map=slam_map)
         cfg.vo.max_depth = min(cfg.vo.max_depth, float(seq.depth_range[1]) * 1.5)
         runner = SlamRunner(seq.K, seq.size, given_depth_source(), cfg, depth_range=seq.depth_range)
     trace = TraceWriter(out / "trace.jsonl")
-    team = Team(trace, slam=slam, llm=llm, timeout_s=timeout_s) if fixed is None else None
+    team = (Team(trace, slam=slam, llm=llm, timeout_s=timeout_s, mapping=runner is not None and runner.map is not None)
+            if fixed is None else None)
     p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed)
     depth_dir = out / "depth"
     if save:

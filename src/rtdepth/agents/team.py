@@ -40,14 +40,14 @@ INSTRUCTIONS = {
 }
 
 
-def build_agents(models: dict[str, Any], slam: bool) -> Any:
+def build_agents(models: dict[str, Any], slam: bool, mapping: bool = True) -> Any:
     """The Orchestrator ``Agent`` (with handoffs to the three specialists, each handing back) for
     ``models[role]``."""
     require_sdk()
     from agents import Agent
 
     t = sdk_tools()
-    orch_tools = [t["vo_step"], t["map_update"]] if slam else []
+    orch_tools = ([t["vo_step"]] + ([t["map_update"]] if mapping else [])) if slam else []
     orch = Agent(name="Orchestrator", instructions=INSTRUCTIONS["orchestrator"], model=models["orchestrator"],
                  tools=orch_tools)
     assessor = Agent(name="Assessor", instructions=INSTRUCTIONS["assessor"], model=models["assessor"],
@@ -72,22 +72,23 @@ class Team:
     policy, traced; the frame loop never sees an exception from the LLM side."""
 
     def __init__(self, trace: TraceWriter, slam: bool = False, llm: tuple[str, str] | None = None,
-                 timeout_s: float = 20.0, max_turns: int = 16) -> None:
+                 timeout_s: float = 20.0, max_turns: int = 16, mapping: bool = True) -> None:
         require_sdk()
         from agents import RunConfig, set_tracing_disabled
 
         set_tracing_disabled(True)  # the SDK's exporter would send traces to api.openai.com
         self.trace, self.slam, self.max_turns = trace, bool(slam), int(max_turns)
+        self.mapping = bool(mapping) and self.slam
         self.state = DecisionState()
         self.backend = "embedded" if llm is None else f"llm:{llm[1]}"
         embedded = {r: EmbeddedPolicyModel(r) for r in INSTRUCTIONS}
-        self.embedded = build_agents(embedded, self.slam)
+        self.embedded = build_agents(embedded, self.slam, self.mapping)
         if llm is None:
             self.entry = self.embedded
         else:
             primary = llm_model(llm[0], llm[1], timeout_s=timeout_s)
             self.entry = build_agents({r: FallbackModel(primary, r, self.state, timeout_s) for r in INSTRUCTIONS},
-                                      self.slam)
+                                      self.slam, self.mapping)
         self.hooks = TraceHooks(trace, self.state)
         self.loop = asyncio.new_event_loop()
         self.run_config = RunConfig(tracing_disabled=True, workflow_name="rtdepth perceive")
@@ -118,7 +119,7 @@ class Team:
         self.hooks.reset()
         frame = ctx.frame.index
         self.trace.frame = frame
-        request = {"frame": frame, "reason": reason, "slam": self.slam}
+        request = {"frame": frame, "reason": reason, "slam": self.slam, "map": self.mapping}
         final = None
         try:
             final = self._run(self.entry, ctx, request).final_output

@@ -40,6 +40,7 @@ def perceive_command(
     llm_timeout: float = typer.Option(20.0, "--llm-timeout", min=0.1,
                                       help="seconds per LLM turn before the embedded policy takes over"),
     slam: bool = typer.Option(False, "--slam/--no-slam", help="odometry + TSDF map on the routed depth"),
+    slam_map: str = typer.Option("tsdf", "--map", help="with --slam: tsdf (fused map, views) | none (odometry only)"),
     every: int = typer.Option(30, "--every", min=0, help="also decide every N frames (0: only on start and "
                                                          "quality changes)"),
     router: str = typer.Option("router_indoor_outdoor", "--router", help="router folder or shipped name"),
@@ -59,8 +60,10 @@ def perceive_command(
     if (llm_base_url is None) != (llm_model is None):
         fail("--llm-base-url and --llm-model go together")
     llm = (llm_base_url, llm_model) if llm_base_url is not None else None
+    if slam_map not in ("tsdf", "none"):
+        fail(f"--map must be tsdf or none, got {slam_map!r}")
     try:
-        s = perceive(input, out, llm=llm, slam=slam, every=every, router=router, assessor=assessor, fixed=fixed,
+        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, router=router, assessor=assessor, fixed=fixed,
                      size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
                      intrinsics=intrinsics, timeout_s=llm_timeout,
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
