@@ -105,11 +105,12 @@ def open_input(path: str | os.PathLike, *, size: tuple[int, int] | None = None, 
 
 
 def _ensure_valid_rotations(runner: Any) -> None:
-    """Project the odometry's poses onto SO(3) (SVD) before evo checks them: constant-velocity predictions
-    over a run of lost frames compound round-off until evo rejects the rotation (seen with routed depth on
-    degraded frames); the correction is of the order of that round-off."""
+    """Project the odometry's and the reference's poses onto SO(3) (SVD) before evo checks them:
+    constant-velocity predictions over a run of lost frames compound round-off until evo rejects the
+    rotation, and the KinectFusion poses of 7-Scenes fail evo's check as they are; the correction is of the
+    order of that round-off."""
     vo = getattr(runner, "vo", None)
-    for T in getattr(vo, "_poses", []):
+    for T in [*getattr(vo, "_poses", []), *runner.ref_poses]:  # 7-Scenes' own poses are not exactly SO(3)
         U, _, Vt = np.linalg.svd(T[:3, :3])
         R = U @ Vt
         if np.linalg.det(R) < 0:
