@@ -15,7 +15,7 @@ from rtdepth.cli import app
 from rtdepth.data.io import write_rgb
 from rtdepth.data.synthetic import render_dataset
 from rtdepth.engine import load_any
-from rtdepth.engine.config import ConfigError
+from rtdepth.config import ConfigError
 from rtdepth.models import create_model
 from rtdepth.route import RouteDecision, Router, load_router
 from rtdepth.route.config import load_route_config, validate_route_config
@@ -130,6 +130,9 @@ def test_route_train_and_eval_commands(experts_dir, tiny_data, tmp_path):
     assert res.exit_code == 0, res.output
     run = tmp_path / "run"
     assert (run / "model" / "router.json").is_file() and (run / "cache.pt").is_file()
+    from rtdepth.route.cache import FrameCache
+    costs = FrameCache.load(run / "cache.pt").costs
+    assert costs is not None and len(costs) == 2 and min(costs) > 0  # expert times measured while caching
     assert len((run / "log.csv").read_text().strip().splitlines()) == 3  # header + 2 epochs
     res = runner.invoke(app, ["route", "train", str(path), "grpo.epochs=2", "--no-progress"])
     assert res.exit_code == 2 and "--resume" in res.output
@@ -205,16 +208,17 @@ def test_clip_embedder_from_a_tiny_random_config(tmp_path):
         CLIPEmbedder(str(tmp_path / "no_such_clip"))
 
 
-def test_shipped_router_references_shipped_experts_and_routes_a_street_to_the_outdoor_expert(tmp_path):
+@pytest.mark.parametrize("name", ["router_indoor_outdoor", "router_indoor_outdoor_fast"])
+def test_shipped_router_references_shipped_experts_and_routes_a_street_to_the_outdoor_expert(tmp_path, name):
     from rtdepth.route.experts import asset_path
     from rtdepth.route.router import read_router_config
 
-    folder = asset_path("router_indoor_outdoor")
+    folder = asset_path(name)
     assert folder is not None
     cfg = read_router_config(folder)
     refs = [e["ref"] for e in cfg["experts"]] + [cfg["embedding"]["model"]]
     assert all(asset_path(r) is not None for r in refs)  # works from a fresh install
-    r = load_router("router_indoor_outdoor")
+    r = load_router(name)
     assert r.experts == ["indoor", "outdoor", "robust"]
     ds = render_dataset(tmp_path / "street", "outdoor", 1, 1, (192, 256), 9200, split="test", progress=False)
     from rtdepth.data.readers import load_dataset

@@ -51,6 +51,11 @@ def frame_rewards(cache: FrameCache, cfg: GRPOConfig, scales: torch.Tensor | Non
         if scales is None:
             raise ValueError("rank_by policy_scaled needs the policy's scales")
         err = cache.rmse_at(scales.detach().double())
+    if cfg.cost_weight > 0:  # not in the paper: an expert c times as slow as the slowest counts (1 + λc)·RMSE
+        if cache.costs is None:
+            raise ValueError("grpo.cost_weight needs expert times in the cache (rebuild it: delete the cache file)")
+        c = torch.tensor(cache.costs, dtype=err.dtype)
+        err = err * (1 + cfg.cost_weight * c / c.max())
     return rank_rewards(err.float(), cfg.rank_rewards)
 
 
@@ -150,8 +155,8 @@ def train_policy(policy: PolicyNet, train: FrameCache, cfg: GRPOConfig, seed: in
                 best = {"epoch": epoch, "val_rmse": gm["rmse"], "val_agree": gm["agree"]}
                 best_state = {k: v.clone() for k, v in policy.state_dict().items()}
         else:
-            row["val_rmse"] = row["val_agree"] = float("nan")
-            best = {"epoch": epoch, "val_rmse": float("nan")}
+            row["val_rmse"] = row["val_agree"] = None
+            best = {"epoch": epoch, "val_rmse": None}
             best_state = {k: v.clone() for k, v in policy.state_dict().items()}
         row["time_s"] = time.perf_counter() - t0
         log.append(row)
@@ -200,6 +205,8 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
 
     def cache_for(sources: Any, path: Path) -> FrameCache:
         key = cache_key(cfg, sources, input_size)
+        if cfg.grpo.cost_weight > 0 and path.is_file() and FrameCache.load(path).costs is None:
+            path.unlink()  # an older cache without expert times: the cost-aware ranking needs them
         cache, reused = load_or_build(path, key, lambda: build_cache(experts, embedder, sources, input_size,
                                                                     cfg.batch_size, key, progress))
         say(f"{'reused' if reused else 'built'} {path} ({len(cache)} frames)")
@@ -220,7 +227,7 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
         if row["epoch"] % cfg.grpo.log_every == 0 or row["epoch"] == cfg.grpo.epochs:
             say(f"epoch {row['epoch']}/{cfg.grpo.epochs}  reward {row['reward']:.3f}  policy {row['policy_loss']:+.4f}"
                 f"  scale {row['scale_loss']:.4f}  agree {row['agree']:.3f}"
-                + (f"  val_rmse {row['val_rmse']:.4f}" if not math.isnan(row["val_rmse"]) else ""))
+                + (f"  val_rmse {row['val_rmse']:.4f}" if row["val_rmse"] is not None else ""))
 
     t1 = time.perf_counter()
     result = train_policy(policy, train, cfg.grpo, cfg.seed, val, state, on_epoch)
