@@ -84,7 +84,7 @@ def run(only: list[str]) -> None:
             one(n, s, p, o)
 
 
-def speed(frames: int = 60) -> None:
+def speed(frames: int = 30) -> None:
     """Per-stage ms/frame at 256x192 on the synthetic indoor sequence: SPEED (ONNX Runtime, 2 threads) +
     VO + TSDF, for a few VO / fusion settings, run side by side in one process."""
     import torch

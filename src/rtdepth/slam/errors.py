@@ -46,8 +46,10 @@ def _pair(est: Any, ref: Any, max_diff: float):
     for name, t in (("estimate", est), ("reference", ref)):
         if len(t) < 2:
             raise ValueError(f"{name} trajectory needs at least 2 poses, got {len(t)}")
-    te = PoseTrajectory3D(poses_se3=list(est.poses), timestamps=est.timestamps.copy())
-    tr = PoseTrajectory3D(poses_se3=list(ref.poses), timestamps=ref.timestamps.copy())
+    from .geometry import orthonormalize
+
+    te = PoseTrajectory3D(poses_se3=[orthonormalize(P) for P in est.poses], timestamps=est.timestamps.copy())
+    tr = PoseTrajectory3D(poses_se3=[orthonormalize(P) for P in ref.poses], timestamps=ref.timestamps.copy())
     try:
         tr, te = sync.associate_trajectories(tr, te, max_diff=max_diff)
     except sync.SyncException as err:

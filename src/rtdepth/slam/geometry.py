@@ -71,6 +71,20 @@ def inverse(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def orthonormalize(T: np.ndarray) -> np.ndarray:
+    """``T`` with its rotation block projected onto SO(3) (nearest rotation, ``U Vᵀ`` of its SVD), removing the
+    drift from orthogonality that long chains of products accumulate."""
+    T = np.array(T, dtype=np.float64, copy=True)
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        U[:, -1] *= -1
+        R = U @ Vt
+    T[:3, :3] = R
+    T[3] = (0.0, 0.0, 0.0, 1.0)
+    return T
+
+
 def rotation_angle_deg(R: np.ndarray) -> float:
     """The angle of rotation ``R`` in degrees: ``acos((tr R − 1) / 2)``."""
     c = (np.trace(R[:3, :3]) - 1.0) / 2.0

@@ -165,6 +165,15 @@ class SlamRunner:
         self.logs.append(log)
         return res, log
 
+    def track(self, rgb: np.ndarray | None, depth: np.ndarray | None = None, timestamp: float | None = None,
+              pose: np.ndarray | None = None, name: str | None = None) -> tuple[TrackResult | None, FrameLog]:
+        """:meth:`step` on arrays: uint8 RGB, the sensor depth (or ``None`` with a model source), the timestamp
+        (default: the frame number) and the ground-truth pose when known."""
+        k = len(self.logs)
+        ts = float(k if timestamp is None else timestamp)
+        return self.step(SlamFrame(k, ts, rgb, depth, pose, name or f"frame{k:06d}",
+                                   error=None if rgb is not None else "no image"))
+
     # -- results ---------------------------------------------------------------------------------------
     @property
     def trajectory(self) -> Trajectory:

@@ -36,8 +36,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .geometry import (backproject, check_K, inverse, matrix_to_rodrigues, motion_size, rodrigues_to_matrix,
-                       sample_depth)
+from .geometry import (backproject, check_K, inverse, matrix_to_rodrigues, motion_size, orthonormalize,
+                       rodrigues_to_matrix, sample_depth)
 from .trajectory import Trajectory
 
 REFINERS = ("hybrid", "icp", "intensity", "none")
@@ -200,6 +200,9 @@ class VisualOdometry:
         except cv2.error as err:  # an OpenCV failure on odd content is a tracking loss, not a crash
             res = self._lost(f"opencv error: {str(err).strip().splitlines()[-1]}")
         res.index, res.timestamp = index, ts
+        res.pose = orthonormalize(res.pose)
+        if res.keyframe and self.keyframe is not None:
+            self.keyframe.pose = orthonormalize(self.keyframe.pose)
         res.ms = (time.perf_counter() - t0) * 1e3
         self.results.append(res)
         self._timestamps.append(ts)
@@ -237,7 +240,12 @@ class VisualOdometry:
             return self._lost(f"no valid depth ({100 * valid:.1f} % of pixels valid)")
         kps, desc = self.orb.detectAndCompute(gray, None)
         if desc is None or len(kps) < c.min_matches:
-            return self._lost(f"too few features ({0 if desc is None else len(kps)})")
+            reason = f"too few features ({0 if desc is None else len(kps)})"
+            if self.keyframe is None:
+                return self._lost(reason)
+            # texture-less view: dense odometry may still track it on geometry
+            uv, desc = np.zeros((0, 2)), np.zeros((0, 32), np.uint8)
+            return self._lost_or_reinit(reason, index, gray, depth, uv, desc)
         uv = np.array([k.pt for k in kps], dtype=np.float64)
 
         if self.keyframe is None:
@@ -347,6 +355,8 @@ class VisualOdometry:
         self._velocity = inverse(last) @ pose
 
     def _match(self, d_kf: np.ndarray, d_cur: np.ndarray) -> list:
+        if len(d_kf) < 2 or len(d_cur) < 2:
+            return []
         pairs = self.matcher.knnMatch(d_kf, d_cur, k=2)
         good, used = [], set()
         for p in pairs:
