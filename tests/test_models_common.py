@@ -57,7 +57,8 @@ def _tiny_registered(monkeypatch):
 def _experts_deduplicated() -> set[str]:
     """Experts whose tiny test configuration repeats another's (DA-V2 base/large = small at tiny size)."""
     try:
-        from rtdepth.models.experts import VARIANTS, tiny_hf_config
+        from experts_fixtures import tiny_hf_config
+        from rtdepth.models.experts import VARIANTS
     except ImportError:
         return set()
     seen, dup = set(), set()
@@ -107,11 +108,12 @@ def _build(name: str, **cfg) -> DepthModel:
     torch.manual_seed(0)
     if _is_expert(name):
         pytest.importorskip("transformers", reason="experts need transformers (rtdepth[hf])")
+        from experts_fixtures import tiny_hf_config
         from rtdepth.models.experts import VARIANTS
 
         v = VARIANTS[name]
         prep = EXPERT_PREPROCESS.get(v.family, {"height": 64, "width": 64} if v.arch == "large" else None)
-        return create_model(name, weights=None, tiny=True, preprocess=prep, **cfg)
+        return create_model(name, weights=None, hf_config=tiny_hf_config(name), preprocess=prep, **cfg)
     return create_model(name, **cfg)
 
 
@@ -163,12 +165,44 @@ def test_backward_gives_finite_gradients(name):
         if p.grad is not None:
             assert torch.isfinite(p.grad).all(), n
     if _is_expert(name):
-        # transformers models carry parameters a depth forward never uses (DINOv2's mask token, ZoeDepth's
-        # domain classifier whose argmax routing is not differentiable, the route not taken)
-        assert len(missing) < len(params) / 2, missing
-    else:
-        assert not missing, f"parameters without gradient (unused in forward?): {missing[:10]}"
-        assert any(p.grad.abs().sum() > 0 for _, p in params)
+        missing = _expected_unused_expert_parameters(name, missing)
+    assert not missing, f"parameters without gradient (unused in forward?): {missing[:10]}"
+    assert any(p.grad.abs().sum() > 0 for _, p in params if p.grad is not None)
+
+
+#: parameters of the transformers models that a depth forward never reaches, by family, with the reason
+_UNUSED_BY_DEPTH = {
+    # DPT-style fusion (every family): the deepest fusion block has no skip feature, so its first residual
+    # unit is never called (the reference DPT's refinenet4.resConfUnit1 likewise)
+    "*": r"hf\.neck\.fusion_stage\.layers\.0\.residual_layer1\.",
+    # DINOv2's mask token replaces masked patches in self-supervised pre-training only
+    "depth_anything": r"hf\.backbone\.embeddings\.mask_token$",
+    # the ViT's final LayerNorm: the DPT neck reads intermediate layers, not the last normalised one
+    "dpt": r"hf\.dpt\.layernorm\.",
+}
+# ZoeDepth-NK: the domain classifier (its argmax routing is not differentiable), the relative-depth output that
+# the multi-domain head does not read, and every head of the domain the batch was not routed to
+_ZOE_NK_UNUSED = r"hf\.(relative_head\.conv3|metric_head\.(patch_transformer|mlp_classifier))\."
+_ZOE_NK_DOMAIN = r"hf\.metric_head\.(seed_bin_regressors|attractors|conditional_log_binomial)\.(\w+)\."
+
+
+def _expected_unused_expert_parameters(name: str, missing: list[str]) -> list[str]:
+    """The parameters in ``missing`` that should have had a gradient: ``missing`` without the ones a depth forward
+    cannot reach (:data:`_UNUSED_BY_DEPTH`, ZoeDepth-NK's routing), each of which must really be missing."""
+    import re
+
+    from rtdepth.models.experts import VARIANTS
+
+    family = VARIANTS[name].family
+    patterns = [_UNUSED_BY_DEPTH["*"]] + ([_UNUSED_BY_DEPTH[family]] if family in _UNUSED_BY_DEPTH else [])
+    if name == "zoedepth_nyu_kitti":
+        patterns.append(_ZOE_NK_UNUSED)
+        domains = {m.group(2) for n in missing if (m := re.match(_ZOE_NK_DOMAIN, n))}
+        assert len(domains) == 1, f"exactly one domain's heads go without gradient, got {sorted(domains)}"
+        patterns.append(_ZOE_NK_DOMAIN.replace(r"(\w+)", re.escape(domains.pop())))
+    for pattern in patterns:  # each exception names parameters that exist and really get no gradient
+        assert any(re.match(pattern, n) for n in missing), f"{pattern} matched nothing: the exception is stale"
+    return [n for n in missing if not any(re.match(pattern, n) for pattern in patterns)]
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -405,3 +439,44 @@ def test_models_command_describes_experts_without_weights():
     assert "random weights" in info["note"] and info["input_size"] == "518x518"
     nk = describe_model("zoedepth_nyu_kitti")  # data-dependent routing: cannot run on the meta device
     assert nk["macs"] is None and "--slow-macs" in nk["note"] and nk["params"] == 345_073_307
+
+
+def test_documented_parameter_counts_are_the_models():
+    """Every row of docs/MODELS.md's real-time table states the model's exact trainable parameter count."""
+    import re
+    from pathlib import Path
+
+    from rtdepth.models import count_parameters
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "MODELS.md"
+    if not doc.is_file():
+        pytest.skip("docs/MODELS.md is not in this checkout")
+    rows = dict(re.findall(r"^\| `(\w+)` \|[^|]*\| ([\d,]+) \|", doc.read_text(), flags=re.M))
+    assert {"speed", "speed_050", "emtnet_s", "emtnet"} <= set(rows)
+    assert set(rows) <= set(list_models(tag="realtime"))
+    for name, text in rows.items():
+        try:
+            with torch.device("meta"):  # shapes only: the count does not depend on weight values
+                model = create_model(name)
+        except Exception:  # a model whose construction needs real tensors
+            model = create_model(name)
+        assert count_parameters(model) == int(text.replace(",", "")), name
+
+
+
+def test_variant_tables_register_the_builders_signature_with_the_rows_defaults():
+    """register_variants: options = the builder's keyword arguments with the row's defaults; fixed ones hidden."""
+    from rtdepth.models.registry import Variant, variant_entry_point
+
+    fn = variant_entry_point("tiny_half", TinyNet, Variant("half width", defaults={"width": 4}, fixed={"seu_tau": 0.7}))
+    params = inspect.signature(fn).parameters
+    assert list(params) == ["width", "refine", "seu_beta"] and params["width"].default == 4
+    assert fn.__name__ == "tiny_half" and fn.__doc__ == "half width"
+    model = fn(refine=["seu"])
+    assert model.stem[0].out_channels == 4 and model.post.tau == 0.7
+    with pytest.raises(TypeError):
+        fn(seu_tau=0.1)  # a fixed argument is not an option
+    with pytest.raises(TypeError, match="has no argument"):
+        variant_entry_point("bad", TinyNet, Variant("typo", defaults={"widht": 4}))
+    with pytest.raises(ValueError, match=r"no option\(s\) \['pyramid_conv'\]"):
+        create_model("speed_spp", pyramid_conv="separable")  # speed_spp fixes its pyramid convs
