@@ -158,6 +158,21 @@ def test_restore_without_perception_is_a_clear_error():
         Restorer()
 
 
+@pytest.mark.skipif(importlib.util.find_spec("rtdepth.perception") is None, reason="rtdepth.perception absent")
+def test_restore_runs_before_depth_and_odometry(indoor):
+    from rtdepth.perception import degrade
+
+    runner = SlamRunner(indoor[0].K, (192, 256), "sensor", SlamConfig(map="none", restore=True))
+    for i, f in enumerate(indoor[:4]):
+        rgb = f.rgb
+        if i == 2:
+            rgb = (degrade(f.rgb / 255.0, "noise", 3, seed=i) * 255).round().astype(np.uint8)
+        runner.track(rgb, f.depth, float(i), f.pose)
+    assert all("restore" in lg.ms for lg in runner.logs)
+    assert all(lg.restored for lg in runner.logs)  # each frame carries its assessed label
+    assert runner.summary()["tracked"] == 4
+
+
 # --- real fixtures (skip when ../shared is absent) -----------------------------------------------------------
 def test_tum_fixture_end_to_end(real_fixtures, tmp_path):
     metrics = run_slam(real_fixtures / "tum_fr1_desk", "sensor", tmp_path / "tum", SlamConfig(eval_every=4))

@@ -132,10 +132,10 @@ class Restorer:
         self.method = method
 
     def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, str]:
+        """``(restored uint8 frame, label)``; the label is the assessed degradation and its severity
+        (``clean`` frames pass through unchanged)."""
         report = self._assess(rgb)
         out = np.asarray(self._restore(rgb, report, method=self.method))
-        if out.dtype != np.uint8:
-            out = (np.clip(out, 0, 1) * 255 + 0.5).astype(np.uint8) if out.max() <= 1.0 + 1e-6 else \
-                np.clip(out, 0, 255).astype(np.uint8)
-        label = getattr(report, "label", None) or getattr(report, "kind", None) or str(report)[:40]
-        return out, str(label)
+        primary = getattr(report, "primary", "?")
+        label = primary if primary == "clean" else f"{primary}:{getattr(report, 'severity', '?')}"
+        return out.astype(np.uint8, copy=False), label
