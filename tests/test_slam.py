@@ -132,6 +132,7 @@ def test_cli_on_a_synth_folder(tmp_path):
     assert res.exit_code == 2 and "no such sequence" in res.output
 
 
+@pytest.mark.slow
 def test_model_depth_source_runs(indoor, tmp_path):
     """A depth model (the shipped SPEED through ONNX Runtime) drives the same loop."""
     from pathlib import Path
@@ -174,6 +175,7 @@ def test_restore_runs_before_depth_and_odometry(indoor):
 
 
 # --- real fixtures (skip when ../shared is absent) -----------------------------------------------------------
+@pytest.mark.slow
 def test_tum_fixture_end_to_end(real_fixtures, tmp_path):
     metrics = run_slam(real_fixtures / "tum_fr1_desk", "sensor", tmp_path / "tum", SlamConfig(eval_every=4))
     err = metrics["errors"]

@@ -102,7 +102,7 @@ def _export_once(model_dir: Path, cache_dir: str | os.PathLike | None) -> Path:
     stamp = int(weights.stat().st_mtime) if weights.is_file() else 0
     out = cache / f"{model_dir.name}-{stamp}.onnx"
     if not out.is_file():
-        export_onnx(load_model(model_dir), out)
+        export_onnx(load_model(model_dir), out, num_samples=2)
     return out
 
 
