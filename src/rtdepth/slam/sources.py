@@ -102,7 +102,7 @@ def _export_once(model_dir: Path, cache_dir: str | os.PathLike | None) -> Path:
     stamp = int(weights.stat().st_mtime) if weights.is_file() else 0
     out = cache / f"{model_dir.name}-{stamp}.onnx"
     if not out.is_file():
-        export_onnx(load_model(model_dir), out)
+        export_onnx(load_model(model_dir), out, num_samples=2)
     return out
 
 
@@ -132,10 +132,10 @@ class Restorer:
         self.method = method
 
     def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, str]:
+        """``(restored uint8 frame, label)``; the label is the assessed degradation and its severity
+        (``clean`` frames pass through unchanged)."""
         report = self._assess(rgb)
         out = np.asarray(self._restore(rgb, report, method=self.method))
-        if out.dtype != np.uint8:
-            out = (np.clip(out, 0, 1) * 255 + 0.5).astype(np.uint8) if out.max() <= 1.0 + 1e-6 else \
-                np.clip(out, 0, 255).astype(np.uint8)
-        label = getattr(report, "label", None) or getattr(report, "kind", None) or str(report)[:40]
-        return out, str(label)
+        primary = getattr(report, "primary", "?")
+        label = primary if primary == "clean" else f"{primary}:{getattr(report, 'severity', '?')}"
+        return out.astype(np.uint8, copy=False), label
