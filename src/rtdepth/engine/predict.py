@@ -38,7 +38,7 @@ from rich.markup import escape
 from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
 from ..utils import atomic_path
 from .colormap import COLORMAPS, colorize
-from .inference import infer_images, model_identity
+from .inference import canonical_focal, infer_images, model_identity
 from .ledger import JOURNAL, MANIFEST, PredictionLedger
 from .pipeline import AsyncWriter, prefetch
 from .ply import depth_to_points, intrinsics_from_fov, write_ply
@@ -230,6 +230,9 @@ def predict_paths(
     if "ply" in save and camera.assumed:
         console.print(f"[yellow]warning:[/] no intrinsics given: point clouds assume a pinhole camera with a "
                       f"{DEFAULT_FOV:g}° horizontal field of view")
+    if camera.assumed and canonical_focal(model) is not None:
+        console.print(f"[yellow]warning:[/] no intrinsics given: this model's metric scale depends on the focal "
+                      f"length; assuming a {DEFAULT_FOV:g}° horizontal field of view (pass --fx or --fov)")
     scan = scan_inputs(inputs, exclude=[out])
     errors = list(scan.errors)
     for e in errors:
@@ -315,7 +318,10 @@ def predict_paths(
     def run_batch(pending: list[tuple[FrameItem, torch.Tensor]], submit: Callable[[_Written], None]) -> None:
         if not pending:
             return
-        depths = infer_images(model, [image for _, image in pending])
+        images = [image for _, image in pending]
+        # a canonical-camera model maps its depth back with each frame's focal length (given or assumed)
+        fx = [float(camera.K(img.shape[-1], img.shape[-2])[0, 0]) for img in images]
+        depths = infer_images(model, images, fx=fx)
         for (f, _), d in zip(pending, depths):
             submit(_Written(f, d[0].numpy(), output_paths(out, f.name, save), key_of(f.source, f.index),
                             because.get(f.name, "new")))
