@@ -14,6 +14,8 @@ from . import demo  # noqa: F401
 from . import serve  # noqa: F401
 from . import assess, degrade, restore  # noqa: F401
 from . import route  # noqa: F401
+from . import slam  # noqa: F401
+from . import perceive  # noqa: F401
 # -- end command modules --
 
 
