@@ -229,10 +229,28 @@ def test_plain_folder_precision_from_safetensors_header(speed_files, tmp_path):
     assert safetensors_precision(root / "model" / "model.safetensors") == "fp32"
 
 
+_COMPILE_SCRIPT = """
+import sys, torch
+from rtdepth.deploy import load_runtime
+torch.set_num_threads(1)
+frames = torch.load(sys.argv[2])
+rt = load_runtime(sys.argv[1], threads=1, mode="compile")
+torch.save(rt.predict(frames), sys.argv[3])
+"""
+
+
 @pytest.mark.slow
-def test_compile_mode_agrees_with_eager(speed_files, frames):
-    """torch.compile (Inductor, freezing) compiles for a minute or more on this machine."""
+def test_compile_mode_agrees_with_eager(speed_files, frames, tmp_path):
+    """torch.compile (Inductor, freezing) compiles for a minute or more on this machine. It runs in a fresh
+    interpreter: Inductor's compiled kernels crash (SIGSEGV) in a process that has loaded OpenVINO's runtime
+    (its own oneDNN/TBB), which the OpenVINO tests before this one do."""
+    import subprocess
+    import sys
+
     root, model = speed_files
-    rt = load_runtime(root / "model", threads=1, mode="compile")
-    d = rt.predict(frames)
+    torch.save(frames, tmp_path / "frames.pt")
+    res = subprocess.run([sys.executable, "-c", _COMPILE_SCRIPT, str(root / "model"), str(tmp_path / "frames.pt"),
+                          str(tmp_path / "depth.pt")], capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    d = torch.load(tmp_path / "depth.pt")
     assert float((d - model.predict(frames)).abs().max()) <= 1e-4 * (model.max_depth - model.min_depth)
