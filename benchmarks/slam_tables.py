@@ -129,7 +129,34 @@ def _f(v, nd=4):
     return "—" if v is None else f"{v:.{nd}f}"
 
 
+def recover() -> None:
+    """Record the trajectory errors of runs whose tracking finished but whose map stage was cut off (their
+    folder has trajectory.txt, groundtruth.txt and frames.jsonl, no metrics.json): ``map`` is then absent."""
+    from rtdepth.slam import read_tum
+    from rtdepth.slam.errors import trajectory_errors
+    from rtdepth.utils import write_json_atomic
+
+    for d in sorted((DATA / "runs").glob("*__*")):
+        path = RESULTS / f"{d.name}.json"
+        if path.is_file() or not all((d / f).is_file() for f in ("trajectory.txt", "groundtruth.txt", "frames.jsonl")):
+            continue
+        logs = [json.loads(line) for line in (d / "frames.jsonl").read_text().splitlines()]
+        name, source = d.name.split("__")
+        ms = {k: round(statistics.median([lg["ms"][k] for lg in logs if k in lg["ms"]]), 3)
+              for k in ("depth", "vo", "fusion") if any(k in lg["ms"] for lg in logs)}
+        errors = trajectory_errors(read_tum(d / "trajectory.txt"), read_tum(d / "groundtruth.txt"))
+        for key in ("ate_se3", "ate_sim3"):
+            for k in ("rotation", "translation"):
+                errors[key].pop(k, None)
+        write_json_atomic(path, {"name": name, "source": source, "frames": len(logs),
+                                 "tracked": sum(lg["ok"] for lg in logs), "keyframes": sum(lg["keyframe"] for lg in logs),
+                                 "errors": errors, "ms_per_frame": ms, "map": {"note": "map stage not finished"},
+                                 "machine": {**machine(), "note": "recovered from the run folder"}})
+        print(f"recovered {d.name}")
+
+
 def tables() -> None:
+    recover()
     runs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*__*.json"))]
     lines = ["| sequence | depth | frames | tracked | keyframes | ATE SE(3) m | ATE Sim(3) m | Sim(3) scale | "
              "RPE m/frame | RPE °/frame | PSNR dB | SSIM | depth L1 m | ms/frame depth / VO / fusion | "
