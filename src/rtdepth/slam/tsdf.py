@@ -81,7 +81,10 @@ class TSDFMap:
         H, W = (self.height, self.width) if size is None else size
         if self.frames == 0:
             return np.zeros((H, W, 3), np.uint8), np.zeros((H, W), np.float32)
-        keys = self.grid.hashmap().key_tensor()
+        # only the active blocks: key_tensor() is the whole buffer (capacity rows), whose unused rows hold
+        # whatever memory was there — garbage block coordinates that can make the ray cast run for minutes
+        hashmap = self.grid.hashmap()
+        keys = hashmap.key_tensor()[hashmap.active_buf_indices().to(o3c.int64)]
         out = self.grid.ray_cast(block_coords=keys, intrinsic=o3c.Tensor(K, o3c.float64),
                                  extrinsic=o3c.Tensor(inverse(pose), o3c.float64), width=int(W), height=int(H),
                                  render_attributes=["depth", "color"], depth_scale=1.0, depth_min=0.01,
