@@ -12,7 +12,7 @@ Splits (renderer seeds are disjoint from every expert's training seeds, so no te
   plus TUM fr3/cabinet read in place by the ``tum`` reader (see ``route_benchmark.py``). The policy trains on
   7-Scenes frames 0–239 (every 4th), so real test frames are 60+ frames (2+ s) away from any training frame.
 - ``expert/robust``: indoor + outdoor frames, 60 % of them degraded, for the robust expert
-  (``configs/speed_050_synth_robust.yaml``).
+  (``configs/speed_050_robust.yaml``).
 
 Degradations are this script's own (``rtdepth.perception.degrade`` is not on this branch): additive Gaussian
 noise (σ 0.03–0.10), Gaussian blur (σ 1–2.5 px), and low light (gamma 1.8–2.8, gain 0.25–0.5, then sensor

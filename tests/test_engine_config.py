@@ -13,7 +13,10 @@ from rtdepth.engine.config import (ConfigError, RunConfig, apply_overrides, load
 from rtdepth.engine.optim import build_optimizer, build_scheduler
 from rtdepth.engine.config import OptimConfig, SchedConfig
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+_ALL_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
+#: training-run configs; ``route_*.yaml`` are router-training configs (``rtdepth route train``), checked below
+CONFIGS = [p for p in _ALL_CONFIGS if not p.name.startswith("route_")]
+ROUTE_CONFIGS = [p for p in _ALL_CONFIGS if p.name.startswith("route_")]
 
 
 def test_defaults_are_speeds_recipe():
@@ -99,8 +102,11 @@ def test_shipped_configs_validate_and_name_real_components(path):
 
     cfg = load_config(path)
     assert cfg.model.name in list_models()
-    params = inspect.signature(_ENTRY_POINTS[cfg.model.name]).parameters
-    assert set(cfg.model.options) <= set(params), f"{path.name}: unknown model options"
+    from rtdepth.models.base import DepthModel
+
+    params = set(inspect.signature(_ENTRY_POINTS[cfg.model.name]).parameters)
+    params |= set(inspect.signature(DepthModel.__init__).parameters) | {"canonical_focal"}  # create_model takes it for every model
+    assert set(cfg.model.options) <= params, f"{path.name}: unknown model options"
     create_loss(cfg.loss.name, **cfg.loss.options)
     assert cfg.data.kind in DATASET_KINDS
     if cfg.data.augment:
@@ -110,6 +116,14 @@ def test_shipped_configs_validate_and_name_real_components(path):
         assert set(cfg.data.augment_options) <= set(option_names())
     if "synth" in path.name:
         assert cfg.data.synthetic is not None, "synthetic configs must run on a fresh clone"
+
+
+@pytest.mark.parametrize("path", ROUTE_CONFIGS, ids=lambda p: p.name)
+def test_shipped_route_configs_validate(path):
+    from rtdepth.route.config import load_route_config
+
+    cfg = load_route_config(path)
+    assert len(cfg.experts) >= 2
 
 
 def test_paper_recipes_in_configs():
