@@ -24,8 +24,14 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/rtdepth demo --out $(DEMO_OUT)
 
+# One pytest process per test file, then the docstring examples: a single process running the whole suite
+# was killed by SIGSEGV about four minutes in, in different tests each time (torch.compile's and the DDP test's
+# child processes), with no fault trace; no file crashes on its own. Exit status: non-zero if any file failed.
 test: setup browser
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q $(PYTEST_ARGS)
+	@failed=""; for f in tests/test_*.py src/rtdepth; do \
+	  OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider $(PYTEST_ARGS) $$f || failed="$$failed $$f"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "failed:$$failed"; exit 1; fi; echo "all test files passed"
 
 # The page's tests drive Debian's headless Chromium (Playwright cannot download its own browser offline):
 # install it when missing and this is root with apt-get; otherwise say why tests/test_serve_browser.py skips.
