@@ -31,7 +31,7 @@ test: setup browser
 	@failed=""; for f in tests/test_*.py src/rtdepth; do \
 	  OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider $(PYTEST_ARGS) $$f || failed="$$failed $$f"; \
 	done; \
-	if [ -n "$$failed" ]; then echo "failed:$$failed"; exit 1; fi; echo "all test files passed"
+	if [ -n "$$failed" ]; then echo "test files that failed:$$failed"; exit 1; fi
 
 # The page's tests drive Debian's headless Chromium (Playwright cannot download its own browser offline):
 # install it when missing and this is root with apt-get; otherwise say why tests/test_serve_browser.py skips.
