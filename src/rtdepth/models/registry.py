@@ -12,8 +12,8 @@ registers one entry point per row, whose signature is the builder's keyword argu
 >>> model = create_model("speed_050", max_depth=20.0)  # the variant's defaults, one override
 >>> count_parameters(model), model.input_size, model.max_depth
 (683177, (192, 256), 20.0)
->>> model.model_config  # what config.json stores: the overrides only
-{'max_depth': 20.0}
+>>> model.model_config  # what config.json stores: the overrides and the depth output map
+{'max_depth': 20.0, 'depth_map': 'log_sigmoid'}
 """
 
 from __future__ import annotations

@@ -13,7 +13,6 @@ baselines). Points without depth in a frame contribute only to the other directi
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .geometry import inverse, matrix_to_rodrigues, project, rodrigues_to_matrix, transform_points
 
@@ -40,6 +39,8 @@ def refine_two_way(T_cur_kf: np.ndarray, K: np.ndarray, X_kf: np.ndarray, uv_cur
     returns the refined ``T_cur←kf``."""
     rvec, tvec = matrix_to_rodrigues(T_cur_kf)
     x0 = np.concatenate([rvec, tvec])
+    from scipy.optimize import least_squares  # the slam extra
+
     res = least_squares(two_way_residuals, x0, args=(K, X_kf, uv_cur, X_cur, uv_kf), loss="huber",
                         f_scale=f_scale, max_nfev=max_nfev, method="trf", x_scale="jac")
     return rodrigues_to_matrix(res.x[:3], res.x[3:])

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..utils import atomic_path
 
@@ -57,6 +56,8 @@ def as_trajectory(obj: "Trajectory | tuple[np.ndarray, np.ndarray] | str | os.Pa
 
 def poses_to_tum_rows(timestamps: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """``[N,8]`` rows ``t tx ty tz qx qy qz qw`` (quaternions with ``qw ≥ 0``)."""
+    from scipy.spatial.transform import Rotation  # the slam extra
+
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # x, y, z, w
     q = np.where(q[:, 3:4] < 0, -q, q)
     return np.concatenate([timestamps[:, None], poses[:, :3, 3], q], axis=1)
@@ -100,6 +101,8 @@ def read_tum(path: str | os.PathLike) -> Trajectory:
     data = np.asarray(rows, dtype=np.float64).reshape(-1, 7)
     poses = np.tile(np.eye(4), (len(data), 1, 1))
     if len(data):
+        from scipy.spatial.transform import Rotation  # the slam extra
+
         poses[:, :3, :3] = Rotation.from_quat(data[:, 3:7]).as_matrix()
         poses[:, :3, 3] = data[:, :3]
     return Trajectory(np.asarray(times), poses)
