@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from abc import ABC, abstractmethod
 from typing import Any, Callable
 
 import numpy as np
@@ -25,15 +26,16 @@ import torch
 SENSOR_NAMES = ("sensor", "gt")
 
 
-class DepthSource:
+class DepthSource(ABC):
     """``source(rgb, frame) -> depth``; ``name`` says what it is; ``needs_sensor`` when it reads the frame's
     depth."""
 
     name = "depth"
     needs_sensor = False
 
-    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
+        """Metric depth ``[H,W]`` float32 (0 = invalid) for ``rgb`` of ``frame``."""
 
 
 class SensorDepth(DepthSource):
