@@ -226,3 +226,38 @@ def test_grad_scaler_unscales_before_clipping(tiny_root, tmp_path):
     assert scaled.step_losses == pytest.approx(plain.step_losses, rel=1e-6)
     for k, v in plain.model.state_dict().items():
         torch.testing.assert_close(scaled.model.state_dict()[k], v, rtol=1e-5, atol=1e-7)
+
+
+def test_given_model_and_dataset_with_callbacks_and_no_files(tiny_root, tmp_path):
+    """The in-process path fine-tuning uses: an existing model and dataset, ``max_steps`` across epochs, a callback
+    seeing every step, nothing written; the model keeps its weights at the start (no output initialisation)."""
+    from rtdepth.engine import TrainCallback
+    from rtdepth.models import create_model
+
+    class Count(TrainCallback):
+        def __init__(self) -> None:
+            self.backward = self.step = 0
+            self.grads_seen = True
+
+        def after_backward(self, trainer: Trainer) -> None:
+            self.backward += 1
+            self.grads_seen &= all(p.grad is not None for p in trainer.model.parameters() if p.requires_grad)
+
+        def after_step(self, trainer: Trainer) -> None:
+            self.step += 1
+
+    model = create_model("engine_tiny")
+    start = {k: v.clone() for k, v in model.state_dict().items()}
+    train_set = open_split(load_config(None, [f"data.root={tiny_root}"]).data, "train")  # 8 samples
+    out = tmp_path / "never"
+    cfg = _cfg(tiny_root, out, "train.max_steps=7", "train.batch_size=3", "data.val_split=null")  # 2 steps / epoch
+    trainer = Trainer(cfg, model=model, train_set=train_set, callbacks=[counter := Count()], files=False,
+                      progress=False, verbose=False)
+    assert trainer.model is model and all(torch.equal(v, model.state_dict()[k]) for k, v in start.items())
+    assert (trainer.steps_per_epoch, cfg.train.epochs, trainer.total_steps) == (2, 4, 7)
+    trainer.train()
+    assert trainer.step == 7 and len(trainer.step_losses) == 7
+    assert (counter.backward, counter.step, counter.grads_seen) == (7, 7, True)
+    assert not out.exists()
+    with pytest.raises(ValueError, match="resume"):
+        Trainer(cfg, model=model, resume=True)

@@ -5,9 +5,10 @@ dataset of contract samples), ``epochs`` (passes over it; or ``steps`` optimiser
 ``lr``, batch ``batch_size``, loss ``loss`` (:mod:`rtdepth.losses`). ``compress``, ``magnitude_prune`` and
 ``structured_prune`` take it; the RMS search's ``compression.finetune`` section is its YAML form.
 
-The loop trains an existing model (pruned in place, so not the engine's ``Trainer``, which builds its model
-from a config) for a number of steps with the masks of magnitude pruning held fixed: pruned weights and
-their gradients are zeroed at every step, so the sparsity pattern survives.
+Fine-tuning is the engine's training loop (:class:`rtdepth.engine.trainer.Trainer`) over the given model and
+dataset, with no run folder; magnitude pruning adds a :class:`KeepPruned` callback that zeroes the pruned
+weights' gradients after the backward pass and the weights after each optimiser step, so the sparsity
+pattern survives the updates.
 """
 
 from __future__ import annotations
@@ -15,10 +16,13 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import torch
 from torch import nn
+
+from ..engine.config import DataConfig, LossConfig, OptimConfig, RunConfig, TrainConfig
+from ..engine.trainer import Trainer, TrainCallback
 
 
 @dataclass
@@ -87,64 +91,60 @@ def open_data(data: Any, split: str | None, what: str) -> tuple[Any, str]:
     return ds, desc
 
 
+class KeepPruned(TrainCallback):
+    """Hold magnitude pruning's masks fixed: ``g ← g·m`` after backward, ``w ← w·m`` after the step."""
+
+    def __init__(self, masked: Sequence[tuple[torch.Tensor, torch.Tensor]]) -> None:
+        self.masked = list(masked)
+
+    def after_backward(self, trainer: Trainer) -> None:
+        for w, m in self.masked:
+            if w.grad is not None:
+                w.grad.masked_fill_(~m, 0.0)
+
+    def after_step(self, trainer: Trainer) -> None:
+        with torch.no_grad():
+            for w, m in self.masked:
+                w.masked_fill_(~m, 0.0)
+
+
+def finetune_config(spec: Finetune, steps: int, n_samples: int, device: torch.device, *,
+                    seed_offset: int = 0) -> RunConfig:
+    """The training config of one fine-tune: Adam at ``spec.lr``, ``steps`` steps of ``spec.batch_size``
+    (at most the dataset's size), ``spec.loss`` (SigLoss without its warm-up), no validation, no files."""
+    loss_options = {"warm_up": False} if spec.loss == "sig" else {}
+    return RunConfig(
+        data=DataConfig(train_split=None, val_split=None, fit="resize"),
+        loss=LossConfig(name=spec.loss, options=loss_options),
+        optim=OptimConfig(name="adam", lr=spec.lr, amsgrad=False),
+        train=TrainConfig(max_steps=steps, batch_size=min(spec.batch_size, n_samples), num_workers=0,
+                          seed=spec.seed * 1000 + seed_offset, device=str(device), tensorboard=False,
+                          save_last=False, val_at_start=False, log_every=max(1, steps)))
+
+
 def finetune_model(model: nn.Module, spec: Finetune, steps: int, *,
                    masks: Mapping[str, torch.Tensor] | None = None,
                    weights: Mapping[str, torch.Tensor] | None = None, progress: bool = False,
-                   description: str = "fine-tune", seed_offset: int = 0) -> list[float]:
-    """Train ``model`` for ``steps`` optimiser steps on ``spec``'s data. With ``masks``, pruned weights
-    (``weights[name]``) and their gradients are zeroed at every step, so the sparsity pattern stays fixed.
-    Returns the step losses."""
-    from torch.utils.data import DataLoader
-
-    from ..engine.data import FitDataset, collate_samples, valid_mask
-    from ..engine.progress import make_progress
-    from ..losses import create_loss
-
+                   seed_offset: int = 0) -> list[float]:
+    """Train ``model`` for ``steps`` optimiser steps on ``spec``'s data with the engine's :class:`Trainer`.
+    With ``masks``, pruned weights (``weights[name]``) stay zero (:class:`KeepPruned`). Returns the step
+    losses."""
     if steps <= 0:
         return []
     dataset, _ = spec.open()
-    loss_opts = {"warm_up": False} if spec.loss == "sig" else {}
-    loss_fn = create_loss(spec.loss, **loss_opts)
-    data = FitDataset(dataset, tuple(model.input_size), mode="resize", seed=spec.seed)
-    gen = torch.Generator().manual_seed(spec.seed * 1000 + seed_offset)
-    loader = DataLoader(data, batch_size=min(spec.batch_size, len(data)), shuffle=True, drop_last=True,
-                        collate_fn=collate_samples, generator=gen)
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=spec.lr)
     device = next(model.parameters()).device
     masked = [(weights[n], m.to(device)) for n, m in masks.items()] if masks is not None and weights else []
+    cfg = finetune_config(spec, steps, len(dataset), device, seed_offset=seed_offset)
     was_training = model.training
-    model.train()
-    losses: list[float] = []
     try:
-        with make_progress(progress) as bar:
-            task = bar.add_task(description, total=steps)
-            it = iter(loader)
-            for _ in range(steps):
-                try:
-                    batch = next(it)
-                except StopIteration:
-                    it = iter(loader)
-                    batch = next(it)
-                image = batch["image"].to(device)
-                depth = batch["depth"].to(device)
-                loss = loss_fn(model(image), depth, valid_mask(depth, batch["meta"]))
-                if not torch.isfinite(loss):
-                    raise FloatingPointError(f"fine-tuning: non-finite loss {float(loss)} (lower the lr)")
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                for w, m in masked:
-                    if w.grad is not None:
-                        w.grad.masked_fill_(~m, 0.0)
-                opt.step()
-                with torch.no_grad():
-                    for w, m in masked:
-                        w.masked_fill_(~m, 0.0)
-                losses.append(float(loss.detach()))
-                bar.advance(task)
+        trainer = Trainer(cfg, model=model, train_set=dataset, callbacks=[KeepPruned(masked)] if masked else [],
+                          files=False, progress=progress, verbose=False)
+        trainer.train()
+    except FloatingPointError as err:
+        raise FloatingPointError(f"fine-tuning: {err}") from err
     finally:
         model.train(was_training)
-    return losses
+    return trainer.step_losses
 
 
-__all__ = ["Finetune", "finetune_model", "open_data"]
+__all__ = ["Finetune", "KeepPruned", "finetune_config", "finetune_model", "open_data"]

@@ -196,7 +196,7 @@ def magnitude_prune(model: nn.Module, ratio: float, *, scope: str = "layer", ste
             n = total_ft * i // len(schedule) - done
             if n > 0:
                 losses += finetune_model(model, finetune, n, masks=masks, weights=weights, progress=progress,
-                                         description=f"fine-tune (sparsity {s:.3f})", seed_offset=i)
+                                         seed_offset=i)
                 done += n
     zeros, total = sparsity_of(weights)
     per_layer = {n: [w.numel(), int((w == 0).sum())] for n, w in weights.items()}
@@ -350,8 +350,7 @@ def structured_prune(model: DepthModel, ratio: float, *, steps: int = 1, finetun
         if finetune is not None and total_ft > 0:
             n = total_ft * i // int(steps) - done
             if n > 0:
-                losses += finetune_model(model, finetune, n, progress=progress, seed_offset=i,
-                                         description=f"fine-tune (channels -{ratio * i / steps:.0%})")
+                losses += finetune_model(model, finetune, n, progress=progress, seed_offset=i)
                 done += n
     after = {n: m.out_channels for n, m in model.named_modules() if isinstance(m, nn.modules.conv._ConvNd)}
     with torch.no_grad():
@@ -435,7 +434,7 @@ def is_structurally_pruned(model: nn.Module) -> bool:
 def save_pruned_model(model: DepthModel, directory: str | os.PathLike) -> Path:
     """``save_pretrained`` plus the channel plan in ``config.json`` (see :func:`load_pruned_model`)."""
     directory = Path(model.save_pretrained(directory))
-    cfg = model.config_dict()
+    cfg = model.config_json()
     cfg[PLAN_KEY] = channel_plan(model)
     write_json_atomic(directory / CONFIG_NAME, cfg)
     return directory
@@ -488,7 +487,7 @@ def save_sparse_model(model: DepthModel, path: str | os.PathLike, dtype: torch.d
     for k, v in model.state_dict().items():
         v = v.detach().cpu()
         state[k] = v.to(dtype) if dtype is not None and v.is_floating_point() else v
-    cfg = model.config_dict()
+    cfg = model.config_json()
     if is_structurally_pruned(model):
         cfg[PLAN_KEY] = channel_plan(model)
     return save_sparse_state(state, path, metadata={"rtdepth.config": json.dumps(cfg)})

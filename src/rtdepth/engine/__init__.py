@@ -10,13 +10,14 @@ from .config import ConfigError, RunConfig, apply_overrides, load_config, save_c
 from .evaluate import evaluate
 from .inference import infer_images, load_any, register_folder_loader, register_loader
 from .predict import Camera, make_camera, predict_paths
-from .trainer import BestTracker, Trainer, train
+from .trainer import BestTracker, TrainCallback, Trainer, train
 
 __all__ = [
     "BestTracker",
     "Camera",
     "ConfigError",
     "RunConfig",
+    "TrainCallback",
     "Trainer",
     "apply_overrides",
     "evaluate",

@@ -162,6 +162,7 @@ class TrainConfig(Section):
     log_every: int = Field(10, ge=1)
     device: str = "auto"
     max_steps_per_epoch: int | None = Field(None, ge=1)
+    max_steps: int | None = Field(None, ge=1)  # stop after this many steps; epochs = ceil(max_steps / per epoch)
     tensorboard: bool = True
     save_last: bool = True
     drop_last: bool = True

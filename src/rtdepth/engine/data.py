@@ -23,8 +23,8 @@ from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
 from .config import DataConfig
 
-__all__ = ["FitDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_split", "prepare_data",
-           "resize_sample", "valid_mask"]
+__all__ = ["FitDataset", "build_train_dataset", "collate_samples", "crop_sample", "fit_train_dataset", "open_split",
+           "prepare_data", "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
 
@@ -150,6 +150,11 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
     ds: Dataset = open_split(cfg, cfg.train_split)
     if len(ds) == 0:  # type: ignore[arg-type]
         raise ValueError(f"data: split {cfg.train_split!r} of {cfg.root} is empty")
+    return fit_train_dataset(ds, cfg, size, seed)
+
+
+def fit_train_dataset(ds: Dataset, cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
+    """A dataset of contract samples augmented as ``cfg.augment`` says and fitted to ``size = (H, W)``."""
     if cfg.augment:
         from ..data.augment import AugmentedDataset
 

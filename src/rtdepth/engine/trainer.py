@@ -14,6 +14,11 @@ writes files; the validation metrics are broadcast to every rank.
 
 The run folder: ``config.yaml`` (resolved), ``log.csv``, ``tb/`` (TensorBoard, when installed),
 ``checkpoint.pt``, ``model/`` (best weights, ``save_pretrained``), ``last/`` and ``metrics.json``.
+
+In-process fine-tuning (e.g. between pruning steps, :mod:`rtdepth.deploy.finetune`) uses the same loop:
+``Trainer(cfg, model=m, train_set=ds, callbacks=[...], files=False)`` trains an existing model on a dataset
+of contract samples, calls each :class:`TrainCallback` after the backward pass and after the optimiser step
+(where pruning keeps its masks), and writes no run folder.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import math
 import random
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import torch
@@ -33,7 +38,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from ..metrics import DEPTH_KEYS, STRUCTURE_KEYS
 from ..utils import atomic_path, parse_size, seed_everything, write_json_atomic
 from .config import RunConfig, config_to_dict, save_config
-from .data import build_train_dataset, collate_samples, open_split, prepare_data, valid_mask
+from .data import build_train_dataset, collate_samples, fit_train_dataset, open_split, prepare_data, valid_mask
 from .distributed import DistInfo, all_reduce_mean, barrier, broadcast_object, init_distributed
 from .evaluate import evaluate
 from .finetune import init_model_spec, load_init_weights, median_depth
@@ -138,12 +143,32 @@ class CsvLog:
         self._file.close()
 
 
-class Trainer:
-    """Train ``cfg.model`` on ``cfg.data`` as configured; see the module docstring for what it writes."""
+class TrainCallback:
+    """Hooks into every optimisation step; subclass and override what you need (both default to nothing)."""
 
-    def __init__(self, cfg: RunConfig, *, resume: bool = False, progress: bool = True, verbose: bool = True) -> None:
+    def after_backward(self, trainer: "Trainer") -> None:
+        """Gradients are computed (before clipping and the optimiser step)."""
+
+    def after_step(self, trainer: "Trainer") -> None:
+        """The optimiser (and scheduler) stepped."""
+
+
+class Trainer:
+    """Train ``cfg.model`` on ``cfg.data`` as configured; see the module docstring for what it writes.
+
+    ``model`` and ``train_set`` replace what ``cfg.model`` / ``cfg.data`` would build (the model is trained as
+    given: no ``model.init`` and no output initialisation); ``files=False`` writes no run folder.
+    """
+
+    def __init__(self, cfg: RunConfig, *, resume: bool = False, progress: bool = True, verbose: bool = True,
+                 model: torch.nn.Module | None = None, train_set: Any = None,
+                 callbacks: Sequence[TrainCallback] = (), files: bool = True) -> None:
         self.cfg = cfg
         t = cfg.train
+        if resume and (model is not None or not files):
+            raise ValueError("resume continues a run folder: it cannot be combined with a given model or files=False")
+        self.callbacks = tuple(callbacks)
+        self.files = files
         want_cuda = t.device.startswith("cuda") or (t.device == "auto" and torch.cuda.is_available())
         self.dist: DistInfo = init_distributed("cuda" if want_cuda else "cpu")
         self.device = resolve_device(t.device, self.dist.local_rank)
@@ -155,30 +180,39 @@ class Trainer:
         ckpt = self.out / CHECKPOINT_NAME
         if resume and not ckpt.is_file():
             raise FileNotFoundError(f"--resume: no {ckpt} to resume from")
-        if not resume and ckpt.is_file():
+        if files and not resume and ckpt.is_file():
             raise FileExistsError(f"{self.out} already holds a run ({ckpt}); pass --resume to continue it or "
                                   f"choose another out=DIR")
         seed_everything(t.seed)
 
         # --- data -------------------------------------------------------------------------------------
-        if self.dist.is_main:
+        if self.dist.is_main and train_set is None:
             prepare_data(cfg.data, progress=self.progress)
         barrier()
         from ..models import create_model
 
         init_folder = None
-        if cfg.model.init is not None:  # fine-tuning: the source's architecture, its options under the config's
+        if model is not None:
+            self.model = model.to(self.device)
+            cfg.model.name = getattr(model, "model_name", None) or type(model).__name__
+        elif cfg.model.init is not None:  # fine-tuning: the source's architecture, its options under the config's
             name = cfg.model.name if "name" in cfg.model.model_fields_set else None
             init_folder, name, options = init_model_spec(cfg.model.init, name, cfg.model.options)
             cfg.model.name, cfg.model.options = name, options  # config.yaml records the resolved model
-        try:
-            self.model = create_model(cfg.model.name, **cfg.model.options).to(self.device)
-        except (KeyError, ValueError, TypeError) as err:
-            raise ValueError(f"model: {err}") from err
-        size = parse_size(cfg.data.size) if cfg.data.size else self.model.input_size
-        self.train_set = build_train_dataset(cfg.data, size, seed=t.seed)
+        if model is None:
+            try:
+                self.model = create_model(cfg.model.name, **cfg.model.options).to(self.device)
+            except (KeyError, ValueError, TypeError) as err:
+                raise ValueError(f"model: {err}") from err
+        size = parse_size(cfg.data.size) if cfg.data.size else tuple(self.model.input_size)
+        if train_set is None:
+            self.train_set = build_train_dataset(cfg.data, size, seed=t.seed)
+        else:
+            if len(train_set) == 0:
+                raise ValueError("train_set: the dataset is empty")
+            self.train_set = fit_train_dataset(train_set, cfg.data, size, seed=t.seed)
         self.init_depth: float | None = None
-        if not resume:
+        if not resume and model is None:
             if init_folder is not None:
                 load_init_weights(self.model, init_folder)
             elif cfg.model.init_depth != "range":
@@ -205,6 +239,8 @@ class Trainer:
             self.steps_per_epoch = min(self.steps_per_epoch, t.max_steps_per_epoch)
         if self.steps_per_epoch == 0:
             raise ValueError(f"data: the training split has {len(self.train_set)} samples, fewer than one batch")
+        if t.max_steps is not None:  # a budget in steps: as many epochs as it needs, the last one cut short
+            t.epochs = math.ceil(t.max_steps / self.steps_per_epoch)
 
         # --- loss, optimisation -----------------------------------------------------------------------
         from ..losses import create_loss
@@ -218,8 +254,7 @@ class Trainer:
                                             find_unused_parameters=t.find_unused_parameters)
                     if self.dist.enabled else self.model)
         self.optimizer = build_optimizer(self.model.parameters(), cfg.optim)
-        self.scheduler = build_scheduler(self.optimizer, cfg.sched, t.epochs * self.steps_per_epoch,
-                                         self.steps_per_epoch)
+        self.scheduler = build_scheduler(self.optimizer, cfg.sched, self.total_steps, self.steps_per_epoch)
         if self.device.type == "cuda" and t.amp:
             self.amp_dtype: torch.dtype | None = torch.float16 if t.amp_dtype == "float16" else torch.bfloat16
         elif self.device.type == "cpu" and t.cpu_bf16:
@@ -244,11 +279,17 @@ class Trainer:
         self._csv: CsvLog | None = None
         self._tb: Any = None
 
+    @property
+    def total_steps(self) -> int:
+        """Optimisation steps of the whole run (``train.max_steps``, else epochs × steps per epoch)."""
+        full = self.cfg.train.epochs * self.steps_per_epoch
+        return min(full, self.cfg.train.max_steps) if self.cfg.train.max_steps is not None else full
+
     # --- the loop --------------------------------------------------------------------------------------
     def train(self, stop_after_epoch: int | None = None) -> dict[str, Any]:
         """Train up to ``train.epochs`` (or stop after epoch ``stop_after_epoch``, as an interruption would)."""
         cfg = self.cfg
-        if self.dist.is_main:
+        if self.dist.is_main and self.files:
             self._open_logs()
         try:
             val_at_start = cfg.train.val_at_start if cfg.train.val_at_start is not None else cfg.model.init is not None
@@ -257,7 +298,7 @@ class Trainer:
                 improved = self.best.update(0, metrics)
                 if self.dist.is_main:
                     self._end_of_epoch_log(float("nan"), metrics, improved)
-                    if improved:
+                    if improved and self.files:
                         self.model.save_pretrained(self.out / "model")
             for epoch in range(self.epoch, cfg.train.epochs):
                 mean_loss = self.train_epoch(epoch)
@@ -269,16 +310,17 @@ class Trainer:
                 improved = self.best.update(self.epoch, metrics) if metrics is not None else False
                 if self.dist.is_main:
                     self._end_of_epoch_log(mean_loss, metrics, improved)
-                    if improved:
-                        self.model.save_pretrained(self.out / "model")
-                    self.save_checkpoint(self.out / CHECKPOINT_NAME)
-                else:
+                    if self.files:
+                        if improved:
+                            self.model.save_pretrained(self.out / "model")
+                        self.save_checkpoint(self.out / CHECKPOINT_NAME)
+                elif self.files:
                     self._gather_rng()  # matches rank 0's all-gather inside save_checkpoint
                 barrier()
                 if stop_after_epoch is not None and self.epoch >= stop_after_epoch:
                     break
             summary = self._summary()
-            if self.dist.is_main and self.epoch == cfg.train.epochs:
+            if self.dist.is_main and self.files and self.epoch == cfg.train.epochs:
                 if self.best.epoch is None:  # never validated: the model is the last weights
                     self.model.save_pretrained(self.out / "model")
                 if cfg.train.save_last:
@@ -298,10 +340,11 @@ class Trainer:
         self.net.train()
         data_time = compute_time = 0.0
         total, n = 0.0, 0
+        steps = min(self.steps_per_epoch, self.total_steps - self.step)  # the last epoch of max_steps is shorter
         with make_progress(self.progress) as bar:
-            task = bar.add_task(f"epoch {epoch + 1}/{t.epochs}", total=self.steps_per_epoch)
+            task = bar.add_task(f"epoch {epoch + 1}/{t.epochs}", total=steps)
             it = iter(self.loader)
-            for _ in range(self.steps_per_epoch):
+            for _ in range(steps):
                 t0 = time.perf_counter()
                 batch = next(it)
                 t1 = time.perf_counter()
@@ -342,6 +385,8 @@ class Trainer:
                                      f"{self.step + 1} (samples {names}); lower optim.lr or set train.grad_clip")
         self.optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
+        for cb in self.callbacks:
+            cb.after_backward(self)
         if self.cfg.train.grad_clip is not None:
             self.scaler.unscale_(self.optimizer)
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.train.grad_clip)
@@ -349,6 +394,8 @@ class Trainer:
         self.scaler.update()
         if self.scheduler is not None:
             self.scheduler.step()
+        for cb in self.callbacks:
+            cb.after_step(self)
         value = loss.detach()
         if self.dist.enabled:
             value = all_reduce_mean(value)
