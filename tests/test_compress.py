@@ -579,3 +579,21 @@ def test_cli_compress_reports_and_rejects_bad_schemes(tiny_model, tiny_data, tmp
     report = json.loads((tmp_path / "p.json").read_text())
     assert report["scheme"] == "prune:0.1" and report["sparsity"] == pytest.approx(0.1, abs=1e-3)
     assert json.loads((tmp_path / "p" / "artifact.json").read_text())["sparsity"] == report["sparsity"]
+
+
+def test_activation_bytes_counts_every_float_tensor_by_hand(tmp_path):
+    """What the calibration chunks are sized by: Conv [1,3,8,8]→[1,4,8,8] then Relu → two [1,4,8,8] float tensors
+    (the intermediate and the output), 2 · 4·8·8 · 4 bytes; the chunk of images is bounded by it."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    from rtdepth.deploy.quantize import activation_bytes
+
+    w = numpy_helper.from_array(np.zeros((4, 3, 3, 3), np.float32), "w")
+    graph = helper.make_graph(
+        [helper.make_node("Conv", ["image", "w"], ["c"], pads=[1, 1, 1, 1]), helper.make_node("Relu", ["c"], ["depth"])],
+        "g", [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, 8, 8])],
+        [helper.make_tensor_value_info("depth", TensorProto.FLOAT, [1, 4, 8, 8])], [w])
+    path = tmp_path / "m.onnx"
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), str(path))
+    assert activation_bytes(path) == 2 * 4 * 8 * 8 * 4

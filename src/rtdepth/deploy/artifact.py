@@ -372,14 +372,19 @@ def _read_bare_onnx(path: Path) -> ArtifactInfo:
         dims = proto.graph.input[0].type.tensor_type.shape.dim
         if len(dims) == 4 and all(d.HasField("dim_value") for d in dims[2:]):
             size = [int(dims[2].dim_value), int(dims[3].dim_value)]
-    precision = props.get("precision") or onnx_precision(proto)
-    fmt, precision, size_t, lo, hi, kind = _check_fields(
-        str(path), "onnx", precision, size,
+    return _info_from_props(path, "onnx", props, size, props.get("precision") or onnx_precision(proto))
+
+
+def _info_from_props(path: Path, fmt: str, props: dict[str, str], size: Any, precision: str) -> ArtifactInfo:
+    """The :class:`ArtifactInfo` of a single-file artifact from its ``rtdepth.*`` metadata (ONNX
+    ``metadata_props`` or IR ``rt_info``); keys it does not know are kept in ``extra``."""
+    _, precision, size_t, lo, hi, kind = _check_fields(
+        str(path), fmt, precision, size,
         float(props["min_depth"]) if "min_depth" in props else None,
         float(props["max_depth"]) if "max_depth" in props else None,
         props.get("output_kind", "metric"))
     known = {"input_size", "min_depth", "max_depth", "output_kind", "precision", "scheme", "source_model"}
-    return ArtifactInfo(path=path, format="onnx", file=path, precision=precision,
+    return ArtifactInfo(path=path, format=fmt, file=path, precision=precision,
                         scheme=props.get("scheme"), source_model=props.get("source_model"),
                         input_size=size_t, min_depth=lo, max_depth=hi, output_kind=kind,
                         extra={k: v for k, v in props.items() if k not in known})
@@ -431,16 +436,7 @@ def _read_bare_ir(path: Path) -> ArtifactInfo:
         shape[2:] if shape is not None and len(shape) == 4 else None)
     # an NNCF-quantized IR keeps the ONNX export's "precision: fp32" in its framework rt_info: the graph decides
     precision = "int8" if "FakeQuantize" in types else (props.get("precision") or "fp32")
-    fmt, precision, size_t, lo, hi, kind = _check_fields(
-        str(path), "openvino", precision, size,
-        float(props["min_depth"]) if "min_depth" in props else None,
-        float(props["max_depth"]) if "max_depth" in props else None,
-        props.get("output_kind", "metric"))
-    known = {"input_size", "min_depth", "max_depth", "output_kind", "precision", "scheme", "source_model"}
-    return ArtifactInfo(path=path, format="openvino", file=path, precision=precision,
-                        scheme=props.get("scheme"), source_model=props.get("source_model"),
-                        input_size=size_t, min_depth=lo, max_depth=hi, output_kind=kind,
-                        extra={k: v for k, v in props.items() if k not in known})
+    return _info_from_props(path, "openvino", props, size, precision)
 
 
 def onnx_precision(proto: Any) -> str:

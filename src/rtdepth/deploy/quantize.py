@@ -201,9 +201,25 @@ def calibration_reader(images: np.ndarray, name: str = "image") -> Any:
     return ImageCalibrationReader(images, name)
 
 
+def activation_bytes(model: str | os.PathLike) -> int:
+    """Bytes of every float tensor one image produces in the ONNX graph at ``model`` (shape inference; dynamic
+    dimensions count as 1) — what ORT's calibrators hold per image, since they output every tensor."""
+    import onnx
+
+    proto = onnx.shape_inference.infer_shapes(onnx.load(str(model), load_external_data=False))
+    floats = {onnx.TensorProto.FLOAT: 4, onnx.TensorProto.FLOAT16: 2, onnx.TensorProto.DOUBLE: 8}
+    total = 0
+    for vi in [*proto.graph.value_info, *proto.graph.output]:
+        t = vi.type.tensor_type
+        if t.elem_type in floats:
+            total += floats[t.elem_type] * int(np.prod([d.dim_value if d.HasField("dim_value") else 1
+                                                        for d in t.shape.dim]))
+    return total
+
+
 def calibrate_ranges(model: str | os.PathLike, images: np.ndarray, cache: str | os.PathLike, *,
                      method: str = DEFAULT_METHOD, percentile: float = 99.999, num_bins: int | None = None,
-                     input: str = "image") -> Path:
+                     input: str = "image", memory_mb: float = 2048.0) -> Path:
     """Calibrate the activation ranges of the ONNX model at ``model`` on ``images`` and save them to the JSON
     ``cache`` that ``quantize_static(calibration_cache_path=…)`` reads.
 
@@ -211,9 +227,10 @@ def calibrate_ranges(model: str | os.PathLike, images: np.ndarray, cache: str | 
     histogram size, and its default for Entropy (128 bins = 128 quantised bins) leaves no threshold to search,
     so "entropy" silently equals MinMax; we use ``num_bins`` = 512 bins for Entropy (TensorRT's KL calibration
     uses 2048; ORT's pure-Python KL search over 2048 bins took 290 s for SPEED here, 512 a fraction of that)
-    and 2048 for Percentile, each against 128 quantised levels. And images go through in chunks of at most 8
-    (ranges and histograms are merged across chunks), which bounds the memory the stored intermediate outputs
-    take. MinMax: the min/max of each tensor over all images; Percentile: the ``percentile``-th percentile of
+    and 2048 for Percentile, each against 128 quantised levels. And images go through in chunks (ranges and
+    histograms are merged across chunks) of at most 8 images and at most ``memory_mb`` of stored intermediate
+    outputs (:func:`activation_bytes` per image): the calibrators keep every tensor of every image of a chunk,
+    which for EMTNet at 192×640 is gigabytes per image. MinMax: the min/max of each tensor over all images; Percentile: the ``percentile``-th percentile of
     |x| (symmetric); Entropy: the threshold minimising the KL divergence between the histogram and its
     128-level quantisation.
     """
@@ -231,7 +248,8 @@ def calibrate_ranges(model: str | os.PathLike, images: np.ndarray, cache: str | 
         opts = {"num_bins": int(num_bins or 2048), "percentile": float(percentile)}
     reader = calibration_reader(images, input)
     n = len(reader)
-    chunk = max(d for d in range(1, min(n, 8) + 1) if n % d == 0)
+    per_image = max(activation_bytes(model), 1)
+    chunk = int(max(1, min(n, 8, memory_mb * 2**20 // per_image)))
     with tempfile.TemporaryDirectory(prefix="rtdepth-calib-") as tmp:
         calibrator = create_calibrator(Path(model), None, augmented_model_path=str(Path(tmp) / "augmented.onnx"),
                                        calibrate_method=cal_method, extra_options=opts)

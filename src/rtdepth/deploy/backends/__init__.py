@@ -25,7 +25,7 @@ import importlib
 import tempfile
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, Callable
 
 #: backend name -> module (relative to this package, or absolute for a plug-in)
 BACKENDS: dict[str, str] = {"torch": ".pytorch", "onnxruntime": ".onnxruntime", "openvino": ".openvino"}
@@ -102,5 +102,18 @@ def onnx_source(source: Any, where: str) -> tuple[Path, tempfile.TemporaryDirect
     return path, tmp, model
 
 
+def keep_export_alive(build: Callable[[], Any], tmp: tempfile.TemporaryDirectory | None) -> Any:
+    """``build()`` — a runtime over a file that may live in ``tmp`` (:func:`onnx_source`'s export) — holding
+    ``tmp`` for the runtime's lifetime; ``tmp`` is removed at once when the build fails."""
+    try:
+        rt = build()
+    except Exception:
+        if tmp is not None:
+            tmp.cleanup()
+        raise
+    rt._tmpdir = tmp
+    return rt
+
+
 __all__ = ["BACKENDS", "DEFAULT_FOR_FORMAT", "available_backends", "default_backend", "get_backend",
-           "list_backends", "onnx_source", "register_backend"]
+           "keep_export_alive", "list_backends", "onnx_source", "register_backend"]

@@ -67,7 +67,7 @@ def resolve_provider(provider: str | None) -> str:
 def build(source: Any, *, threads: int | None = None, device: str | None = None, precision: str | None = None,
           mode: str = "eager", **options: Any) -> "OnnxRuntime":
     """An :class:`OnnxRuntime` of an ONNX artifact, or of a PyTorch folder / ``DepthModel`` exported first."""
-    from . import onnx_source
+    from . import keep_export_alive, onnx_source
 
     if mode != "eager":
         where = getattr(source, "path", type(source).__name__)
@@ -75,14 +75,8 @@ def build(source: Any, *, threads: int | None = None, device: str | None = None,
                                  f"(provider), threads and precision")
     path, tmp, _ = onnx_source(source, "onnxruntime")
     info = source if tmp is None else read_artifact(path)
-    try:
-        rt = OnnxRuntime(path, threads=threads, provider=device, info=info, precision=precision, **options)
-    except Exception:
-        if tmp is not None:
-            tmp.cleanup()
-        raise
-    rt._tmpdir = tmp
-    return rt
+    return keep_export_alive(lambda: OnnxRuntime(path, threads=threads, provider=device, info=info,
+                                                 precision=precision, **options), tmp)
 
 
 class OnnxRuntime(Runtime):

@@ -68,7 +68,7 @@ def build(source: Any, *, threads: int | None = None, device: str | None = None,
           mode: str = "eager", **options: Any) -> "OpenVinoRuntime":
     """An :class:`OpenVinoRuntime` of an IR or ONNX artifact, or of a PyTorch folder / ``DepthModel`` exported
     to ONNX first."""
-    from . import onnx_source
+    from . import keep_export_alive, onnx_source
 
     if mode != "eager":
         where = getattr(source, "path", type(source).__name__)
@@ -79,14 +79,8 @@ def build(source: Any, *, threads: int | None = None, device: str | None = None,
     else:
         path, tmp, _ = onnx_source(source, "openvino")
         info = source if tmp is None else read_artifact(path)
-    try:
-        rt = OpenVinoRuntime(path, threads=threads, device=device, precision=precision, info=info, **options)
-    except Exception:
-        if tmp is not None:
-            tmp.cleanup()
-        raise
-    rt._tmpdir = tmp
-    return rt
+    return keep_export_alive(lambda: OpenVinoRuntime(path, threads=threads, device=device, precision=precision,
+                                                     info=info, **options), tmp)
 
 
 class OpenVinoRuntime(Runtime):
