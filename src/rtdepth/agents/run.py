@@ -109,14 +109,11 @@ def _ensure_valid_rotations(runner: Any) -> None:
     constant-velocity predictions over a run of lost frames compound round-off until evo rejects the
     rotation, and the KinectFusion poses of 7-Scenes fail evo's check as they are; the correction is of the
     order of that round-off."""
+    from ..slam.geometry import orthonormalize
+
     vo = getattr(runner, "vo", None)
     for T in [*getattr(vo, "_poses", []), *runner.ref_poses]:  # 7-Scenes' own poses are not exactly SO(3)
-        U, _, Vt = np.linalg.svd(T[:3, :3])
-        R = U @ Vt
-        if np.linalg.det(R) < 0:
-            U[:, -1] *= -1
-            R = U @ Vt
-        T[:3, :3] = R
+        T[...] = orthonormalize(T)  # in place: the runner's lists hold these arrays
 
 
 def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str | None]:

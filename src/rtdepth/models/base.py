@@ -288,7 +288,8 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
             self.train(was_training)
 
     # --- persistence (Hugging Face layout: config.json + model.safetensors) ---------------------------
-    def config_dict(self) -> dict[str, Any]:
+    def config_json(self) -> dict[str, Any]:
+        """What ``config.json`` holds: the registered name, the format version and the constructor options."""
         return {"rtdepth_model": self.model_name, "format_version": FORMAT_VERSION, "config": self.model_config}
 
     def save_pretrained(self, directory: str | os.PathLike) -> Path:
@@ -300,7 +301,7 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         state = {k: v.detach().cpu().contiguous() for k, v in self.state_dict().items()}
         with atomic_path(directory / WEIGHTS_NAME) as tmp:
             save_file(state, str(tmp), metadata={"rtdepth_model": self.model_name})
-        write_json_atomic(directory / CONFIG_NAME, self.config_dict())
+        write_json_atomic(directory / CONFIG_NAME, self.config_json())
         return directory
 
     def extra_repr(self) -> str:

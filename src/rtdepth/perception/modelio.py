@@ -14,7 +14,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from ..utils import atomic_path, write_json_atomic
-from .nets import AssessorConfig, AssessorNet, COND_DIM, RestorerConfig, RestorerNet, config_dict
+from .nets import AssessorConfig, AssessorNet, COND_DIM, RestorerConfig, RestorerNet, net_config_json
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "models"
 #: the shipped models
@@ -30,7 +30,7 @@ def save_net(net: torch.nn.Module, directory: str | os.PathLike, arch: str, extr
     dynamic H, W), all atomically."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    cfg = {"arch": arch, "config": config_dict(net.config), **(extra or {})}
+    cfg = {"arch": arch, "config": net_config_json(net.config), **(extra or {})}
     write_json_atomic(directory / "config.json", cfg)
     state = {k: v.detach().contiguous().cpu() for k, v in net.state_dict().items()}
     with atomic_path(directory / "model.safetensors") as tmp:

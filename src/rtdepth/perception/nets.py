@@ -122,6 +122,6 @@ class RestorerNet(nn.Module):
         return (image + self.out(h)).clamp(0.0, 1.0)
 
 
-def config_dict(config: AssessorConfig | RestorerConfig) -> dict:
+def net_config_json(config: AssessorConfig | RestorerConfig) -> dict:
     d = asdict(config)
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}

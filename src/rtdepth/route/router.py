@@ -158,7 +158,7 @@ class Router(nn.Module):
         return r.eval()
 
     # --- persistence ------------------------------------------------------------------------------
-    def config_dict(self) -> dict[str, Any]:
+    def config_json(self) -> dict[str, Any]:
         return {"rtdepth_router": FORMAT_VERSION,
                 "experts": [{"name": e.name, "ref": e.ref} for e in self.expert_list],
                 "embedding": self.embedder.spec(), "policy": self.policy.config(),
@@ -174,7 +174,7 @@ class Router(nn.Module):
         state = {k: v.detach().cpu().contiguous() for k, v in self.policy.state_dict().items()}
         with atomic_path(directory / POLICY_FILE) as tmp:
             save_file(state, str(tmp), metadata={"rtdepth_router": str(FORMAT_VERSION)})
-        write_json_atomic(directory / ROUTER_FILE, {**self.config_dict(), **(extra or {})})
+        write_json_atomic(directory / ROUTER_FILE, {**self.config_json(), **(extra or {})})
         return directory
 
 

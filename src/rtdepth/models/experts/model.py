@@ -88,8 +88,8 @@ class HFDepthExpert(DepthModel):
         cfg["preprocess"] = self.prep.to_dict()
         return cfg
 
-    def config_dict(self) -> dict[str, Any]:
-        d = super().config_dict()
+    def config_json(self) -> dict[str, Any]:
+        d = super().config_json()
         d["hf_source"] = self.source
         return d
 
