@@ -24,14 +24,11 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(VENV)/bin/rtdepth demo --out $(DEMO_OUT)
 
-# One pytest process per test file, then the docstring examples: a single process running the whole suite
-# was killed by SIGSEGV about four minutes in, in different tests each time (torch.compile's and the DDP test's
-# child processes), with no fault trace; no file crashes on its own. Exit status: non-zero if any file failed.
+# One pytest process per test file, two files at a time, longest first, then the docstring examples
+# (tests/run_files.py says why: a single process running the whole suite crashed). PYTEST_ARGS go to every
+# pytest, e.g. make test PYTEST_ARGS="-m 'not slow'". Exit status: non-zero if any file failed.
 test: setup browser
-	@failed=""; for f in tests/test_*.py src/rtdepth; do \
-	  OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider $(PYTEST_ARGS) $$f || failed="$$failed $$f"; \
-	done; \
-	if [ -n "$$failed" ]; then echo "test files that failed:$$failed"; exit 1; fi
+	$(PY) tests/run_files.py -- $(PYTEST_ARGS)
 
 # The page's tests drive Debian's headless Chromium (Playwright cannot download its own browser offline):
 # install it when missing and this is root with apt-get; otherwise say why tests/test_serve_browser.py skips.
