@@ -36,11 +36,28 @@ def two_way_residuals(x: np.ndarray, K: np.ndarray, X_kf: np.ndarray, uv_cur: np
 def refine_two_way(T_cur_kf: np.ndarray, K: np.ndarray, X_kf: np.ndarray, uv_cur: np.ndarray,
                    X_cur: np.ndarray, uv_kf: np.ndarray, f_scale: float = 1.0, max_nfev: int = 30) -> np.ndarray:
     """Minimise :func:`two_way_residuals` from ``T_cur_kf`` (Levenberg–Marquardt-like trust region, Huber);
-    returns the refined ``T_cur←kf``."""
+    returns the refined ``T_cur←kf``.
+
+    Matches with a non-finite point or pixel are dropped first; when the start pose is not finite, fewer than
+    3 matches remain, or the solver fails or returns a non-finite pose, ``T_cur_kf`` is returned unchanged
+    (the caller's PnP pose), never an exception."""
+    T_cur_kf = np.asarray(T_cur_kf, dtype=np.float64)
+    if not np.isfinite(T_cur_kf).all():
+        return T_cur_kf
+    keep_kf = np.isfinite(X_kf).all(axis=1) & np.isfinite(uv_cur).all(axis=1)
+    keep_cur = np.isfinite(X_cur).all(axis=1) & np.isfinite(uv_kf).all(axis=1)
+    X_kf, uv_cur, X_cur, uv_kf = X_kf[keep_kf], uv_cur[keep_kf], X_cur[keep_cur], uv_kf[keep_cur]
+    if len(X_kf) + len(X_cur) < 3:
+        return T_cur_kf
     rvec, tvec = matrix_to_rodrigues(T_cur_kf)
     x0 = np.concatenate([rvec, tvec])
     from scipy.optimize import least_squares  # the slam extra
 
-    res = least_squares(two_way_residuals, x0, args=(K, X_kf, uv_cur, X_cur, uv_kf), loss="huber",
-                        f_scale=f_scale, max_nfev=max_nfev, method="trf", x_scale="jac")
+    try:
+        res = least_squares(two_way_residuals, x0, args=(K, X_kf, uv_cur, X_cur, uv_kf), loss="huber",
+                            f_scale=f_scale, max_nfev=max_nfev, method="trf", x_scale="jac")
+    except (ValueError, np.linalg.LinAlgError):  # e.g. residuals not finite at the start point
+        return T_cur_kf
+    if not np.isfinite(res.x).all():
+        return T_cur_kf
     return rodrigues_to_matrix(res.x[:3], res.x[3:])

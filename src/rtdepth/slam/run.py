@@ -49,6 +49,10 @@ class SlamConfig:
     eval_every: int = 10
     n_views: int = 4
     restore: bool = False
+    #: fusion guard: a tracked frame is not fused when its pose is not finite or it moved more than
+    #: (metres, degrees) from the previous frame's pose — a diverged step would smear a copy of the scene
+    #: into the map; metres ``None`` = a quarter of the fused depth range (``depth_trunc / 4``)
+    fuse_max_step: tuple[float | None, float] = (None, 30.0)
 
     def __post_init__(self) -> None:
         if self.map not in MAPS:
@@ -57,6 +61,30 @@ class SlamConfig:
             raise ValueError(f"fuse_every must be >= 1, got {self.fuse_every}")
         if self.eval_every < 0 or self.eval_every == 1:
             raise ValueError(f"eval_every must be 0 (no held-out views) or >= 2, got {self.eval_every}")
+        t, r = self.fuse_max_step
+        if (t is not None and not t > 0) or not r > 0:
+            raise ValueError(f"fuse_max_step must be positive (metres or None, degrees), got {self.fuse_max_step}")
+
+
+def _median(values: list[int]) -> float | None:
+    return float(statistics.median(values)) if values else None
+
+
+def fusion_check(prev_pose: np.ndarray | None, pose: np.ndarray, max_translation: float,
+                 max_rotation_deg: float) -> str | None:
+    """Why a tracked frame must not be fused (``None``: fuse it): a non-finite pose, or a step from
+    ``prev_pose`` larger than ``max_translation`` m or ``max_rotation_deg`` degrees."""
+    from .geometry import inverse, motion_size
+
+    if not np.isfinite(pose).all():
+        return "fusion skipped: pose not finite"
+    if prev_pose is None or not np.isfinite(prev_pose).all():
+        return None
+    dt, dr = motion_size(inverse(prev_pose) @ pose)
+    if dt > max_translation or dr > max_rotation_deg:
+        return (f"fusion skipped: jump of {dt:.2f} m / {dr:.1f} deg in one frame "
+                f"(> {max_translation:.2f} m / {max_rotation_deg:.0f} deg)")
+    return None
 
 
 def gs_unavailable() -> None:
@@ -80,6 +108,7 @@ class FrameLog:
     fused: bool
     ms: dict[str, float]
     restored: str | None = None
+    fusion_note: str | None = None
 
 
 class SlamRunner:
@@ -94,6 +123,8 @@ class SlamRunner:
         self.K = np.asarray(K, dtype=np.float64)
         self.size = tuple(size)
         self.source = load_depth_source(depth)
+        if hasattr(self.source, "bind_camera"):
+            self.source.bind_camera(self.K)
         self.restorer = restorer if restorer is not None else (Restorer() if self.config.restore else None)
         self.depth_range = depth_range
         self.vo: VisualOdometry | None = None
@@ -144,24 +175,30 @@ class SlamRunner:
         except ValueError as err:
             raise ValueError(f"depth source {self.source.name}: {err}") from None
         ms["depth"] = (time.perf_counter() - t) * 1e3
-        res = self._vo(frame).track(rgb, depth, frame.timestamp)
+        vo = self._vo(frame)
+        prev = vo._poses[-1].copy() if vo._poses else None
+        res = vo.track(rgb, depth, frame.timestamp)
         ms["vo"] = res.ms
         fused = False
+        note = None
         if self.map is not None:
             if held:
                 ref = frame.depth if frame.depth is not None else None
                 self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": ref,
                                       "depth_used": depth, "pose": res.pose.copy(), "ok": res.ok})
             elif res.ok and frame.index % c.fuse_every == 0:
-                t = time.perf_counter()
-                self.map.integrate(rgb, depth, res.pose)
-                ms["fusion"] = (time.perf_counter() - t) * 1e3
-                fused = True
+                max_t = c.fuse_max_step[0] if c.fuse_max_step[0] is not None else self.map.depth_trunc / 4
+                note = fusion_check(prev, res.pose, max_t, c.fuse_max_step[1])
+                if note is None:
+                    t = time.perf_counter()
+                    self.map.integrate(rgb, depth, res.pose)
+                    ms["fusion"] = (time.perf_counter() - t) * 1e3
+                    fused = True
         bad = res.reason is not None and not res.ok and res.reason.split(" (")[0] in (
             "blank image", "no valid depth", "too few features")
         log = FrameLog(frame.index, frame.name, frame.timestamp, res.ok, res.keyframe, res.n_matches,
                        res.n_inliers, res.reason, bad, held, fused, {k: round(v, 3) for k, v in ms.items()},
-                       restored)
+                       restored, note)
         self.logs.append(log)
         return res, log
 
@@ -199,6 +236,10 @@ class SlamRunner:
             "bad_frames": [{"index": lg.index, "name": lg.name, "reason": lg.reason} for lg in logs if lg.bad],
             "lost_frames": [{"index": lg.index, "reason": lg.reason} for lg in logs if not lg.ok and not lg.bad],
             "keyframes": sum(lg.keyframe for lg in logs), "ms_per_frame": stages,
+            "fused": sum(lg.fused for lg in logs),
+            "matches_median": _median([lg.n_matches for lg in logs if lg.ok and lg.n_matches > 0]),
+            "inliers_median": _median([lg.n_inliers for lg in logs if lg.ok and lg.n_inliers > 0]),
+            "fusion_skipped": [{"index": lg.index, "reason": lg.fusion_note} for lg in logs if lg.fusion_note],
             "ms_per_frame_total_median": round(statistics.median(per_frame), 3) if per_frame else None,
             "fps_median": round(1e3 / statistics.median(per_frame), 2) if per_frame and statistics.median(per_frame) > 0 else None,
             "depth_source": self.source.name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
@@ -209,8 +250,9 @@ class SlamRunner:
         if ref is not None and len(est) >= 3:
             try:
                 out["errors"] = trajectory_errors(est, ref)
-            except ValueError as err:
-                out["errors"] = {"error": str(err)}
+            except Exception as err:  # noqa: BLE001 - evo's GeometryException (degenerate Umeyama), sync, linalg:
+                # the summary of a finished run must still be written, with the reason in place of the errors
+                out["errors"] = {"error": f"{type(err).__name__}: {err}"}
         return out
 
     def evaluate_map(self, views_dir: Path | None = None) -> dict[str, Any]:
@@ -260,6 +302,8 @@ class SlamRunner:
             metrics["map"]["voxel_size"] = self.map.voxel_size
             metrics["map"]["depth_trunc"] = self.map.depth_trunc
             metrics["map"]["files"] = {k: str(v.relative_to(out)) for k, v in self.map.save(out / "map").items()}
+            if self.map.empty:
+                metrics["map"]["note"] = "empty map: no frame was fused (all lost, held out or without depth)"
             metrics["map"]["seconds"] = round(time.perf_counter() - t, 2)
         write_json_atomic(out / "metrics.json", metrics)
         from .report import write_report

@@ -14,6 +14,7 @@ Models predict at their native size; the prediction is resized to the frame with
 
 from __future__ import annotations
 
+import inspect
 import os
 import tempfile
 from pathlib import Path
@@ -32,6 +33,12 @@ class DepthSource(ABC):
 
     name = "depth"
     needs_sensor = False
+    #: the camera's focal length in pixels of the frames (set by :meth:`bind_camera`)
+    fx: float | None = None
+
+    def bind_camera(self, K: np.ndarray) -> None:
+        """Record the frames' intrinsics (canonical-camera models need ``fx`` to return metres)."""
+        self.fx = float(np.asarray(K, dtype=np.float64)[0, 0])
 
     @abstractmethod
     def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
@@ -51,25 +58,38 @@ class SensorDepth(DepthSource):
 class ModelDepth(DepthSource):
     """A depth model or runtime with ``predict(image [1,3,H,W]) -> [1,1,H,W]`` (the ``DepthModel`` contract)."""
 
+    #: what ``backend="auto"`` chose and why (``select_runtime``'s sentence), else ``None``
+    chosen: str | None = None
+
     def __init__(self, model: Any, name: str) -> None:
         if not hasattr(model, "predict"):
             raise TypeError(f"{name}: a depth source needs a predict(image) method (the DepthModel contract)")
         self.model = model
         self.name = name
+        try:
+            self._takes_fx = "fx" in inspect.signature(model.predict).parameters
+        except (TypeError, ValueError):
+            self._takes_fx = False
 
     @torch.inference_mode()
     def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
         x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
-        d = self.model.predict(x)
+        # a canonical-camera model (``canonical_focal``) maps its output to metres with the frame's focal
+        d = self.model.predict(x, fx=self.fx) if self._takes_fx and self.fx is not None else self.model.predict(x)
         d = d.detach().float().cpu().numpy().reshape(rgb.shape[:2])
         return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
 
 
+BACKENDS = ("auto", "torch", "onnxruntime", "openvino")
+
+
 def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None = None,
-                      cache_dir: str | os.PathLike | None = None) -> DepthSource:
+                      cache_dir: str | os.PathLike | None = None, backend: str | None = None) -> DepthSource:
     """A :class:`DepthSource` from ``"sensor"``/``"gt"``, ``"route:PATH"``, a model path, or an object with
     ``predict``. ``runtime``: ``auto`` (ONNX Runtime for PyTorch model folders, as given otherwise),
-    ``torch`` or ``onnx``."""
+    ``torch`` or ``onnx``. ``backend`` (overrides ``runtime``): a deploy backend (``torch``, ``onnxruntime``,
+    ``openvino``) or ``auto`` — :func:`rtdepth.deploy.auto.select_runtime`, the fastest installed runtime whose
+    depth stays within 1 % of the model's own."""
     if isinstance(spec, DepthSource):
         return spec
     if not isinstance(spec, (str, os.PathLike)):
@@ -79,6 +99,18 @@ def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None =
         return SensorDepth()
     if text.startswith("route:") or text == "route":
         return _router(text.split(":", 1)[1] if ":" in text else "")
+    if backend is not None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+        from ..deploy.auto import select_runtime
+
+        path = Path(text)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: --depth is neither 'sensor' nor a model folder / ONNX file / artifact")
+        rt, why = select_runtime(path, backend=backend, threads=threads)
+        src = ModelDepth(rt, f"{path.name} ({rt.name} {rt.precision})")
+        src.chosen = why
+        return src
     if runtime not in ("auto", "torch", "onnx"):
         raise ValueError(f"runtime must be auto, torch or onnx, got {runtime!r}")
     from ..deploy import load_runtime

@@ -60,7 +60,7 @@ class TSDFMap:
         self._check(rgb, depth)
         pose = check_pose(pose)
         d = np.where(np.isfinite(depth), depth, 0).astype(np.float32)
-        if not (d > 0).any():
+        if not ((d > 0) & (d <= self.depth_trunc)).any():  # Open3D aborts when no block is touched
             return
         depth_t = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(d)))
         color_t = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(rgb, dtype=np.float32) / 255.0))
@@ -79,7 +79,7 @@ class TSDFMap:
         pose = check_pose(pose)
         K = self.K if K is None else check_K(K)
         H, W = (self.height, self.width) if size is None else size
-        if self.frames == 0:
+        if self.empty:
             return np.zeros((H, W, 3), np.uint8), np.zeros((H, W), np.float32)
         # only the active blocks: key_tensor() is the whole buffer (capacity rows), whose unused rows hold
         # whatever memory was there — garbage block coordinates that can make the ray cast run for minutes
@@ -99,16 +99,28 @@ class TSDFMap:
 
     def mesh(self, weight_threshold: float = 1.0) -> Any:
         """The marching-cubes triangle mesh (legacy ``open3d.geometry.TriangleMesh``, vertex colours)."""
+        if self.empty:
+            return self.o3d.geometry.TriangleMesh()
         return self.grid.extract_triangle_mesh(weight_threshold=weight_threshold).to_legacy()
 
     def point_cloud(self, weight_threshold: float = 1.0) -> Any:
         """Surface points (legacy ``open3d.geometry.PointCloud`` with colours and normals)."""
+        if self.empty:
+            return self.o3d.geometry.PointCloud()
         return self.grid.extract_point_cloud(weight_threshold=weight_threshold).to_legacy()
 
+    @property
+    def empty(self) -> bool:
+        """No frame fused yet (or none with valid depth): nothing to mesh, render or save."""
+        return self.frames == 0
+
     def save(self, directory: str | os.PathLike) -> dict[str, Path]:
-        """Write ``mesh.ply`` and ``cloud.ply`` (binary PLY, atomically) into ``directory``."""
+        """Write ``mesh.ply`` and ``cloud.ply`` (binary PLY, atomically) into ``directory``; an empty map
+        (no frame fused) writes nothing and returns ``{}``."""
         o3d = self.o3d
         directory = Path(directory)
+        if self.empty:
+            return {}
         directory.mkdir(parents=True, exist_ok=True)
         paths = {"mesh": directory / "mesh.ply", "cloud": directory / "cloud.ply"}
         for key, geometry, write in (("mesh", self.mesh(), o3d.io.write_triangle_mesh),

@@ -70,6 +70,10 @@ class VOConfig:
     min_valid_depth: float = 0.01
     max_lost: int = 3
     max_step_rotation_deg: float = 45.0
+    #: a tracked pose more than this fraction of the keyframe's median depth away from the constant-velocity
+    #: prediction is an implausible jump (scale-free: at video rate the camera does not cross half the
+    #: scene in one frame); 0 disables the check
+    max_step_depth_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if self.refine not in REFINERS:
@@ -83,6 +87,8 @@ class VOConfig:
                 raise ValueError(f"VOConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.min_inliers < 4:
             raise ValueError(f"VOConfig.min_inliers must be >= 4 (PnP), got {self.min_inliers}")
+        if not self.max_step_depth_fraction >= 0:
+            raise ValueError(f"VOConfig.max_step_depth_fraction must be >= 0, got {self.max_step_depth_fraction}")
         if not 0 < self.refine_scale <= 1:
             raise ValueError(f"VOConfig.refine_scale must lie in (0, 1], got {self.refine_scale}")
 
@@ -128,6 +134,7 @@ class Keyframe:
     descriptors: np.ndarray
     points: np.ndarray  # [N,3] camera points of keypoints (NaN where the depth is invalid)
     rgbd: Any = None  # Open3D RGBDImage, built lazily
+    median_depth: float = 0.0  # of its valid depth pixels (m)
 
 
 def check_frame(rgb: np.ndarray, depth: np.ndarray, size: tuple[int, int] | None = None) -> None:
@@ -290,10 +297,11 @@ class VisualOdometry:
                 if dense is not None:
                     return dense
         pose = kf.pose @ T_kf_cur
-        step = inverse(self._predicted()) @ pose
-        if motion_size(step)[1] > c.max_step_rotation_deg:
-            return self._lost_or_reinit(f"implausible jump ({motion_size(step)[1]:.0f} deg from the prediction)",
-                                        index, gray, depth, uv, desc, len(sel), n_in)
+        if not np.isfinite(pose).all():
+            return self._lost_or_reinit("pose not finite", index, gray, depth, uv, desc, len(sel), n_in)
+        jump = self._jump(pose)
+        if jump is not None:
+            return self._lost_or_reinit(jump, index, gray, depth, uv, desc, len(sel), n_in)
         self._update_velocity(pose)
         self._lost_run = 0
         dt, dr = motion_size(T_kf_cur)
@@ -315,14 +323,29 @@ class VisualOdometry:
         if T is None:
             return None
         pose = kf.pose @ T
+        if not np.isfinite(pose).all():
+            return None
         dt, dr = motion_size(inverse(pred) @ pose)
-        if dt > c.dense_max_change[0] or dr > c.dense_max_change[1]:
+        if dt > c.dense_max_change[0] or dr > c.dense_max_change[1] or self._jump(pose) is not None:
             return None
         self._update_velocity(pose)
         self._lost_run = 0
         # the keyframe's features no longer match: this frame becomes the keyframe
         self._new_keyframe(index, pose, gray, depth, uv, desc)
         return TrackResult(pose, True, True, n_matches, n_inliers, None, refined=True, method="dense")
+
+    def _jump(self, pose: np.ndarray) -> str | None:
+        """Why ``pose`` is an implausible jump from the constant-velocity prediction (``None``: plausible)."""
+        c = self.config
+        dt, dr = motion_size(inverse(self._predicted()) @ pose)
+        if dr > c.max_step_rotation_deg:
+            return f"implausible jump ({dr:.0f} deg from the prediction)"
+        kf = self.keyframe
+        limit = c.max_step_depth_fraction * (kf.median_depth if kf is not None else 0.0)
+        if limit > 0 and dt > limit:
+            return (f"implausible jump ({dt:.2f} m from the prediction > {c.max_step_depth_fraction:g} x the "
+                    f"keyframe's median depth {kf.median_depth:.2f} m)")
+        return None
 
     def _lost_or_reinit(self, reason: str, index: int, gray, depth, uv, desc, n_matches: int = 0,
                         n_inliers: int = 0) -> TrackResult:
@@ -369,7 +392,9 @@ class VisualOdometry:
         z = sample_depth(depth, uv)
         pts = backproject(uv, z, self.K)
         pts[z <= 0] = np.nan
-        self.keyframe = Keyframe(index, pose.copy(), gray, depth, uv, desc, pts)
+        valid = depth[depth > 0]
+        med = float(np.median(valid)) if valid.size else 0.0
+        self.keyframe = Keyframe(index, pose.copy(), gray, depth, uv, desc, pts, median_depth=med)
         self.keyframes.append(self.keyframe)
         if len(self.keyframes) > 1:  # keep memory bounded: only the current keyframe keeps its images
             old = self.keyframes[-2]
