@@ -1,7 +1,7 @@
 """ATE / RPE / map quality of rtdepth.slam per sequence and depth source, and per-stage speed → docs/SLAM.md.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_tables.py run      # resumable: one JSON per run
-    OMP_NUM_THREADS=2 nice -n 10 python benchmarks/slam_tables.py speed    # depth + VO + TSDF at 256x192
+    nice -n 10 python benchmarks/slam_speed.py                             # depth + VO + TSDF at 256x192
     python benchmarks/slam_tables.py tables                                # rewrite the tables in docs/SLAM.md
 
 Runs: synthetic sequences rendered with exact poses (data/slam_bench/, ignored by git), the TUM fr1/desk
@@ -32,9 +32,21 @@ SYNTH = {"synth_indoor_s0": ("indoor", 0, 60), "synth_indoor_s1": ("indoor", 1, 
 REAL = {
     "tum_fr1_desk_fixture": (SHARED / "fixtures" / "real" / "tum_fr1_desk", {}),
     "7scenes_400": (SHARED / "data" / "real" / "7scenes_400", {"size": (240, 320)}),
-    "tum_fr3_cabinet_keyframes": (SHARED / "data" / "real" / "tum_fr3_cabinet_keyframes", {}),
+    "tum_fr3_cabinet_keyframes": (SHARED / "data" / "real" / "tum_fr3_cabinet_keyframes", {"size": (240, 320)}),
 }
-SOURCES = {"sensor": "sensor", "speed": str(SPEED)}
+MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
+# source key -> (depth spec, label in the table)
+SOURCES = {"sensor": ("sensor", "sensor / GT"),
+           "speed": (str(SPEED), "SPEED synth-indoor (shipped, ORT)"),
+           "speed_outdoor": (str(MODELS / "speed_synth_outdoor"), "SPEED-0.5 synth-outdoor (shipped, ORT)"),
+           "speed_real": (str(MODELS / "speed_real_indoor"), "SPEED real-indoor (shipped, ORT)")}
+# which depth sources run on which sequence (each shipped model where its training domain fits, and the
+# synthetic-indoor SPEED zero-shot on the real sequences)
+RUNS = {"synth_indoor_s0": ("sensor", "speed"), "synth_indoor_s1": ("sensor", "speed"),
+        "synth_outdoor_s0": ("sensor", "speed_outdoor"),
+        "tum_fr1_desk_fixture": ("sensor", "speed", "speed_real"),
+        "7scenes_400": ("sensor", "speed_real"),
+        "tum_fr3_cabinet_keyframes": ("sensor", "speed_real", "speed")}
 
 
 def synth_input(kind: str, seed: int, frames: int) -> Path:
@@ -61,7 +73,7 @@ def one(name: str, source: str, inp: Path, opts: dict) -> None:
         return
     out = DATA / "runs" / f"{name}__{source}"
     t0 = time.perf_counter()
-    metrics = run_slam(inp, SOURCES[source], out, SlamConfig(), threads=1, **opts)
+    metrics = run_slam(inp, SOURCES[source][0], out, SlamConfig(), threads=1, **opts)
     metrics.pop("vo_config", None)
     for key in ("ate_se3", "ate_sim3"):
         for k in ("rotation", "translation"):
@@ -77,42 +89,11 @@ def one(name: str, source: str, inp: Path, opts: dict) -> None:
 
 
 def run(only: list[str]) -> None:
-    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in SOURCES]
-    jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in SOURCES]
+    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in RUNS[n]]
+    jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in RUNS[n]]
     for n, s, p, o in jobs:
         if not only or n in only or f"{n}__{s}" in only:
             one(n, s, p, o)
-
-
-def speed(frames: int = 30) -> None:
-    """Per-stage ms/frame at 256x192 on the synthetic indoor sequence: SPEED (ONNX Runtime, 2 threads) +
-    VO + TSDF, for a few VO / fusion settings, run side by side in one process."""
-    import torch
-
-    from rtdepth.slam import VOConfig
-    from rtdepth.slam.run import SlamConfig, run_slam
-
-    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))
-    inp = synth_input("indoor", 0, 60)
-    settings = {
-        "icp, fuse every frame": SlamConfig(eval_every=0),
-        "icp at half size, fuse every 2nd": SlamConfig(vo=VOConfig(refine_scale=0.5), fuse_every=2, eval_every=0),
-        "pnp only, fuse every 2nd": SlamConfig(vo=VOConfig(refine="none"), fuse_every=2, eval_every=0),
-    }
-    rows = []
-    for label, cfg in settings.items():
-        for src in ("sensor", "speed"):
-            m = run_slam(inp, SOURCES[src], None, cfg, threads=2, max_frames=frames)
-            err = m.get("errors", {})
-            rows.append({"setting": label, "source": src, "ms": m["ms_per_frame"],
-                         "total_ms": m["ms_per_frame_total_median"], "fps": m["fps_median"],
-                         "wall_fps": m["wall_fps"], "ate": err.get("ate_se3", {}).get("rmse"),
-                         "ate_sim3": err.get("ate_sim3", {}).get("rmse")})
-            print(rows[-1], flush=True)
-    from rtdepth.utils import write_json_atomic
-
-    write_json_atomic(RESULTS / "speed.json", {"rows": rows, "frames": frames, "size": "256x192",
-                                               "machine": machine()})
 
 
 # --- published anchors (RGB-D ATE RMSE, m) -----------------------------------------------------------------
@@ -155,6 +136,34 @@ def recover() -> None:
         print(f"recovered {d.name}")
 
 
+def speed_lines(s: dict) -> list[str]:
+    """The speed tables from benchmarks/slam_speed.py's JSON."""
+    ms0, ms1 = s["machine_start"], s["machine_end"]
+    out = [f"Speed at {s['size']} on {s['sequence']} ({s['frames']} frames), `{s['command']}`: "
+           f"{ms0['cpu']}, {ms0['cores_visible']} cores visible, shared — 1-min load average {ms0['load_avg'][0]} "
+           f"at the start, {ms1['load_avg'][0]} at the end. Medians; the stages ran side by side in one process.", "",
+           "| depth model | runtime | threads | ms/frame |", "|---|---|---|---|"]
+    for r in s["depth"]:
+        rt = r["runtime"].split("(", 1)[-1].rstrip(")") if "(" in r["runtime"] else r["runtime"]
+        pick = " (`--backend auto`'s pick)" if r["backend"] == "auto" else ""
+        out.append(f"| {r['model']} | {rt}{pick} | {r['threads']} | {r['ms']:.1f} |")
+    out += ["", "| VO setting (on SPEED depth) | ms/frame | tracked | ATE Sim(3) m |", "|---|---|---|---|"]
+    out += [f"| {r['setting']} | {r['ms']:.1f} | {r['tracked']}/{s['frames']} | {r['ate_sim3']:.4f} |" for r in s["vo"]]
+    out += ["", "| TSDF voxel | ms per fused frame |", "|---|---|"]
+    out += [f"| {r['voxel_m'] * 100:.0f} cm | {r['ms']:.1f} |" for r in s["fusion"]]
+    out += ["", f"The whole loop (`SlamRunner`, depth + VO + TSDF), wall frames/s over the sequence; goal ≥ "
+            f"{s['goal_fps']:.0f} frames/s on 2 threads:", "",
+            "| depth model (runtime) | VO + map setting | schedule | depth / VO / fusion ms (median) | frames/s | "
+            "goal | ATE Sim(3) m |", "|---|---|---|---|---|---|---|"]
+    for r in s["loop"]:
+        ms = r["ms_per_frame"]
+        sched = "pipelined: depth 1 thread ∥ VO + TSDF 1 thread" if r["pipelined"] else "sequential, depth on 2 threads"
+        out.append(f"| {r['model']} ({r['runtime'].split(' (')[-1].rstrip(')')}) | {r['setting']} | {sched} | "
+                   f"{_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / {_f(ms.get('fusion'), 1)} | "
+                   f"{r['wall_fps']:.1f} | {'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} |")
+    return out
+
+
 def tables() -> None:
     recover()
     runs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*__*.json"))]
@@ -167,7 +176,9 @@ def tables() -> None:
         e = r.get("errors", {})
         m = r.get("map", {})
         ms = r.get("ms_per_frame", {})
-        src = "sensor / GT" if r["source"] == "sensor" else "SPEED (shipped, ORT)"
+        src = SOURCES.get(r["source"], (None, r["source"]))[1]
+        if r["name"] == "7scenes_400" and r["source"] == "speed_real":
+            src += " — trained on frames 0–299 of this sequence"
         lines.append(
             f"| {r['name']} | {src} | {r['frames']} | {r['tracked']} | {r['keyframes']} | "
             f"{_f(e.get('ate_se3', {}).get('rmse'))} | {_f(e.get('ate_sim3', {}).get('rmse'))} | "
@@ -182,16 +193,7 @@ def tables() -> None:
               f"inflated several-fold and only comparable within a row)."] if runs else []
     sp = RESULTS / "speed.json"
     if sp.is_file():
-        s = json.loads(sp.read_text())
-        lines += ["", f"Speed at {s['size']}, {s['frames']} frames of synth_indoor_s0, depth threads 2, "
-                  f"load {[round(x, 1) for x in s['machine']['load_avg']]} at the start:", "",
-                  "| setting | depth | depth ms | VO ms | fusion ms | total ms (median) | frames/s (median) | "
-                  "wall frames/s | ATE SE(3) m | ATE Sim(3) m |", "|" + "---|" * 10]
-        for r in s["rows"]:
-            ms = r["ms"]
-            lines.append(f"| {r['setting']} | {r['source']} | {_f(ms.get('depth'), 1)} | {_f(ms.get('vo'), 1)} | "
-                         f"{_f(ms.get('fusion'), 1)} | {_f(r['total_ms'], 1)} | {_f(r['fps'], 1)} | "
-                         f"{_f(r['wall_fps'], 1)} | {_f(r['ate'])} | {_f(r['ate_sim3'])} |")
+        lines += [""] + speed_lines(json.loads(sp.read_text()))
     text = DOC.read_text(encoding="utf-8")
     start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
     i, j = text.index(start) + len(start), text.index(end)
@@ -204,9 +206,7 @@ if __name__ == "__main__":
     cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
     if cmd == "run":
         run(sys.argv[2:])
-    elif cmd == "speed":
-        speed()
     elif cmd == "tables":
         tables()
     else:
-        raise SystemExit(f"unknown command {cmd!r}: run | speed | tables")
+        raise SystemExit(f"unknown command {cmd!r}: run | tables")

@@ -151,3 +151,26 @@ def test_vo_reports_a_translation_jump(frames):
     assert vo._jump(near) is None
     assert "median depth" in vo._jump(far)
     assert "implausible jump" in vo._jump(frames[0].pose @ rodrigues_to_matrix(np.array([0, 1.0, 0]), np.zeros(3)))
+
+
+def test_model_source_gets_the_cameras_focal(frames):
+    import torch
+
+    from rtdepth.slam.sources import ModelDepth, load_depth_source
+
+    class Canonical:  # depth = fx / 100 m everywhere: what a canonical-camera model does with the focal
+        def predict(self, x, fx=None):
+            return torch.full((1, 1, *x.shape[-2:]), -1.0 if fx is None else fx / 100.0)
+
+    class Plain:  # a router-like predict without fx
+        def predict(self, x):
+            return torch.full((1, 1, *x.shape[-2:]), 2.0)
+
+    f = frames[0]
+    runner = SlamRunner(f.K, f.rgb.shape[:2], Canonical(), SlamConfig(map="none", eval_every=0))
+    assert np.allclose(runner.source(f.rgb, f), f.K[0, 0] / 100.0)
+    plain = ModelDepth(Plain(), "plain")
+    plain.bind_camera(f.K)
+    assert np.allclose(plain(f.rgb, f), 2.0)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        load_depth_source("src/rtdepth/assets/models/speed_synth_indoor", backend="tensorflow")

@@ -33,6 +33,9 @@ def slam(
     fuse_every: int = typer.Option(1, "--fuse-every", help="Fuse every N-th frame into the map."),
     eval_every: int = typer.Option(10, "--eval-every", help="Hold out every N-th frame for map views (0: none)."),
     runtime: str = typer.Option("auto", "--runtime", help="Model runtime: auto (ONNX Runtime) | torch | onnx."),
+    backend: Optional[str] = typer.Option(None, "--backend", help="Depth runtime through rtdepth.deploy: auto (the "
+                                          "fastest within 1 % of the model) | onnxruntime | openvino | torch; "
+                                          "overrides --runtime."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads for the depth model's runtime."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with fps."),
 ) -> None:
@@ -56,7 +59,7 @@ def slam(
                          eval_every=eval_every, restore=restore)
         metrics = run_slam(input, depth, out_dir, cfg, size=hw, stride=stride, max_frames=max_frames,
                            sequence=sequence, intrinsics=intrinsics, runtime=runtime, threads=threads,
-                           progress=progress)
+                           progress=progress, backend=backend)
     except (ValueError, FileNotFoundError, ImportError, RuntimeError, TypeError) as err:
         fail(err)
     err = metrics.get("errors", {})
@@ -74,6 +77,10 @@ def slam(
     out.print(line, soft_wrap=True, highlight=False, markup=False)
     for b in metrics.get("bad_frames", []):
         warn(f"bad frame {b['index']} ({b['name']}): {b['reason']}")
+    for b in metrics.get("fusion_skipped", []):
+        warn(f"frame {b['index']}: {b['reason']}")
+    if metrics.get("depth_runtime"):
+        info(metrics["depth_runtime"])
     info(f"wrote {out_dir}/report.md, trajectory.txt, metrics.json")
     if metrics["tracked"] == 0:
         raise typer.Exit(EXIT_SOME_FAILED)

@@ -316,15 +316,16 @@ def run_slam(input: str | os.PathLike | FrameSequence, depth: Any = "sensor", ou
              config: SlamConfig | None = None, *, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              runtime: str = "auto", threads: int | None = None, progress: bool = False,
-             on_frame: Any = None) -> dict[str, Any]:
+             on_frame: Any = None, backend: str | None = None) -> dict[str, Any]:
     """Run SLAM over a whole sequence (a path for :func:`open_sequence`, or a ``FrameSequence``) with depth
     from ``depth`` (``"sensor"``, a model path, ``"route:PATH"`` or an object with ``predict``); write ``out``
-    (when given) and return the metrics. ``on_frame(result, log)`` is called after each frame."""
+    (when given) and return the metrics. ``on_frame(result, log)`` is called after each frame. ``backend``:
+    a deploy backend or ``"auto"`` for a model path (see :func:`~rtdepth.slam.sources.load_depth_source`)."""
     seq = input if isinstance(input, FrameSequence) else open_sequence(
         input, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride, max_frames=max_frames)
     config = config or SlamConfig()
     source = load_depth_source(depth, runtime=runtime, threads=threads,
-                               cache_dir=(Path(out) / "cache") if out is not None else None)
+                               cache_dir=(Path(out) / "cache") if out is not None else None, backend=backend)
     if source.needs_sensor and not seq.has_depth:
         raise ValueError(f"{seq.name}: the input has no depth (a video); pass a model with --depth")
     if config.vo.max_depth > seq.depth_range[1] * 1.5:
@@ -347,6 +348,8 @@ def run_slam(input: str | os.PathLike | FrameSequence, depth: Any = "sensor", ou
         metrics = runner.summary()
     else:
         metrics = runner.finish(out, input_name=str(seq.name))
+    if getattr(source, "chosen", None):
+        metrics["depth_runtime"] = source.chosen
     metrics["wall_seconds"] = round(wall, 2)
     metrics["wall_fps"] = round(len(seq) / max(wall, 1e-9), 2)
     if out is not None:

@@ -19,6 +19,9 @@ Per frame ``track(rgb, depth, t)``:
 6. **Dense fallback**: when PnP fails (repetitive or weak texture), the dense refinement alone, started from
    the constant-velocity prediction, tracks the frame if it converges within ``dense_max_change`` of the
    prediction (the frame becomes a keyframe).
+   On a degenerate view (one plane: the dense information matrix has near-zero eigenvalues) the frame is
+   reported lost, its pose taken from the dense solution only along the constrained directions
+   (:mod:`rtdepth.slam.degeneracy`).
 7. **Loss**: otherwise too few matches/inliers is a tracking loss (pose predicted, ``ok=False``); the keyframe is kept
    for ``max_lost`` frames (so that a few corrupt frames do not poison it), then the next frame with
    features and depth becomes a new keyframe at the predicted pose ("reinitialised").
@@ -74,6 +77,10 @@ class VOConfig:
     #: prediction is an implausible jump (scale-free: at video rate the camera does not cross half the
     #: scene in one frame); 0 disables the check
     max_step_depth_fraction: float = 0.5
+    #: dense-only tracking (no PnP) on a view whose point-to-plane information has eigenvalues below this
+    #: fraction of the largest (a texture-less wall) is reported as lost — the pose follows the dense
+    #: solution only along the constrained directions (:mod:`rtdepth.slam.degeneracy`); 0 disables
+    degenerate_ratio: float = 5e-3
 
     def __post_init__(self) -> None:
         if self.refine not in REFINERS:
@@ -87,6 +94,8 @@ class VOConfig:
                 raise ValueError(f"VOConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.min_inliers < 4:
             raise ValueError(f"VOConfig.min_inliers must be >= 4 (PnP), got {self.min_inliers}")
+        if not 0 <= self.degenerate_ratio < 1:
+            raise ValueError(f"VOConfig.degenerate_ratio must lie in [0, 1), got {self.degenerate_ratio}")
         if not self.max_step_depth_fraction >= 0:
             raise ValueError(f"VOConfig.max_step_depth_fraction must be >= 0, got {self.max_step_depth_fraction}")
         if not 0 < self.refine_scale <= 1:
@@ -328,11 +337,24 @@ class VisualOdometry:
         dt, dr = motion_size(inverse(pred) @ pose)
         if dt > c.dense_max_change[0] or dr > c.dense_max_change[1] or self._jump(pose) is not None:
             return None
+        reason, ok, method = None, True, "dense"
+        if c.degenerate_ratio > 0:
+            from .degeneracy import degenerate_directions, plane_information, remap
+
+            H, s, _ = plane_information(clean_depth(depth, c.min_depth, c.max_depth), self.K)
+            _, constrained, ratio = degenerate_directions(H, c.degenerate_ratio)
+            if constrained.shape[1] < 6:
+                # a texture-less plane: ICP slides along it; report the loss, keep the prediction there
+                pose = remap(pred, pose, constrained, s) if s > 0 else pred.copy()
+                reason = (f"degenerate geometry ({6 - constrained.shape[1]} of 6 directions unconstrained, "
+                          f"eigenvalue ratio {ratio:.1e} < {c.degenerate_ratio:g}: a texture-less plane?); "
+                          "pose predicted along them")
+                ok, method = False, "dense-remapped"
         self._update_velocity(pose)
         self._lost_run = 0
         # the keyframe's features no longer match: this frame becomes the keyframe
         self._new_keyframe(index, pose, gray, depth, uv, desc)
-        return TrackResult(pose, True, True, n_matches, n_inliers, None, refined=True, method="dense")
+        return TrackResult(pose, ok, True, n_matches, n_inliers, reason, refined=True, method=method)
 
     def _jump(self, pose: np.ndarray) -> str | None:
         """Why ``pose`` is an implausible jump from the constant-velocity prediction (``None``: plausible)."""
