@@ -2,6 +2,7 @@
 TSDF fusion, and the whole depth + VO + TSDF loop against the issue's goal of >= 30 frames/s on 2 threads.
 
     nice -n 10 python benchmarks/slam_speed.py            # prints the figures, writes results/slam/speed.json
+    nice -n 10 python benchmarks/slam_speed.py spin       # the sequential loop, depth threads spinning or not
     python benchmarks/slam_tables.py tables               # puts them into docs/SLAM.md
 
 All on the rendered indoor sequence synth_indoor_s0 (256x192, exact poses), in one process:
@@ -51,13 +52,14 @@ def med(values: list[float]) -> float:
 
 
 def depth_stage(frames: list, K) -> tuple[list[dict], dict]:
-    from rtdepth.slam.sources import load_depth_source
+    from rtdepth.slam.sources import _export_once, load_depth_source
 
     runtimes = {}
     for label, path in DEPTH_MODELS.items():
+        onnx = _export_once(path, REPO / "data" / "slam_bench" / "cache")  # once, verified against PyTorch
         for backend in ("onnxruntime", "openvino"):
             for threads in (1, 2):
-                runtimes[(label, backend, threads)] = load_depth_source(str(path), backend=backend, threads=threads)
+                runtimes[(label, backend, threads)] = load_depth_source(str(onnx), backend=backend, threads=threads)
         src = load_depth_source(str(path), backend="auto", threads=2)
         runtimes[(label, "auto", 2)] = src
         print(f"{label}: auto → {src.chosen}", flush=True)
@@ -65,16 +67,18 @@ def depth_stage(frames: list, K) -> tuple[list[dict], dict]:
         src.bind_camera(K)
         src(frames[0].rgb, frames[0])  # warm-up
     times: dict = {k: [] for k in runtimes}
+    cpu: dict = {k: [] for k in runtimes}
     for f in frames:
         for k, src in runtimes.items():
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             src(f.rgb, f)
             times[k].append((time.perf_counter() - t) * 1e3)
+            cpu[k].append((time.process_time() - c) * 1e3)
     rows = [{"model": k[0], "backend": k[1], "threads": k[2], "runtime": runtimes[k].name,
-             "chosen": runtimes[k].chosen, "ms": med(v)} for k, v in times.items()]
+             "chosen": runtimes[k].chosen, "ms": med(v), "cpu_ms": med(cpu[k])} for k, v in times.items()]
     for r in rows:
-        print(f"depth  {r['model']:9s} {r['backend']:11s} {r['threads']} thr  {r['ms']:7.1f} ms  ({r['runtime']})",
-              flush=True)
+        print(f"depth  {r['model']:9s} {r['backend']:11s} {r['threads']} thr  {r['ms']:7.1f} ms wall "
+              f"{r['cpu_ms']:7.1f} ms CPU ({r['runtime']})", flush=True)
     return rows, runtimes
 
 
@@ -89,19 +93,22 @@ def vo_settings():
     }
 
 
-def vo_stage(frames: list, depths: list, ref) -> list[dict]:
+def vo_stage(frames: list, depths: list, ref, K) -> list[dict]:
     from rtdepth.slam import VisualOdometry, ate
 
     rows = []
     for label, cfg in vo_settings().items():
-        vo = VisualOdometry(frames[0].K, cfg, initial_pose=frames[0].pose)
-        ms = []
+        vo = VisualOdometry(K, cfg, initial_pose=frames[0].pose)
+        ms, cpu = [], []
         for f, d in zip(frames, depths):
+            c = time.process_time()
             ms.append(vo.track(f.rgb, d, f.timestamp).ms)
+            cpu.append((time.process_time() - c) * 1e3)
         e = ate(vo.trajectory, ref, "sim3")
-        rows.append({"setting": label, "ms": med(ms[1:]), "tracked": sum(r.ok for r in vo.results),
-                     "ate_sim3": round(e["rmse"], 4)})
-        print(f"vo     {label:45s} {rows[-1]['ms']:7.1f} ms  ATE Sim(3) {rows[-1]['ate_sim3']} m", flush=True)
+        rows.append({"setting": label, "ms": med(ms[1:]), "cpu_ms": med(cpu[1:]),
+                     "tracked": sum(r.ok for r in vo.results), "ate_sim3": round(e["rmse"], 4)})
+        print(f"vo     {label:45s} {rows[-1]['ms']:7.1f} ms wall {rows[-1]['cpu_ms']:7.1f} ms CPU  "
+              f"ATE Sim(3) {rows[-1]['ate_sim3']} m", flush=True)
     return rows
 
 
@@ -111,13 +118,15 @@ def fusion_stage(frames: list, depths: list, K, size) -> list[dict]:
     rows = []
     for voxel in (0.02, 0.04):
         m = TSDFMap(K, size[1], size[0], voxel_size=voxel, depth_trunc=4.0)
-        ms = []
+        ms, cpu = [], []
         for f, d in zip(frames, depths):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             m.integrate(f.rgb, d, f.pose)
             ms.append((time.perf_counter() - t) * 1e3)
-        rows.append({"voxel_m": voxel, "ms": med(ms[1:])})
-        print(f"fusion voxel {voxel:.2f} m {rows[-1]['ms']:7.1f} ms per fused frame", flush=True)
+            cpu.append((time.process_time() - c) * 1e3)
+        rows.append({"voxel_m": voxel, "ms": med(ms[1:]), "cpu_ms": med(cpu[1:])})
+        print(f"fusion voxel {voxel:.2f} m {rows[-1]['ms']:7.1f} ms wall {rows[-1]['cpu_ms']:7.1f} ms CPU per fused "
+              "frame", flush=True)
     return rows
 
 
@@ -141,7 +150,7 @@ def loop(frames: list, seq, source, vo_cfg, voxel: float, fuse_every: int, pipel
     cfg = SlamConfig(vo=vo_cfg, voxel_size=voxel, depth_trunc=4.0, fuse_every=fuse_every, eval_every=0)
     ahead = Ahead()
     runner = SlamRunner(seq.K, seq.size, ahead if pipelined else source, cfg, depth_range=seq.depth_range)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if pipelined:
         with ThreadPoolExecutor(1) as pool:
             fut = pool.submit(source, frames[0].rgb, frames[0])
@@ -154,9 +163,11 @@ def loop(frames: list, seq, source, vo_cfg, voxel: float, fuse_every: int, pipel
         for f in frames:
             runner.step(f)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     s = runner.summary()
     e = ate(runner.trajectory, runner.reference, "sim3")["rmse"]
-    return {"wall_fps": round(len(frames) / wall, 2), "ms_per_frame": s["ms_per_frame"],
+    return {"wall_fps": round(len(frames) / wall, 2), "cpu_ms_per_frame": round(cpu / len(frames) * 1e3, 1),
+            "ms_per_frame": s["ms_per_frame"],
             "tracked": s["tracked"], "ate_sim3": round(e, 4)}
 
 
@@ -181,7 +192,7 @@ def main() -> None:
     depth_rows, runtimes = depth_stage(frames, seq.K)
     speed = runtimes[("SPEED", "auto", 2)]
     depths = [speed(f.rgb, f) for f in frames]
-    vo_rows = vo_stage(frames, depths, ref)
+    vo_rows = vo_stage(frames, depths, ref, seq.K)
     fusion_rows = fusion_stage(frames, depths, seq.K, seq.size)
     settings = vo_settings()
     fast = settings["fast (ICP half size, 500 ORB, one-way)"]
@@ -204,7 +215,8 @@ def main() -> None:
                           "pipelined": pipelined, "goal_met": r["wall_fps"] >= GOAL_FPS})
                 loops.append(r)
                 print(f"loop   {model:9s} {label:36s} {'pipelined' if pipelined else 'sequential':10s} "
-                      f"{r['wall_fps']:6.2f} frames/s {'✅' if r['goal_met'] else '❌'} (goal {GOAL_FPS:.0f})  "
+                      f"{r['wall_fps']:6.2f} frames/s {'✅' if r['goal_met'] else '❌'} (goal {GOAL_FPS:.0f}), "
+                      f"{r['cpu_ms_per_frame']} ms CPU/frame  "
                       f"{r['ms_per_frame']}  ATE Sim(3) {r['ate_sim3']} m", flush=True)
     out = {"size": "256x192", "frames": FRAMES, "sequence": "synth_indoor_s0", "goal_fps": GOAL_FPS,
            "depth": depth_rows, "vo": vo_rows, "fusion": fusion_rows, "loop": loops,
@@ -214,6 +226,51 @@ def main() -> None:
     print(f"wrote {RESULTS / 'speed.json'}")
 
 
+def spin() -> None:
+    """The sequential loop (fast VO, 4 cm TSDF every 2nd frame) with the depth runtime's threads spinning or
+    not: ONNX Runtime 2 threads with its default spin-wait, 2 threads without, 1 thread; OpenVINO 2 threads."""
+    import cv2
+    import torch
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from slam_tables import synth_input
+
+    from rtdepth.deploy import load_runtime
+    from rtdepth.slam.sequence import open_sequence
+    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.utils import write_json_atomic
+
+    torch.set_num_threads(2)
+    cv2.setNumThreads(2)
+    start = machine()
+    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
+    frames = list(seq)
+    fast = vo_settings()["fast (ICP half size, 500 ORB, one-way)"]
+    rows = []
+    for model, path in DEPTH_MODELS.items():
+        onnx = _export_once(path, REPO / "data" / "slam_bench" / "cache")
+        variants = {
+            "onnxruntime, 2 threads, spin-wait on (ORT default)": load_runtime(onnx, threads=2),
+            "onnxruntime, 2 threads, spin-wait off": load_runtime(onnx, threads=2, session_config=NO_SPIN),
+            "onnxruntime, 1 thread": load_runtime(onnx, threads=1),
+            "openvino, 2 threads": load_runtime(onnx, threads=2, backend="openvino"),
+        }
+        for label, rt in variants.items():
+            src = ModelDepth(rt, f"{model} ({label})")
+            r = loop(frames, seq, src, fast, 0.04, 2, pipelined=False)
+            r.update({"model": model, "runtime": label, "goal_met": r["wall_fps"] >= GOAL_FPS})
+            rows.append(r)
+            print(f"seq    {model:9s} {label:52s} {r['wall_fps']:6.2f} frames/s, {r['cpu_ms_per_frame']} ms CPU/frame "
+                  f"{r['ms_per_frame']}", flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(RESULTS / "speed_spin.json", {"rows": rows, "frames": FRAMES, "setting":
+                      "fast VO, 4 cm TSDF every 2nd frame, sequential", "machine_start": start,
+                      "machine_end": machine(), "command": "nice -n 10 python benchmarks/slam_speed.py spin"})
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(REPO / "src"))
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "spin":
+        spin()
+    else:
+        main()

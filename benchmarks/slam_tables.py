@@ -142,25 +142,27 @@ def speed_lines(s: dict) -> list[str]:
     out = [f"Speed at {s['size']} on {s['sequence']} ({s['frames']} frames), `{s['command']}`: "
            f"{ms0['cpu']}, {ms0['cores_visible']} cores visible, shared — 1-min load average {ms0['load_avg'][0]} "
            f"at the start, {ms1['load_avg'][0]} at the end. Medians; the stages ran side by side in one process.", "",
-           "| depth model | runtime | threads | ms/frame |", "|---|---|---|---|"]
+           "| depth model | runtime | threads | wall ms/frame | CPU ms/frame |", "|---|---|---|---|---|"]
     for r in s["depth"]:
         rt = r["runtime"].split("(", 1)[-1].rstrip(")") if "(" in r["runtime"] else r["runtime"]
         pick = " (`--backend auto`'s pick)" if r["backend"] == "auto" else ""
-        out.append(f"| {r['model']} | {rt}{pick} | {r['threads']} | {r['ms']:.1f} |")
-    out += ["", "| VO setting (on SPEED depth) | ms/frame | tracked | ATE Sim(3) m |", "|---|---|---|---|"]
-    out += [f"| {r['setting']} | {r['ms']:.1f} | {r['tracked']}/{s['frames']} | {r['ate_sim3']:.4f} |" for r in s["vo"]]
-    out += ["", "| TSDF voxel | ms per fused frame |", "|---|---|"]
-    out += [f"| {r['voxel_m'] * 100:.0f} cm | {r['ms']:.1f} |" for r in s["fusion"]]
+        out.append(f"| {r['model']} | {rt}{pick} | {r['threads']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} |")
+    out += ["", "| VO setting (on SPEED depth) | wall ms/frame | CPU ms/frame | tracked | ATE Sim(3) m |",
+            "|---|---|---|---|---|"]
+    out += [f"| {r['setting']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | {r['tracked']}/{s['frames']} | "
+            f"{r['ate_sim3']:.4f} |" for r in s["vo"]]
+    out += ["", "| TSDF voxel | wall ms per fused frame | CPU ms |", "|---|---|---|"]
+    out += [f"| {r['voxel_m'] * 100:.0f} cm | {r['ms']:.1f} | {r['cpu_ms']:.1f} |" for r in s["fusion"]]
     out += ["", f"The whole loop (`SlamRunner`, depth + VO + TSDF), wall frames/s over the sequence; goal ≥ "
             f"{s['goal_fps']:.0f} frames/s on 2 threads:", "",
-            "| depth model (runtime) | VO + map setting | schedule | depth / VO / fusion ms (median) | frames/s | "
-            "goal | ATE Sim(3) m |", "|---|---|---|---|---|---|---|"]
+            "| depth model (runtime) | VO + map setting | schedule | depth / VO / fusion wall ms (median) | "
+            "CPU ms/frame (all threads) | frames/s (wall) | goal | ATE Sim(3) m |", "|---|---|---|---|---|---|---|---|"]
     for r in s["loop"]:
         ms = r["ms_per_frame"]
         sched = "pipelined: depth 1 thread ∥ VO + TSDF 1 thread" if r["pipelined"] else "sequential, depth on 2 threads"
         out.append(f"| {r['model']} ({r['runtime'].split(' (')[-1].rstrip(')')}) | {r['setting']} | {sched} | "
-                   f"{_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / {_f(ms.get('fusion'), 1)} | "
-                   f"{r['wall_fps']:.1f} | {'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} |")
+                   f"{'(worker)' if r['pipelined'] else _f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                   f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | {'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} |")
     return out
 
 
@@ -194,6 +196,18 @@ def tables() -> None:
     sp = RESULTS / "speed.json"
     if sp.is_file():
         lines += [""] + speed_lines(json.loads(sp.read_text()))
+    sp = RESULTS / "speed_spin.json"
+    if sp.is_file():
+        s = json.loads(sp.read_text())
+        lines += ["", f"The sequential loop ({s['setting']}) by depth runtime, `{s['command']}` (load "
+                  f"{s['machine_start']['load_avg'][0]} → {s['machine_end']['load_avg'][0]}):", "",
+                  "| depth model | runtime | depth / VO / fusion wall ms (median) | CPU ms/frame | frames/s | goal |",
+                  "|---|---|---|---|---|---|"]
+        for r in s["rows"]:
+            ms = r["ms_per_frame"]
+            lines.append(f"| {r['model']} | {r['runtime']} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                         f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
+                         f"{'✅' if r['goal_met'] else '❌'} |")
     text = DOC.read_text(encoding="utf-8")
     start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
     i, j = text.index(start) + len(start), text.index(end)

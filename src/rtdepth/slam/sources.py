@@ -81,6 +81,10 @@ class ModelDepth(DepthSource):
 
 
 BACKENDS = ("auto", "torch", "onnxruntime", "openvino")
+#: ONNX Runtime's intra-op threads spin-wait after each run by default; in the SLAM loop the odometry runs
+#: right after the depth model on the same cores, and the spinning threads take them from it
+#: (benchmarks/slam_speed.py measures both)
+NO_SPIN = {"session.intra_op.allow_spinning": "0"}
 
 
 def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None = None,
@@ -120,7 +124,11 @@ def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None =
         raise FileNotFoundError(f"{path}: --depth is neither 'sensor' nor a model folder / ONNX file / artifact")
     if path.is_dir() and (path / "config.json").is_file() and runtime in ("auto", "onnx"):
         onnx_path = _export_once(path, cache_dir)
-        return ModelDepth(load_runtime(onnx_path, threads=threads), f"{path.name} (onnxruntime)")
+        return ModelDepth(load_runtime(onnx_path, threads=threads, session_config=NO_SPIN),
+                          f"{path.name} (onnxruntime)")
+    if path.suffix == ".onnx":
+        rt = load_runtime(path, threads=threads, session_config=NO_SPIN)
+        return ModelDepth(rt, f"{path.name} ({rt.backend})")
     rt = load_runtime(path, threads=threads)
     return ModelDepth(rt, f"{path.name} ({rt.backend})")
 
