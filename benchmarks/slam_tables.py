@@ -37,6 +37,7 @@ REAL = {
 MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 # source key -> (depth spec, label in the table)
 SOURCES = {"sensor": ("sensor", "sensor / GT"),
+           "sensor_v1": ("sensor", "sensor / GT, first version (no degeneracy check; kept for comparison)"),
            "speed": (str(SPEED), "SPEED synth-indoor (shipped, ORT)"),
            "speed_outdoor": (str(MODELS / "speed_synth_outdoor"), "SPEED-0.5 synth-outdoor (shipped, ORT)"),
            "speed_real": (str(MODELS / "speed_real_indoor"), "SPEED real-indoor (shipped, ORT)")}
@@ -188,6 +189,7 @@ def tables() -> None:
             f"{_f(e.get('rpe', {}).get('rot_rmse'), 3)} | {_f(m.get('psnr'), 2)} | {_f(m.get('ssim'), 3)} | "
             f"{_f(m.get('depth_l1'))} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / {_f(ms.get('fusion'), 1)} | "
             f"{ANCHORS.get(r['name'], 'none (synthetic)') if r['source'] == 'sensor' else ''} |")
+    # (sensor_v1 sorts after sensor: the comparison rows stand together)
     loads = sorted({tuple(round(x, 1) for x in r["machine"]["load_avg"]) for r in runs})
     lines += ["", f"Machine: {runs[0]['machine']['cpu'] if runs else '?'}, {runs[0]['machine']['cores_visible'] if runs else '?'} "
               f"cores visible, 1 thread; 1/5/15-min load averages at the start of the runs: "
