@@ -11,7 +11,10 @@ frame's own depth), then run three ways through ``SlamRunner`` (map off, odometr
 - ``clean``: the undegraded frames;
 - ``degraded``: the degraded frames;
 - ``restored``: the degraded frames through ``--restore`` (the shipped learned assessor, then
-  ``rtdepth.perception.restore(method="auto")``, which leaves a frame it assesses as clean untouched).
+  ``rtdepth.perception.restore(method="auto")``, which leaves a frame it assesses as clean untouched, and a
+  blurred one too unless the assessor's probability for the blur kind is >= 0.6);
+- ``deconvolved`` (motion blur and defocus only): ``restore(method="classical")``, the deconvolution with the
+  assessed kernel whatever the assessor's confidence.
 
 Depth: the sensor / ground truth (the image degradation then only affects the features and the photometric
 term) and the shipped SPEED model run on the same degraded or restored frames (ONNX Runtime, 1 thread), so
@@ -92,7 +95,7 @@ def one(seq, frames: list, name: str, kind: str | None, mode: str, source: str, 
     t0 = time.perf_counter()
     cfg = SlamConfig(map="none", eval_every=0)
     runner = SlamRunner(seq.K, seq.size, sources[source], cfg, depth_range=seq.depth_range,
-                        restorer=restorer if mode == "restored" else None)
+                        restorer=restorer if mode in ("restored", "deconvolved") else None)
     labels: dict[str, int] = {}
     for f in frames:
         _, log = runner.step(f)
@@ -116,9 +119,11 @@ def one(seq, frames: list, name: str, kind: str | None, mode: str, source: str, 
 
 def run(only: list[str]) -> None:
     from rtdepth.perception import DEGRADATIONS
+    from rtdepth.perception.restoration import DECONVOLVED
     from rtdepth.slam.sources import Restorer, load_depth_source
 
     restorer = Restorer()
+    forced = Restorer(method="classical")  # deconvolve even when the assessor is unsure of the blur kind
     for name, (_, _, model) in SEQUENCES.items():
         if only and name not in only:
             continue
@@ -133,6 +138,9 @@ def run(only: list[str]) -> None:
             for mode in ("degraded", "restored"):
                 for src in SOURCES:
                     one(seq, frames, name, kind, mode, src, sources, restorer)
+            if kind in DECONVOLVED:
+                for src in SOURCES:
+                    one(seq, frames, name, kind, "deconvolved", src, sources, forced)
 
 
 def _f(v, nd=3):
@@ -155,13 +163,13 @@ def tables() -> None:
                   "matches (median), sensor | ATE m, sensor | tracked, SPEED | ATE Sim(3) m, SPEED | "
                   "Sim(3) scale, SPEED |", "|" + "---|" * 9]
         for kind in ("none", *DEGRADATIONS):
-            def cell(field, src, nd=None):
+            def cell(field, src, nd=None, modes=("degraded", "restored")):
                 if kind == "none":
                     r = by.get((name, "none", "clean", src))
                     v = r.get(field) if r else None
                     return _f(v, nd) if nd is not None else ("—" if v is None else str(v))
                 vals = []
-                for mode in ("degraded", "restored"):
+                for mode in modes:
                     r = by.get((name, kind, mode, src))
                     v = r.get(field) if r else None
                     vals.append(_f(v, nd) if nd is not None else ("—" if v is None else str(
@@ -175,6 +183,12 @@ def tables() -> None:
                          f"{cell('keyframes', 'sensor')} | {cell('matches_median', 'sensor')} | "
                          f"{cell('ate_se3', 'sensor', 4)} | {cell('tracked', 'speed')} | "
                          f"{cell('ate_sim3', 'speed', 4)} | {cell('sim3_scale', 'speed', 3)} |")
+            if any((name, kind, "deconvolved", src) in by for src in SOURCES):
+                modes = ("degraded", "deconvolved")
+                lines.append(f"| {kind}, deconvolved (`method=classical`) | as above | {cell('tracked', 'sensor', None, modes)} | "
+                             f"{cell('keyframes', 'sensor', None, modes)} | {cell('matches_median', 'sensor', None, modes)} | "
+                             f"{cell('ate_se3', 'sensor', 4, modes)} | {cell('tracked', 'speed', None, modes)} | "
+                             f"{cell('ate_sim3', 'speed', 4, modes)} | {cell('sim3_scale', 'speed', 3, modes)} |")
         loads = [r["machine"]["load_avg"][0] for r in rows if r["name"] == name]
         lines += ["", f"Runs: {first['machine']['cpu']}, {first['machine']['cores_visible']} cores visible, "
                   f"1 thread; 1-min load average {min(loads)}–{max(loads)} during the runs; depth model for the "

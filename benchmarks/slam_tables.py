@@ -40,11 +40,12 @@ SOURCES = {"sensor": ("sensor", "sensor / GT"),
            "sensor_v1": ("sensor", "sensor / GT, first version (no degeneracy check; kept for comparison)"),
            "speed": (str(SPEED), "SPEED synth-indoor (shipped, ORT)"),
            "speed_outdoor": (str(MODELS / "speed_synth_outdoor"), "SPEED-0.5 synth-outdoor (shipped, ORT)"),
-           "speed_real": (str(MODELS / "speed_real_indoor"), "SPEED real-indoor (shipped, ORT)")}
+           "speed_real": (str(MODELS / "speed_real_indoor"), "SPEED real-indoor (shipped, ORT)"),
+           "speed050_outdoor": (str(MODELS / "speed_050_synth_outdoor"), "SPEED-0.5 synth-outdoor 30 epochs (shipped, ORT)")}
 # which depth sources run on which sequence (each shipped model where its training domain fits, and the
 # synthetic-indoor SPEED zero-shot on the real sequences)
 RUNS = {"synth_indoor_s0": ("sensor", "speed"), "synth_indoor_s1": ("sensor", "speed"),
-        "synth_outdoor_s0": ("sensor", "speed_outdoor"),
+        "synth_outdoor_s0": ("sensor", "speed_outdoor", "speed050_outdoor"),
         "tum_fr1_desk_fixture": ("sensor", "speed", "speed_real"),
         "7scenes_400": ("sensor", "speed_real"),
         "tum_fr3_cabinet_keyframes": ("sensor", "speed_real", "speed")}
