@@ -3,6 +3,8 @@ TSDF fusion, and the whole depth + VO + TSDF loop against the issue's goal of >=
 
     nice -n 10 python benchmarks/slam_speed.py            # prints the figures, writes results/slam/speed.json
     nice -n 10 python benchmarks/slam_speed.py spin       # the sequential loop, depth threads spinning or not
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_speed.py omp   # the loop with torch / Open3D on 1 ...
+    OMP_NUM_THREADS=2 nice -n 10 python benchmarks/slam_speed.py omp   # ... and on 2 OpenMP threads
     python benchmarks/slam_tables.py tables               # puts them into docs/SLAM.md
 
 All on the rendered indoor sequence synth_indoor_s0 (256x192, exact poses), in one process:
@@ -268,9 +270,45 @@ def spin() -> None:
                       "machine_end": machine(), "command": "nice -n 10 python benchmarks/slam_speed.py spin"})
 
 
+def omp() -> None:
+    """The loop (fast VO, 4 cm TSDF every 2nd frame; depth on ONNX Runtime, 1 thread, no spin-wait),
+    sequential and pipelined, with torch and Open3D's OpenMP at ``OMP_NUM_THREADS`` threads — run it with 1
+    and with 2 (``speed_omp1.json``, ``speed_omp2.json``)."""
+    import cv2
+    import torch
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from slam_tables import synth_input
+
+    from rtdepth.deploy import load_runtime
+    from rtdepth.slam.sequence import open_sequence
+    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.utils import write_json_atomic
+
+    n = int(os.environ.get("OMP_NUM_THREADS", "1"))
+    torch.set_num_threads(n)
+    cv2.setNumThreads(n)
+    start = machine()
+    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
+    frames = list(seq)
+    fast = vo_settings()["fast (ICP half size, 500 ORB, one-way)"]
+    rows = []
+    for model, path in DEPTH_MODELS.items():
+        onnx = _export_once(path, REPO / "data" / "slam_bench" / "cache")
+        src = ModelDepth(load_runtime(onnx, threads=1, session_config=NO_SPIN), f"{model} (onnxruntime, 1 thread)")
+        for pipelined in (False, True):
+            r = loop(frames, seq, src, fast, 0.04, 2, pipelined=pipelined)
+            r.update({"model": model, "omp_threads": n, "pipelined": pipelined, "goal_met": r["wall_fps"] >= GOAL_FPS})
+            rows.append(r)
+            print(f"omp {n}  {model:9s} {'pipelined' if pipelined else 'sequential':10s} {r['wall_fps']:6.2f} frames/s, "
+                  f"{r['cpu_ms_per_frame']} ms CPU/frame {r['ms_per_frame']} ATE Sim(3) {r['ate_sim3']}", flush=True)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(RESULTS / f"speed_omp{n}.json", {"rows": rows, "frames": FRAMES, "omp_threads": n,
+                      "machine_start": start, "machine_end": machine(),
+                      "command": f"OMP_NUM_THREADS={n} nice -n 10 python benchmarks/slam_speed.py omp"})
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(REPO / "src"))
-    if len(sys.argv) > 1 and sys.argv[1] == "spin":
-        spin()
-    else:
-        main()
+    cmd = sys.argv[1] if len(sys.argv) > 1 else "all"
+    {"spin": spin, "omp": omp, "all": main}[cmd]()

@@ -5,8 +5,9 @@
     python benchmarks/slam_tables.py tables                                # rewrite the tables in docs/SLAM.md
 
 Runs: synthetic sequences rendered with exact poses (data/slam_bench/, ignored by git), the TUM fr1/desk
-fixture, 7-Scenes (400 frames, processed at 320x240) and TUM fr3/cabinet key frames, each with the sensor /
-ground-truth depth and with the shipped SPEED model (ONNX Runtime). Raw results: benchmarks/results/slam/.
+fixture, 7-Scenes (400 frames, processed at 320x240) and TUM fr3/cabinet key frames (320x240), each with the
+sensor / ground-truth depth and with the shipped SPEED models whose training domain fits (``RUNS``; ONNX
+Runtime, 1 thread). Raw results: benchmarks/results/slam/. The speed tables come from slam_speed.py.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ SOURCES = {"sensor": ("sensor", "sensor / GT"),
 RUNS = {"synth_indoor_s0": ("sensor", "speed"), "synth_indoor_s1": ("sensor", "speed"),
         "synth_outdoor_s0": ("sensor", "speed_outdoor", "speed050_outdoor"),
         "tum_fr1_desk_fixture": ("sensor", "speed", "speed_real"),
-        "7scenes_400": ("sensor", "speed_real"),
+        "7scenes_400": ("sensor", "speed_real", "speed"),
         "tum_fr3_cabinet_keyframes": ("sensor", "speed_real", "speed")}
 
 
@@ -211,6 +212,21 @@ def tables() -> None:
             lines.append(f"| {r['model']} | {r['runtime']} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
                          f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
                          f"{'✅' if r['goal_met'] else '❌'} |")
+    omp = [json.loads((RESULTS / f"speed_omp{n}.json").read_text()) for n in (1, 2)
+           if (RESULTS / f"speed_omp{n}.json").is_file()]
+    if omp:
+        lines += ["", "The loop (fast VO, 4 cm TSDF every 2nd frame, depth on ONNX Runtime 1 thread without spin-wait) "
+                  "with torch / Open3D / OpenCV on 1 or 2 OpenMP threads (`OMP_NUM_THREADS=N python "
+                  "benchmarks/slam_speed.py omp`):", "",
+                  "| OpenMP threads | depth model | schedule | depth / VO / fusion wall ms (median) | CPU ms/frame | "
+                  "frames/s | goal | ATE Sim(3) m | load at start |", "|---|---|---|---|---|---|---|---|---|"]
+        for s_ in omp:
+            for r in s_["rows"]:
+                ms = r["ms_per_frame"]
+                lines.append(f"| {s_['omp_threads']} | {r['model']} | {'pipelined' if r['pipelined'] else 'sequential'} | "
+                             f"{'(worker)' if r['pipelined'] else _f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                             f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
+                             f"{'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} | {s_['machine_start']['load_avg'][0]} |")
     text = DOC.read_text(encoding="utf-8")
     start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
     i, j = text.index(start) + len(start), text.index(end)
