@@ -3,6 +3,7 @@ TSDF fusion, and the whole depth + VO + TSDF loop against the issue's goal of >=
 
     nice -n 10 python benchmarks/slam_speed.py            # prints the figures, writes results/slam/speed.json
     nice -n 10 python benchmarks/slam_speed.py spin       # the sequential loop, depth threads spinning or not
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_speed.py stages  # each stage alone, one thread
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_speed.py omp   # the loop with torch / Open3D on 1 ...
     OMP_NUM_THREADS=2 nice -n 10 python benchmarks/slam_speed.py omp   # ... and on 2 OpenMP threads
     python benchmarks/slam_tables.py tables               # puts them into docs/SLAM.md
@@ -308,7 +309,56 @@ def omp() -> None:
                       "command": f"OMP_NUM_THREADS={n} nice -n 10 python benchmarks/slam_speed.py omp"})
 
 
+def stages() -> None:
+    """Each stage alone, single-threaded (run with ``OMP_NUM_THREADS=1``), wall and CPU ms per frame: depth on
+    ONNX Runtime (1 thread, no spin-wait) and OpenVINO (1 thread) for both models, the three VO settings on
+    SPEED's depth, TSDF at 2 and 4 cm — nothing else runs in the process, so the CPU time is the stage's own."""
+    import cv2
+    import torch
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from slam_tables import synth_input
+
+    from rtdepth.deploy import load_runtime
+    from rtdepth.slam import Trajectory
+    from rtdepth.slam.sequence import open_sequence
+    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.utils import write_json_atomic
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    start = machine()
+    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
+    frames = list(seq)
+    ref = Trajectory([f.timestamp for f in frames], [f.pose for f in frames])
+    depth_rows, speed_depths = [], None
+    for model, path in DEPTH_MODELS.items():
+        onnx = _export_once(path, REPO / "data" / "slam_bench" / "cache")
+        for backend, rt in (("onnxruntime", load_runtime(onnx, threads=1, session_config=NO_SPIN)),
+                            ("openvino", load_runtime(onnx, threads=1, backend="openvino"))):
+            src = ModelDepth(rt, model)
+            src.bind_camera(seq.K)
+            src(frames[0].rgb, frames[0])
+            ms, cpu, out = [], [], []
+            for f in frames:
+                t, c = time.perf_counter(), time.process_time()
+                out.append(src(f.rgb, f))
+                ms.append((time.perf_counter() - t) * 1e3)
+                cpu.append((time.process_time() - c) * 1e3)
+            depth_rows.append({"model": model, "backend": backend, "threads": 1, "ms": med(ms), "cpu_ms": med(cpu)})
+            print(f"depth  {model:9s} {backend:11s} {depth_rows[-1]['ms']:7.1f} ms wall {depth_rows[-1]['cpu_ms']:7.1f} ms CPU",
+                  flush=True)
+            if model == "SPEED" and speed_depths is None:
+                speed_depths = out
+    vo_rows = vo_stage(frames, speed_depths, ref, seq.K)
+    fusion_rows = fusion_stage(frames, speed_depths, seq.K, seq.size)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(RESULTS / "speed_stages.json", {"depth": depth_rows, "vo": vo_rows, "fusion": fusion_rows,
+                      "frames": FRAMES, "machine_start": start, "machine_end": machine(),
+                      "command": "OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_speed.py stages"})
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(REPO / "src"))
     cmd = sys.argv[1] if len(sys.argv) > 1 else "all"
-    {"spin": spin, "omp": omp, "all": main}[cmd]()
+    {"spin": spin, "omp": omp, "stages": stages, "all": main}[cmd]()

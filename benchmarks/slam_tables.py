@@ -212,6 +212,18 @@ def tables() -> None:
             lines.append(f"| {r['model']} | {r['runtime']} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
                          f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
                          f"{'✅' if r['goal_met'] else '❌'} |")
+    st = RESULTS / "speed_stages.json"
+    if st.is_file():
+        s_ = json.loads(st.read_text())
+        lines += ["", f"Each stage alone on one thread, nothing else in the process (`{s_['command']}`, load "
+                  f"{s_['machine_start']['load_avg'][0]} → {s_['machine_end']['load_avg'][0]}): the CPU column is "
+                  "the stage's own work per frame.", "",
+                  "| stage | variant | wall ms/frame | CPU ms/frame | ATE Sim(3) m |", "|---|---|---|---|---|"]
+        lines += [f"| depth | {r['model']} on {r['backend']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | |" for r in s_["depth"]]
+        lines += [f"| VO (SPEED depth) | {r['setting']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | {r['ate_sim3']:.4f} |"
+                  for r in s_["vo"]]
+        lines += [f"| TSDF fusion | {r['voxel_m'] * 100:.0f} cm voxels, per fused frame | {r['ms']:.1f} | "
+                  f"{r['cpu_ms']:.1f} | |" for r in s_["fusion"]]
     omp = [json.loads((RESULTS / f"speed_omp{n}.json").read_text()) for n in (1, 2)
            if (RESULTS / f"speed_omp{n}.json").is_file()]
     if omp:
