@@ -1,12 +1,20 @@
 """Evidence for the perception front-end (docs/PERCEPTION.md): assessment, speed, restoration, depth, Table 2.
 
-    python benchmarks/perception.py [--sections assess,speed,restore,depth,sequence] [--out benchmarks/results]
+    python benchmarks/perception.py [--sections assess,clean,speed,restore,depth,sequence] [--out benchmarks/results]
+                                    [--before-assessor DIR]
 
 Held-out frames only: synthetic test scenes rendered with seeds never used in training
 (``rtdepth synth data/perc/test_indoor --scene indoor --sequences 4 --frames 8 --seed 2300`` and
 ``... test_outdoor --scene outdoor ... --seed 2301``) and real 7-Scenes frames 300-399 (the models were
 trained on frames 0-299 of the same sequence). Writes ``perception.json`` (raw numbers) and
-``perception_tables.md`` (the Markdown tables of docs/PERCEPTION.md) to ``--out``.
+``perception_tables.md`` (the Markdown tables of docs/PERCEPTION.md) to ``--out``; the ``restore`` section
+(over all kinds) also writes ``src/rtdepth/assets/perception_auto.json``, the per-kind method ``auto`` uses
+(``--sections auto`` rewrites it from the JSON alone).
+
+``clean``: what the assessors say about *clean* real frames — 7-Scenes 300-399 (the training room, later
+poses), TUM fr3/cabinet key frames (another camera and scene, strongly compressed JPEGs) and the other real
+frames beside the repo (TUM fr1/desk, NYU-like, ICL-NUIM) — as counts per category (the Table 2 analogue
+on clean sequences). ``--before-assessor DIR`` adds a previously shipped assessor there for a before/after.
 """
 
 from __future__ import annotations
@@ -26,10 +34,19 @@ from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degr
 from rtdepth.perception.degradations import degrade_sample
 from rtdepth.perception.frames import FrameSet, load_7scenes_frames, load_folder_frames
 from rtdepth.perception.report import one_hot
-from rtdepth.perception.restoration import restore
+from rtdepth.perception.restoration import AUTO_FILE, AUTO_METHOD, choose_auto_methods, restore
 from rtdepth.utils import write_json_atomic
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "7scenes_400" / "data"
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+REAL = SHARED / "data" / "real" / "7scenes_400" / "data"
+#: clean real frame sets for the false-alarm count: name -> list of image files
+CLEAN_SETS = {
+    "7-Scenes 300-399": [REAL / f"frame-{i:06d}.color.jpg" for i in range(300, 400)],
+    "TUM fr3/cabinet (58 key frames)": sorted((SHARED / "data/real/tum_fr3_cabinet_keyframes/raw_imgs").glob("*.jpg")),
+    "TUM fr1/desk + NYU-like + ICL-NUIM (19)": sorted((SHARED / "fixtures/real/tum_fr1_desk/rgb").glob("*.png"))
+    + sorted((SHARED / "data/real/nyu_like_5/color").glob("*.png"))
+    + sorted((SHARED / "data/real/icl_nuim_5/color").glob("*.png")),
+}
 DATA = Path("data/perc")
 
 
@@ -127,28 +144,83 @@ def speed(sets: dict[str, FrameSet]) -> dict:
 
 # --- restoration ---------------------------------------------------------------------------------------------
 def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6, kinds=DEGRADATIONS, previous=None) -> dict:
-    """PSNR/SSIM per kind and severity; with ``previous``, only ``kinds`` are recomputed and merged."""
+    """PSNR/SSIM per kind and severity: degraded, classical and learned (oracle report), then ``auto``
+    (assessed by the shipped assessor) with the per-kind method chosen from this kind's classical/learned
+    rows. With ``previous``, only ``kinds`` are recomputed and merged."""
     methods = {"classical": load_restorer("classical"), "learned": load_restorer("learned")}
     out = previous or {}
-    for set_name, fs in sets.items():
-        idx = np.linspace(0, len(fs) - 1, per_set).astype(int)
-        table: dict = out.get(set_name, {}).get("psnr_ssim", {})
-        for k in kinds:
+    tables = {n: out.get(n, {}).get("psnr_ssim", {}) for n in sets}
+    idx = {n: np.linspace(0, len(fs) - 1, per_set).astype(int) for n, fs in sets.items()}
+
+    def score(x, z):
+        return (peak_signal_noise_ratio(x, z, data_range=1.0),
+                structural_similarity(x, z, data_range=1.0, channel_axis=2))
+
+    def cases(set_name, k, s):
+        fs = sets[set_name]
+        for i in idx[set_name]:
+            x = f32(fs.images[i])
+            yield x, degrade(x, k, s, 2000 + int(i), depth=fs.depth[i])
+
+    for k in kinds:
+        for set_name in sets:
             for s in range(1, 6):
-                acc = {m: [] for m in ("degraded", "classical", "learned", "auto")}
-                for i in idx:
-                    x = f32(fs.images[i])
-                    y = degrade(x, k, s, 2000 + int(i), depth=fs.depth[i])
-                    rep = QualityReport(1 - s / 5, one_hot(k), k, s, "oracle")
-                    outs = {"degraded": y, **{m: fn(y, rep) for m, fn in methods.items()},
-                            "auto": restore(y)}  # assessed by the shipped assessor, then restored
-                    for m, z in outs.items():
-                        acc[m].append((peak_signal_noise_ratio(x, z, data_range=1.0),
-                                       structural_similarity(x, z, data_range=1.0, channel_axis=2)))
-                table[f"{k}/{s}"] = {m: [float(np.mean([a[0] for a in v])), float(np.mean([a[1] for a in v]))]
-                                     for m, v in acc.items()}
-            print(set_name, k, {m: round(v[0], 2) for m, v in table[f"{k}/3"].items()}, flush=True)
-        out[set_name] = {"frames": int(len(idx)), "psnr_ssim": table}
+                acc = {m: [] for m in ("degraded", "classical", "learned")}
+                rep = QualityReport(1 - s / 5, one_hot(k), k, s, "oracle")
+                for x, y in cases(set_name, k, s):
+                    acc["degraded"].append(score(x, y))
+                    for m, fn in methods.items():
+                        acc[m].append(score(x, fn(y, rep)))
+                tables[set_name][f"{k}/{s}"] = {m: np.mean(v, 0).tolist() for m, v in acc.items()}
+        chosen = choose_auto_methods({n: {key: v for key, v in t.items() if key.startswith(k + "/")}
+                                      for n, t in tables.items()})["methods"][k]
+        AUTO_METHOD[k] = chosen  # what restore(method="auto") uses from here on, in this process
+        for set_name in sets:
+            for s in range(1, 6):
+                tables[set_name][f"{k}/{s}"]["auto"] = np.mean([score(x, restore(y)) for x, y in
+                                                                cases(set_name, k, s)], 0).tolist()
+            print(set_name, k, chosen, {m: round(v[0], 2) for m, v in tables[set_name][f"{k}/3"].items()}, flush=True)
+    for n in sets:
+        out[n] = {"frames": int(len(idx[n])), "psnr_ssim": tables[n]}
+    return out
+
+
+def write_auto(res: dict) -> dict:
+    """The per-kind ``auto`` choice from the restoration table → ``assets/perception_auto.json``."""
+    choice = choose_auto_methods({n: d["psnr_ssim"] for n, d in res["restore"].items()})
+    if set(choice["methods"]) != set(DEGRADATIONS):
+        raise SystemExit(f"restore table lacks kinds {sorted(set(DEGRADATIONS) - set(choice['methods']))}")
+    doc = {"methods": choice["methods"],
+           "rule": "per kind, the restorer with the higher mean PSNR (oracle report) over severities 1-5 and the "
+                   "held-out sets; ties go to classical",
+           "sets": {n: f"{d['frames']} frames" for n, d in res["restore"].items()},
+           "mean_psnr": choice["mean_psnr"], "mean_ssim": choice["mean_ssim"],
+           "source": "benchmarks/perception.py (restore section) -> benchmarks/results/perception.json",
+           "date": res.get("meta", {}).get("date")}
+    write_json_atomic(AUTO_FILE, doc)
+    print("auto methods:", doc["methods"], flush=True)
+    return doc
+
+
+# --- clean real frames: false alarms (the Table 2 analogue on clean sequences) -------------------------------
+def eval_clean(assessors: dict[str, object]) -> dict:
+    from rtdepth.data.io import read_rgb
+    from rtdepth.perception.frames import resize_frame
+
+    out = {}
+    for set_name, files in CLEAN_SETS.items():
+        files = [f for f in files if Path(f).is_file()]
+        if not files:
+            print(f"clean: {set_name}: no files, skipped", flush=True)
+            continue
+        counts = {n: {k: 0 for k in LABELS} for n in assessors}
+        for f in files:
+            x = f32(resize_frame(read_rgb(f), None)[0])
+            for n, a in assessors.items():
+                counts[n][assess(x, a).primary] += 1
+        out[set_name] = {"frames": len(files), "flagged": counts,
+                         "false_alarm_rate": {n: 1 - c["clean"] / len(files) for n, c in counts.items()}}
+        print("clean", set_name, {n: round(v, 3) for n, v in out[set_name]["false_alarm_rate"].items()}, flush=True)
     return out
 
 
@@ -240,6 +312,26 @@ def tables(res: dict) -> str:
                 lines.append("|---" * (len(LABELS) + 1) + "|")
                 for lab, row in zip(LABELS, v["confusion_sev3plus"]):
                     lines.append(f"| {lab} | " + " | ".join(str(c) for c in row) + " |")
+    if "clean" in res:
+        lines.append("\n### Clean real frames: what each assessor flags (false alarms)\n")
+        names = list(next(iter(res["clean"].values()))["flagged"])
+        lines.append("| frames | assessor | false-alarm rate | " + " | ".join(LABELS) + " |")
+        lines.append("|---" * (len(LABELS) + 3) + "|")
+        for set_name, d in res["clean"].items():
+            for n in names:
+                c = d["flagged"][n]
+                lines.append(f"| {set_name} ({d['frames']}) | {n} | **{d['false_alarm_rate'][n]:.2f}** | "
+                             + " | ".join(str(c[k]) for k in LABELS) + " |")
+    if "auto" in res:
+        lines.append("\n### `auto` restoration: the per-kind choice (mean PSNR dB / SSIM, oracle report, severities 1-5, "
+                     "both held-out sets; `assets/perception_auto.json`)\n")
+        lines.append("| kind | classical | learned | auto uses |")
+        lines.append("|---|---|---|---|")
+        au = res["auto"]
+        for k in DEGRADATIONS:
+            p, q = au["mean_psnr"][k], au["mean_ssim"][k]
+            lines.append(f"| {k} | {p['classical']:.2f} / {q['classical']:.3f} | {p['learned']:.2f} / {q['learned']:.3f} | "
+                         f"{au['methods'][k]} |")
     if "speed" in res:
         lines.append("\n### Speed at 256×192, 1 thread (median ms)\n")
         lines.append(f"Load average during the run: {res['speed'].get('load_average')}\n")
@@ -283,10 +375,12 @@ def tables(res: dict) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sections", default="assess,speed,restore,depth,sequence")
+    ap.add_argument("--sections", default="assess,clean,restore,depth,sequence,speed")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--kinds", default=",".join(DEGRADATIONS),
                     help="restore/depth sections: recompute only these kinds, merging into the existing JSON")
+    ap.add_argument("--before-assessor", type=Path, default=None,
+                    help="clean section: also count a previous assessor model folder ('learned (before)')")
     a = ap.parse_args()
     torch.set_num_threads(1)
     path = a.out / "perception.json"
@@ -294,6 +388,11 @@ def main() -> None:
     res["meta"] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor() or
                    platform.machine(), "cores": __import__("os").cpu_count(), "threads": 1,
                    "command": "python benchmarks/perception.py --sections " + a.sections}
+    full = set(a.sections.split(",")) >= {"assess", "clean", "restore", "depth", "sequence", "speed"}
+    if full and a.kinds == ",".join(DEGRADATIONS):
+        res["commands"] = []  # every table is regenerated: earlier partial runs no longer stand behind any number
+    if a.before_assessor:
+        res["meta"]["command"] += f" --before-assessor {a.before_assessor}"
     res.setdefault("commands", []).append(res["meta"]["command"] + (f" --kinds {a.kinds}" if a.kinds != ",".join(DEGRADATIONS) else ""))
     sets = held_out()
     for sec in a.sections.split(","):
@@ -301,11 +400,19 @@ def main() -> None:
         if sec == "assess":
             res["assess"] = eval_assessors(sets, {"learned": load_assessor("learned"),
                                                   "classical": load_assessor("classical")})
+        elif sec == "clean":
+            assessors = {"learned": load_assessor("learned"), "classical": load_assessor("classical")}
+            if a.before_assessor:
+                assessors["learned (before)"] = load_assessor(a.before_assessor)
+            res["clean"] = eval_clean(assessors)
+        elif sec == "auto":
+            res["auto"] = write_auto(res)
         elif sec == "speed":
             res["speed"] = speed(sets)
         elif sec == "restore":
             kinds = tuple(a.kinds.split(","))
             res["restore"] = eval_restoration(sets, kinds=kinds, previous=res.get("restore") if kinds != DEGRADATIONS else None)
+            res["auto"] = write_auto(res)
         elif sec == "depth":
             kinds = tuple(a.kinds.split(","))
             res["depth"] = eval_depth(kinds=kinds, previous=res.get("depth") if kinds != DEGRADATIONS else None)

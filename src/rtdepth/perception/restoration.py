@@ -1,13 +1,17 @@
 """``restore(image, report)``: pick a restorer by the quality report; a clean frame passes through unchanged.
 
 Methods: ``classical`` (the per-kind restorers of :mod:`classical_restore`), ``learned`` (the shipped
-all-in-one restorer conditioned on the report), ``auto`` (per kind, the method in ``AUTO_METHOD``: the one
-that restored better on the held-out frames of ``benchmarks/perception.py``; blur is deconvolved only
-on a confident report, see ``DECONVOLVED``), ``none``.
+all-in-one restorer conditioned on the report), ``auto`` (per kind, the method in ``AUTO_METHOD``; blur is
+deconvolved only on a confident report, see ``DECONVOLVED``), ``none``.
+
+``AUTO_METHOD`` is data, not a guess: ``assets/perception_auto.json``, written by
+``benchmarks/perception.py`` from its restoration table — per kind, the method with the higher mean PSNR
+(oracle report, severities 1–5, synthetic and real held-out frames), with the numbers it was chosen on.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any, Callable, Union
@@ -15,17 +19,52 @@ from typing import Any, Callable, Union
 import numpy as np
 
 from .classical_restore import CLASSICAL
-from .degradations import check_image
+from .degradations import DEGRADATIONS, check_image
 from .report import QualityReport
 
 Restorer = Callable[[np.ndarray, QualityReport], np.ndarray]
 METHODS = ("auto", "classical", "learned", "none")
 
-#: kind -> the method ``auto`` uses (from docs/PERCEPTION.md's restoration table, mean PSNR over severities)
-AUTO_METHOD: dict[str, str] = {
-    "noise": "classical", "motion_blur": "classical", "defocus": "classical", "low_light": "classical",
-    "haze": "learned", "rain": "classical", "jpeg": "classical",
-}
+#: where the measured per-kind choice of ``auto`` lives (written by ``benchmarks/perception.py``)
+AUTO_FILE = Path(__file__).resolve().parents[1] / "assets" / "perception_auto.json"
+
+
+def load_auto_methods(path: str | os.PathLike = AUTO_FILE) -> dict[str, str]:
+    """``{kind: "classical" | "learned"}`` from a choice file ``{"methods": {...}, ...}``; every kind of
+    ``DEGRADATIONS`` must be there with a known method, else a ``ValueError`` naming the file and field."""
+    path = Path(path)
+    try:
+        methods = json.loads(path.read_text())["methods"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: cannot read the 'methods' of auto restoration ({e})") from None
+    if not isinstance(methods, dict) or set(methods) != set(DEGRADATIONS):
+        raise ValueError(f"{path}: 'methods' must name every kind {list(DEGRADATIONS)}, got "
+                         f"{sorted(methods) if isinstance(methods, dict) else methods!r}")
+    bad = {k: v for k, v in methods.items() if v not in ("classical", "learned")}
+    if bad:
+        raise ValueError(f"{path}: 'methods' values must be 'classical' or 'learned', got {bad}")
+    return dict(methods)
+
+
+def choose_auto_methods(table: dict[str, dict[str, dict[str, list[float]]]]) -> dict[str, Any]:
+    """Per kind, the restorer with the higher mean PSNR in a restoration table
+    ``{set: {"kind/severity": {"classical": [psnr, ssim], "learned": [psnr, ssim], ...}}}`` (ties go to
+    classical: no model file needed), for the kinds the table has; returns ``{"methods": ..., "mean_psnr": ..., "mean_ssim": ...}``."""
+    acc: dict[str, dict[str, list[list[float]]]] = {}
+    for rows in table.values():
+        for key, v in rows.items():
+            kind = key.split("/")[0]
+            for m in ("classical", "learned"):
+                acc.setdefault(kind, {}).setdefault(m, []).append(v[m])
+    mean = {k: {m: np.mean(v, axis=0).tolist() for m, v in d.items()} for k, d in acc.items()}
+    methods = {k: "learned" if mean[k]["learned"][0] > mean[k]["classical"][0] else "classical" for k in mean}
+    return {"methods": methods,
+            "mean_psnr": {k: {m: round(v[0], 3) for m, v in d.items()} for k, d in mean.items()},
+            "mean_ssim": {k: {m: round(v[1], 4) for m, v in d.items()} for k, d in mean.items()}}
+
+
+#: kind -> the method ``auto`` uses (measured, from ``AUTO_FILE``)
+AUTO_METHOD: dict[str, str] = load_auto_methods()
 #: kinds restored by deconvolution: a wrong kernel (motion taken for defocus, an overestimated length or
 #: radius) rings and loses PSNR, so ``auto`` deconvolves only when the report is confident,
 #: ``p(primary) >= DECONVOLVE_CONFIDENCE``, and otherwise leaves the frame as it is (docs/PERCEPTION.md)

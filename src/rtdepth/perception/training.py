@@ -1,12 +1,15 @@
 """Training the assessor and the restorer on degraded synthetic and real frames (resumable, time-bounded).
 
-Each step draws base frames from the pool, a label uniformly over ``LABELS`` (clean + kinds), a severity
-uniformly in 1..5 and a fresh seed, degrades at the working resolution (so the severity table holds), then
-crops. The assessor minimises ``CE(logits, label) + 0.5·SmoothL1(ŝ, s)`` (s = 0 for clean); the restorer
+Each step draws base frames from the pool, a label over ``LABELS`` (clean + kinds; uniform unless
+``--label-weights`` says otherwise), a severity uniformly in 1..5 and a fresh seed, degrades at the working
+resolution (so the severity table holds), then crops. With ``--base-jpeg P:QLO-QHI`` a fraction P of the base
+frames is first JPEG-encoded at a quality drawn from QLO..QHI, whatever the label: camera frames arrive as
+JPEGs, and a frame compressed that mildly is *clean* (the ``jpeg`` class starts at quality 45, severity 1). The assessor minimises ``CE(logits, label) + 0.5·SmoothL1(ŝ, s)`` (s = 0 for clean); the restorer
 minimises ``|f(x̃, c) − x|₁`` with the condition ``c`` = a softened one-hot of the true label and s/5.
 
 ``python -m rtdepth.perception.training assessor|restorer --out RUN --minutes M [--synthetic DIR ...]
-[--real 7SCENES_DIR:FIRST-LAST]``; rerunning the same command resumes from ``RUN/checkpoint.pt``.
+[--real 7SCENES_DIR:FIRST-LAST] [--init MODEL_DIR]``; ``--init`` starts from a trained model folder (fine-tuning
+with a new recipe); rerunning the same command resumes from ``RUN/checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ import torch
 from torch.nn import functional as F
 
 from ..utils import write_json_atomic
-from .degradations import LABELS, degrade
+from .degradations import LABELS, degrade, jpeg
 from .frames import FrameSet, load_7scenes_frames, load_folder_frames
-from .modelio import save_net
+from .modelio import load_net, save_net
 from .nets import COND_DIM, AssessorNet, RestorerNet
 
 
@@ -38,16 +41,49 @@ def build_pool(synthetic: list[str], real: list[str]) -> FrameSet:
     return FrameSet.concat(sets)
 
 
-def draw(pool: FrameSet, rng: np.random.Generator, n: int, crop: int | None, clean_weight: float = 1.0
+def parse_label_weights(spec: str | None) -> np.ndarray:
+    """``"clean=2,defocus=1.5"`` → sampling weights over ``LABELS`` (unnamed labels weigh 1), normalised."""
+    w = np.ones(len(LABELS))
+    for part in filter(None, (spec or "").split(",")):
+        name, _, val = part.partition("=")
+        if name not in LABELS or not val:
+            raise ValueError(f"--label-weights: {part!r} is not LABEL=WEIGHT with LABEL in {list(LABELS)}")
+        w[LABELS.index(name)] = float(val)
+    if (w < 0).any() or w.sum() <= 0:
+        raise ValueError(f"--label-weights: weights must be >= 0 with a positive sum, got {spec!r}")
+    return w / w.sum()
+
+
+def parse_base_jpeg(spec: str | None) -> tuple[float, int, int]:
+    """``"0.5:70-95"`` → (probability 0.5, quality 70..95); None → no base compression."""
+    if not spec:
+        return 0.0, 95, 95
+    try:
+        p, q = spec.split(":")
+        lo, hi = (int(v) for v in q.split("-"))
+        prob = float(p)
+    except ValueError:
+        raise ValueError(f"--base-jpeg must look like P:QLO-QHI (e.g. 0.5:70-95), got {spec!r}") from None
+    if not (0 <= prob <= 1 and 1 <= lo <= hi <= 100):
+        raise ValueError(f"--base-jpeg: need 0 <= P <= 1 and 1 <= QLO <= QHI <= 100, got {spec!r}")
+    return prob, lo, hi
+
+
+def draw(pool: FrameSet, rng: np.random.Generator, n: int, crop: int | None,
+         weights: np.ndarray | None = None, base_jpeg: tuple[float, int, int] = (0.0, 95, 95)
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``n`` degraded crops: (degraded ``[n,3,h,w]``, clean ``[n,3,h,w]``, label index, severity)."""
-    weights = np.ones(len(LABELS))
-    weights[0] = clean_weight
-    weights /= weights.sum()
+    """``n`` degraded crops: (degraded ``[n,3,h,w]``, clean ``[n,3,h,w]``, label index, severity).
+
+    ``weights``: label sampling probabilities (uniform if None); ``base_jpeg`` = (p, qlo, qhi): with
+    probability p the base frame is JPEG-compressed at quality ~ U{qlo..qhi} before the degradation (and is
+    then also the restoration target)."""
+    weights = np.full(len(LABELS), 1.0 / len(LABELS)) if weights is None else weights
     xs, ys, labels, sevs = [], [], [], []
     for _ in range(n):
         i = int(rng.integers(len(pool)))
         clean = pool.images[i].astype(np.float32) / 255.0
+        if base_jpeg[0] > 0 and rng.random() < base_jpeg[0]:
+            clean = jpeg(clean, int(rng.integers(base_jpeg[1], base_jpeg[2] + 1)))
         label = int(rng.choice(len(LABELS), p=weights))
         sev = 0 if label == 0 else int(rng.integers(1, 6))
         x = clean if label == 0 else degrade(clean, LABELS[label], sev, int(rng.integers(2**31)), depth=pool.depth[i])
@@ -77,6 +113,42 @@ def soft_condition(labels: np.ndarray, sevs: np.ndarray, rng: np.random.Generato
     return cond
 
 
+class SampleBuffer:
+    """A replay buffer of whole degraded frames, refreshed ``fresh`` frames per step and cropped per use.
+
+    Degrading a frame costs more CPU than a training step spends on it (Poisson noise, haze), so each
+    degraded frame is kept for a while and reused under different random crops and flips: with a buffer of
+    ``size`` and ``fresh`` new frames per step, a frame lives ``size/fresh`` steps and is drawn about
+    ``batch/fresh`` times. ``fresh = batch`` and ``size = batch`` is plain on-the-fly sampling. Frames are
+    stored as float16 (degraded) and uint8-exact float16 (clean)."""
+
+    def __init__(self, pool: FrameSet, rng: np.random.Generator, size: int, weights: np.ndarray | None,
+                 base_jpeg: tuple[float, int, int]) -> None:
+        self.pool, self.rng, self.weights, self.base_jpeg = pool, rng, weights, base_jpeg
+        x, y, self.labels, self.sevs = draw(pool, rng, size, None, weights, base_jpeg)
+        self.x, self.y = x.astype(np.float16), y.astype(np.float16)
+
+    def refresh(self, fresh: int) -> None:
+        idx = self.rng.choice(len(self.x), size=min(fresh, len(self.x)), replace=False)
+        x, y, labels, sevs = draw(self.pool, self.rng, len(idx), None, self.weights, self.base_jpeg)
+        self.x[idx], self.y[idx], self.labels[idx], self.sevs[idx] = x, y, labels, sevs
+
+    def sample(self, n: int, crop: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        idx = self.rng.integers(len(self.x), size=n)
+        x, y = self.x[idx].astype(np.float32), self.y[idx].astype(np.float32)
+        if self.rng.random() < 0.5:  # flips are drawn at storage time too; a second one per batch
+            x, y = x[..., ::-1], y[..., ::-1]
+        if crop is not None:
+            h, w = x.shape[2:]
+            xs, ys = [], []
+            for j in range(n):
+                r0, c0 = int(self.rng.integers(h - crop + 1)), int(self.rng.integers(w - crop + 1))
+                xs.append(x[j, :, r0:r0 + crop, c0:c0 + crop])
+                ys.append(y[j, :, r0:r0 + crop, c0:c0 + crop])
+            x, y = np.stack(xs), np.stack(ys)
+        return np.ascontiguousarray(x), np.ascontiguousarray(y), self.labels[idx].copy(), self.sevs[idx].copy()
+
+
 def _schedule(step: int, total: int, lr: float) -> float:
     warm = max(1, total // 50)
     if step < warm:
@@ -85,12 +157,22 @@ def _schedule(step: int, total: int, lr: float) -> float:
 
 
 def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop: int, minutes: float,
-          lr: float = 2e-3, seed: int = 0, full_frame_fraction: float = 0.2, log_every: int = 25) -> dict[str, Any]:
+          lr: float = 2e-3, seed: int = 0, full_frame_fraction: float = 0.2, log_every: int = 25,
+          weights: np.ndarray | None = None, base_jpeg: tuple[float, int, int] = (0.0, 95, 95),
+          init: Path | None = None, buffer: int = 0, reuse: float = 1.0) -> dict[str, Any]:
     """Train ``kind`` ('assessor' or 'restorer') for ``steps`` (stopping at ``minutes`` of wall time;
-    rerun to resume). The last ``full_frame_fraction`` of the assessor's steps see whole frames."""
+    rerun to resume). The last ``full_frame_fraction`` of the assessor's steps see whole frames. ``init``:
+    a model folder to start from (ignored when resuming from a checkpoint). ``buffer > 0`` trains from a
+    :class:`SampleBuffer` of that many whole frames, each step refreshing ``batch / reuse`` of them (the
+    buffer is refilled on resume)."""
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
-    net = AssessorNet() if kind == "assessor" else RestorerNet()
+    if init is not None:
+        net, cfg = load_net(init)
+        if cfg.get("arch") != kind:
+            raise ValueError(f"--init {init}: a {cfg.get('arch')} model, but training a {kind}")
+    else:
+        net = AssessorNet() if kind == "assessor" else RestorerNet()
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     ckpt_path = out / "checkpoint.pt"
     state = {"step": 0, "wall_s": 0.0, "log": []}
@@ -103,13 +185,18 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
     t0 = time.time()
     wall0 = state["wall_s"]
     net.train()
+    buf = SampleBuffer(pool, rng, buffer, weights, base_jpeg) if buffer > 0 else None
     while state["step"] < steps and (time.time() - t0) / 60 < minutes:
         step = state["step"]
         for g in opt.param_groups:
             g["lr"] = _schedule(step, steps, lr)
         full = kind == "assessor" and step >= steps * (1 - full_frame_fraction)
         b = batch // 2 if full else batch
-        x, y, labels, sevs = draw(pool, rng, b, None if full else crop)
+        if buf is not None:
+            buf.refresh(max(1, int(round(b / reuse))))
+            x, y, labels, sevs = buf.sample(b, None if full else crop)
+        else:
+            x, y, labels, sevs = draw(pool, rng, b, None if full else crop, weights, base_jpeg)
         xt = torch.from_numpy(x)
         if kind == "assessor":
             logits, sev_hat = net(xt)
@@ -152,15 +239,25 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--minutes", type=float, default=10.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--label-weights", default=None, help="label sampling weights, e.g. clean=2,defocus=1.5")
+    p.add_argument("--base-jpeg", default=None, help="P:QLO-QHI, e.g. 0.5:70-95: compress base frames mildly")
+    p.add_argument("--full-frames", type=float, default=0.2, help="fraction of the last assessor steps on whole frames")
+    p.add_argument("--init", type=Path, default=None, help="a trained model folder to start from")
+    p.add_argument("--buffer", type=int, default=0, help="replay buffer of whole degraded frames (0: none)")
+    p.add_argument("--reuse", type=float, default=1.0, help="with --buffer: uses per degraded frame")
     a = p.parse_args(argv)
+    weights, base_jpeg = parse_label_weights(a.label_weights), parse_base_jpeg(a.base_jpeg)
     pool = build_pool(a.synthetic, a.real)
     print(f"pool: {len(pool)} frames from {pool.source}", flush=True)
     res = train(a.kind, pool, a.out, steps=a.steps, batch=a.batch, crop=a.crop, minutes=a.minutes, lr=a.lr,
-                seed=a.seed)
+                seed=a.seed, full_frame_fraction=a.full_frames, weights=weights, base_jpeg=base_jpeg, init=a.init,
+                buffer=a.buffer, reuse=a.reuse)
     if res["done"]:
         info = {"arch": a.kind, "command": "python -m rtdepth.perception.training " + " ".join(argv or []),
                 "data": {"synthetic": a.synthetic, "real": a.real, "frames": len(pool),
                          "labels": list(LABELS), "severities": [1, 2, 3, 4, 5]},
+                "label_weights": dict(zip(LABELS, np.round(weights, 4).tolist())), "base_jpeg": a.base_jpeg,
+                "full_frames": a.full_frames, "buffer": a.buffer, "reuse": a.reuse, "init": str(a.init) if a.init else None,
                 "steps": a.steps, "batch": a.batch, "crop": a.crop, "lr": a.lr, "seed": a.seed,
                 "train_time_s": round(res["wall_s"], 1),
                 "machine": "2-core x86_64 shared with other jobs, 1 torch thread, nice 10",
