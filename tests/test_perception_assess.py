@@ -75,7 +75,7 @@ def _accuracy(items, assessor) -> float:
 
 def test_learned_assessor_accuracy_regression_guard(fixed_set):
     acc = _accuracy(fixed_set, load_assessor("learned"))
-    assert acc >= 0.85, acc
+    assert acc >= 0.9, acc
 
 
 def test_classical_assessor_accuracy_regression_guard(fixed_set):
@@ -101,3 +101,18 @@ def test_assess_accepts_uint8_any_size_and_names_bad_input():
         assess(np.zeros((10, 10), np.uint8))
     with pytest.raises(ValueError, match="unknown assessor 'oracle'"):
         assess(img, "oracle")
+
+
+def test_learned_assessor_keeps_clean_real_frames_clean():
+    """Clean 7-Scenes colour frames (libjpeg quality ~80, the held-out range 300-399) must stay clean: a
+    false alarm sends a good frame through a restorer (a regression guard; skipped without the data)."""
+    from pathlib import Path
+
+    from rtdepth.perception.frames import load_7scenes_frames
+
+    root = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "7scenes_400" / "data"
+    if not (root / "frame-000300.color.jpg").is_file():
+        pytest.skip(f"7-Scenes frames not found at {root} (they live beside the repository in shared/)")
+    fs = load_7scenes_frames(root, range(300, 400, 10))
+    verdicts = [assess(img, "learned").primary for img in fs.images]
+    assert verdicts.count("clean") >= 9, verdicts

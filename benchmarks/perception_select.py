@@ -1,0 +1,90 @@
+"""Choose between candidate assessors on a *validation* split (never the test frames of perception.py).
+
+    python benchmarks/perception_select.py DIR... [--out benchmarks/results/perception_select.json]
+    python benchmarks/perception_select.py --restorer DIR... [--out benchmarks/results/perception_select_restorer.json]
+
+Validation: synthetic scenes rendered with seeds used nowhere else
+(``rtdepth synth data/perc/val_indoor --scene indoor --sequences 2 --frames 8 --size 256x192 --seed 3300``,
+``... val_outdoor --scene outdoor ... --seed 3301``), each frame clean and degraded by every kind at
+severities 1-5; and the clean TUM fr3/cabinet key frames (another camera than any training frame) for the
+false-alarm rate. The test sets of ``benchmarks/perception.py`` (synthetic seeds 2300/2301, 7-Scenes
+300-399, TUM fr1/desk + NYU-like + ICL-NUIM) are not touched. Rule: the higher mean of the synthetic
+accuracy at severity >= 3 (+ clean) and the clean rate on TUM fr3/cabinet. ``--restorer``: learned
+restorers, by the mean PSNR (oracle report) over every kind at severities 2 and 4 on 8 synthetic
+validation frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from rtdepth.data.io import read_rgb
+from rtdepth.perception import DEGRADATIONS, assess, degrade, load_assessor
+from rtdepth.perception.frames import FrameSet, load_folder_frames, resize_frame
+from rtdepth.utils import write_json_atomic
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+TUM = SHARED / "data/real/tum_fr3_cabinet_keyframes/raw_imgs"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("candidates", nargs="+", type=Path)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/perception_select.json"))
+    ap.add_argument("--restorer", action="store_true", help="candidates are learned restorer folders")
+    a = ap.parse_args()
+    val = FrameSet.concat([load_folder_frames("data/perc/val_indoor"), load_folder_frames("data/perc/val_outdoor")])
+    if a.restorer:
+        return select_restorer(val, a.candidates, a.out)
+    tum = [resize_frame(read_rgb(f), None)[0].astype(np.float32) / 255 for f in sorted(TUM.glob("*.jpg"))]
+    res = {"validation": {"synthetic": f"{len(val)} frames, seeds 3300/3301", "tum_clean": f"{len(tum)} frames"},
+           "candidates": {}}
+    for c in a.candidates:
+        asr = load_assessor(c)
+        hits = []
+        for i in range(len(val)):
+            x = val.images[i].astype(np.float32) / 255
+            hits.append(assess(x, asr).primary == "clean")
+            hits += [assess(degrade(x, k, s, 5000 + i, depth=val.depth[i]), asr).primary == k
+                     for k in DEGRADATIONS for s in (3, 4, 5)]
+        syn = float(np.mean(hits))
+        clean = float(np.mean([assess(x, asr).primary == "clean" for x in tum]))
+        res["candidates"][str(c)] = {"synthetic_acc_sev3plus": syn, "tum_clean_rate": clean, "score": (syn + clean) / 2}
+        print(c, res["candidates"][str(c)], flush=True)
+    res["chosen"] = max(res["candidates"], key=lambda k: res["candidates"][k]["score"])
+    write_json_atomic(a.out, res)
+    print("chosen:", res["chosen"])
+
+
+def select_restorer(val: FrameSet, candidates: list[Path], out: Path) -> None:
+    from skimage.metrics import peak_signal_noise_ratio as psnr
+
+    from rtdepth.perception import QualityReport, load_restorer
+    from rtdepth.perception.report import one_hot
+
+    idx = np.linspace(0, len(val) - 1, 8).astype(int)
+    res = {"validation": f"{len(idx)} synthetic frames (seeds 3300/3301), severities 2 and 4", "candidates": {}}
+    for c in candidates:
+        r = load_restorer(c)
+        per_kind = {}
+        for k in DEGRADATIONS:
+            vals = []
+            for s in (2, 4):
+                rep = QualityReport(1 - s / 5, one_hot(k), k, s, "oracle")
+                for i in idx:
+                    x = val.images[i].astype(np.float32) / 255
+                    vals.append(psnr(x, r(degrade(x, k, s, 6000 + int(i), depth=val.depth[i]), rep), data_range=1.0))
+            per_kind[k] = float(np.mean(vals))
+        res["candidates"][str(c)] = {"psnr_by_kind": per_kind, "score": float(np.mean(list(per_kind.values())))}
+        print(c, {k: round(v, 2) for k, v in per_kind.items()}, flush=True)
+    res["chosen"] = max(res["candidates"], key=lambda k: res["candidates"][k]["score"])
+    write_json_atomic(out, res)
+    print("chosen:", res["chosen"])
+
+
+if __name__ == "__main__":
+    main()
