@@ -42,8 +42,8 @@ REAL = SHARED / "data" / "real" / "7scenes_400" / "data"
 #: clean real frame sets for the false-alarm count: name -> list of image files
 CLEAN_SETS = {
     "7-Scenes 300-399": [REAL / f"frame-{i:06d}.color.jpg" for i in range(300, 400)],
-    "TUM fr3/cabinet (58 key frames)": sorted((SHARED / "data/real/tum_fr3_cabinet_keyframes/raw_imgs").glob("*.jpg")),
-    "TUM fr1/desk + NYU-like + ICL-NUIM (19)": sorted((SHARED / "fixtures/real/tum_fr1_desk/rgb").glob("*.png"))
+    "TUM fr3/cabinet key frames (validation set of perception_select.py)": sorted((SHARED / "data/real/tum_fr3_cabinet_keyframes/raw_imgs").glob("*.jpg")),
+    "TUM fr1/desk + NYU-like + ICL-NUIM": sorted((SHARED / "fixtures/real/tum_fr1_desk/rgb").glob("*.png"))
     + sorted((SHARED / "data/real/nyu_like_5/color").glob("*.png"))
     + sorted((SHARED / "data/real/icl_nuim_5/color").glob("*.png")),
 }
