@@ -119,17 +119,19 @@ def timeit(fn, n: int = 50, warm: int = 5) -> dict[str, float]:
         fn()
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-    return {"wall_ms": 1e3 * statistics.median(wall), "cpu_ms": 1e3 * statistics.median(cpu)}
+    return {"wall_ms": 1e3 * statistics.median(wall), "cpu_ms": 1e3 * statistics.median(cpu),
+            "cpu_ms_min": 1e3 * min(cpu)}
 
 
-def speed(sets: dict[str, FrameSet]) -> dict:
+def speed(sets: dict[str, FrameSet], before: Path | None = None) -> dict:
     torch.set_num_threads(1)
     x = f32(sets["synthetic"].images[0])
     res = {"size": "256x192", "threads": 1, "load_average": list(__import__("os").getloadavg())}
     for name, a in [("learned/onnxruntime", load_assessor("learned")),
                     ("learned/torch", load_assessor("learned", backend="torch")),
-                    ("classical", load_assessor("classical"))]:
-        res[f"assess {name}"] = timeit(lambda: a(x))
+                    ("classical", load_assessor("classical"))] + (
+                        [("learned/onnxruntime (before)", load_assessor(before))] if before else []):
+        res[f"assess {name}"] = timeit(lambda: a(x), n=200 if "onnx" in name else 50)
     rep = {k: QualityReport(0.4, one_hot(k), k, 3, "oracle") for k in DEGRADATIONS}
     ys = {k: degrade(x, k, 3, 0, depth=sets["synthetic"].depth[0]) for k in DEGRADATIONS}
     lo, lt = load_restorer("learned"), load_restorer("learned", backend="torch")
@@ -335,11 +337,11 @@ def tables(res: dict) -> str:
     if "speed" in res:
         lines.append("\n### Speed at 256×192, 1 thread (median ms)\n")
         lines.append(f"Load average during the run: {res['speed'].get('load_average')}\n")
-        lines.append("| path | CPU ms (median) | wall ms (median) |")
-        lines.append("|---|---|---|")
+        lines.append("| path | CPU ms (median) | CPU ms (min) | wall ms (median) |")
+        lines.append("|---|---|---|---|")
         for k, v in res["speed"].items():
             if isinstance(v, dict):
-                lines.append(f"| {k} | {v['cpu_ms']:.2f} | {v['wall_ms']:.2f} |")
+                lines.append(f"| {k} | {v['cpu_ms']:.2f} | {v.get('cpu_ms_min', float('nan')):.2f} | {v['wall_ms']:.2f} |")
     if "restore" in res:
         for set_name, d in res["restore"].items():
             lines.append(f"\n### Restoration, {set_name} ({d['frames']} frames): PSNR dB / SSIM\n")
@@ -408,7 +410,7 @@ def main() -> None:
         elif sec == "auto":
             res["auto"] = write_auto(res)
         elif sec == "speed":
-            res["speed"] = speed(sets)
+            res["speed"] = speed(sets, a.before_assessor)
         elif sec == "restore":
             kinds = tuple(a.kinds.split(","))
             res["restore"] = eval_restoration(sets, kinds=kinds, previous=res.get("restore") if kinds != DEGRADATIONS else None)

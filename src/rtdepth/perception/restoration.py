@@ -11,6 +11,7 @@ deconvolved only on a confident report, see ``DECONVOLVED``), ``none``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -70,6 +71,10 @@ AUTO_METHOD: dict[str, str] = load_auto_methods()
 #: ``p(primary) >= DECONVOLVE_CONFIDENCE``, and otherwise leaves the frame as it is (docs/PERCEPTION.md)
 DECONVOLVED = ("motion_blur", "defocus")
 DECONVOLVE_CONFIDENCE = 0.6
+#: ``auto`` deconvolves with the kernel of ``severity − DECONVOLVE_SEVERITY_BACKOFF`` (at least 1): a kernel
+#: larger than the blur rings and falls below the degraded frame, a smaller one still sharpens part-way,
+#: and the regressed severity of real frames runs high (their own optics already blur; docs/PERCEPTION.md)
+DECONVOLVE_SEVERITY_BACKOFF = 1
 _CACHE: dict[tuple[Any, ...], Restorer] = {}
 
 
@@ -117,6 +122,8 @@ def restore(image: np.ndarray, report: QualityReport | None = None, method: str 
     if (method == "auto" and restorer is None and report.primary in DECONVOLVED
             and report.probs.get(report.primary, 0.0) < DECONVOLVE_CONFIDENCE):
         return image.copy()
+    if method == "auto" and restorer is None and report.primary in DECONVOLVED:
+        report = dataclasses.replace(report, severity=max(1, report.severity - DECONVOLVE_SEVERITY_BACKOFF))
     if restorer is None:
         chosen = AUTO_METHOD.get(report.primary, "classical") if method == "auto" else method
         restorer = load_restorer(chosen)
