@@ -283,9 +283,12 @@ def _sections(result: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
     secs.append(("Step 2 — augmentation recipe × loss (Eq. 4, cf. Table 3)", lead2, t2))
     if t2 is not None:
         secs.append(("", "", "recipe_loss.png"))
+    backends = sorted({str(r["backend"]) for r in s["3"].get("trials", []) if r.get("backend")})
+    where = (f"every latency measured on {backends[0]}, the target runtime" if len(backends) == 1 else
+             "the runtime each latency was measured on (a PyTorch target runs INT8 and structured pruning on ONNX "
+             "Runtime: compare those rows across backends with care)")
     lead3 = (s["3"]["selection"]["message"] + " — size: bytes on disk of the artifact; for magnitude-pruned schemes "
-             "the sparse weight file (bit mask + non-zeros), as the paper's Table 5 counts pruning; backend: where "
-             "the latency was measured (INT8 and structured pruning run on ONNX Runtime).")
+             f"the sparse weight file (bit mask + non-zeros), as the paper's Table 5 counts pruning; backend: {where}.")
     secs.append(("Step 3 — compression (Eq. 5, cf. Table 5)", lead3, _step3_table(result)))
     secs.append(("", "", "compression.png"))
     return secs
