@@ -361,6 +361,18 @@ def render(results: list[dict[str, Any]]) -> str:
                 continue
             h, w = info["input_size"]
             L.append(f"| {name} | {w}x{h} | {lat['threads']} | " + " | ".join(_cell(lat, p) for p in PATHS) + " |")
+    L += ["", "### Process CPU ms per call (median)", "",
+          "The same calls' CPU time (all threads of the worker). At 1 thread it is what the call costs an idle core, "
+          "whatever else the machine ran: read it, not the wall time above, when the runs were shared. At 2 "
+          "threads it adds both threads' work and any spinning of idle pool threads.", "",
+          "| model | thr | " + " | ".join(LABELS[p] for p in PATHS) + " |", "|---|---|" + "---|" * len(PATHS)]
+    for name, m in models.items():
+        for lat in m["latency"]:
+            if "error" in lat:
+                continue
+            cells = [f"{lat['paths'][p]['cpu_p50_ms']:.1f}" if "cpu_p50_ms" in lat["paths"].get(p, {}) else "—"
+                     for p in PATHS]
+            L.append(f"| {name} | {lat['threads']} | " + " | ".join(cells) + " |")
     L += ["", "### Accuracy of each path: relative L1 error against fp32 PyTorch on rendered frames", "",
           "mean |d − d_fp32| / mean d_fp32 (robust to random-weight models that predict depths near zero).", "",
           "| model | " + " | ".join(LABELS[p] for p in PATHS) + " |", "|---|" + "---|" * len(PATHS)]
