@@ -14,9 +14,11 @@ from rtdepth.engine.optim import build_optimizer, build_scheduler
 from rtdepth.engine.config import OptimConfig, SchedConfig
 
 _ALL_CONFIGS = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml"))
-#: training-run configs; ``route_*.yaml`` are router-training configs (``rtdepth route train``), checked below
-CONFIGS = [p for p in _ALL_CONFIGS if not p.name.startswith("route_")]
+#: training-run configs; ``route_*.yaml`` are router-training configs (``rtdepth route train``) and ``rms_*.yaml``
+#: search configs (``rtdepth rms``), checked below
+CONFIGS = [p for p in _ALL_CONFIGS if not p.name.startswith(("route_", "rms_"))]
 ROUTE_CONFIGS = [p for p in _ALL_CONFIGS if p.name.startswith("route_")]
+RMS_CONFIGS = [p for p in _ALL_CONFIGS if p.name.startswith("rms_")]
 
 
 def test_defaults_are_speeds_recipe():
@@ -124,6 +126,14 @@ def test_shipped_route_configs_validate(path):
 
     cfg = load_route_config(path)
     assert len(cfg.experts) >= 2
+
+
+@pytest.mark.parametrize("path", RMS_CONFIGS, ids=lambda p: p.name)
+def test_shipped_rms_configs_validate(path):
+    from rtdepth.rms import load_search_config
+
+    cfg = load_search_config(path)
+    assert cfg.candidates and cfg.schemes
 
 
 def test_paper_recipes_in_configs():
