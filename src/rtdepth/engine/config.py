@@ -30,7 +30,7 @@ from ..config import (ConfigError, Section, apply_overrides, config_to_dict, par
                       validate)
 from ..utils import parse_size
 
-__all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "ModelConfig", "OptimConfig", "RunConfig",
+__all__ = ["ConfigError", "DataConfig", "EvalConfig", "LossConfig", "MixConfig", "ModelConfig", "OptimConfig", "RunConfig",
            "SchedConfig", "SizeText", "SyntheticConfig", "TrainConfig", "apply_overrides", "config_to_dict",
            "load_config", "parse_override", "read_yaml", "save_config", "validate_config"]
 
@@ -82,6 +82,22 @@ class SyntheticConfig(Section):
     world: Literal["basic", "rich"] = "basic"  # rich: varied fields of view and camera effects
 
 
+class MixConfig(Section):
+    """One more training source mixed into ``data``'s training split (``data.mix``).
+
+    ``load_dataset(kind, root, split, **options)``, rendered from ``synthetic`` when ``root`` does not exist,
+    augmented with ``data.augment`` and fitted to ``data.size`` like the main split; ``repeat`` lists it that
+    many times in each epoch (oversampling a small source). Validation stays on ``data.val_split`` only.
+    """
+
+    kind: str = "folder"
+    root: str
+    split: str | None = "train"
+    options: dict[str, Any] = Field(default_factory=dict)
+    synthetic: SyntheticConfig | None = None
+    repeat: int = Field(1, ge=1)
+
+
 class DataConfig(Section):
     """Which dataset, which splits, how samples are brought to the training size, and augmentation.
 
@@ -91,6 +107,7 @@ class DataConfig(Section):
     ``augment`` is a recipe such as ``ori+flip+mask+cutflip`` (``rtdepth.data.augment``), ``augment_options``
     the technique parameters (``rotate_degrees``, ``brightness_range``, …), ``options`` the reader's options.
     Validation images are resized to the model's input by :func:`rtdepth.engine.evaluate`, as at test time.
+    ``mix`` lists more training sources (:class:`MixConfig`), e.g. synthetic frames beside real ones.
     """
 
     kind: str = "folder"
@@ -105,6 +122,7 @@ class DataConfig(Section):
     augment_options: dict[str, Any] = Field(default_factory=dict)
     options: dict[str, Any] = Field(default_factory=dict)
     synthetic: SyntheticConfig | None = None
+    mix: list[MixConfig] = Field(default_factory=list)
 
 
 class LossConfig(Section):

@@ -17,13 +17,13 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.utils.data import Dataset
+from torch.utils.data import ConcatDataset, Dataset
 
 from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
-from .config import DataConfig
+from .config import DataConfig, MixConfig, SyntheticConfig
 
-__all__ = ["FitDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_split", "prepare_data",
+__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_split", "prepare_data",
            "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
@@ -121,18 +121,24 @@ def valid_mask(depth: torch.Tensor, meta: Sequence[dict[str, Any]]) -> torch.Ten
 
 
 # --- building datasets from a config -----------------------------------------------------------------
-def prepare_data(cfg: DataConfig, progress: bool = False) -> None:
-    """Render the synthetic dataset into ``cfg.root`` when it does not exist and ``cfg.synthetic`` is set."""
-    root = Path(cfg.root)
-    if root.exists():
-        return
-    if cfg.synthetic is None:
-        raise FileNotFoundError(f"data.root: {root} does not exist (and no data.synthetic block to render it)")
+def _render(root: Path, syn: SyntheticConfig, progress: bool) -> None:
     from ..data.synthetic import render_dataset
 
-    syn = cfg.synthetic
     render_dataset(root, scene=syn.scene, sequences=syn.sequences, frames=syn.frames, size=parse_size(syn.size),
                    seed=syn.seed, split=syn.split, progress=progress, world=syn.world)
+
+
+def prepare_data(cfg: DataConfig, progress: bool = False) -> None:
+    """Render each synthetic dataset (``cfg.root`` and every ``cfg.mix`` root) that does not exist yet."""
+    sources: list[tuple[str, str, SyntheticConfig | None]] = [("data", cfg.root, cfg.synthetic)]
+    sources += [(f"data.mix[{i}]", m.root, m.synthetic) for i, m in enumerate(cfg.mix)]
+    for key, root_text, syn in sources:
+        root = Path(root_text)
+        if root.exists():
+            continue
+        if syn is None:
+            raise FileNotFoundError(f"{key}.root: {root} does not exist (and no {key}.synthetic block to render it)")
+        _render(root, syn, progress)
 
 
 def open_split(cfg: DataConfig, split: str | None) -> Dataset:
@@ -145,11 +151,16 @@ def open_split(cfg: DataConfig, split: str | None) -> Dataset:
         raise ValueError(f"data.options {cfg.options} do not fit the {cfg.kind!r} reader: {err}") from err
 
 
-def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
-    """The training split, augmented (``cfg.augment``) and fitted to ``size = (H, W)``."""
-    ds: Dataset = open_split(cfg, cfg.train_split)
-    if len(ds) == 0:  # type: ignore[arg-type]
-        raise ValueError(f"data: split {cfg.train_split!r} of {cfg.root} is empty")
+class MixedDataset(ConcatDataset):
+    """Concatenated training sources that forward ``set_epoch`` to each (their augmentation and crops)."""
+
+    def set_epoch(self, epoch: int) -> None:
+        for ds in self.datasets:
+            if hasattr(ds, "set_epoch"):
+                ds.set_epoch(epoch)
+
+
+def _augment_and_fit(ds: Dataset, cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
     if cfg.augment:
         from ..data.augment import AugmentedDataset
 
@@ -159,3 +170,35 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
         except (TypeError, ValueError) as err:
             raise ValueError(f"data.augment / data.augment_options: {err}") from err
     return FitDataset(ds, size, mode=cfg.fit, seed=seed)
+
+
+def open_mix(mix: MixConfig, key: str) -> Dataset:
+    """``load_dataset(mix.kind, mix.root, mix.split, **mix.options)`` with an error naming ``key``."""
+    from ..data import load_dataset
+
+    try:
+        ds = load_dataset(mix.kind, mix.root, split=mix.split, **mix.options)
+    except TypeError as err:
+        raise ValueError(f"{key}.options {mix.options} do not fit the {mix.kind!r} reader: {err}") from err
+    if len(ds) == 0:  # type: ignore[arg-type]
+        raise ValueError(f"{key}: split {mix.split!r} of {mix.root} is empty")
+    return ds
+
+
+def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
+    """The training split (and every ``cfg.mix`` source), augmented (``cfg.augment``), fitted to ``size = (H, W)``.
+
+    Each source keeps its own samples' intrinsics and depth range (``meta``), so the canonical-camera
+    transform and the valid mask apply per sample; a source with ``repeat = r`` appears r times per epoch.
+    """
+    ds: Dataset = open_split(cfg, cfg.train_split)
+    if len(ds) == 0:  # type: ignore[arg-type]
+        raise ValueError(f"data: split {cfg.train_split!r} of {cfg.root} is empty")
+    main = _augment_and_fit(ds, cfg, size, seed)
+    if not cfg.mix:
+        return main
+    parts: list[Dataset] = [main]
+    for i, mix in enumerate(cfg.mix):
+        part = _augment_and_fit(open_mix(mix, f"data.mix[{i}]"), cfg, size, seed + 1 + i)
+        parts += [part] * mix.repeat
+    return MixedDataset(parts)
