@@ -45,23 +45,29 @@ def main() -> None:
     ap.add_argument("--wall-s", type=float, required=True)
     ap.add_argument("--median", type=float, default=None, help="training-set median depth (default: computed)")
     ap.add_argument("--set", action="append", default=[], help="key=JSON value added to training.json")
+    ap.add_argument("--machine", default="2-core x86_64 shared with other jobs, 1 torch thread, nice 10",
+                    help="the machine the run trained on, as recorded in training.json")
     args = ap.parse_args()
     cfg = yaml.safe_load((args.run / "config.yaml").read_text())
     rows = val_rows(args.run)
     best = min(rows, key=lambda r: r["abs_rel"])
     median = args.median
     if median is None:
+        from torch.utils.data import ConcatDataset
+
         from rtdepth.engine.config import validate_config
-        from rtdepth.engine.data import open_split
+        from rtdepth.engine.data import open_mix, open_split
         from rtdepth.engine.finetune import median_depth
 
         rc = validate_config(cfg)
-        median = median_depth(open_split(rc.data, rc.data.train_split))
+        sources = [open_split(rc.data, rc.data.train_split)]  # with data.mix: the median over every source
+        sources += [open_mix(m, f"data.mix[{i}]") for i, m in enumerate(rc.data.mix) for _ in range(m.repeat)]
+        median = median_depth(ConcatDataset(sources))
     info = {
         "model": cfg["model"]["name"], "command": args.command, "config": {k: cfg[k] for k in ("model", "data", "train")},
         "epochs_planned": cfg["train"]["epochs"], "epochs_done": max(r["epoch"] for r in rows),
         "train_wall_s": args.wall_s, "train_median_depth": round(float(median), 4),
-        "machine": "2-core x86_64 (AVX-512, AMX) shared with 7 other jobs (load ~19), 1 torch thread, nice 10",
+        "machine": args.machine,
         "val_per_epoch": rows, "val": best, "best_epoch": best["epoch"],
     }
     for item in args.set:

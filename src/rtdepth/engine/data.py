@@ -23,8 +23,8 @@ from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
 from .config import DataConfig, MixConfig, SyntheticConfig
 
-__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_split", "prepare_data",
-           "resize_sample", "valid_mask"]
+__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_mix",
+           "open_split", "prepare_data", "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
 
