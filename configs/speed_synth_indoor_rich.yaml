@@ -19,6 +19,6 @@ data:
 loss: {name: speed}
 optim: {name: adam, lr: 3.0e-4, amsgrad: true, betas: [0.9, 0.999]}
 sched: {name: cosine, min_lr: 1.0e-5}
-train: {epochs: 8, batch_size: 8, num_workers: 0, seed: 0, cpu_bf16: false, best_metric: abs_rel, best_mode: min, log_every: 5}
+train: {epochs: 3, batch_size: 8, num_workers: 0, seed: 0, cpu_bf16: false, best_metric: abs_rel, best_mode: min, log_every: 5}
 eval: {protocol: none}
 out: runs/speed_synth_indoor_rich
