@@ -10,7 +10,8 @@ test set), the optimisation steps, and the zero-shot accuracy of that model on t
     python benchmarks/real_runs.py --group rich_world basic=runs/synth_basic rich=runs/synth_rich --markdown
 
 Raw results: ``benchmarks/results/real_runs.json`` (one entry per group); ``--markdown`` rewrites the
-group's table in docs/REAL.md between ``<!-- real_runs:GROUP:begin/end -->``.
+group's table in docs/REAL.md between ``<!-- real_runs:GROUP:begin/end -->`` (``--from-json`` re-renders a
+stored group without measuring).
 """
 
 from __future__ import annotations
@@ -108,13 +109,26 @@ def markdown(group: dict[str, Any]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("runs", nargs="+", help="NAME=RUN_FOLDER")
+    ap.add_argument("runs", nargs="*", help="NAME=RUN_FOLDER")
     ap.add_argument("--group", required=True, help="the comparison's name (its key in the JSON and the doc)")
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all indoor ones)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the group's table in docs/REAL.md")
+    ap.add_argument("--from-json", action="store_true", help="measure nothing: print (and --markdown) the group "
+                                                             "as stored in --out")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    if args.from_json:
+        stored = json.loads(args.out.read_text()) if args.out.is_file() else {}
+        if args.group not in stored:
+            sys.exit(f"error: {args.out} has no group {args.group!r} (it has {sorted(stored)})")
+        text = markdown(stored[args.group])
+        print(text)
+        if args.markdown:
+            write_doc(text, f"<!-- real_runs:{args.group}:begin -->", f"<!-- real_runs:{args.group}:end -->")
+        return
+    if not args.runs:
+        sys.exit("error: give NAME=RUN folders to measure (or --from-json)")
     pairs = []
     for item in args.runs:
         name, sep, folder = item.partition("=")
