@@ -1,12 +1,13 @@
 """ATE / RPE / map quality of rtdepth.slam per sequence and depth source, and per-stage speed → docs/SLAM.md.
 
     OMP_NUM_THREADS=1 nice -n 10 python benchmarks/slam_tables.py run      # resumable: one JSON per run
-    OMP_NUM_THREADS=2 nice -n 10 python benchmarks/slam_tables.py speed    # depth + VO + TSDF at 256x192
+    nice -n 10 python benchmarks/slam_speed.py                             # depth + VO + TSDF at 256x192
     python benchmarks/slam_tables.py tables                                # rewrite the tables in docs/SLAM.md
 
 Runs: synthetic sequences rendered with exact poses (data/slam_bench/, ignored by git), the TUM fr1/desk
-fixture, 7-Scenes (400 frames, processed at 320x240) and TUM fr3/cabinet key frames, each with the sensor /
-ground-truth depth and with the shipped SPEED model (ONNX Runtime). Raw results: benchmarks/results/slam/.
+fixture, 7-Scenes (400 frames, processed at 320x240) and TUM fr3/cabinet key frames (320x240), each with the
+sensor / ground-truth depth and with the shipped SPEED models whose training domain fits (``RUNS``; ONNX
+Runtime, 1 thread). Raw results: benchmarks/results/slam/. The speed tables come from slam_speed.py.
 """
 
 from __future__ import annotations
@@ -32,9 +33,23 @@ SYNTH = {"synth_indoor_s0": ("indoor", 0, 60), "synth_indoor_s1": ("indoor", 1, 
 REAL = {
     "tum_fr1_desk_fixture": (SHARED / "fixtures" / "real" / "tum_fr1_desk", {}),
     "7scenes_400": (SHARED / "data" / "real" / "7scenes_400", {"size": (240, 320)}),
-    "tum_fr3_cabinet_keyframes": (SHARED / "data" / "real" / "tum_fr3_cabinet_keyframes", {}),
+    "tum_fr3_cabinet_keyframes": (SHARED / "data" / "real" / "tum_fr3_cabinet_keyframes", {"size": (240, 320)}),
 }
-SOURCES = {"sensor": "sensor", "speed": str(SPEED)}
+MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
+# source key -> (depth spec, label in the table)
+SOURCES = {"sensor": ("sensor", "sensor / GT"),
+           "sensor_v1": ("sensor", "sensor / GT, first version (no degeneracy check; kept for comparison)"),
+           "speed": (str(SPEED), "SPEED synth-indoor (shipped, ORT)"),
+           "speed_outdoor": (str(MODELS / "speed_synth_outdoor"), "SPEED-0.5 synth-outdoor (shipped, ORT)"),
+           "speed_real": (str(MODELS / "speed_real_indoor"), "SPEED real-indoor (shipped, ORT)"),
+           "speed050_outdoor": (str(MODELS / "speed_050_synth_outdoor"), "SPEED-0.5 synth-outdoor 30 epochs (shipped, ORT)")}
+# which depth sources run on which sequence (each shipped model where its training domain fits, and the
+# synthetic-indoor SPEED zero-shot on the real sequences)
+RUNS = {"synth_indoor_s0": ("sensor", "speed"), "synth_indoor_s1": ("sensor", "speed"),
+        "synth_outdoor_s0": ("sensor", "speed_outdoor", "speed050_outdoor"),
+        "tum_fr1_desk_fixture": ("sensor", "speed", "speed_real"),
+        "7scenes_400": ("sensor", "speed_real", "speed"),
+        "tum_fr3_cabinet_keyframes": ("sensor", "speed_real", "speed")}
 
 
 def synth_input(kind: str, seed: int, frames: int) -> Path:
@@ -61,7 +76,7 @@ def one(name: str, source: str, inp: Path, opts: dict) -> None:
         return
     out = DATA / "runs" / f"{name}__{source}"
     t0 = time.perf_counter()
-    metrics = run_slam(inp, SOURCES[source], out, SlamConfig(), threads=1, **opts)
+    metrics = run_slam(inp, SOURCES[source][0], out, SlamConfig(), threads=1, **opts)
     metrics.pop("vo_config", None)
     for key in ("ate_se3", "ate_sim3"):
         for k in ("rotation", "translation"):
@@ -77,42 +92,11 @@ def one(name: str, source: str, inp: Path, opts: dict) -> None:
 
 
 def run(only: list[str]) -> None:
-    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in SOURCES]
-    jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in SOURCES]
+    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in RUNS[n]]
+    jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in RUNS[n]]
     for n, s, p, o in jobs:
         if not only or n in only or f"{n}__{s}" in only:
             one(n, s, p, o)
-
-
-def speed(frames: int = 30) -> None:
-    """Per-stage ms/frame at 256x192 on the synthetic indoor sequence: SPEED (ONNX Runtime, 2 threads) +
-    VO + TSDF, for a few VO / fusion settings, run side by side in one process."""
-    import torch
-
-    from rtdepth.slam import VOConfig
-    from rtdepth.slam.run import SlamConfig, run_slam
-
-    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))
-    inp = synth_input("indoor", 0, 60)
-    settings = {
-        "icp, fuse every frame": SlamConfig(eval_every=0),
-        "icp at half size, fuse every 2nd": SlamConfig(vo=VOConfig(refine_scale=0.5), fuse_every=2, eval_every=0),
-        "pnp only, fuse every 2nd": SlamConfig(vo=VOConfig(refine="none"), fuse_every=2, eval_every=0),
-    }
-    rows = []
-    for label, cfg in settings.items():
-        for src in ("sensor", "speed"):
-            m = run_slam(inp, SOURCES[src], None, cfg, threads=2, max_frames=frames)
-            err = m.get("errors", {})
-            rows.append({"setting": label, "source": src, "ms": m["ms_per_frame"],
-                         "total_ms": m["ms_per_frame_total_median"], "fps": m["fps_median"],
-                         "wall_fps": m["wall_fps"], "ate": err.get("ate_se3", {}).get("rmse"),
-                         "ate_sim3": err.get("ate_sim3", {}).get("rmse")})
-            print(rows[-1], flush=True)
-    from rtdepth.utils import write_json_atomic
-
-    write_json_atomic(RESULTS / "speed.json", {"rows": rows, "frames": frames, "size": "256x192",
-                                               "machine": machine()})
 
 
 # --- published anchors (RGB-D ATE RMSE, m) -----------------------------------------------------------------
@@ -155,6 +139,36 @@ def recover() -> None:
         print(f"recovered {d.name}")
 
 
+def speed_lines(s: dict) -> list[str]:
+    """The speed tables from benchmarks/slam_speed.py's JSON."""
+    ms0, ms1 = s["machine_start"], s["machine_end"]
+    out = [f"Speed at {s['size']} on {s['sequence']} ({s['frames']} frames), `{s['command']}`: "
+           f"{ms0['cpu']}, {ms0['cores_visible']} cores visible, shared — 1-min load average {ms0['load_avg'][0]} "
+           f"at the start, {ms1['load_avg'][0]} at the end. Medians; the stages ran side by side in one process.", "",
+           "| depth model | runtime | threads | wall ms/frame | CPU ms/frame |", "|---|---|---|---|---|"]
+    for r in s["depth"]:
+        rt = r["runtime"].split("(", 1)[-1].rstrip(")") if "(" in r["runtime"] else r["runtime"]
+        pick = " (`--backend auto`'s pick)" if r["backend"] == "auto" else ""
+        out.append(f"| {r['model']} | {rt}{pick} | {r['threads']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} |")
+    out += ["", "| VO setting (on SPEED depth) | wall ms/frame | CPU ms/frame | tracked | ATE Sim(3) m |",
+            "|---|---|---|---|---|"]
+    out += [f"| {r['setting']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | {r['tracked']}/{s['frames']} | "
+            f"{r['ate_sim3']:.4f} |" for r in s["vo"]]
+    out += ["", "| TSDF voxel | wall ms per fused frame | CPU ms |", "|---|---|---|"]
+    out += [f"| {r['voxel_m'] * 100:.0f} cm | {r['ms']:.1f} | {r['cpu_ms']:.1f} |" for r in s["fusion"]]
+    out += ["", f"The whole loop (`SlamRunner`, depth + VO + TSDF), wall frames/s over the sequence; goal ≥ "
+            f"{s['goal_fps']:.0f} frames/s on 2 threads:", "",
+            "| depth model (runtime) | VO + map setting | schedule | depth / VO / fusion wall ms (median) | "
+            "CPU ms/frame (all threads) | frames/s (wall) | goal | ATE Sim(3) m |", "|---|---|---|---|---|---|---|---|"]
+    for r in s["loop"]:
+        ms = r["ms_per_frame"]
+        sched = "pipelined: depth 1 thread ∥ VO + TSDF 1 thread" if r["pipelined"] else "sequential, depth on 2 threads"
+        out.append(f"| {r['model']} ({r['runtime'].split(' (')[-1].rstrip(')')}) | {r['setting']} | {sched} | "
+                   f"{'(worker)' if r['pipelined'] else _f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                   f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | {'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} |")
+    return out
+
+
 def tables() -> None:
     recover()
     runs = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*__*.json"))]
@@ -167,7 +181,9 @@ def tables() -> None:
         e = r.get("errors", {})
         m = r.get("map", {})
         ms = r.get("ms_per_frame", {})
-        src = "sensor / GT" if r["source"] == "sensor" else "SPEED (shipped, ORT)"
+        src = SOURCES.get(r["source"], (None, r["source"]))[1]
+        if r["name"] == "7scenes_400" and r["source"] == "speed_real":
+            src += " — trained on frames 0–299 of this sequence"
         lines.append(
             f"| {r['name']} | {src} | {r['frames']} | {r['tracked']} | {r['keyframes']} | "
             f"{_f(e.get('ate_se3', {}).get('rmse'))} | {_f(e.get('ate_sim3', {}).get('rmse'))} | "
@@ -175,6 +191,7 @@ def tables() -> None:
             f"{_f(e.get('rpe', {}).get('rot_rmse'), 3)} | {_f(m.get('psnr'), 2)} | {_f(m.get('ssim'), 3)} | "
             f"{_f(m.get('depth_l1'))} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / {_f(ms.get('fusion'), 1)} | "
             f"{ANCHORS.get(r['name'], 'none (synthetic)') if r['source'] == 'sensor' else ''} |")
+    # (sensor_v1 sorts after sensor: the comparison rows stand together)
     loads = sorted({tuple(round(x, 1) for x in r["machine"]["load_avg"]) for r in runs})
     lines += ["", f"Machine: {runs[0]['machine']['cpu'] if runs else '?'}, {runs[0]['machine']['cores_visible'] if runs else '?'} "
               f"cores visible, 1 thread; 1/5/15-min load averages at the start of the runs: "
@@ -182,16 +199,46 @@ def tables() -> None:
               f"inflated several-fold and only comparable within a row)."] if runs else []
     sp = RESULTS / "speed.json"
     if sp.is_file():
+        lines += [""] + speed_lines(json.loads(sp.read_text()))
+    sp = RESULTS / "speed_spin.json"
+    if sp.is_file():
         s = json.loads(sp.read_text())
-        lines += ["", f"Speed at {s['size']}, {s['frames']} frames of synth_indoor_s0, depth threads 2, "
-                  f"load {[round(x, 1) for x in s['machine']['load_avg']]} at the start:", "",
-                  "| setting | depth | depth ms | VO ms | fusion ms | total ms (median) | frames/s (median) | "
-                  "wall frames/s | ATE SE(3) m | ATE Sim(3) m |", "|" + "---|" * 10]
+        lines += ["", f"The sequential loop ({s['setting']}) by depth runtime, `{s['command']}` (load "
+                  f"{s['machine_start']['load_avg'][0]} → {s['machine_end']['load_avg'][0]}):", "",
+                  "| depth model | runtime | depth / VO / fusion wall ms (median) | CPU ms/frame | frames/s | goal |",
+                  "|---|---|---|---|---|---|"]
         for r in s["rows"]:
-            ms = r["ms"]
-            lines.append(f"| {r['setting']} | {r['source']} | {_f(ms.get('depth'), 1)} | {_f(ms.get('vo'), 1)} | "
-                         f"{_f(ms.get('fusion'), 1)} | {_f(r['total_ms'], 1)} | {_f(r['fps'], 1)} | "
-                         f"{_f(r['wall_fps'], 1)} | {_f(r['ate'])} | {_f(r['ate_sim3'])} |")
+            ms = r["ms_per_frame"]
+            lines.append(f"| {r['model']} | {r['runtime']} | {_f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                         f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
+                         f"{'✅' if r['goal_met'] else '❌'} |")
+    st = RESULTS / "speed_stages.json"
+    if st.is_file():
+        s_ = json.loads(st.read_text())
+        lines += ["", f"Each stage alone on one thread, nothing else in the process (`{s_['command']}`, load "
+                  f"{s_['machine_start']['load_avg'][0]} → {s_['machine_end']['load_avg'][0]}): the CPU column is "
+                  "the stage's own work per frame.", "",
+                  "| stage | variant | wall ms/frame | CPU ms/frame | ATE Sim(3) m |", "|---|---|---|---|---|"]
+        lines += [f"| depth | {r['model']} on {r['backend']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | |" for r in s_["depth"]]
+        lines += [f"| VO (SPEED depth) | {r['setting']} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | {r['ate_sim3']:.4f} |"
+                  for r in s_["vo"]]
+        lines += [f"| TSDF fusion | {r['voxel_m'] * 100:.0f} cm voxels, per fused frame | {r['ms']:.1f} | "
+                  f"{r['cpu_ms']:.1f} | |" for r in s_["fusion"]]
+    omp = [json.loads((RESULTS / f"speed_omp{n}.json").read_text()) for n in (1, 2)
+           if (RESULTS / f"speed_omp{n}.json").is_file()]
+    if omp:
+        lines += ["", "The loop (fast VO, 4 cm TSDF every 2nd frame, depth on ONNX Runtime 1 thread without spin-wait) "
+                  "with torch / Open3D / OpenCV on 1 or 2 OpenMP threads (`OMP_NUM_THREADS=N python "
+                  "benchmarks/slam_speed.py omp`):", "",
+                  "| OpenMP threads | depth model | schedule | depth / VO / fusion wall ms (median) | CPU ms/frame | "
+                  "frames/s | goal | ATE Sim(3) m | load at start |", "|---|---|---|---|---|---|---|---|---|"]
+        for s_ in omp:
+            for r in s_["rows"]:
+                ms = r["ms_per_frame"]
+                lines.append(f"| {s_['omp_threads']} | {r['model']} | {'pipelined' if r['pipelined'] else 'sequential'} | "
+                             f"{'(worker)' if r['pipelined'] else _f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
+                             f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
+                             f"{'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} | {s_['machine_start']['load_avg'][0]} |")
     text = DOC.read_text(encoding="utf-8")
     start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
     i, j = text.index(start) + len(start), text.index(end)
@@ -204,9 +251,7 @@ if __name__ == "__main__":
     cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
     if cmd == "run":
         run(sys.argv[2:])
-    elif cmd == "speed":
-        speed()
     elif cmd == "tables":
         tables()
     else:
-        raise SystemExit(f"unknown command {cmd!r}: run | speed | tables")
+        raise SystemExit(f"unknown command {cmd!r}: run | tables")

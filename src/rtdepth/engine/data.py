@@ -23,8 +23,8 @@ from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
 from .config import DataConfig, MixConfig, SyntheticConfig
 
-__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "open_mix",
-           "open_split", "prepare_data", "resize_sample", "valid_mask"]
+__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "fit_train_dataset",
+           "open_mix", "open_split", "prepare_data", "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
 
@@ -160,7 +160,8 @@ class MixedDataset(ConcatDataset):
                 ds.set_epoch(epoch)
 
 
-def _augment_and_fit(ds: Dataset, cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
+def fit_train_dataset(ds: Dataset, cfg: DataConfig, size: tuple[int, int], seed: int) -> Dataset:
+    """A dataset of contract samples augmented as ``cfg.augment`` says and fitted to ``size = (H, W)``."""
     if cfg.augment:
         from ..data.augment import AugmentedDataset
 
@@ -194,11 +195,11 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
     ds: Dataset = open_split(cfg, cfg.train_split)
     if len(ds) == 0:  # type: ignore[arg-type]
         raise ValueError(f"data: split {cfg.train_split!r} of {cfg.root} is empty")
-    main = _augment_and_fit(ds, cfg, size, seed)
+    main = fit_train_dataset(ds, cfg, size, seed)
     if not cfg.mix:
         return main
     parts: list[Dataset] = [main]
     for i, mix in enumerate(cfg.mix):
-        part = _augment_and_fit(open_mix(mix, f"data.mix[{i}]"), cfg, size, seed + 1 + i)
+        part = fit_train_dataset(open_mix(mix, f"data.mix[{i}]"), cfg, size, seed + 1 + i)
         parts += [part] * mix.repeat
     return MixedDataset(parts)
