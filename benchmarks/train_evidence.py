@@ -62,12 +62,19 @@ class Run:
     scene: str = "indoor"
     options: dict = field(default_factory=dict)
     overrides: tuple[str, ...] = ()
+    #: another synthetic set than the scene's shared one: its folder name under DATA and its render arguments
+    dataset: str | None = None
+    synthetic: dict = field(default_factory=dict)
+
+    @property
+    def root(self) -> Path:
+        return DATA / (self.dataset or self.scene)
 
     def config_overrides(self) -> list[str]:
-        syn = INDOOR if self.scene == "indoor" else OUTDOOR
+        syn = {**(INDOOR if self.scene == "indoor" else OUTDOOR), **self.synthetic}
         lo, hi = (0.1, 10.0) if self.scene == "indoor" else (0.5, 80.0)
         opts = {"input_size": [64, 96], "min_depth": lo, "max_depth": hi, **self.options}
-        root = DATA / self.scene
+        root = self.root
         return [
             f"model.name={self.model}", f"model.options={json.dumps(opts)}",
             f"data.root={root}", f"data.synthetic={json.dumps(syn)}", "data.train_split=train",
@@ -84,6 +91,7 @@ class Run:
 def experiments() -> dict[str, list[Run]]:
     """Experiment name → its runs (``Run.rid`` is shared where two experiments need the same run)."""
     seeds = (0, 1)
+    base = {"input_size": [64, 96], "min_depth": 0.1, "max_depth": 10.0}
     emt_s_widths = {"widths": [24, 48, 96, 192], "decoder_width": 64}  # emtnet_s's widths, for the ablation
     return {
         "models": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ())) for m in MODELS],
@@ -107,6 +115,12 @@ def experiments() -> dict[str, list[Run]]:
                             overrides=(*RMS_RECIPE, f"model.init_depth={init}"))
                         for net in ("monodepth", "fastdepth")
                         for m, init in (("sigmoid", "range"), ("log_sigmoid", "data"))],
+        # what the shared recipe lacks to reach −30 % against the constant: more steps, more rooms, the focal
+        "probe": [Run("probe_speed_544steps_s0", "speed", 0, overrides=("train.epochs=32", "train.val_every=5")),
+                  Run("probe_speed_rooms200x2_s0", "speed", 0, dataset="indoor200x2",
+                      synthetic={"sequences": 200, "frames": 2}, overrides=("train.val_every=1",)),
+                  Run("probe_speed_canonical_s0", "speed", 0,
+                      overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}", "train.val_every=1"))],
     }
 
 
@@ -132,6 +146,7 @@ def train_run(run: Run) -> dict:
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     curve = _curve(out / "log.csv")
     record = {"rid": run.rid, "model": run.model, "seed": run.seed, "scene": run.scene, "options": run.options,
+              "data_root": str(run.root.relative_to(ROOT)),
               "overrides": list(run.overrides), "config": run.config_overrides(), "steps": summary["steps"],
               "wall_s": wall, "cpu_s": cpu, "init_depth": summary.get("init_depth"), "curve": curve,
               "final_val": summary["final"]["metrics"], "threads": torch.get_num_threads(), "done": True}
@@ -178,7 +193,8 @@ def _jsonable(x):
 
 
 def eval_run(rid: str) -> None:
-    """Test-set metrics (with the structure metrics) of the run's final model and of the constant baseline."""
+    """Test-set metrics (with the structure metrics) of the run's final model and of the constant baseline, and
+    the same after per-image median scaling (``test_median``: what is left once the global scale is given)."""
     from rtdepth.data import load_dataset
     from rtdepth.engine import evaluate, load_any
     from rtdepth.engine.baseline import ConstantDepth
@@ -187,16 +203,21 @@ def eval_run(rid: str) -> None:
 
     path = result_path(rid)
     rec = json.loads(path.read_text())
-    if rec.get("eval_version") == EVAL_VERSION:
+    fresh = rec.get("eval_version") == EVAL_VERSION
+    model_dir = RUNS / rid / "last"
+    if fresh and ("test_median" in rec or not model_dir.is_dir()):  # finished (or its model is gone)
         return
-    root = DATA / rec["scene"]
+    root = ROOT / rec.get("data_root", DATA / rec["scene"])
     test = load_dataset("folder", root, split="test")
-    model = load_any(RUNS / rid / "last")
-    rec["test"] = evaluate(model, test, structure=True, progress=False)
+    model = load_any(model_dir)
     median = median_depth(load_dataset("folder", root, split="train"))
     base = ConstantDepth(median, input_size=tuple(model.input_size))
-    rec["baseline"] = {"value": median, "metrics": evaluate(base, test, structure=True, progress=False)}
-    rec["eval_version"] = EVAL_VERSION
+    if not fresh:
+        rec["test"] = evaluate(model, test, structure=True, progress=False)
+        rec["baseline"] = {"value": median, "metrics": evaluate(base, test, structure=True, progress=False)}
+        rec["eval_version"] = EVAL_VERSION
+    rec["test_median"] = evaluate(model, test, align="median", progress=False)
+    rec["baseline"]["metrics_median"] = evaluate(base, test, align="median", progress=False)
     write_json_atomic(path, _jsonable(rec))
 
 

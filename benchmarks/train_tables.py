@@ -80,6 +80,26 @@ def models_table() -> list[str]:
     return lines
 
 
+def probe_table() -> list[str]:
+    """SPEED with one ingredient of the shared recipe changed at a time (the ``probe`` experiment)."""
+    rows = (("speed_s0", "shared recipe (136 steps, 35 rooms × 4 frames)"),
+            ("probe_speed_544steps_s0", "4× the steps (32 epochs = 544 steps)"),
+            ("probe_speed_rooms200x2_s0", "179 rooms × 2 frames (200 rendered; 20 held out), 136 steps"),
+            ("probe_speed_canonical_s0", "canonical camera (`canonical_focal: 72`, labels d·f_c/f), 136 steps"))
+    lines = ["| SPEED, 64×96 | steps | val abs_rel during training | test abs_rel | constant | vs constant | "
+             "test δ1 | CPU s |", "|---|---:|---|---:|---:|---:|---:|---:|"]
+    for rid, label in rows:
+        r = load(rid)
+        if r is None:
+            lines.append(f"| {label} | — | — | — | — | — | — | — |")
+            continue
+        rel, base = r["test"]["abs_rel"], r["baseline"]["metrics"]["abs_rel"]
+        curve = " → ".join(f"{c['abs_rel']:.3f}" for c in r["curve"][:: max(1, len(r["curve"]) // 5)])
+        lines.append(f"| {label} | {r['steps']} | {curve} | {rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | "
+                     f"{r['test']['d1']:.3f} | {r['cpu_s']:.0f} |")
+    return lines
+
+
 def rasenet_table() -> list[str]:
     lines = ["| SPEED-0.5 + | δ1 | δ1-Fg | EdgeAcc | Grad-MAE | abs_rel |", "|---|---|---|---|---|---|"]
     for tag, label in (("", "base"), ("_simam", "NoEffectSimAM"), ("_seu", "SEU"), ("_simam_seu", "both")):
@@ -163,6 +183,7 @@ def section() -> str:
         "weights (no model selection); the constant baseline predicts the training set's median depth everywhere. "
         "Cells: mean ± half the range over the seeds (their number in brackets).", "",
         "### Every real-time model, one recipe (indoor, 1 seed)", "", *models_table(), "",
+        "### What the recipe lacks for −30 %: SPEED with one ingredient changed", "", *probe_table(), "",
         "### Output parametrization on 0.5–80 m streets (RMS recipe)", "", *map_table(), "",
         "### RASE-Net plug-ins on SPEED-0.5 (indoor)", "", *rasenet_table(), "",
         "### SPEED: DSPP vs SPP at equal training (indoor)", "",
