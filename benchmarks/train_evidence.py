@@ -120,7 +120,8 @@ def experiments() -> dict[str, list[Run]]:
                   Run("probe_speed_rooms200x2_s0", "speed", 0, dataset="indoor200x2",
                       synthetic={"sequences": 200, "frames": 2}, overrides=("train.val_every=1",)),
                   Run("probe_speed_canonical_s0", "speed", 0,
-                      overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}", "train.val_every=1"))],
+                      overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}",
+                                 "train.val_every=1"))],
     }
 
 

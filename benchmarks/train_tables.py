@@ -72,7 +72,8 @@ def seeds_of(prefix: str, seeds=(0, 1)) -> list[dict]:
 
 def models_table() -> list[str]:
     lines = ["| model | input | steps | val abs_rel before → after | test abs_rel | constant | vs constant | "
-             "≥ 30 % better | test δ1 | test rmse (m) | CPU s |", "|---|---|---:|---|---:|---:|---:|:-:|---:|---:|---:|"]
+             "≥ 30 % better | test δ1 | test rmse (m) | CPU s |",
+             "|---|---|---:|---|---:|---:|---:|:-:|---:|---:|---:|"]
     for m in te.MODELS:
         r = load(f"{m}_s0")
         if r is None:
@@ -94,7 +95,8 @@ def probe_table() -> list[str]:
             ("probe_speed_rooms200x2_s0", "179 rooms × 2 frames (200 rendered; 20 held out), 136 steps"),
             ("probe_speed_canonical_s0", "canonical camera (`canonical_focal: 72`, labels d·f_c/f), 136 steps"))
     lines = ["| SPEED, 64×96 | steps | val abs_rel during training | test abs_rel | constant | vs constant | "
-             "test δ1 | median-scaled abs_rel: model / constant | CPU s |", "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+             "test δ1 | median-scaled abs_rel: model / constant | CPU s |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for rid, label in rows:
         r = load(rid)
         if r is None:
@@ -104,8 +106,8 @@ def probe_table() -> list[str]:
         curve = " → ".join(f"{c['abs_rel']:.3f}" for c in r["curve"])
         aligned = (f"{r['test_median']['abs_rel']:.3f} / {r['baseline']['metrics_median']['abs_rel']:.3f}"
                    if "test_median" in r else "— (model not kept)")
-        lines.append(f"| {label} | {r['steps']} | {curve} | {rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | "
-                     f"{r['test']['d1']:.3f} | {aligned} | {r['cpu_s']:.0f} |")
+        lines.append(f"| {label} | {r['steps']} | {curve} | {rel:.3f} | {base:.3f} | "
+                     f"{100 * (rel / base - 1):+.0f} % | {r['test']['d1']:.3f} | {aligned} | {r['cpu_s']:.0f} |")
     return lines
 
 

@@ -25,7 +25,8 @@ from rtdepth.engine.data import open_split
 from rtdepth.engine.finetune import median_depth
 from rtdepth.models import create_model, list_models
 
-#: optimisation steps per model (about the same CPU time each); models not listed get DEFAULT_STEPS
+#: optimisation steps per model (the slow ones get fewer: about the same CPU time each); models not listed get
+#: DEFAULT_STEPS
 STEPS = {"speed_050": 60, "fastdepth": 42, "monodepth": 28, "monodepth_r50": 28,
          "emtnet": 14, "emtnet_sa": 21, "emtnet_s": 28}
 DEFAULT_STEPS = 35
@@ -93,8 +94,8 @@ def test_short_run_lowers_validation_error_below_the_constant_baseline(name, roo
     cfg = load_config(None, [
         f"model.name={name}", f"model.options={{input_size: [{H}, {W}], min_depth: 0.1, max_depth: 10.0}}",
         f"data.root={rooms}", "data.train_split=fit", "data.val_split=heldout", f"data.size={W}x{H}",
-        "data.augment=null", "loss.name=speed", f"optim.lr={LR.get(name, 2e-3)}", "sched.name=onecycle", "sched.pct_start=0.2",
-        "train.grad_clip=1.0",
+        "data.augment=null", "loss.name=speed", f"optim.lr={LR.get(name, 2e-3)}", "sched.name=onecycle",
+        "sched.pct_start=0.2", "train.grad_clip=1.0",
         "train.batch_size=4", f"train.epochs={epochs}", f"train.val_every={epochs}", "train.num_workers=0",
         "train.val_at_start=true", "train.tensorboard=false", "train.save_last=false", "train.log_every=1000",
         f"out={tmp_path / 'run'}",
