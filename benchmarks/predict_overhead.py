@@ -69,14 +69,16 @@ def render_markdown(r: dict) -> str:
                      f"{main[k] / main['model'] - 1:+.0%} | {other[k]:.1f} |")
     ow, om = wall["predict"] / wall["model"] - 1, main["predict"] / main["model"] - 1
     hidden = other["predict"] < main["model"]
+    quiet = bool(load) and load[0] < r["machine"]["cpu_count"] - 0.5  # a core was free for the helper threads
     lines += ["", f"Goal: `predict` within 20 % of the model. Wall time: {ow:+.0%} "
               f"({'met' if ow <= 0.2 else 'not met'}; serial {wall['predict_serial'] / wall['model'] - 1:+.0%}). "
               f"Calling thread (inference, hand-off, bookkeeping): {om:+.0%} ({'met' if om <= 0.2 else 'not met'}; "
               f"serial {main['predict_serial'] / main['model'] - 1:+.0%}). The decode and write threads spend "
               f"{other['predict']:.1f} ms of CPU per frame, "
-              + ("less than the model's: with a core of their own they fit within the model's time, which leaves "
-                 "the calling thread's overhead as the expected wall overhead on an idle machine (inferred from "
-                 "these CPU times, not timed on one)." if hidden else
+              + (("less than the model's: with a core of their own they fit within the model's time"
+                  + (", as this run on a quiet machine shows (the wall overhead is close to the calling thread's)."
+                     if quiet else ", which leaves the calling thread's overhead as the expected wall overhead on an "
+                     "idle machine (inferred from these CPU times: this run's machine had no idle core).")) if hidden else
                  "more than the model's: they, not inference, bound the wall time even with a core of their own.")]
     return "\n".join(lines)
 
