@@ -571,7 +571,8 @@ def main() -> None:
             results["meta"]["wall_s"] = time.perf_counter() - t_start
             json_path.parent.mkdir(parents=True, exist_ok=True)
             json_path.write_text(json.dumps(results, indent=1))  # after each model: an interruption keeps it
-    write_section(Path(args.out), render(all_results(default_files if json_path in default_files else [json_path])))
+    shared = json_path.resolve() in [f.resolve() for f in default_files]  # the docs table merges both files
+    write_section(Path(args.out), render(all_results(default_files if shared else [json_path])))
     log(f"wrote {json_path} and {args.out} in {time.perf_counter() - t_start:.0f} s")
 
 
