@@ -8,6 +8,7 @@ test set), the optimisation steps, and the zero-shot accuracy of that model on t
     python benchmarks/real_runs.py --group real_mix real_only=runs/real_a real_mix=runs/real_b \\
         --sets 7scenes_val tum_fr3_cabinet tum_fr1_desk nyu_like_5 icl_nuim_5 --markdown
     python benchmarks/real_runs.py --group rich_world basic=runs/synth_basic rich=runs/synth_rich --markdown
+    python benchmarks/real_runs.py --group real_recipes --tta flip A=runs/real_aug ...   # + rows NAME+flip
 
 Raw results: ``benchmarks/results/real_runs.json`` (one entry per group); ``--markdown`` rewrites the
 group's table in docs/REAL.md between ``<!-- real_runs:GROUP:begin/end -->`` (``--from-json`` re-renders a
@@ -63,7 +64,7 @@ def training_median(cfg: dict[str, Any]) -> float:
     return median_depth(ConcatDataset(sources))
 
 
-def measure(name: str, run: Path, sets: dict[str, Any]) -> dict[str, Any]:
+def measure(name: str, run: Path, sets: dict[str, Any], tta: str | None = None) -> dict[str, Any]:
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     curve = val_curve(run)
     metric = cfg["train"].get("best_metric", "abs_rel")
@@ -73,12 +74,13 @@ def measure(name: str, run: Path, sets: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"run": str(run), "val_split": cfg["data"]["val_split"], "val_curve": curve,
                            "picked": picked, "steps_done": max(r["step"] for r in curve),
                            "batch_size": cfg["train"]["batch_size"], "train_median_depth": round(median, 4),
-                           "mix": [m["root"] for m in cfg["data"].get("mix") or []], "sets": {}}
+                           "mix": [m["root"] for m in cfg["data"].get("mix") or []], "tta": tta or "none",
+                           "sets": {}}
     for set_name, (kind, ds) in sets.items():
         if kind != "indoor":
             continue
         t0 = time.perf_counter()
-        cell = set_metrics(model, ds, median, None)
+        cell = set_metrics(model, ds, median, None, tta)
         cell["wall_s"] = round(time.perf_counter() - t0, 1)
         row["sets"][set_name] = cell
         print(name, set_name, cell["model"], flush=True)
@@ -112,6 +114,8 @@ def main() -> None:
     ap.add_argument("runs", nargs="*", help="NAME=RUN_FOLDER")
     ap.add_argument("--group", required=True, help="the comparison's name (its key in the JSON and the doc)")
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all indoor ones)")
+    ap.add_argument("--tta", choices=("none", "flip"), default="none",
+                    help="flip: also measure every run with horizontal-flip test-time augmentation (rows NAME+flip)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the group's table in docs/REAL.md")
     ap.add_argument("--from-json", action="store_true", help="measure nothing: print (and --markdown) the group "
@@ -138,7 +142,11 @@ def main() -> None:
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}
     group = {"command": "python benchmarks/real_runs.py " + " ".join(sys.argv[1:]),
              "machine": "2-core x86_64 (AVX2) shared with other jobs, 1 torch thread",
-             "runs": {name: measure(name, run, sets) for name, run in pairs}}
+             "runs": {}}
+    for name, run in pairs:
+        group["runs"][name] = measure(name, run, sets)
+        if args.tta == "flip":
+            group["runs"][f"{name}+flip"] = measure(f"{name}+flip", run, sets, "flip")
     results = json.loads(args.out.read_text()) if args.out.is_file() else {}
     results[args.group] = group
     write_json_atomic(args.out, results)

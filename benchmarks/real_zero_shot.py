@@ -114,10 +114,12 @@ def model_info(folder: Path) -> dict[str, Any]:
     return info
 
 
-def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None) -> dict[str, Any]:
+def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None, tta: str | None = None
+                ) -> dict[str, Any]:
     """One inference pass over ``ds``; metrics without scaling, median-scaled, of the constant baseline and
     (``train_focal``: the training camera's focal length at the input) as if without the transform, which for
-    a canonical-camera model is exactly ``pred · f_train / f`` (``d = d_c · f / f_c``)."""
+    a canonical-camera model is exactly ``pred · f_train / f`` (``d = d_c · f / f_c``). ``tta="flip"``:
+    horizontal-flip test-time augmentation (``infer_images``)."""
     meta = ds[0]["meta"]
     rng = {"min_depth": float(meta.get("min_depth", 1e-3)) or 1e-3, "max_depth": float(meta.get("max_depth", 10.0))}
     accs = {"model": MetricAccumulator(**rng), "median_scaled": MetricAccumulator(align="median", **rng),
@@ -128,7 +130,7 @@ def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None) -
     for i in range(len(ds)):
         s = ds[i]
         fx = float(s["K"][0, 0]) if s.get("K") is not None else None
-        pred = infer_images(model, [s["image"]], fx=[fx])[0][None]
+        pred = infer_images(model, [s["image"]], fx=[fx], tta=tta)[0][None]
         gt = s["depth"][None].float()
         name = str(s["meta"].get("name", i))
         accs["model"].update(pred, gt, name=name)

@@ -52,6 +52,8 @@ def eval_command(
     backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
                                                                   "fastest installed within 1 % of fp32, named)"),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
+    tta: str = typer.Option("none", "--tta", help="test-time augmentation: none | flip (the mean of the prediction "
+                                                   "and the mirrored prediction of the mirrored image; 2 passes)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment.
@@ -71,6 +73,8 @@ def eval_command(
         fail(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
     if align not in ALIGNS:
         fail(f"--align must be one of median, lstsq, scale_shift, got {align!r}")
+    if tta not in ("none", "flip"):
+        fail(f"--tta must be none or flip, got {tta!r}")
     check_output_file(json_path, "--json", "metrics.json")
     check_output_file(csv_path, "--csv", "per_image.csv")
     try:
@@ -84,19 +88,19 @@ def eval_command(
         dataset = load_dataset(kind, root, split=used_split)
         result = evaluate(net, dataset, protocol=protocol, align=align, structure=structure, batch_size=batch_size,
                           min_depth=min_depth, max_depth=max_depth, per_image=csv_path is not None,
-                          num_workers=num_workers, progress=progress)
+                          num_workers=num_workers, progress=progress, tta=tta)
     except (FileNotFoundError, ValueError, KeyError) as err:
         fail(err)
     per_image = result.pop("per_image", None)
     result = {"model": str(model), "data": data, "split": used_split, **result}
     title = (f"{Path(model).name} on {data} [{used_split or 'all'}]: protocol {protocol}, "
-             f"align {align or 'none'}, {result['count']} images")
+             f"align {align or 'none'}, {result['count']} images" + (f", tta {tta}" if tta != "none" else ""))
     out.print(title, soft_wrap=True, highlight=False, markup=False)
     table = Table()
     table.add_column("metric")
     table.add_column("value", justify="right")
     skip = {"model", "data", "split", "protocol", "align", "align_space", "count", "n_empty", "n_valid",
-            "min_depth", "max_depth"}
+            "min_depth", "max_depth", "tta"}
     for k, v in result.items():
         if k not in skip and isinstance(v, (int, float)):
             table.add_row(k, _fmt(v))

@@ -34,6 +34,8 @@ def predict_command(
     backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
                                                                   "fastest installed within 1 % of fp32, named)"),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
+    tta: str = typer.Option("none", "--tta", help="test-time augmentation: none | flip (the mean of the prediction "
+                                                   "and the mirrored prediction of the mirrored image; 2 passes)"),
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json.
@@ -54,7 +56,8 @@ def predict_command(
         if runtime_note:
             info(runtime_note)
         result = predict_paths(net, inputs, out, save=save, colormap=colormap, camera=camera,
-                               batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress)
+                               batch_size=batch_size, overwrite=overwrite, ply_stride=ply_stride, progress=progress,
+                               tta=tta)
     except OptionError as err:
         fail(err.with_names(flag))
     except OutputPathError as err:

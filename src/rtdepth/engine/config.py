@@ -140,6 +140,7 @@ class OptimConfig(Section):
     betas: tuple[float, float] = (0.9, 0.999)
     momentum: float = Field(0.9, ge=0.0)
     nesterov: bool = False
+    encoder_lr_mult: float = Field(1.0, gt=0.0)  # lr of model.encoder = lr × this (fine-tuning a pretrained encoder)
 
 
 class SchedConfig(Section):
@@ -184,6 +185,7 @@ class TrainConfig(Section):
     tensorboard: bool = True
     save_last: bool = True
     drop_last: bool = True
+    freeze_bn: bool = False  # BatchNorm layers keep their running statistics (eval mode) while training
     find_unused_parameters: bool = False  # DDP: set for models with parameters unused in some steps
 
     @field_validator("device")

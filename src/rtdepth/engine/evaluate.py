@@ -14,7 +14,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..metrics import ALIGN_METHODS, PROTOCOLS as _PROTOCOL_TABLE, MetricAccumulator
-from .inference import infer_images
+from .inference import check_tta, infer_images
 from .progress import make_progress
 
 PROTOCOLS = tuple(_PROTOCOL_TABLE)
@@ -59,6 +59,7 @@ def evaluate(
     per_image: bool = False,
     progress: bool = True,
     description: str = "eval",
+    tta: str | None = None,
 ) -> dict[str, Any]:
     """Metrics of ``model`` on ``dataset`` (contract samples of any sizes).
 
@@ -67,6 +68,8 @@ def evaluate(
     With ``protocol="none"`` the depth range defaults to the dataset's own (``meta`` of its first sample);
     the named protocols use their presets unless ``min_depth``/``max_depth`` are given. ``align_space``
     defaults to ``"disparity"`` for models declaring ``output_kind = "relative_inverse"``, else ``"depth"``.
+    ``tta="flip"``: horizontal-flip test-time augmentation (:func:`rtdepth.engine.inference.infer_images`);
+    the result then carries ``tta: "flip"``.
     """
     from ..data.augment import find_stuff_classes
     if protocol not in PROTOCOLS:
@@ -75,6 +78,7 @@ def evaluate(
         raise ValueError(f"align must be one of {list(ALIGNS)}, got {align!r}")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    tta = check_tta(tta)
     kind = getattr(model, "output_kind", "metric")
     if kind != "metric" and align is None:
         raise ValueError(f"the model predicts {kind} depth, not metres: pass align=median|lstsq|scale_shift")
@@ -101,7 +105,7 @@ def evaluate(
         task = bar.add_task(description, total=len(dataset))  # type: ignore[arg-type]
         for samples in loader:
             fx = [float(s["K"][0, 0]) if s.get("K") is not None else None for s in samples]
-            preds = infer_images(model, [s["image"] for s in samples], fx=fx)
+            preds = infer_images(model, [s["image"] for s in samples], fx=fx, tta=tta)
             for s, pred in zip(samples, preds):
                 gt = s["depth"]
                 ins = s.get("instances")
@@ -116,6 +120,8 @@ def evaluate(
     result: dict[str, Any] = dict(acc.compute())
     result.update(protocol=protocol, align=align, align_space=align_space if align else None,
                   min_depth=acc_kwargs.get("min_depth"), max_depth=acc_kwargs.get("max_depth"), count=int(acc.count))
+    if tta is not None:
+        result["tta"] = tta
     if per_image:
         result["per_image"] = [dict(r) for r in acc.per_image]
     return result

@@ -108,13 +108,40 @@ def canonical_focal(model: Any) -> float | None:
     return None if value is None else float(value)
 
 
+TTA_MODES = (None, "none", "flip")
+
+
+def check_tta(tta: str | None) -> str | None:
+    """``None`` (or ``"none"``) or ``"flip"``; anything else raises ``ValueError`` naming the choices."""
+    if tta not in TTA_MODES:
+        raise ValueError(f"tta must be 'none' or 'flip', got {tta!r}")
+    return None if tta in (None, "none") else tta
+
+
+def _run(model: Any, batch: torch.Tensor, focal: torch.Tensor | None) -> torch.Tensor:
+    if isinstance(model, nn.Module) and model.training:  # switching modes walks every submodule: only if needed
+        model.eval()
+        try:
+            pred = model(batch) if focal is None else model(batch, focal)
+        finally:
+            model.train(True)
+    else:
+        pred = model(batch) if focal is None else model(batch, focal)
+    return torch.as_tensor(pred).float()
+
+
 @torch.no_grad()
-def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float | None] | None = None
-                 ) -> list[torch.Tensor]:
+def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float | None] | None = None,
+                 tta: str | None = None) -> list[torch.Tensor]:
     """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1], in one batch at native size.
 
     ``fx``: each image's focal length in its own pixels; a model with ``canonical_focal`` gets the focal
-    length at its input (``fx · w / W``), an image without one (None) the canonical camera's."""
+    length at its input (``fx · w / W``), an image without one (None) the canonical camera's.
+    ``tta="flip"``: horizontal-flip test-time augmentation (as Monodepth2's and BTS's post-processing, without
+    the edge ramp), ``d = ½ (f(x) + flip(f(flip(x))))`` at the network's output; a mirrored camera has the same
+    focal length, and ``cx`` is not a network input. The result is exactly mirror-equivariant:
+    ``tta(flip(x)) = flip(tta(x))``. Costs two forward passes."""
+    tta = check_tta(tta)
     if len(images) == 0:
         return []
     if fx is not None and len(fx) != len(images):
@@ -135,17 +162,14 @@ def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float 
             x = F.interpolate(x, size=size, mode="bilinear", align_corners=False)
         xs.append(x)
     batch = torch.cat(xs)
-    if isinstance(model, nn.Module) and model.training:  # switching modes walks every submodule: only if needed
-        model.eval()
-        try:
-            pred = model(batch) if focal is None else model(batch, focal.to(device))
-        finally:
-            model.train(True)
-    else:
-        pred = model(batch) if focal is None else model(batch, focal)
-    pred = torch.as_tensor(pred).float()
+    if focal is not None:
+        focal = focal.to(device)
+    pred = _run(model, batch, focal)
     if pred.ndim != 4 or pred.shape[0] != len(images) or pred.shape[1] != 1:
         raise ValueError(f"model output must be [B,1,h,w] with B={len(images)}, got {tuple(pred.shape)}")
+    if tta == "flip":
+        mirrored = _run(model, batch.flip(-1).contiguous(), focal).flip(-1)
+        pred = 0.5 * (pred + mirrored)
     return [resize_depth(pred[i:i + 1], tuple(img.shape[-2:]))[0].cpu() for i, img in enumerate(images)]
 
 

@@ -11,9 +11,28 @@ from torch.optim.lr_scheduler import LambdaLR, LRScheduler, OneCycleLR
 from .config import OptimConfig, SchedConfig
 
 
-def build_optimizer(params: Iterable[torch.nn.Parameter], cfg: OptimConfig) -> torch.optim.Optimizer:
-    """Adam (optionally AMSGrad; SPEED), AdamW (decoupled weight decay; EMTNet) or SGD with momentum."""
-    params = [p for p in params if p.requires_grad]
+def parameter_groups(model: torch.nn.Module, encoder_lr_mult: float, lr: float) -> list[dict]:
+    """Trainable parameters in two groups: the rest at ``lr`` (first, so that schedules read its lr) and
+    those of ``model.encoder`` at ``lr · encoder_lr_mult`` (discriminative fine-tuning: a pretrained
+    encoder moves less than the decoder). A model without an ``encoder`` attribute raises ``ValueError``."""
+    encoder = getattr(model, "encoder", None)
+    if not isinstance(encoder, torch.nn.Module):
+        raise ValueError(f"optim.encoder_lr_mult: model {type(model).__name__} has no 'encoder' submodule")
+    enc_ids = {id(p) for p in encoder.parameters()}
+    rest = [p for p in model.parameters() if p.requires_grad and id(p) not in enc_ids]
+    enc = [p for p in encoder.parameters() if p.requires_grad]
+    return [g for g in ({"params": rest, "lr": lr}, {"params": enc, "lr": lr * encoder_lr_mult}) if g["params"]]
+
+
+def build_optimizer(params: Iterable[torch.nn.Parameter] | torch.nn.Module, cfg: OptimConfig) -> torch.optim.Optimizer:
+    """Adam (optionally AMSGrad; SPEED), AdamW (decoupled weight decay; EMTNet) or SGD with momentum.
+
+    ``params``: parameters, or a model (then ``cfg.encoder_lr_mult`` ≠ 1 gives its encoder that lr factor,
+    :func:`parameter_groups`)."""
+    if isinstance(params, torch.nn.Module):
+        params = (parameter_groups(params, cfg.encoder_lr_mult, cfg.lr) if cfg.encoder_lr_mult != 1.0
+                  else params.parameters())
+    params = [p for p in params if isinstance(p, dict) or p.requires_grad]
     if not params:
         raise ValueError("optim: the model has no trainable parameters")
     if cfg.name == "adam":

@@ -38,7 +38,7 @@ from rich.markup import escape
 from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
 from ..utils import atomic_path
 from .colormap import COLORMAPS, colorize
-from .inference import canonical_focal, infer_images, model_identity
+from .inference import TTA_MODES, canonical_focal, check_tta, infer_images, model_identity
 from .ledger import JOURNAL, MANIFEST, PredictionLedger
 from .pipeline import AsyncWriter, prefetch
 from .ply import depth_to_points, intrinsics_from_fov, write_ply
@@ -205,11 +205,13 @@ def predict_paths(
     progress: bool = True,
     overlap: bool = True,
     queue_depth: int | None = None,
+    tta: str | None = None,
 ) -> dict[str, Any]:
     """Predict depth for every frame of ``inputs`` and write ``save`` outputs into ``out``.
 
     ``overlap`` decodes in a prefetch thread and writes in a writer thread (``queue_depth`` items each,
-    default ``2 · batch_size``); ``overlap=False`` does everything in the calling thread.
+    default ``2 · batch_size``); ``overlap=False`` does everything in the calling thread. ``tta="flip"``:
+    horizontal-flip test-time augmentation (:func:`~rtdepth.engine.inference.infer_images`; part of the key).
     Returns ``{"processed", "skipped", "failed", "recomputed", "errors", "ignored", "manifest",
     "intrinsics"}``: frame counts (``recomputed`` ⊆ ``processed``: frames whose earlier outputs were stale),
     the error and ignored-entry messages, the index path and the intrinsics used for point clouds.
@@ -221,6 +223,9 @@ def predict_paths(
         raise OptionError("{batch_size} must be >= 1, got %s", batch_size)
     if ply_stride < 1:
         raise OptionError("{ply_stride} must be >= 1, got %s", ply_stride)
+    if tta not in TTA_MODES:
+        raise OptionError("{tta} must be none or flip, got %r", tta)
+    tta = check_tta(tta)
     depth_q = queue_depth if queue_depth is not None else 2 * batch_size
     if depth_q < 1:
         raise OptionError("{queue_depth} must be >= 1, got %s", depth_q)
@@ -242,6 +247,8 @@ def predict_paths(
         console.print(f"[yellow]warning:[/] cannot identify the model ({type(model).__name__}): earlier outputs "
                       f"in {escape(str(out))} are not reused")
     options = output_options(save, colormap, camera, ply_stride)
+    if tta is not None:  # only when set, so that the outputs of earlier runs without it stay reusable
+        options["tta"] = tta
     total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
     ledger = PredictionLedger(out)
     for note in ledger.unreadable:
@@ -321,7 +328,7 @@ def predict_paths(
         images = [image for _, image in pending]
         # a canonical-camera model maps its depth back with each frame's focal length (given or assumed)
         fx = [float(camera.K(img.shape[-1], img.shape[-2])[0, 0]) for img in images]
-        depths = infer_images(model, images, fx=fx)
+        depths = infer_images(model, images, fx=fx, tta=tta)
         for (f, _), d in zip(pending, depths):
             submit(_Written(f, d[0].numpy(), output_paths(out, f.name, save), key_of(f.source, f.index),
                             because.get(f.name, "new")))

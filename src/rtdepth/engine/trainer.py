@@ -253,7 +253,7 @@ class Trainer:
                                             device_ids=[self.device.index] if self.device.type == "cuda" else None,
                                             find_unused_parameters=t.find_unused_parameters)
                     if self.dist.enabled else self.model)
-        self.optimizer = build_optimizer(self.model.parameters(), cfg.optim)
+        self.optimizer = build_optimizer(self.model, cfg.optim)
         self.scheduler = build_scheduler(self.optimizer, cfg.sched, self.total_steps, self.steps_per_epoch)
         if self.device.type == "cuda" and t.amp:
             self.amp_dtype: torch.dtype | None = torch.float16 if t.amp_dtype == "float16" else torch.bfloat16
@@ -338,6 +338,10 @@ class Trainer:
         if hasattr(self.train_set, "set_epoch"):
             self.train_set.set_epoch(epoch)
         self.net.train()
+        if t.freeze_bn:  # keep the pretrained statistics: BatchNorm normalises with them (its affine still learns)
+            for m in self.model.modules():
+                if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+                    m.eval()
         data_time = compute_time = 0.0
         total, n = 0.0, 0
         steps = min(self.steps_per_epoch, self.total_steps - self.step)  # the last epoch of max_steps is shorter

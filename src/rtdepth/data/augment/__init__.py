@@ -3,7 +3,7 @@
 Plain functions (kornia-style: a sample in, a new sample out, the input never modified):
 
 - geometric (image bilinear; depth and instances nearest; K and pose updated): :func:`hflip`,
-  :func:`rotate`, :func:`scale`, :func:`translate`, :func:`crop`, and the shared :func:`warp_affine`;
+  :func:`rotate`, :func:`scale`, :func:`focal` (a longer or shorter lens: zoom with depth kept, for canonical-camera models), :func:`translate`, :func:`crop`, and the shared :func:`warp_affine`;
 - photometric (image only): :func:`gaussian_noise`, :func:`brightness`, :func:`gamma`, :func:`color`;
 - RMS synthetic: :func:`mask`, :func:`mask_scale`, :func:`paste_objects`, :func:`cutflip`,
   :func:`cutflip_l`, :func:`cutflip_r`, :func:`cutflip_d`;
@@ -19,8 +19,10 @@ Recipes (``"ori+flip+mask+cutflip"``) and the dataset wrapper: :func:`parse_reci
 from .cutflip import cutflip, cutflip_d, cutflip_l, cutflip_r, random_cutflip_d
 from .geometric import (
     crop,
+    focal,
     hflip,
     random_crop,
+    random_focal,
     random_hflip,
     random_rotate,
     random_scale,
@@ -67,6 +69,7 @@ __all__ = [
     "canonical_name",
     "color",
     "crop",
+    "focal",
     "cutflip",
     "cutflip_d",
     "cutflip_l",
@@ -87,6 +90,7 @@ __all__ = [
     "random_brightness",
     "random_color",
     "random_crop",
+    "random_focal",
     "random_cutflip_d",
     "random_gamma",
     "random_hflip",

@@ -126,6 +126,27 @@ def scale(sample: Sample, s: float) -> Sample:
     return out
 
 
+def focal(sample: Sample, s: float) -> Sample:
+    """Zoom by ``s`` about the image centre with depth **kept**: the same scene through a lens ``s``× longer.
+
+    The warp is :func:`scale`'s (``u' = s·(u − c_u) + c_u``, ``fx, fy ×s``), but ``depth' = depth``: a point
+    ``(X, Y, Z)`` projects to ``u' = s·fx·X/Z + cx'``, exactly where it is drawn, so the frame is what a camera
+    with focal length ``s·fx`` at the same place would see. This is the augmentation for a model with a
+    canonical camera (Metric3D): its label ``d·f_c/f`` changes by ``1/s`` as the apparent size changes by
+    ``s``, so the network sees many focal lengths. (:func:`scale` divides depth by ``s`` as well, which suits a
+    model without the transform; with it, the label would change by ``1/s²``.) For ``s < 1`` the border
+    comes from outside the frame and is invalid. The pose is unchanged (same camera centre).
+    """
+    H, W = check_sample(sample, "focal")
+    s = float(s)
+    if not (math.isfinite(s) and s > 0):
+        raise ValueError(f"focal: s must be a positive finite number, got {s}")
+    cu, cv = (W - 1) / 2.0, (H - 1) / 2.0
+    out = warp_affine(sample, np.array([[s, 0.0, (1 - s) * cu], [0.0, s, (1 - s) * cv]]))
+    add_note(out, f"focal({s:.4f})")
+    return out
+
+
 def translate(sample: Sample, tx: float, ty: float) -> Sample:
     """Shift the content by ``(tx, ty)`` pixels (right, down); uncovered pixels are invalid (depth 0).
 
@@ -176,6 +197,12 @@ def random_scale(sample: Sample, rng: RngLike = None, scale_range: tuple[float, 
     return scale(sample, s)
 
 
+def random_focal(sample: Sample, rng: RngLike = None, focal_range: tuple[float, float] = (1.0, 1.4)) -> Sample:
+    """:func:`focal` with ``s`` drawn log-uniformly from ``focal_range``."""
+    lo, hi = check_range(focal_range, "random_focal: focal_range", low=1e-6)
+    return focal(sample, math.exp(as_rng(rng).uniform(math.log(lo), math.log(hi))))
+
+
 def random_translate(sample: Sample, rng: RngLike = None, max_frac: float = 0.1) -> Sample:
     """Shift by whole pixels drawn uniformly from ``±max_frac`` of the width and height."""
     H, W = check_sample(sample, "random_translate")
@@ -198,8 +225,10 @@ def random_crop(sample: Sample, size: tuple[int, int], rng: RngLike = None) -> S
 
 __all__ = [
     "crop",
+    "focal",
     "hflip",
     "random_crop",
+    "random_focal",
     "random_hflip",
     "random_rotate",
     "random_scale",

@@ -33,7 +33,7 @@ import numpy as np
 from torch.utils.data import Dataset
 
 from .cutflip import cutflip_l, cutflip_r, random_cutflip_d
-from .geometric import hflip, random_crop, random_rotate, random_scale, random_translate, warp_affine
+from .geometric import hflip, random_crop, random_focal, random_rotate, random_scale, random_translate, warp_affine
 from .paste import mask, mask_scale, thing_ids
 from .photometric import random_brightness, random_color, random_gamma, random_noise
 from ._common import Sample, add_note, check_range, copy_sample
@@ -45,6 +45,7 @@ TECHNIQUES: dict[str, str] = {
     "flip": "horizontal flip",
     "rotate": "in-plane rotation (±rotate_degrees)",
     "scale": "zoom about the centre, depth / s",
+    "focal": "zoom about the centre, depth kept, fx·s (a longer or shorter lens: for canonical-camera models)",
     "translate": "shift with invalid fill",
     "noise": "Gaussian image noise",
     "brightness": "image brightness factor",
@@ -87,6 +88,7 @@ RANDOM_ORDER: tuple[str, ...] = (
     "cutflip_r",
     "cutflip_d",
     "flip",
+    "focal",
     "scale",
     "rotate",
     "translate",
@@ -147,6 +149,7 @@ class AugmentOptions:
 
     rotate_degrees: float = 2.5
     scale_range: tuple[float, float] = (0.8, 1.25)
+    focal_range: tuple[float, float] = (1.0, 1.4)
     translate_frac: float = 0.1
     noise_std_range: tuple[float, float] = (0.005, 0.03)
     brightness_range: tuple[float, float] = (0.9, 1.1)
@@ -172,6 +175,7 @@ class AugmentOptions:
             raise ValueError(f"rotate_degrees must be >= 0, got {self.rotate_degrees}")
         for name, low in (
             ("scale_range", 1e-6),
+            ("focal_range", 1e-6),
             ("noise_std_range", 0.0),
             ("brightness_range", 0.0),
             ("gamma_range", 1e-6),
@@ -274,6 +278,8 @@ def apply_technique(
         return random_rotate(sample, rng, opt.rotate_degrees)
     if name == "scale":
         return random_scale(sample, rng, opt.scale_range)
+    if name == "focal":
+        return random_focal(sample, rng, opt.focal_range)
     if name == "translate":
         return random_translate(sample, rng, opt.translate_frac)
     if name == "noise":
