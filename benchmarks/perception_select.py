@@ -9,7 +9,9 @@ Validation: synthetic scenes rendered with seeds used nowhere else
 severities 1-5; and the clean TUM fr3/cabinet key frames (another camera than any training frame) for the
 false-alarm rate. The test sets of ``benchmarks/perception.py`` (synthetic seeds 2300/2301, 7-Scenes
 300-399, TUM fr1/desk + NYU-like + ICL-NUIM) are not touched. Rule: the higher mean of the synthetic
-accuracy at severity >= 3 (+ clean) and the clean rate on TUM fr3/cabinet. ``--restorer``: learned
+accuracy at severity >= 3 (+ clean) and the clean rate on TUM fr3/cabinet, over candidates and over the
+clean-logit bias b in ``BIASES`` (the operating point: clean's prior odds times e^b; ``--write-bias`` stores
+the chosen b as ``clean_logit_bias`` in the chosen folder's ``config.json``). ``--restorer``: learned
 restorers, by the mean PSNR (oracle report) over every kind at severities 2 and 4 on 8 synthetic
 validation frames.
 """
@@ -23,12 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from rtdepth.data.io import read_rgb
-from rtdepth.perception import DEGRADATIONS, assess, degrade, load_assessor
+from rtdepth.perception import DEGRADATIONS, LABELS, degrade
+from rtdepth.perception.learned import LearnedAssessor
 from rtdepth.perception.frames import FrameSet, load_folder_frames, resize_frame
 from rtdepth.utils import write_json_atomic
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 TUM = SHARED / "data/real/tum_fr3_cabinet_keyframes/raw_imgs"
+#: the clean-logit biases swept (the clean class's prior odds times e^b)
+BIASES = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0)
 
 
 def main() -> None:
@@ -36,28 +41,52 @@ def main() -> None:
     ap.add_argument("candidates", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/perception_select.json"))
     ap.add_argument("--restorer", action="store_true", help="candidates are learned restorer folders")
+    ap.add_argument("--write-bias", action="store_true",
+                    help="write the chosen clean_logit_bias into the chosen candidate's config.json")
     a = ap.parse_args()
     val = FrameSet.concat([load_folder_frames("data/perc/val_indoor"), load_folder_frames("data/perc/val_outdoor")])
     if a.restorer:
         return select_restorer(val, a.candidates, a.out)
     tum = [resize_frame(read_rgb(f), None)[0].astype(np.float32) / 255 for f in sorted(TUM.glob("*.jpg"))]
     res = {"validation": {"synthetic": f"{len(val)} frames, seeds 3300/3301", "tum_clean": f"{len(tum)} frames"},
-           "candidates": {}}
+           "biases": list(BIASES), "candidates": {}}
+    # the degraded validation frames once (the same for every candidate)
+    cases = []
+    for i in range(len(val)):
+        x = val.images[i].astype(np.float32) / 255
+        cases.append((x, "clean"))
+        cases += [(degrade(x, k, s, 5000 + i, depth=val.depth[i]), k) for k in DEGRADATIONS for s in (3, 4, 5)]
+    truth = np.array([LABELS.index(k) for _, k in cases])
     for c in a.candidates:
-        asr = load_assessor(c)
-        hits = []
-        for i in range(len(val)):
-            x = val.images[i].astype(np.float32) / 255
-            hits.append(assess(x, asr).primary == "clean")
-            hits += [assess(degrade(x, k, s, 5000 + i, depth=val.depth[i]), asr).primary == k
-                     for k in DEGRADATIONS for s in (3, 4, 5)]
-        syn = float(np.mean(hits))
-        clean = float(np.mean([assess(x, asr).primary == "clean" for x in tum]))
-        res["candidates"][str(c)] = {"synthetic_acc_sev3plus": syn, "tum_clean_rate": clean, "score": (syn + clean) / 2}
-        print(c, res["candidates"][str(c)], flush=True)
-    res["chosen"] = max(res["candidates"], key=lambda k: res["candidates"][k]["score"])
+        asr = LearnedAssessor(c)
+        syn_logits = np.stack([asr.raw(x)[0] for x, _ in cases])
+        tum_logits = np.stack([asr.raw(x)[0] for x in tum])
+        sweep = {}
+        for b in BIASES:
+            syn = float(np.mean(with_bias(syn_logits, b).argmax(1) == truth))
+            clean = float(np.mean(with_bias(tum_logits, b).argmax(1) == LABELS.index("clean")))
+            sweep[f"{b:g}"] = {"synthetic_acc_sev3plus": syn, "tum_clean_rate": clean, "score": (syn + clean) / 2}
+        best = max(sweep, key=lambda k: sweep[k]["score"])
+        res["candidates"][str(c)] = {**sweep["0"], "best_bias": float(best), "at_best_bias": sweep[best],
+                                     "sweep": sweep}
+        print(c, "bias 0:", sweep["0"], f"| bias {best}:", sweep[best], flush=True)
+    res["chosen"] = max(res["candidates"], key=lambda k: res["candidates"][k]["at_best_bias"]["score"])
+    res["chosen_bias"] = res["candidates"][res["chosen"]]["best_bias"]
     write_json_atomic(a.out, res)
-    print("chosen:", res["chosen"])
+    print("chosen:", res["chosen"], "clean_logit_bias", res["chosen_bias"])
+    if a.write_bias:
+        cfg_path = Path(res["chosen"]) / "config.json"
+        cfg = json.loads(cfg_path.read_text())
+        cfg["clean_logit_bias"] = res["chosen_bias"]
+        write_json_atomic(cfg_path, cfg)
+        print("wrote clean_logit_bias to", cfg_path)
+
+
+def with_bias(logits: np.ndarray, b: float) -> np.ndarray:
+    """The logits with the clean class's raised by ``b`` (what ``LearnedAssessor`` does with ``clean_logit_bias``)."""
+    out = logits.copy()
+    out[:, LABELS.index("clean")] += b
+    return out
 
 
 def select_restorer(val: FrameSet, candidates: list[Path], out: Path) -> None:

@@ -92,6 +92,45 @@ def test_onnx_runtime_matches_pytorch(fixed_set):
         assert so == pytest.approx(st, abs=1e-3)
 
 
+def test_clean_logit_bias_multiplies_the_clean_odds_by_e_to_the_b(tmp_path):
+    """``clean_logit_bias`` b in config.json: p'(clean)/(1 − p'(clean)) = e^b · p(clean)/(1 − p(clean)),
+    the other classes keep their ratios."""
+    import json
+
+    import torch
+
+    from rtdepth.perception.learned import LearnedAssessor
+    from rtdepth.perception.modelio import save_net
+    from rtdepth.perception.nets import AssessorNet
+
+    torch.manual_seed(0)
+    folder = save_net(AssessorNet(), tmp_path / "a", "assessor", onnx_size=(48, 64))
+    x = np.random.default_rng(0).random((48, 64, 3)).astype(np.float32)
+    r0 = LearnedAssessor(folder)(x)
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["clean_logit_bias"] = 1.5
+    (folder / "config.json").write_text(json.dumps(cfg))
+    r1 = LearnedAssessor(folder)(x)
+    odds = lambda p: p / (1 - p)  # noqa: E731
+    assert odds(r1.probs["clean"]) == pytest.approx(np.exp(1.5) * odds(r0.probs["clean"]), rel=1e-4)
+    assert r1.probs["haze"] / r1.probs["noise"] == pytest.approx(r0.probs["haze"] / r0.probs["noise"], rel=1e-4)
+
+
+def test_fast_variant_is_smaller_with_the_same_outputs():
+    import torch
+
+    from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorConfig, AssessorNet
+
+    tiny, fast = (AssessorNet(ASSESSOR_VARIANTS[k]) for k in ("assessor_tiny", "assessor_fast"))
+    n = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    # an unstrided layer of C channels: 9·C² full weights (+ BN) against 9·C + C² separable ones
+    assert n(tiny) - n(fast) == sum(9 * c * c - (9 * c + c * c) - 2 * c for c in (48, 64))
+    logits, sev = fast.eval()(torch.rand(2, 3, 64, 96))
+    assert logits.shape == (2, len(LABELS)) and sev.shape == (2,) and ((0 <= sev) & (sev <= 5)).all()
+    with pytest.raises(ValueError, match="extra must be"):
+        AssessorConfig(extra="dense")
+
+
 def test_assess_accepts_uint8_any_size_and_names_bad_input():
     rng = np.random.default_rng(0)
     img = (rng.random((120, 160, 3)) * 255).astype(np.uint8)

@@ -13,8 +13,9 @@ from rtdepth.perception import DEGRADATIONS, LABELS
 from rtdepth.perception import restoration as R
 from rtdepth.perception.frames import FrameSet
 from rtdepth.perception.modelio import load_net, save_net
-from rtdepth.perception.nets import AssessorNet
-from rtdepth.perception.training import SampleBuffer, draw, parse_base_jpeg, parse_label_weights, train
+from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorNet
+from rtdepth.perception.training import (SampleBuffer, build_net, draw, init_from, parse_base_jpeg,
+                                         parse_label_weights, train)
 
 
 def _pool(n: int = 3, h: int = 48, w: int = 64) -> FrameSet:
@@ -77,6 +78,39 @@ def test_fine_tuning_from_a_model_folder_with_the_buffer(tmp_path):
     assert cfg["arch"] == "assessor"
     with pytest.raises(ValueError, match="a assessor model, but training a restorer"):
         train("restorer", _pool(), tmp_path / "run2", steps=1, batch=2, crop=32, minutes=1, init=init)
+
+
+def test_init_from_another_variant_copies_exactly_the_matching_tensors(tmp_path):
+    """``assessor_fast`` keeps ``assessor_tiny``'s strided layers and head: those are copied, the separable
+    layers keep their fresh initialisation."""
+    torch = pytest.importorskip("torch")
+    torch.manual_seed(0)
+    src = AssessorNet(ASSESSOR_VARIANTS["assessor_tiny"])
+    folder = save_net(src, tmp_path / "tiny", "assessor", onnx_size=(48, 64))
+    torch.manual_seed(1)
+    net = build_net("assessor", "assessor_fast")
+    fresh = {k: v.clone() for k, v in net.state_dict().items()}
+    copied, total = init_from(net, folder, "assessor")
+    theirs, mine = src.state_dict(), net.state_dict()
+    same = [k for k in mine if not k.startswith(("features.3.", "features.5."))]  # the two changed blocks
+    assert copied == len(same) and total == len(mine) and 0 < copied < total
+    for k in mine:
+        want = theirs[k] if k in same else fresh[k]
+        assert torch.equal(mine[k], want), k
+    assert "features.0.0.weight" in same and "head.2.bias" in same  # strided stem and the head
+    # features.3.1 is a BatchNorm2d(48) in both, but it follows another layer: not copied
+    assert torch.equal(mine["features.3.1.running_var"], fresh["features.3.1.running_var"])
+    with pytest.raises(ValueError, match="not a assessor variant"):
+        build_net("assessor", "assessor_huge")
+
+
+def test_training_writes_snapshots_for_selection(tmp_path):
+    res = train("assessor", _pool(), tmp_path / "run", steps=3, batch=4, crop=32, minutes=5, log_every=1,
+                variant="assessor_fast", snapshot_every=2)
+    assert res["done"]
+    net, cfg = load_net(tmp_path / "run" / "step_2")
+    assert cfg["config"]["extra"] == "separable" and (tmp_path / "run" / "step_2" / "model.onnx").is_file()
+    assert not (tmp_path / "run" / "step_3").exists()  # the last step is the final model, not a snapshot
 
 
 def test_auto_choice_is_the_better_measured_method(tmp_path):

@@ -51,7 +51,11 @@ def report_from_outputs(logits: np.ndarray, sev_hat: float, source: str, ms: flo
 
 
 class LearnedAssessor:
-    """The shipped CNN assessor (``assets/models/perception_assessor``)."""
+    """The shipped CNN assessor (``assets/models/perception_assessor``).
+
+    ``config.json`` may hold ``clean_logit_bias`` *b*: the clean logit is raised by *b* before the softmax,
+    i.e. the clean class's prior odds are multiplied by ``e^b`` — the operating point between missed
+    degradations and false alarms, chosen on a validation split (``benchmarks/perception_select.py``)."""
 
     def __init__(self, path: str | os.PathLike = DEFAULT_ASSESSOR, backend: str = "onnxruntime",
                  threads: int = 1) -> None:
@@ -60,9 +64,11 @@ class LearnedAssessor:
         self.net, self.config = load_net(self.path)
         self.session = OnnxSession(self.path / "model.onnx", threads) if backend == "onnxruntime" else None
         self.name = f"learned/{backend}"
+        self.clean_bias = float(self.config.get("clean_logit_bias", 0.0))
 
     def raw(self, image: np.ndarray) -> tuple[np.ndarray, float]:
-        """Logits ``[C]`` and the regressed severity for one float RGB image at any size."""
+        """The network's logits ``[C]`` (before ``clean_logit_bias``) and the regressed severity for one float
+        RGB image at any size."""
         x = np.ascontiguousarray(to_work_size(image).transpose(2, 0, 1)[None], dtype=np.float32)
         if self.session is not None:
             logits, sev = self.session.run(x)
@@ -75,6 +81,7 @@ class LearnedAssessor:
     def __call__(self, image: np.ndarray) -> QualityReport:
         t0 = time.perf_counter()
         logits, sev = self.raw(image)
+        logits[LABELS.index(CLEAN)] += self.clean_bias
         return report_from_outputs(logits, sev, self.name, (time.perf_counter() - t0) * 1e3)
 
 

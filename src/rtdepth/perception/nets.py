@@ -2,7 +2,10 @@
 
 - :class:`AssessorNet`: a strided CNN on the full frame → class logits over ``LABELS`` (clean + kinds) and a
   regressed severity. Full-resolution first layer (noise, JPEG blocks and rain streaks live in the highest
-  frequencies), global mean + standard-deviation pooling (haze and low light are global statistics).
+  frequencies), global mean + standard-deviation pooling (haze and low light are global statistics). The
+  unstrided layers at the two coarse levels are full 3×3 convolutions (``extra="full"``, ``assessor_tiny``)
+  or depthwise-separable ones (``extra="separable"``, ``assessor_fast``: 9 + C instead of 9·C weights per
+  output channel, the strided layers unchanged, so a ``tiny`` model's strided weights initialise it).
 - :class:`RestorerNet`: an all-in-one restorer in the spirit of InstructIR: a small encoder–decoder whose
   blocks are modulated by the degradation, ``h ← h·(1 + γ(c)) + β(c)`` (FiLM), where the condition ``c`` is
   the assessor's class probabilities and severity/5; the network predicts a residual, ``y = x + f(x, c)``.
@@ -28,6 +31,11 @@ COND_DIM = len(LABELS) + 1
 class AssessorConfig:
     widths: tuple[int, ...] = (16, 32, 48, 64)
     num_classes: int = len(LABELS)
+    extra: str = "full"      # the unstrided layer at levels >= 2: "full" 3×3 conv or "separable" dw 3×3 + pw 1×1
+
+    def __post_init__(self) -> None:
+        if self.extra not in ("full", "separable"):
+            raise ValueError(f"AssessorConfig.extra must be 'full' or 'separable', got {self.extra!r}")
 
 
 @dataclass(frozen=True)
@@ -39,12 +47,18 @@ class RestorerConfig:
     cond_dim: int = COND_DIM
 
 
-ASSESSOR_VARIANTS = {"assessor_tiny": AssessorConfig()}
+ASSESSOR_VARIANTS = {"assessor_tiny": AssessorConfig(), "assessor_fast": AssessorConfig(extra="separable")}
 RESTORER_VARIANTS = {"restorer_film": RestorerConfig()}
 
 
 def _conv_bn_relu(cin: int, cout: int, stride: int) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+def _separable(c: int) -> nn.Sequential:
+    """Depthwise 3×3 → BN → ReLU → pointwise 1×1 → BN → ReLU (MobileNet's block, stride 1)."""
+    return nn.Sequential(nn.Conv2d(c, c, 3, 1, 1, groups=c, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True),
+                         nn.Conv2d(c, c, 1, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True))
 
 
 class AssessorNet(nn.Module):
@@ -57,7 +71,7 @@ class AssessorNet(nn.Module):
         for i, w in enumerate(config.widths):
             layers.append(_conv_bn_relu(cin, w, 2))
             if i >= 2:  # one extra unstrided layer at the coarse levels
-                layers.append(_conv_bn_relu(w, w, 1))
+                layers.append(_conv_bn_relu(w, w, 1) if config.extra == "full" else _separable(w))
             cin = w
         self.features = nn.Sequential(*layers)
         self.head = nn.Sequential(nn.Linear(2 * cin, 64), nn.ReLU(inplace=True), nn.Linear(64, config.num_classes + 1))

@@ -8,8 +8,12 @@ JPEGs, and a frame compressed that mildly is *clean* (the ``jpeg`` class starts 
 minimises ``|f(x̃, c) − x|₁`` with the condition ``c`` = a softened one-hot of the true label and s/5.
 
 ``python -m rtdepth.perception.training assessor|restorer --out RUN --minutes M [--synthetic DIR ...]
-[--real 7SCENES_DIR:FIRST-LAST] [--init MODEL_DIR]``; ``--init`` starts from a trained model folder (fine-tuning
-with a new recipe); rerunning the same command resumes from ``RUN/checkpoint.pt``.
+[--real 7SCENES_DIR:FIRST-LAST] [--variant NAME] [--init MODEL_DIR] [--snapshot-every N]``; ``--variant``
+picks the architecture from ``ASSESSOR_VARIANTS`` / ``RESTORER_VARIANTS``; ``--init`` starts from a trained
+model folder (fine-tuning with a new recipe; for another variant, every tensor whose name and shape match is
+copied and the rest keeps its fresh initialisation); ``--snapshot-every N`` also writes ``RUN/step_N/`` model
+folders for a validation split to choose from; rerunning the same command resumes from
+``RUN/checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -28,7 +32,47 @@ from ..utils import write_json_atomic
 from .degradations import LABELS, degrade, jpeg
 from .frames import FrameSet, load_7scenes_frames, load_folder_frames
 from .modelio import load_net, save_net
-from .nets import COND_DIM, AssessorNet, RestorerNet
+from .nets import ASSESSOR_VARIANTS, COND_DIM, RESTORER_VARIANTS, AssessorNet, RestorerNet
+
+_NETS = {"assessor": (AssessorNet, ASSESSOR_VARIANTS, "assessor_tiny"),
+         "restorer": (RestorerNet, RESTORER_VARIANTS, "restorer_film")}
+
+
+def build_net(kind: str, variant: str | None = None) -> torch.nn.Module:
+    """A freshly initialised network of ``kind`` in ``variant`` (the kind's default variant when None)."""
+    net_cls, variants, default = _NETS[kind]
+    variant = variant or default
+    if variant not in variants:
+        raise ValueError(f"--variant: {variant!r} is not a {kind} variant; choose one of {list(variants)}")
+    return net_cls(variants[variant])
+
+
+def _block(key: str) -> str:
+    """The block a state-dict key belongs to: its first two dotted parts (``features.3.1.weight`` →
+    ``features.3``)."""
+    return ".".join(key.split(".")[:2])
+
+
+def init_from(net: torch.nn.Module, source: Path, kind: str) -> tuple[int, int]:
+    """Copy into ``net`` every block of the model folder ``source`` (see :func:`_block`) whose tensors match
+    in name and shape, all of them — a block that changed keeps its fresh initialisation, even where one of
+    its tensors happens to have the same shape; returns (copied tensors, total tensors of ``net``). Raises
+    when ``source`` is another kind or nothing matches."""
+    src, cfg = load_net(source)
+    if cfg.get("arch") != kind:
+        raise ValueError(f"--init {source}: a {cfg.get('arch')} model, but training a {kind}")
+    mine, theirs = net.state_dict(), src.state_dict()
+
+    def shapes(sd: dict, block: str) -> dict:
+        return {k: tuple(v.shape) for k, v in sd.items() if _block(k) == block}
+
+    fits = {b for b in map(_block, mine) if shapes(mine, b) == shapes(theirs, b)}
+    same = {k: v for k, v in theirs.items() if _block(k) in fits}
+    if not same:
+        raise ValueError(f"--init {source}: no tensor of it fits this {kind}'s architecture")
+    mine.update(same)
+    net.load_state_dict(mine)
+    return len(same), len(mine)
 
 
 def build_pool(synthetic: list[str], real: list[str]) -> FrameSet:
@@ -159,20 +203,21 @@ def _schedule(step: int, total: int, lr: float) -> float:
 def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop: int, minutes: float,
           lr: float = 2e-3, seed: int = 0, full_frame_fraction: float = 0.2, log_every: int = 25,
           weights: np.ndarray | None = None, base_jpeg: tuple[float, int, int] = (0.0, 95, 95),
-          init: Path | None = None, buffer: int = 0, reuse: float = 1.0) -> dict[str, Any]:
+          init: Path | None = None, buffer: int = 0, reuse: float = 1.0, variant: str | None = None,
+          snapshot_every: int = 0) -> dict[str, Any]:
     """Train ``kind`` ('assessor' or 'restorer') for ``steps`` (stopping at ``minutes`` of wall time;
     rerun to resume). The last ``full_frame_fraction`` of the assessor's steps see whole frames. ``init``:
-    a model folder to start from (ignored when resuming from a checkpoint). ``buffer > 0`` trains from a
+    a model folder to start from (ignored when resuming from a checkpoint; see :func:`init_from`);
+    ``variant``: the architecture (the kind's default when None); ``snapshot_every > 0`` also saves
+    ``out/step_N/`` model folders every that many steps. ``buffer > 0`` trains from a
     :class:`SampleBuffer` of that many whole frames, each step refreshing ``batch / reuse`` of them (the
     buffer is refilled on resume)."""
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
+    net = build_net(kind, variant)
     if init is not None:
-        net, cfg = load_net(init)
-        if cfg.get("arch") != kind:
-            raise ValueError(f"--init {init}: a {cfg.get('arch')} model, but training a {kind}")
-    else:
-        net = AssessorNet() if kind == "assessor" else RestorerNet()
+        copied, total = init_from(net, init, kind)
+        print(f"init from {init}: {copied} of {total} tensors", flush=True)
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     ckpt_path = out / "checkpoint.pt"
     state = {"step": 0, "wall_s": 0.0, "log": []}
@@ -218,6 +263,10 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
             state["log"].append({"step": state["step"], "loss": float(loss.detach()), "acc": acc, "wall_s": state["wall_s"]})
             print(json.dumps(state["log"][-1]), flush=True)
             torch.save({"model": net.state_dict(), "opt": opt.state_dict(), "state": state}, ckpt_path)
+        if snapshot_every > 0 and state["step"] % snapshot_every == 0 and state["step"] < steps:
+            net.eval()
+            save_net(net, out / f"step_{state['step']}", kind)
+            net.train()
     state["wall_s"] = wall0 + time.time() - t0
     torch.save({"model": net.state_dict(), "opt": opt.state_dict(), "state": state}, ckpt_path)
     done = state["step"] >= steps
@@ -243,6 +292,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--base-jpeg", default=None, help="P:QLO-QHI, e.g. 0.5:70-95: compress base frames mildly")
     p.add_argument("--full-frames", type=float, default=0.2, help="fraction of the last assessor steps on whole frames")
     p.add_argument("--init", type=Path, default=None, help="a trained model folder to start from")
+    p.add_argument("--variant", default=None, help="architecture: assessor_tiny (default), assessor_fast; restorer_film")
+    p.add_argument("--snapshot-every", type=int, default=0, help="also save RUN/step_N/ model folders")
     p.add_argument("--buffer", type=int, default=0, help="replay buffer of whole degraded frames (0: none)")
     p.add_argument("--reuse", type=float, default=1.0, help="with --buffer: uses per degraded frame")
     a = p.parse_args(argv)
@@ -251,13 +302,14 @@ def main(argv: list[str] | None = None) -> None:
     print(f"pool: {len(pool)} frames from {pool.source}", flush=True)
     res = train(a.kind, pool, a.out, steps=a.steps, batch=a.batch, crop=a.crop, minutes=a.minutes, lr=a.lr,
                 seed=a.seed, full_frame_fraction=a.full_frames, weights=weights, base_jpeg=base_jpeg, init=a.init,
-                buffer=a.buffer, reuse=a.reuse)
+                buffer=a.buffer, reuse=a.reuse, variant=a.variant, snapshot_every=a.snapshot_every)
     if res["done"]:
         info = {"arch": a.kind, "command": "python -m rtdepth.perception.training " + " ".join(argv or []),
                 "data": {"synthetic": a.synthetic, "real": a.real, "frames": len(pool),
                          "labels": list(LABELS), "severities": [1, 2, 3, 4, 5]},
                 "label_weights": dict(zip(LABELS, np.round(weights, 4).tolist())), "base_jpeg": a.base_jpeg,
                 "full_frames": a.full_frames, "buffer": a.buffer, "reuse": a.reuse, "init": str(a.init) if a.init else None,
+                "variant": a.variant,
                 "steps": a.steps, "batch": a.batch, "crop": a.crop, "lr": a.lr, "seed": a.seed,
                 "train_time_s": round(res["wall_s"], 1),
                 "machine": "2-core x86_64 shared with other jobs, 1 torch thread, nice 10",
