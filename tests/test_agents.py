@@ -388,3 +388,35 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
     assert [r.ok for r in recs[:2]] == [True, False] and recs[2].ok is not None
     assert runner.logs[1].reason.startswith("odometry failed: ValueError") and len(runner.trajectory) == 3
 
+
+
+def test_map_update_goes_through_the_runners_fusion_guard(router, frames, rendered, monkeypatch):
+    """A frame the odometry 'tracks' 10 m away is not fused by the agents' ``map_update`` either (the SLAM
+    runner's fusion guard: one code path), and the run's summary says why."""
+    from rtdepth.agents.tools import given_depth_source
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.sequence import open_sequence
+    from rtdepth.slam.vo import TrackResult, VisualOdometry
+
+    real = VisualOdometry.track
+
+    def track(self, rgb, depth, timestamp=None):
+        res = real(self, rgb, depth, timestamp)
+        if len(self.results) != 2:
+            return res
+        far = res.pose.copy()
+        far[:3, 3] += [10.0, 0.0, 0.0]
+        self._poses[-1] = far
+        return TrackResult(far, True, False, res.n_matches, res.n_inliers)
+
+    monkeypatch.setattr(VisualOdometry, "track", track)
+    seq = open_sequence(rendered)
+    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0), slam=runner)
+    for f in frames[:2]:
+        p.process(f)
+    assert runner.logs[0].fused and runner.map.frames == 1
+    assert runner.logs[1].ok and not runner.logs[1].fused
+    assert runner.logs[1].fusion_note.startswith("fusion skipped: jump of")
+    assert runner.map.frames == 1 and runner.summary()["fusion_skipped"][0]["index"] == 1

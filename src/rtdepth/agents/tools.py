@@ -264,13 +264,14 @@ def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
                                 "pose": res.pose.copy(), "ok": res.ok})
         log.held_out = True
     elif res.ok and log.index % c.fuse_every == 0:
-        runner.map.integrate(ctx.rgb, ctx.depth, res.pose)
-        log.fused = ctx.fused = True
+        log.fusion_note = runner.fuse(ctx.rgb, ctx.depth, res.pose, runner.prev_pose)  # the runner's guard
+        log.fused = ctx.fused = log.fusion_note is None
     ms = _timed(ctx, "fusion", t0)
     if log.fused:
         log.ms["fusion"] = round(ms, 3)
     ctx.calls.append(("map_update", {"frame": int(frame)}))
-    return {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(held)}
+    out = {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(held)}
+    return {**out, "reason": log.fusion_note} if log.fusion_note else out
 
 
 # -- the SDK tools ------------------------------------------------------------------------------------

@@ -141,6 +141,8 @@ class SlamRunner:
         self.ref_times: list[float] = []
         self.ref_poses: list[np.ndarray] = []
         self.held_out: list[dict[str, Any]] = []
+        #: the odometry's pose before the last step (the fusion guard's reference for that step's pose)
+        self.prev_pose: np.ndarray | None = None
 
     def _vo(self, frame: SlamFrame) -> VisualOdometry:
         if self.vo is None:
@@ -177,6 +179,7 @@ class SlamRunner:
         ms["depth"] = (time.perf_counter() - t) * 1e3
         vo = self._vo(frame)
         prev = vo._poses[-1].copy() if vo._poses else None
+        self.prev_pose = prev
         res = vo.track(rgb, depth, frame.timestamp)
         ms["vo"] = res.ms
         fused = False
@@ -187,11 +190,9 @@ class SlamRunner:
                 self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": ref,
                                       "depth_used": depth, "pose": res.pose.copy(), "ok": res.ok})
             elif res.ok and frame.index % c.fuse_every == 0:
-                max_t = c.fuse_max_step[0] if c.fuse_max_step[0] is not None else self.map.depth_trunc / 4
-                note = fusion_check(prev, res.pose, max_t, c.fuse_max_step[1])
+                t = time.perf_counter()
+                note = self.fuse(rgb, depth, res.pose, prev)
                 if note is None:
-                    t = time.perf_counter()
-                    self.map.integrate(rgb, depth, res.pose)
                     ms["fusion"] = (time.perf_counter() - t) * 1e3
                     fused = True
         bad = res.reason is not None and not res.ok and res.reason.split(" (")[0] in (
@@ -201,6 +202,18 @@ class SlamRunner:
                        restored, note)
         self.logs.append(log)
         return res, log
+
+    def fuse(self, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray, prev_pose: np.ndarray | None
+             ) -> str | None:
+        """Integrate a tracked frame into the map at ``pose`` unless the fusion guard (:func:`fusion_check`
+        against ``prev_pose``, ``config.fuse_max_step``) refuses; returns the refusal's reason (``None``: fused).
+        The one place a frame enters the map — the agents' ``map_update`` tool goes through it too."""
+        c = self.config
+        max_t = c.fuse_max_step[0] if c.fuse_max_step[0] is not None else self.map.depth_trunc / 4
+        note = fusion_check(prev_pose, pose, max_t, c.fuse_max_step[1])
+        if note is None:
+            self.map.integrate(rgb, depth, pose)
+        return note
 
     def track(self, rgb: np.ndarray | None, depth: np.ndarray | None = None, timestamp: float | None = None,
               pose: np.ndarray | None = None, name: str | None = None) -> tuple[TrackResult | None, FrameLog]:
