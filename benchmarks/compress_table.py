@@ -322,13 +322,9 @@ def render_table(results: dict, threads: list[int], args: argparse.Namespace) ->
 
 
 def write_section(path: Path, text: str) -> None:
-    old = path.read_text() if path.is_file() else "# Benchmarks\n"
-    if BEGIN in old and END in old:
-        new = old[:old.index(BEGIN)] + text + old[old.index(END) + len(END):]
-    else:
-        new = old.rstrip("\n") + "\n\n" + text + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(new)
+    from doc_sections import write_section as write
+
+    write(path, text, BEGIN, END)
 
 
 def main(argv: list[str] | None = None) -> int:

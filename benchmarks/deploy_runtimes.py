@@ -489,16 +489,9 @@ def render(results: list[dict[str, Any]]) -> str:
 
 
 def write_section(path: Path, section: str) -> None:
-    from rtdepth.utils import write_bytes_atomic
+    from doc_sections import write_section as write
 
-    text = path.read_text() if path.is_file() else "# Benchmarks\n\n"
-    if BEGIN in text and END in text:
-        pre, rest = text.split(BEGIN, 1)
-        text = pre + section + rest.split(END, 1)[1]
-    else:  # after the deploy section, before compression
-        anchor = "<!-- compress:begin -->"
-        text = text.replace(anchor, section + "\n\n" + anchor, 1) if anchor in text else text + "\n" + section + "\n"
-    write_bytes_atomic(path, text.encode())
+    write(path, section, BEGIN, END, before="<!-- compress:begin -->")  # after the deploy section
 
 
 def all_results(paths: list[Path]) -> list[dict[str, Any]]:

@@ -457,16 +457,9 @@ def generated_analysis(results: dict[str, Any]) -> list[str]:
 
 
 def write_section(path: Path, section: str) -> None:
-    from rtdepth.utils import write_bytes_atomic
+    from doc_sections import write_section as write
 
-    text = path.read_text() if path.is_file() else "# Benchmarks\n\n"
-    if BEGIN in text and END in text:
-        pre, rest = text.split(BEGIN, 1)
-        post = rest.split(END, 1)[1]
-        text = pre + section + post
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    write_bytes_atomic(path, text.encode())
+    write(path, section, BEGIN, END)
 
 
 def _load() -> str:

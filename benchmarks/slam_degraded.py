@@ -192,10 +192,9 @@ def tables() -> None:
         lines += ["", f"Runs: {first['machine']['cpu']}, {first['machine']['cores_visible']} cores visible, "
                   f"1 thread; 1-min load average {min(loads)}–{max(loads)} during the runs; depth model for the "
                   f"SPEED rows: {next((r['depth_source'] for r in rows if r['name'] == name and r['source'] == 'speed'), '—')}.", ""]
-    text = DOC.read_text(encoding="utf-8")
-    start, end = "<!-- slam-degraded:start -->", "<!-- slam-degraded:end -->"
-    i, j = text.index(start) + len(start), text.index(end)
-    DOC.write_text(text[:i] + "\n" + "\n".join(lines) + "\n" + text[j:], encoding="utf-8")
+    from doc_sections import write_block
+
+    write_block(DOC, "slam-degraded", lines)
     print("\n".join(lines))
     print(f"wrote the table into {DOC}")
 

@@ -239,10 +239,9 @@ def tables() -> None:
                              f"{'(worker)' if r['pipelined'] else _f(ms.get('depth'), 1)} / {_f(ms.get('vo'), 1)} / "
                              f"{_f(ms.get('fusion'), 1)} | {r['cpu_ms_per_frame']:.1f} | {r['wall_fps']:.1f} | "
                              f"{'✅' if r['goal_met'] else '❌'} | {r['ate_sim3']:.4f} | {s_['machine_start']['load_avg'][0]} |")
-    text = DOC.read_text(encoding="utf-8")
-    start, end = "<!-- slam-tables:start -->", "<!-- slam-tables:end -->"
-    i, j = text.index(start) + len(start), text.index(end)
-    DOC.write_text(text[:i] + "\n" + "\n".join(lines) + "\n" + text[j:], encoding="utf-8")
+    from doc_sections import write_block
+
+    write_block(DOC, "slam-tables", lines)
     print(f"wrote tables into {DOC}")
 
 
