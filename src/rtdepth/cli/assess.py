@@ -13,6 +13,24 @@ from .app import app
 from .console import EXIT_SOME_FAILED, fail, info, out, warn
 
 
+def open_batch(assessor: str, inputs: List[Path], verb: str):
+    """The assessor and the images of an ``assess`` / ``restore`` run: a bad assessor name is one clear error,
+    inputs that are not images are skipped with a warning, and no image at all ends the run."""
+    from ..perception import load_assessor
+    from ..perception.batch import collect_images
+
+    try:
+        fn = load_assessor(assessor)
+    except (ValueError, FileNotFoundError) as e:
+        fail(e)
+    items, skipped = collect_images(inputs)
+    for s in skipped:
+        warn(f"skipped {s}")
+    if not items:
+        fail(f"no images to {verb}", EXIT_SOME_FAILED)
+    return fn, items, skipped
+
+
 @app.command("assess")
 def assess_command(
     inputs: List[Path] = typer.Argument(..., help="images or folders (searched recursively)"),
@@ -24,19 +42,11 @@ def assess_command(
 ) -> None:
     """Assess image quality: primary degradation, severity 0-5, score (1 = clean), per-image ms."""
     from ..engine.progress import make_progress
-    from ..perception import LABELS, assess, load_assessor
-    from ..perception.batch import BatchResult, collect_images, run_batch
+    from ..perception import LABELS, assess
+    from ..perception.batch import BatchResult, run_batch
     from ..utils import write_json_atomic
 
-    try:
-        fn = load_assessor(assessor)
-    except (ValueError, FileNotFoundError) as e:
-        fail(e)
-    items, skipped = collect_images(inputs)
-    for s in skipped:
-        warn(f"skipped {s}")
-    if not items:
-        fail("no images to assess", EXIT_SOME_FAILED)
+    fn, items, skipped = open_batch(assessor, inputs, "assess")
 
     def one(item, rgb, depth):
         return assess(rgb, fn).to_dict()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import List
 
@@ -22,22 +23,14 @@ def restore_command(
     """Restore images by their quality report; clean images are written unchanged."""
     from ..data.io import write_rgb
     from ..engine.progress import make_progress
-    from ..perception import METHODS, assess, load_assessor, restore
-    from ..perception.batch import BatchResult, collect_images, run_batch
+    from ..perception import METHODS, assess, restore
+    from ..perception.batch import BatchResult, run_batch
     from ..utils import write_json_atomic
-    import time
+    from .assess import open_batch
 
     if method not in METHODS:
         fail(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    try:
-        fn = load_assessor(assessor)
-    except (ValueError, FileNotFoundError) as e:
-        fail(e)
-    items, skipped = collect_images(inputs)
-    for s in skipped:
-        warn(f"skipped {s}")
-    if not items:
-        fail("no images to restore", EXIT_SOME_FAILED)
+    fn, items, skipped = open_batch(assessor, inputs, "restore")
     passed = 0
 
     def one(item, rgb, depth):
