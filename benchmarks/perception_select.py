@@ -11,7 +11,8 @@ false-alarm rate. The test sets of ``benchmarks/perception.py`` (synthetic seeds
 300-399, TUM fr1/desk + NYU-like + ICL-NUIM) are not touched. Rule: the higher mean of the synthetic
 accuracy at severity >= 3 (+ clean) and the clean rate on TUM fr3/cabinet, over candidates and over the
 clean-logit bias b in ``BIASES`` (the operating point: clean's prior odds times e^b; ``--write-bias`` stores
-the chosen b as ``clean_logit_bias`` in the chosen folder's ``config.json``). ``--restorer``: learned
+the chosen b as ``clean_logit_bias`` in the chosen folder's ``config.json``); a bias that takes the synthetic
+accuracy below ``--min-synthetic`` (0.90, the assessor's accuracy goal) is not eligible. ``--restorer``: learned
 restorers, by the mean PSNR (oracle report) over every kind at severities 2 and 4 on 8 synthetic
 validation frames.
 """
@@ -41,6 +42,8 @@ def main() -> None:
     ap.add_argument("candidates", nargs="+", type=Path)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/perception_select.json"))
     ap.add_argument("--restorer", action="store_true", help="candidates are learned restorer folders")
+    ap.add_argument("--min-synthetic", type=float, default=0.90,
+                    help="a bias may not take the synthetic validation accuracy below this (the issue's goal)")
     ap.add_argument("--write-bias", action="store_true",
                     help="write the chosen clean_logit_bias into the chosen candidate's config.json")
     a = ap.parse_args()
@@ -49,7 +52,7 @@ def main() -> None:
         return select_restorer(val, a.candidates, a.out)
     tum = [resize_frame(read_rgb(f), None)[0].astype(np.float32) / 255 for f in sorted(TUM.glob("*.jpg"))]
     res = {"validation": {"synthetic": f"{len(val)} frames, seeds 3300/3301", "tum_clean": f"{len(tum)} frames"},
-           "biases": list(BIASES), "candidates": {}}
+           "biases": list(BIASES), "min_synthetic": a.min_synthetic, "candidates": {}}
     # the degraded validation frames once (the same for every candidate)
     cases = []
     for i in range(len(val)):
@@ -66,7 +69,8 @@ def main() -> None:
             syn = float(np.mean(with_bias(syn_logits, b).argmax(1) == truth))
             clean = float(np.mean(with_bias(tum_logits, b).argmax(1) == LABELS.index("clean")))
             sweep[f"{b:g}"] = {"synthetic_acc_sev3plus": syn, "tum_clean_rate": clean, "score": (syn + clean) / 2}
-        best = max(sweep, key=lambda k: sweep[k]["score"])
+        allowed = [k for k in sweep if sweep[k]["synthetic_acc_sev3plus"] >= a.min_synthetic] or ["0"]
+        best = max(allowed, key=lambda k: sweep[k]["score"])
         res["candidates"][str(c)] = {**sweep["0"], "best_bias": float(best), "at_best_bias": sweep[best],
                                      "sweep": sweep}
         print(c, "bias 0:", sweep["0"], f"| bias {best}:", sweep[best], flush=True)

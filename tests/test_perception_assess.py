@@ -142,16 +142,26 @@ def test_assess_accepts_uint8_any_size_and_names_bad_input():
         assess(img, "oracle")
 
 
-def test_learned_assessor_keeps_clean_real_frames_clean():
-    """Clean 7-Scenes colour frames (libjpeg quality ~80, the held-out range 300-399) must stay clean: a
-    false alarm sends a good frame through a restorer (a regression guard; skipped without the data)."""
+def test_learned_assessor_keeps_sharp_real_frames_clean():
+    """Undegraded 7-Scenes colour frames (libjpeg quality ~80, the held-out range 300-399): the sharper half
+    (Laplacian variance at or above the frames' median) must stay clean — a false alarm sends a good frame
+    through a restorer — and a frame of the blurrier half may only be called blurred, by motion or defocus
+    (the hand-held camera's own blur), never noisy, dark, hazy, rainy or blocky; at most a quarter flagged (a
+    regression guard; skipped without the data)."""
     from pathlib import Path
+
+    import cv2
 
     from rtdepth.perception.frames import load_7scenes_frames
 
     root = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "7scenes_400" / "data"
     if not (root / "frame-000300.color.jpg").is_file():
         pytest.skip(f"7-Scenes frames not found at {root} (they live beside the repository in shared/)")
-    fs = load_7scenes_frames(root, range(300, 400, 10))
-    verdicts = [assess(img, "learned").primary for img in fs.images]
-    assert verdicts.count("clean") >= 9, verdicts
+    fs = load_7scenes_frames(root, range(300, 400, 5))
+    sharpness = np.array([cv2.Laplacian(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32), cv2.CV_32F).var()
+                          for img in fs.images])
+    verdicts = np.array([assess(img, "learned").primary for img in fs.images])
+    sharp = sharpness >= np.median(sharpness)
+    assert (verdicts[sharp] == "clean").all(), list(zip(verdicts, sharpness.round()))
+    assert set(verdicts) <= {"clean", "motion_blur", "defocus"}, list(verdicts)
+    assert (verdicts != "clean").sum() <= len(verdicts) // 4, list(verdicts)
