@@ -14,8 +14,8 @@ from rtdepth.perception import restoration as R
 from rtdepth.perception.frames import FrameSet
 from rtdepth.perception.modelio import load_net, save_net
 from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorNet
-from rtdepth.perception.training import (SampleBuffer, build_net, draw, init_from, parse_base_jpeg,
-                                         parse_label_weights, train)
+from rtdepth.perception.training import (SampleBuffer, build_net, distillation_loss, draw, init_from,
+                                         parse_base_jpeg, parse_label_weights, train)
 
 
 def _pool(n: int = 3, h: int = 48, w: int = 64) -> FrameSet:
@@ -102,6 +102,23 @@ def test_init_from_another_variant_copies_exactly_the_matching_tensors(tmp_path)
     assert torch.equal(mine["features.3.1.running_var"], fresh["features.3.1.running_var"])
     with pytest.raises(ValueError, match="not a assessor variant"):
         build_net("assessor", "assessor_huge")
+
+
+def test_distillation_loss_by_hand_and_a_distilled_run(tmp_path):
+    """Student logits (0, 0), teacher (ln 3, 0): at T = 1, KL(0.75, 0.25 ‖ 0.5, 0.5) = 0.75·ln 1.5 + 0.25·ln 0.5;
+    at T = 2 the teacher is softened to (√3, 1)/(√3 + 1) and the KL scaled by T² = 4."""
+    torch = pytest.importorskip("torch")
+    s, t = torch.zeros(1, 2), torch.tensor([[np.log(3.0), 0.0]])
+    assert float(distillation_loss(s, t, 1.0)) == pytest.approx(0.75 * np.log(1.5) + 0.25 * np.log(0.5), rel=1e-5)
+    q = np.array([np.sqrt(3.0), 1.0]) / (np.sqrt(3.0) + 1.0)
+    assert float(distillation_loss(s, t, 2.0)) == pytest.approx(4 * float((q * np.log(q / 0.5)).sum()), rel=1e-5)
+    assert float(distillation_loss(t, t, 2.0)) == pytest.approx(0.0, abs=1e-7)
+    teacher = save_net(AssessorNet(), tmp_path / "teacher", "assessor", onnx_size=(48, 64))
+    res = train("assessor", _pool(), tmp_path / "run", steps=2, batch=4, crop=32, minutes=5, log_every=1,
+                variant="assessor_fast", teacher=teacher, distill=1.0)
+    assert res["done"]
+    with pytest.raises(ValueError, match="distillation is for the assessor"):
+        train("restorer", _pool(), tmp_path / "r", steps=1, batch=2, crop=32, minutes=1, teacher=teacher, distill=1.0)
 
 
 def test_training_writes_snapshots_for_selection(tmp_path):

@@ -58,14 +58,15 @@ def check_image(image: Any, name: str = "image") -> np.ndarray:
     if image.shape[0] < 8 or image.shape[1] < 8:
         raise ValueError(f"{name} must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
     if image.dtype == np.uint8:
-        return image.astype(np.float32) / np.float32(255.0)
+        return np.multiply(image, np.float32(1.0 / 255.0), dtype=np.float32)
     if not np.issubdtype(image.dtype, np.floating):
         raise TypeError(f"{name} must be uint8 or float in [0,1], got {image.dtype}")
     out = image.astype(np.float32, copy=False)
-    if not np.isfinite(out).all():
+    lo, hi = float(out.min()), float(out.max())  # a NaN makes both NaN, an inf shows in one of them
+    if not (np.isfinite(lo) and np.isfinite(hi)):
         raise ValueError(f"{name} contains NaN or inf")
-    if out.min() < -1e-4 or out.max() > 1 + 1e-4:
-        raise ValueError(f"{name} (float) must lie in [0,1], got range [{out.min():.3g}, {out.max():.3g}]")
+    if lo < -1e-4 or hi > 1 + 1e-4:
+        raise ValueError(f"{name} (float) must lie in [0,1], got range [{lo:.3g}, {hi:.3g}]")
     return out
 
 

@@ -39,13 +39,13 @@ def to_work_size(image: np.ndarray) -> np.ndarray:
 def report_from_outputs(logits: np.ndarray, sev_hat: float, source: str, ms: float) -> QualityReport:
     """Softmax probabilities, ``primary = argmax``, ``severity = round(clip(ŝ, 1, 5))`` unless clean, and
     ``score = 1 − (1 − p_clean)·ŝ/5``."""
-    z = logits - logits.max()
-    p = np.exp(z) / np.exp(z).sum()
-    probs = {k: float(v) for k, v in zip(LABELS, p)}
-    primary = LABELS[int(np.argmax(p))]
-    s = float(np.clip(sev_hat, 1.0, 5.0))
+    e = np.exp(np.asarray(logits, np.float64) - float(np.max(logits)))
+    p = (e / e.sum()).tolist()
+    probs = dict(zip(LABELS, p))
+    primary = LABELS[p.index(max(p))]
+    s = min(max(float(sev_hat), 1.0), 5.0)
     severity = 0 if primary == CLEAN else int(round(s))
-    score = float(np.clip(1.0 - (1.0 - probs[CLEAN]) * s / 5.0, 0.0, 1.0))
+    score = min(max(1.0 - (1.0 - probs[CLEAN]) * s / 5.0, 0.0), 1.0)
     return QualityReport(score=score, probs=probs, primary=primary, severity=severity, source=source, ms=ms,
                          details={"severity_regressed": round(float(sev_hat), 4)})
 

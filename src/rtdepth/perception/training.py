@@ -2,7 +2,10 @@
 
 Each step draws base frames from the pool, a label over ``LABELS`` (clean + kinds; uniform unless
 ``--label-weights`` says otherwise), a severity uniformly in 1..5 and a fresh seed, degrades at the working
-resolution (so the severity table holds), then crops. With ``--base-jpeg P:QLO-QHI`` a fraction P of the base
+resolution (so the severity table holds), then crops. With ``--teacher DIR --distill α`` the assessor also
+matches a trained assessor's softened outputs (knowledge distillation, Hinton et al. 2015): the loss gains
+``α·T²·KL(softmax(z_t/T) ‖ softmax(z/T))`` with T = 2, which carries the teacher's behaviour on the real
+frames (what it learned to call clean there) into a smaller network. With ``--base-jpeg P:QLO-QHI`` a fraction P of the base
 frames is first JPEG-encoded at a quality drawn from QLO..QHI, whatever the label: camera frames arrive as
 JPEGs, and a frame compressed that mildly is *clean* (the ``jpeg`` class starts at quality 45, severity 1). The assessor minimises ``CE(logits, label) + 0.5·SmoothL1(ŝ, s)`` (s = 0 for clean); the restorer
 minimises ``|f(x̃, c) − x|₁`` with the condition ``c`` = a softened one-hot of the true label and s/5.
@@ -193,6 +196,13 @@ class SampleBuffer:
         return np.ascontiguousarray(x), np.ascontiguousarray(y), self.labels[idx].copy(), self.sevs[idx].copy()
 
 
+def distillation_loss(student: torch.Tensor, teacher: torch.Tensor, temperature: float) -> torch.Tensor:
+    """``T²·KL(softmax(t/T) ‖ softmax(s/T))``, batch mean (the T² keeps its gradient scale independent of T)."""
+    t = temperature
+    return F.kl_div(F.log_softmax(student / t, dim=1), F.log_softmax(teacher / t, dim=1), log_target=True,
+                    reduction="batchmean") * t * t
+
+
 def _schedule(step: int, total: int, lr: float) -> float:
     warm = max(1, total // 50)
     if step < warm:
@@ -204,7 +214,8 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
           lr: float = 2e-3, seed: int = 0, full_frame_fraction: float = 0.2, log_every: int = 25,
           weights: np.ndarray | None = None, base_jpeg: tuple[float, int, int] = (0.0, 95, 95),
           init: Path | None = None, buffer: int = 0, reuse: float = 1.0, variant: str | None = None,
-          snapshot_every: int = 0) -> dict[str, Any]:
+          snapshot_every: int = 0, teacher: Path | None = None, distill: float = 0.0,
+          temperature: float = 2.0) -> dict[str, Any]:
     """Train ``kind`` ('assessor' or 'restorer') for ``steps`` (stopping at ``minutes`` of wall time;
     rerun to resume). The last ``full_frame_fraction`` of the assessor's steps see whole frames. ``init``:
     a model folder to start from (ignored when resuming from a checkpoint; see :func:`init_from`);
@@ -218,6 +229,9 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
     if init is not None:
         copied, total = init_from(net, init, kind)
         print(f"init from {init}: {copied} of {total} tensors", flush=True)
+    if teacher is not None and kind != "assessor":
+        raise ValueError("--teacher: distillation is for the assessor")
+    teacher_net = load_net(teacher)[0].eval() if teacher is not None and distill > 0 else None
     opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
     ckpt_path = out / "checkpoint.pt"
     state = {"step": 0, "wall_s": 0.0, "log": []}
@@ -247,6 +261,8 @@ def train(kind: str, pool: FrameSet, out: Path, *, steps: int, batch: int, crop:
             logits, sev_hat = net(xt)
             loss = F.cross_entropy(logits, torch.from_numpy(labels)) + 0.5 * F.smooth_l1_loss(
                 sev_hat, torch.from_numpy(sevs))
+            if teacher_net is not None:
+                loss = loss + distill * distillation_loss(logits, teacher_net(xt)[0].detach(), temperature)
             acc = float((logits.argmax(1).numpy() == labels).mean())
         else:
             cond = torch.from_numpy(soft_condition(labels, sevs, rng))
@@ -294,6 +310,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--init", type=Path, default=None, help="a trained model folder to start from")
     p.add_argument("--variant", default=None, help="architecture: assessor_tiny (default), assessor_fast; restorer_film")
     p.add_argument("--snapshot-every", type=int, default=0, help="also save RUN/step_N/ model folders")
+    p.add_argument("--teacher", type=Path, default=None, help="assessor folder to distil from (with --distill)")
+    p.add_argument("--distill", type=float, default=0.0, help="weight of the distillation term")
     p.add_argument("--buffer", type=int, default=0, help="replay buffer of whole degraded frames (0: none)")
     p.add_argument("--reuse", type=float, default=1.0, help="with --buffer: uses per degraded frame")
     a = p.parse_args(argv)
@@ -302,14 +320,15 @@ def main(argv: list[str] | None = None) -> None:
     print(f"pool: {len(pool)} frames from {pool.source}", flush=True)
     res = train(a.kind, pool, a.out, steps=a.steps, batch=a.batch, crop=a.crop, minutes=a.minutes, lr=a.lr,
                 seed=a.seed, full_frame_fraction=a.full_frames, weights=weights, base_jpeg=base_jpeg, init=a.init,
-                buffer=a.buffer, reuse=a.reuse, variant=a.variant, snapshot_every=a.snapshot_every)
+                buffer=a.buffer, reuse=a.reuse, variant=a.variant, snapshot_every=a.snapshot_every,
+                teacher=a.teacher, distill=a.distill)
     if res["done"]:
         info = {"arch": a.kind, "command": "python -m rtdepth.perception.training " + " ".join(argv or []),
                 "data": {"synthetic": a.synthetic, "real": a.real, "frames": len(pool),
                          "labels": list(LABELS), "severities": [1, 2, 3, 4, 5]},
                 "label_weights": dict(zip(LABELS, np.round(weights, 4).tolist())), "base_jpeg": a.base_jpeg,
                 "full_frames": a.full_frames, "buffer": a.buffer, "reuse": a.reuse, "init": str(a.init) if a.init else None,
-                "variant": a.variant,
+                "variant": a.variant, "teacher": str(a.teacher) if a.teacher else None, "distill": a.distill,
                 "steps": a.steps, "batch": a.batch, "crop": a.crop, "lr": a.lr, "seed": a.seed,
                 "train_time_s": round(res["wall_s"], 1),
                 "machine": "2-core x86_64 shared with other jobs, 1 torch thread, nice 10",
