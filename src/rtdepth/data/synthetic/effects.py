@@ -14,7 +14,9 @@ The rich world also draws each sequence's horizontal field of view (indoor 50–
 
 Generators: ``SeedSequence([seed, sequence, scene code, 7919])`` for the camera of a sequence and
 ``[…, 7919, frame]`` for a frame's effects, streams disjoint from the scene's, so the scene layout of a
-sequence is the same in both worlds and every frame is a pure function of its arguments.
+sequence is the same in both worlds and every frame is a pure function of its arguments. The rich world
+also gives about a third of a scene's materials real photographs as textures (``photos``, their own stream
+``[seed, sequence, scene code, 6007]``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 WORLDS = ("basic", "rich")
 _STREAM = 7919
+_PHOTO_STREAM = 6007
 INDOOR_HFOV = (50.0, 90.0)
 OUTDOOR_FOCAL_JITTER = 0.2
 
@@ -46,6 +49,13 @@ class CameraEffects:
 def world_rng(seed: int, sequence: int, code: int, frame: int | None = None) -> np.random.Generator:
     key = [int(seed), int(sequence), int(code), _STREAM] + ([] if frame is None else [int(frame)])
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(key)))
+
+
+def photo_rng(seed: int, sequence: int, code: int) -> np.random.Generator:
+    """The generator of a rich sequence's photo textures, ``SeedSequence([seed, sequence, code, 6007])``: a
+    stream disjoint from the scene's, the camera's and the frames' (``photos.with_photo_textures``)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed), int(sequence), int(code),
+                                                                         _PHOTO_STREAM])))
 
 
 def draw_fx_over_width(rng: np.random.Generator, kind: str, base: float) -> float:

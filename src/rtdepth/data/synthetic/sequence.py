@@ -9,7 +9,8 @@ import numpy as np
 
 from .camera import intrinsics
 from .render import Renderer
-from .effects import WORLDS, apply_effects, draw_effects, draw_fx_over_width, world_rng
+from .effects import WORLDS, apply_effects, draw_effects, draw_fx_over_width, photo_rng, world_rng
+from .photos import with_photo_textures
 from .scenes import _SCENE_CODE, SCENES, Scene, make_scene
 
 MIN_SIZE, MAX_SIZE = 8, 4096
@@ -81,9 +82,10 @@ class SequenceRenderer:
         self.sequence = check_int("sequence", sequence, 0)
         self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames)
         fx_over_width = self.scene.fx_over_width
-        if world == "rich":  # the sequence's own field of view (effects module)
+        if world == "rich":  # the sequence's own field of view (effects module) and photo textures (photos)
             fx_over_width = draw_fx_over_width(world_rng(self.seed, self.sequence, _SCENE_CODE[scene]), scene,
                                                fx_over_width)
+            self.scene = with_photo_textures(self.scene, photo_rng(self.seed, self.sequence, _SCENE_CODE[scene]))
         self.K = intrinsics(self.size, fx_over_width)
         self.renderer = Renderer(self.scene, self.K, self.size)
 

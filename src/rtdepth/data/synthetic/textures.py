@@ -17,6 +17,7 @@ brick      running bond: brick height ``scale``, length ``aux``, odd rows offset
 tiles      square tiles of side ``scale`` with grout of relative width ``aux`` (c1), hashed tile tints
 facade     wall c0 with a window grid: spacing ``scale`` along u, storey height ``aux`` along v, glass c1
 road       asphalt c0 with white markings c1: dashed centre line at v = 0, solid edge lines at |v| = aux
+photo      a real photograph (``photos``: photo ``aux``, one tile per ``scale`` metres, mirrored) times c0
 =========  ===================================================================================
 
 The noise is one tileable 256×256 fractal texture (1/f spectrum), made once from a fixed seed, sampled
@@ -29,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SOLID, NOISE, CHECKER, STRIPES, WOOD, BRICK, TILES, FACADE, ROAD = range(9)
-PATTERN_NAMES = ("solid", "noise", "checker", "stripes", "wood", "brick", "tiles", "facade", "road")
+SOLID, NOISE, CHECKER, STRIPES, WOOD, BRICK, TILES, FACADE, ROAD, PHOTO = range(10)
+PATTERN_NAMES = ("solid", "noise", "checker", "stripes", "wood", "brick", "tiles", "facade", "road", "photo")
 
 _NOISE_SIZE = 256
 TEXELS_PER_METRE = 24.0  # fine detail of the grain noise
@@ -187,7 +188,7 @@ def albedo(table: MaterialTable, mat: np.ndarray, u: np.ndarray, v: np.ndarray) 
     pat = table.pattern[mat]
     present = np.bincount(pat, minlength=len(PATTERN_NAMES))
     for p in np.nonzero(present)[0]:
-        if p == SOLID:
+        if p == SOLID or p == PHOTO:  # PHOTO: a colour, not a blend (below)
             continue
         if present[p] == mat.size:
             f, b = _blend(mat, table, u, v, int(p))
@@ -203,4 +204,12 @@ def albedo(table: MaterialTable, mat: np.ndarray, u: np.ndarray, v: np.ndarray) 
     n = noise(u * TEXELS_PER_METRE, v * TEXELS_PER_METRE)
     mod = (1.0 - g + 2.0 * g * n) * bright
     c0 = table.c0[mat]
-    return (c0 + (table.c1[mat] - c0) * f[:, None]) * mod[:, None]
+    col = (c0 + (table.c1[mat] - c0) * f[:, None]) * mod[:, None]
+    if present[PHOTO]:  # only the rich world makes photo materials (``photos.with_photo_textures``)
+        from .photos import sample_photo
+
+        idx = np.nonzero(pat == PHOTO)[0]
+        m = mat[idx]
+        s = table.scale[m]
+        col[idx] = sample_photo(table.aux[m].astype(np.int64), u[idx] / s, v[idx] / s) * c0[idx] * mod[idx, None]
+    return col

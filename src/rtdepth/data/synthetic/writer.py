@@ -74,6 +74,8 @@ def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int],
     }
     if world != "basic":
         info["synthetic"]["world"] = world
+    if world == "rich":  # rich folders rendered before the photo textures existed are a different dataset
+        info["synthetic"]["photo_textures"] = True
     return info
 
 
