@@ -66,6 +66,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=90_000)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
+    ap.add_argument("--median-scaled", action="store_true", help="also a per-image median-scaled row per model")
     ap.add_argument("--update", action="store_true", help="keep --json's rows of models not measured now")
     ap.add_argument("--markdown", action="store_true", help="rewrite docs/REAL.md's synthetic tables from the JSON")
     args = ap.parse_args()
@@ -89,6 +90,9 @@ def main() -> None:
         for path in args.models:
             model = load_any(path)
             rows.append((f"{model.model_name} ({path})", evaluate(model, ds, structure=True, progress=False)))
+            if args.median_scaled:  # per-image median scaling: the scale-free quality
+                rows.append((f"{model.model_name} ({path}), median-scaled",
+                             evaluate(model, ds, align="median", structure=True, progress=False)))
     print(f"{len(ds)} synthetic {args.scene} test images, 256x192, renderer seed {args.seed}, "
           f"{args.sequences} sequences x {args.frames} frames; protocol none, per-image mean\n")
     print("| model | " + " | ".join(COLUMNS) + " |")

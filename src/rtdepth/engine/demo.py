@@ -19,7 +19,7 @@ from ..utils import write_json_atomic
 from .baseline import ConstantDepth
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
-SHIPPED_MODELS = {"indoor": "speed_synth_indoor", "outdoor": "speed_050_synth_outdoor"}  # best on synthetic test scenes (docs/REAL.md)
+SHIPPED_MODELS = {"indoor": "speed_synth_indoor", "outdoor": "speed_synth_outdoor"}  # best on synthetic test scenes (docs/REAL.md)
 DEMO_SEED = 90_000  # training data use seeds < 1000
 
 
