@@ -8,6 +8,8 @@ test set), the optimisation steps, and the zero-shot accuracy of that model on t
     python benchmarks/real_runs.py --group real_mix real_only=runs/real_a real_mix=runs/real_b \\
         --sets 7scenes_val tum_fr3_cabinet tum_fr1_desk nyu_like_5 icl_nuim_5 --markdown
     python benchmarks/real_runs.py --group rich_world basic=runs/synth_basic rich=runs/synth_rich --markdown
+    python benchmarks/real_runs.py --group rich_long shipped=src/rtdepth/assets/models/speed_synth_indoor \\
+        rich_long=runs/synth_rich_long --markdown   # a shipped model folder (no log.csv) as the reference row
 
 Raw results: ``benchmarks/results/real_runs.json`` (one entry per group); ``--markdown`` rewrites the
 group's table in docs/REAL.md between ``<!-- real_runs:GROUP:begin/end -->`` (``--from-json`` re-renders a
@@ -64,6 +66,13 @@ def training_median(cfg: dict[str, Any]) -> float:
 
 
 def measure(name: str, run: Path, sets: dict[str, Any]) -> dict[str, Any]:
+    if not (run / "log.csv").is_file():  # a shipped model folder: its training.json has the median
+        info = json.loads((run / "training.json").read_text())
+        model = load_any(run)
+        median = float(info["train_median_depth"])
+        row = {"run": str(run), "shipped": True, "val_curve": [], "picked": None, "steps_done": None,
+               "batch_size": None, "train_median_depth": round(median, 4), "mix": [], "sets": {}}
+        return _measure_sets(name, model, median, row, sets)
     cfg = yaml.safe_load((run / "config.yaml").read_text())
     curve = val_curve(run)
     metric = cfg["train"].get("best_metric", "abs_rel")
@@ -74,6 +83,10 @@ def measure(name: str, run: Path, sets: dict[str, Any]) -> dict[str, Any]:
                            "picked": picked, "steps_done": max(r["step"] for r in curve),
                            "batch_size": cfg["train"]["batch_size"], "train_median_depth": round(median, 4),
                            "mix": [m["root"] for m in cfg["data"].get("mix") or []], "sets": {}}
+    return _measure_sets(name, model, median, row, sets)
+
+
+def _measure_sets(name: str, model: Any, median: float, row: dict[str, Any], sets: dict[str, Any]) -> dict[str, Any]:
     for set_name, (kind, ds) in sets.items():
         if kind != "indoor":
             continue
@@ -93,8 +106,11 @@ def markdown(group: dict[str, Any]) -> str:
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, r in runs.items():
         p = r["picked"]
-        cells = [f"{name} (`{r['run']}`)", f"{r['steps_done']} × {r['batch_size']}",
-                 f"{p['abs_rel']:.3f} / {p['d1']:.3f}, step {p['step']}"]
+        if r.get("shipped"):
+            cells = [f"{name} (`{r['run']}`, as shipped)", "—", "—"]
+        else:
+            cells = [f"{name} (`{r['run']}`)", f"{r['steps_done']} × {r['batch_size']}",
+                     f"{p['abs_rel']:.3f} / {p['d1']:.3f}, step {p['step']}"]
         for s in set_names:
             c = r["sets"][s]
             cells.append(f"{c['model']['abs_rel']:.3f} / {c['model']['d1']:.3f} "
@@ -103,7 +119,7 @@ def markdown(group: dict[str, Any]) -> str:
     lines.append("")
     lines.append("Validation curves (abs_rel by step): " + "; ".join(
         f"{name}: " + ", ".join(f"{v['step']}: {v['abs_rel']:.3f}" for v in r["val_curve"])
-        for name, r in runs.items()) + ".")
+        for name, r in runs.items() if r["val_curve"]) + ".")
     return "\n".join(lines)
 
 
@@ -114,6 +130,7 @@ def main() -> None:
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all indoor ones)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the group's table in docs/REAL.md")
+    ap.add_argument("--update", action="store_true", help="add these runs to the stored group (keep its others)")
     ap.add_argument("--from-json", action="store_true", help="measure nothing: print (and --markdown) the group "
                                                              "as stored in --out")
     args = ap.parse_args()
@@ -132,14 +149,21 @@ def main() -> None:
     pairs = []
     for item in args.runs:
         name, sep, folder = item.partition("=")
-        if not sep or not (Path(folder) / "log.csv").is_file() or not (Path(folder) / "model").is_dir():
-            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/model")
+        run_ok = (Path(folder) / "log.csv").is_file() and (Path(folder) / "model").is_dir()
+        shipped_ok = (Path(folder) / "config.json").is_file() and (Path(folder) / "training.json").is_file()
+        if not sep or not (run_ok or shipped_ok):
+            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/model (or NAME=MODEL_DIR with "
+                     f"config.json and training.json)")
         pairs.append((name, Path(folder)))
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}
     group = {"command": "python benchmarks/real_runs.py " + " ".join(sys.argv[1:]),
              "machine": "2-core x86_64 (AVX2) shared with other jobs, 1 torch thread",
              "runs": {name: measure(name, run, sets) for name, run in pairs}}
     results = json.loads(args.out.read_text()) if args.out.is_file() else {}
+    if args.update and args.group in results:  # keep the group's other runs (same sets)
+        old = results[args.group]
+        group["runs"] = {**old["runs"], **group["runs"]}
+        group["command"] = old["command"] + "; then " + group["command"]
     results[args.group] = group
     write_json_atomic(args.out, results)
     text = markdown(group)
