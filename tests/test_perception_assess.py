@@ -92,6 +92,45 @@ def test_onnx_runtime_matches_pytorch(fixed_set):
         assert so == pytest.approx(st, abs=1e-3)
 
 
+def test_clean_logit_bias_multiplies_the_clean_odds_by_e_to_the_b(tmp_path):
+    """``clean_logit_bias`` b in config.json: p'(clean)/(1 − p'(clean)) = e^b · p(clean)/(1 − p(clean)),
+    the other classes keep their ratios."""
+    import json
+
+    import torch
+
+    from rtdepth.perception.learned import LearnedAssessor
+    from rtdepth.perception.modelio import save_net
+    from rtdepth.perception.nets import AssessorNet
+
+    torch.manual_seed(0)
+    folder = save_net(AssessorNet(), tmp_path / "a", "assessor", onnx_size=(48, 64))
+    x = np.random.default_rng(0).random((48, 64, 3)).astype(np.float32)
+    r0 = LearnedAssessor(folder)(x)
+    cfg = json.loads((folder / "config.json").read_text())
+    cfg["clean_logit_bias"] = 1.5
+    (folder / "config.json").write_text(json.dumps(cfg))
+    r1 = LearnedAssessor(folder)(x)
+    odds = lambda p: p / (1 - p)  # noqa: E731
+    assert odds(r1.probs["clean"]) == pytest.approx(np.exp(1.5) * odds(r0.probs["clean"]), rel=1e-4)
+    assert r1.probs["haze"] / r1.probs["noise"] == pytest.approx(r0.probs["haze"] / r0.probs["noise"], rel=1e-4)
+
+
+def test_fast_variant_is_smaller_with_the_same_outputs():
+    import torch
+
+    from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorConfig, AssessorNet
+
+    tiny, fast = (AssessorNet(ASSESSOR_VARIANTS[k]) for k in ("assessor_tiny", "assessor_fast"))
+    n = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    # an unstrided layer of C channels: 9·C² full weights (+ BN) against 9·C + C² separable ones
+    assert n(tiny) - n(fast) == sum(9 * c * c - (9 * c + c * c) - 2 * c for c in (48, 64))
+    logits, sev = fast.eval()(torch.rand(2, 3, 64, 96))
+    assert logits.shape == (2, len(LABELS)) and sev.shape == (2,) and ((0 <= sev) & (sev <= 5)).all()
+    with pytest.raises(ValueError, match="extra must be"):
+        AssessorConfig(extra="dense")
+
+
 def test_assess_accepts_uint8_any_size_and_names_bad_input():
     rng = np.random.default_rng(0)
     img = (rng.random((120, 160, 3)) * 255).astype(np.uint8)
@@ -103,16 +142,26 @@ def test_assess_accepts_uint8_any_size_and_names_bad_input():
         assess(img, "oracle")
 
 
-def test_learned_assessor_keeps_clean_real_frames_clean():
-    """Clean 7-Scenes colour frames (libjpeg quality ~80, the held-out range 300-399) must stay clean: a
-    false alarm sends a good frame through a restorer (a regression guard; skipped without the data)."""
+def test_learned_assessor_keeps_sharp_real_frames_clean():
+    """Undegraded 7-Scenes colour frames (libjpeg quality ~80, the held-out range 300-399): the sharper half
+    (Laplacian variance at or above the frames' median) must stay clean — a false alarm sends a good frame
+    through a restorer — and a frame of the blurrier half may only be called blurred, by motion or defocus
+    (the hand-held camera's own blur), never noisy, dark, hazy, rainy or blocky; at most a quarter flagged (a
+    regression guard; skipped without the data)."""
     from pathlib import Path
+
+    import cv2
 
     from rtdepth.perception.frames import load_7scenes_frames
 
     root = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "7scenes_400" / "data"
     if not (root / "frame-000300.color.jpg").is_file():
         pytest.skip(f"7-Scenes frames not found at {root} (they live beside the repository in shared/)")
-    fs = load_7scenes_frames(root, range(300, 400, 10))
-    verdicts = [assess(img, "learned").primary for img in fs.images]
-    assert verdicts.count("clean") >= 9, verdicts
+    fs = load_7scenes_frames(root, range(300, 400, 5))
+    sharpness = np.array([cv2.Laplacian(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY).astype(np.float32), cv2.CV_32F).var()
+                          for img in fs.images])
+    verdicts = np.array([assess(img, "learned").primary for img in fs.images])
+    sharp = sharpness >= np.median(sharpness)
+    assert (verdicts[sharp] == "clean").all(), list(zip(verdicts, sharpness.round()))
+    assert set(verdicts) <= {"clean", "motion_blur", "defocus"}, list(verdicts)
+    assert (verdicts != "clean").sum() <= len(verdicts) // 4, list(verdicts)
