@@ -107,7 +107,7 @@ def test_shipped_configs_validate_and_name_real_components(path):
     from rtdepth.models.base import DepthModel
 
     params = set(inspect.signature(_ENTRY_POINTS[cfg.model.name]).parameters)
-    params |= set(inspect.signature(DepthModel.__init__).parameters) | {"canonical_focal"}  # create_model takes it for every model
+    params |= set(inspect.signature(DepthModel.__init__).parameters) | {"canonical_focal", "depth_map"}  # create_model takes them for every model
     assert set(cfg.model.options) <= params, f"{path.name}: unknown model options"
     create_loss(cfg.loss.name, **cfg.loss.options)
     assert cfg.data.kind in DATASET_KINDS
