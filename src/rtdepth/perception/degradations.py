@@ -58,7 +58,7 @@ def check_image(image: Any, name: str = "image") -> np.ndarray:
     if image.shape[0] < 8 or image.shape[1] < 8:
         raise ValueError(f"{name} must be at least 8x8 pixels, got {image.shape[1]}x{image.shape[0]}")
     if image.dtype == np.uint8:
-        return np.multiply(image, np.float32(1.0 / 255.0), dtype=np.float32)
+        return np.divide(image, np.float32(255.0), dtype=np.float32)
     if not np.issubdtype(image.dtype, np.floating):
         raise TypeError(f"{name} must be uint8 or float in [0,1], got {image.dtype}")
     out = image.astype(np.float32, copy=False)
