@@ -65,6 +65,11 @@ class Run:
     #: another synthetic set than the scene's shared one: its folder name under DATA and its render arguments
     dataset: str | None = None
     synthetic: dict = field(default_factory=dict)
+    #: the model's input (H, W), the schedule (epochs × at most steps_per_epoch) and how often to validate
+    input_size: tuple[int, int] = (64, 96)
+    epochs: int = 8
+    steps_per_epoch: int = 17
+    val_every: int = 8
 
     @property
     def root(self) -> Path:
@@ -73,19 +78,32 @@ class Run:
     def config_overrides(self) -> list[str]:
         syn = {**(INDOOR if self.scene == "indoor" else OUTDOOR), **self.synthetic}
         lo, hi = (0.1, 10.0) if self.scene == "indoor" else (0.5, 80.0)
-        opts = {"input_size": [64, 96], "min_depth": lo, "max_depth": hi, **self.options}
+        h, w = self.input_size
+        opts = {"input_size": [h, w], "min_depth": lo, "max_depth": hi, **self.options}
         root = self.root
         return [
             f"model.name={self.model}", f"model.options={json.dumps(opts)}",
             f"data.root={root}", f"data.synthetic={json.dumps(syn)}", "data.train_split=train",
-            "data.val_split=test", "data.size=96x64", "data.augment=ori+flip",
+            "data.val_split=test", f"data.size={w}x{h}", "data.augment=ori+flip",
             "loss.name=speed", "optim.name=adam", "optim.lr=2e-3", "optim.amsgrad=true",
             "sched.name=onecycle", "sched.pct_start=0.2", "train.grad_clip=1.0",
-            "train.epochs=8", "train.max_steps_per_epoch=17",
-            "train.batch_size=8", "train.num_workers=0", "train.val_every=8", "train.val_at_start=true",
+            f"train.epochs={self.epochs}", f"train.max_steps_per_epoch={self.steps_per_epoch}",
+            "train.batch_size=8", "train.num_workers=0", f"train.val_every={self.val_every}",
+            "train.val_at_start=true",
             f"train.seed={self.seed}", "train.tensorboard=false", "train.log_every=5",
             f"out={RUNS / self.rid}", *self.overrides,
         ]
+
+
+#: the models table's recipe: 80 rooms × 6 frames rendered at 128×96 (71 train rooms = 426 frames; the last 8
+#: rooms = 48 frames held out as test), the render size as input, 8 epochs × 25 steps = 200 steps
+RECIPE_96 = {"dataset": "indoor80x6", "synthetic": {"sequences": 80, "frames": 6}, "input_size": (96, 128),
+             "epochs": 8, "steps_per_epoch": 25, "val_every": 2}
+
+
+def models_run(model: str) -> Run:
+    """``model`` trained with the models table's recipe (run id ``r96_MODEL_s0``)."""
+    return Run(f"r96_{model}_s0", model, 0, overrides=LR.get(model, ()), **RECIPE_96)
 
 
 def experiments() -> dict[str, list[Run]]:
@@ -94,7 +112,11 @@ def experiments() -> dict[str, list[Run]]:
     base = {"input_size": [64, 96], "min_depth": 0.1, "max_depth": 10.0}
     emt_s_widths = {"widths": [24, 48, 96, 192], "decoder_width": 64}  # emtnet_s's widths, for the ablation
     return {
-        "models": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ())) for m in MODELS],
+        # every real-time model, one recipe (RECIPE_96): the ≥ 30 % goal against the constant
+        "models": [models_run(m) for m in MODELS],
+        # the first shared recipe (64×96, 136 steps, 35 rooms × 4 frames) for the models it was run for
+        "models_first": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ()))
+                         for m in ("speed", "speed_spp", "speed_050", "fastdepth", "emtnet_s")],
         "rasenet": [Run(f"speed050{tag}_s{s}", "speed_050", s, options={"refine": refine})
                     for tag, refine in (("", []), ("_simam", ["simam"]), ("_seu", ["seu"]),
                                         ("_simam_seu", ["simam", "seu"]))
@@ -121,7 +143,9 @@ def experiments() -> dict[str, list[Run]]:
                       synthetic={"sequences": 200, "frames": 2}, overrides=("train.val_every=1",)),
                   Run("probe_speed_canonical_s0", "speed", 0,
                       overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}",
-                                 "train.val_every=1"))],
+                                 "train.val_every=1")),
+                  # the models table's recipe with twice its steps (8 epochs × 50 = 400 steps)
+                  Run("r96_speed_400steps_s0", "speed", 0, **{**RECIPE_96, "steps_per_epoch": 50})],
     }
 
 
@@ -222,6 +246,50 @@ def eval_run(rid: str) -> None:
     write_json_atomic(path, _jsonable(rec))
 
 
+SHIPPED = ROOT / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+
+
+def reference_path() -> Path:
+    return RESULTS / "ref_speed_synth_indoor.json"
+
+
+def eval_reference() -> None:
+    """The shipped SPEED model (192×256, trained by ``configs/speed_synth.yaml`` on other rooms) on the models
+    table's test rooms, beside the same constant: how far a longer, larger-input training gets on this split."""
+    import math
+
+    import yaml
+
+    from rtdepth.data import load_dataset
+    from rtdepth.engine import evaluate, load_any
+    from rtdepth.engine.baseline import ConstantDepth
+    from rtdepth.engine.finetune import median_depth
+    from rtdepth.utils import write_json_atomic
+
+    path = reference_path()
+    if path.is_file() and json.loads(path.read_text()).get("eval_version") == EVAL_VERSION:
+        return
+    root = models_run("speed").root
+    test = load_dataset("folder", root, split="test")
+    model = load_any(SHIPPED)
+    info = json.loads((SHIPPED / "training.json").read_text())
+    batch = yaml.safe_load((ROOT / "configs" / "speed_synth.yaml").read_text())["train"]["batch_size"]
+    steps = math.ceil(info["data"]["train_samples"] / batch) * info["epochs"]
+    median = median_depth(load_dataset("folder", root, split="train"))
+    base = ConstantDepth(median, input_size=tuple(model.input_size))
+    h, w = model.input_size
+    rec = {"model_dir": str(SHIPPED.relative_to(ROOT)), "command": info["command"], "input": f"{h}×{w}",
+           "steps": steps, "data_root": str(root.relative_to(ROOT)),
+           "about": (f"{info['data']['train_samples']} frames of other rooms rendered at "
+                     f"{info['data']['size'].replace('x', '×')}, {info['epochs']} epochs, batch {batch}"),
+           "test": evaluate(model, test, structure=True, progress=False),
+           "test_median": evaluate(model, test, align="median", progress=False),
+           "baseline": {"value": median, "metrics": evaluate(base, test, structure=True, progress=False),
+                        "metrics_median": evaluate(base, test, align="median", progress=False)},
+           "eval_version": EVAL_VERSION}
+    write_json_atomic(path, _jsonable(rec))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=None, help="comma-separated experiments (default: all)")
@@ -270,6 +338,12 @@ def main(argv: list[str] | None = None) -> int:
                 except Exception as err:
                     failed += 1
                     print(f"eval {rid}: FAILED {type(err).__name__}: {err}", flush=True)
+        if "models" in names and models_run("speed").root.is_dir():
+            try:
+                eval_reference()
+            except Exception as err:
+                failed += 1
+                print(f"eval reference: FAILED {type(err).__name__}: {err}", flush=True)
         print("eval done", flush=True)
     return 1 if failed else 0
 

@@ -34,8 +34,16 @@ training set's median depth; one thread. One deviation: full-width `emtnet` peak
 output saturates at `max_depth` within three Adam steps and the sigmoid's gradient vanishes). The outdoor
 experiments (output map, RMS recipes) use the RMS `synth_outdoor` preset's loss and peak lr: SigLoss
 (warm-up 20 steps), 3e-3."""
+MODELS_RECIPE = """This table's recipe (`train_evidence.py --only models`, run ids `r96_MODEL_s0`): 80 indoor rooms × 6 frames
+rendered at 128×96 (seed 0, `data/evidence/indoor80x6`), split by room: the first 71 rooms = 426 training
+frames, the last 8 rooms = **48 held-out test frames** (one room between them is the unused val split); every
+model at the render size, a **96×128 input**; 8 epochs × 50 steps = **400 steps** of batch 8, validated on the
+test rooms every 2 epochs; everything else as the shared recipe above (SPEED's loss, AMSGrad one-cycle to
+2e-3, clip at 1, `ori+flip`, head bias at the training median, one thread; `emtnet` at 3e-4). The reference
+row is the shipped `speed_synth_indoor` model (trained by `configs/speed_synth.yaml` on other rooms of the
+same renderer) evaluated on the same 48 frames."""
 CMD = """OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py   # every experiment (finished runs are skipped), then eval
-OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: models, probe,
+OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: models, models_first, probe,
                                   # depth_map, rasenet, dspp, emtnet, rms
 python benchmarks/train_tables.py                                  # this section"""
 MACHINE = ("Machine: AMD EPYC, 2 cores (AVX2 only: no AVX-512, VNNI, AMX or bf16), torch 2.13 CPU, **1 thread** per "
@@ -70,21 +78,39 @@ def seeds_of(prefix: str, seeds=(0, 1)) -> list[dict]:
     return [r for r in (load(f"{prefix}_s{s}") for s in seeds) if r is not None]
 
 
-def models_table() -> list[str]:
-    lines = ["| model | input | steps | val abs_rel before → after | test abs_rel | constant | vs constant | "
-             "≥ 30 % better | test δ1 | test rmse (m) | CPU s |",
-             "|---|---|---:|---|---:|---:|---:|:-:|---:|---:|---:|"]
-    for m in te.MODELS:
-        r = load(f"{m}_s0")
+def _input(r: dict) -> str:
+    """The run's model input ``H×W`` (from the last ``model.options`` override of its config)."""
+    opts = [c.split("=", 1)[1] for c in r["config"] if c.startswith("model.options=")]
+    h, w = json.loads(opts[-1]).get("input_size", [64, 96]) if opts else (64, 96)
+    return f"{h}×{w}"
+
+
+def models_table(rids: list[tuple[str, str]], reference: bool = False) -> list[str]:
+    """One row per (label, run id): the test abs_rel against the constant's and the ≥ 30 % goal; with
+    ``reference``, a last row for the shipped SPEED model evaluated on the same test rooms."""
+    lines = ["| model | input | steps | val abs_rel during training | test abs_rel | constant | vs constant | "
+             "≥ 30 % better | test δ1 | test rmse (m) | median-scaled abs_rel: model / constant | CPU s |",
+             "|---|---|---:|---|---:|---:|---:|:-:|---:|---:|---:|---:|"]
+    for m, rid in rids:
+        r = load(rid)
         if r is None:
-            lines.append(f"| `{m}` | 64×96 | — | not trained yet | — | — | — | — | — | — | — |")
+            lines.append(f"| {m} | — | — | not run | — | — | — | — | — | — | — | — |")
             continue
         rel, base = r["test"]["abs_rel"], r["baseline"]["metrics"]["abs_rel"]
-        c = r["curve"]
-        lines.append(f"| `{m}` | 64×96 | {r['steps']} | {c[0]['abs_rel']:.3f} → {c[-1]['abs_rel']:.3f} | "
+        curve = " → ".join(f"{c['abs_rel']:.3f}" for c in r["curve"])
+        aligned = (f"{r['test_median']['abs_rel']:.3f} / {r['baseline']['metrics_median']['abs_rel']:.3f}"
+                   if "test_median" in r else "—")
+        lines.append(f"| {m} | {_input(r)} | {r['steps']} | {curve} | "
                      f"{rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | {'✅' if rel <= 0.7 * base else '❌'} | "
-                     f"{r['test']['d1']:.3f} | "
-                     f"{r['test']['rmse']:.3f} | {r['cpu_s']:.0f} |")
+                     f"{r['test']['d1']:.3f} | {r['test']['rmse']:.3f} | {aligned} | {r['cpu_s']:.0f} |")
+    ref = te.reference_path()
+    if reference and ref.is_file():
+        x = json.loads(ref.read_text())
+        rel, base = x["test"]["abs_rel"], x["baseline"]["metrics"]["abs_rel"]
+        lines.append(f"| reference: shipped `{x['model_dir'].rsplit('/', 1)[-1]}` ({x['about']}) | "
+                     f"{x['input']} | {x['steps']} | — | {rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | "
+                     f"{'✅' if rel <= 0.7 * base else '❌'} | {x['test']['d1']:.3f} | {x['test']['rmse']:.3f} | "
+                     f"{x['test_median']['abs_rel']:.3f} / {x['baseline']['metrics_median']['abs_rel']:.3f} | — |")
     return lines
 
 
@@ -166,34 +192,52 @@ def _init_label(m: str, init: str) -> str:
     return "(0.5 + 80)/2 = 40.25 m" if m == "sigmoid" else "√(0.5·80) = 6.3 m"
 
 
-def cpu_speed_table() -> list[str]:
-    p = ROOT / "benchmarks" / "results" / "cpu_train_speed.json"
-    if not p.is_file():
-        return ["(not measured yet: `python benchmarks/cpu_train_speed.py --json benchmarks/results/cpu_train_speed.json`)"]
-    r = json.loads(p.read_text())
-    lines = [f"SPEED, {r['input']}, batch {r['batch']}, median of {r['steps']} interleaved steps; PyTorch "
-             f"{r['torch']}, CPU capability `{r['cpu_capability']}`, {r['cores']} cores, load average "
-             f"{r['load_before']:.1f} → {r['load_after']:.1f} (shared machine).", "",
-             "| threads | variant | samples/s (wall) | ms/step (wall) | ms/step (CPU) | vs fp32 |",
+CPU_SPEED = ROOT / "benchmarks" / "results" / "cpu_train_speed.json"
+
+
+def cpu_speed_command(r: dict | None) -> str:
+    """The command that measures the table (its batch, steps and threads as recorded in the JSON)."""
+    args = "" if r is None else (f" --batch {r['batch']} --steps {r['steps']} --threads {','.join(r['threads'])}")
+    return f"python benchmarks/cpu_train_speed.py{args} --json benchmarks/results/cpu_train_speed.json"
+
+
+def cpu_speed_table(r: dict | None) -> list[str]:
+    """samples/s and ms per training step of SPEED per variant and thread count (``cpu_train_speed.py``)."""
+    if r is None:
+        return [f"(not measured yet: `{cpu_speed_command(None)}`)"]
+    h, w = r["input"].split("x")
+    native = any(k in r["cpu_capability"].upper() for k in ("BF16", "AMX"))
+    bf16 = "" if native else " (no AVX-512-BF16 or AMX: bf16 matmuls are emulated)"
+    lines = [f"SPEED at {h}×{w}, batch {r['batch']}, one training step = forward, SPEED's loss, backward, Adam; "
+             f"median of {r['steps']} interleaved steps per variant. Machine: {r['machine']}, {r['cores']} cores, "
+             f"PyTorch {r['torch']}, CPU capability `{r['cpu_capability']}`{bf16}; load average {r['load_before']:.1f} before, {r['load_after']:.1f} after.", "",
+             "| threads | variant | samples/s | ms/step (wall) | ms/step (CPU, all threads) | speed vs fp32 |",
              "|---:|---|---:|---:|---:|---:|"]
     for t, vs in r["threads"].items():
         ref = vs["fp32"]["wall_ms_per_step"]
         for k, v in vs.items():
-            lines.append(f"| {t} | {k} | {v['samples_per_s']:.2f} | {v['wall_ms_per_step']:.0f} | "
+            lines.append(f"| {t} | `{k}` | {v['samples_per_s']:.2f} | {v['wall_ms_per_step']:.0f} | "
                          f"{v['cpu_ms_per_step']:.0f} | {ref / v['wall_ms_per_step']:.2f}× |")
     return lines
 
 
 def section() -> str:
+    speed = json.loads(CPU_SPEED.read_text()) if CPU_SPEED.is_file() else None
     parts = [
         BEGIN, "",
         "Generated by `benchmarks/train_tables.py` from `benchmarks/results/train/*.json`; regenerate with", "",
         f"```bash\n{CMD}\n```", "",
         RECIPE, "", MACHINE, "",
-        "Test metrics are on the 16 frames of the 4 held-out rooms (streets) at 128×96, protocol `none`, the final "
+        "Test metrics are on the 16 frames of the 4 held-out rooms (streets) at 128×96 (the models table: 48 frames of "
+        "8 rooms), protocol `none`, the final "
         "weights (no model selection); the constant baseline predicts the training set's median depth everywhere. "
-        "Cells: mean ± half the range over the seeds (their number in brackets).", "",
-        "### Every real-time model, one recipe (indoor, 1 seed)", "", *models_table(), "",
+        "Cells: mean ± half the range over the seeds (their number in brackets); median-scaled = each prediction "
+        "multiplied by median(truth)/median(prediction) first (what is left once the global scale is given).", "",
+        "### Every real-time model, one recipe (indoor, 1 seed)", "", MODELS_RECIPE, "",
+        *models_table([(f"`{m}`", te.models_run(m).rid) for m in te.MODELS]
+                      + [("`speed`, twice the steps (8 × 50)", "r96_speed_400steps_s0")], reference=True), "",
+        "#### First recipe (136 steps at 64×96, 35 rooms × 4 frames, 16 test frames of 4 rooms)", "",
+        *models_table([(f"`{r.model}`", r.rid) for r in te.experiments()["models_first"]]), "",
         "### What the recipe lacks for −30 %: SPEED with one ingredient changed", "", *probe_table(), "",
         "### Output parametrization on 0.5–80 m streets (RMS recipe)", "", *map_table(), "",
         "### RASE-Net plug-ins on SPEED-0.5 (indoor)", "", *rasenet_table(), "",
@@ -205,8 +249,7 @@ def section() -> str:
                      ("emtnet_sa_narrow", "`emtnet_sa` at `emtnet_s`'s widths (standard MHSA)")]), "",
         "### RMS recipes with SigLoss (outdoor, `speed_050`, equal steps)", "", *rms_table(), "",
         "### CPU training speed: bf16 autocast and channels-last", "",
-        "```bash\nOMP_NUM_THREADS=1 python benchmarks/cpu_train_speed.py --json benchmarks/results/cpu_train_speed.json\n```",
-        "", *cpu_speed_table(), "",
+        f"```bash\n{cpu_speed_command(speed)}\n```", "", *cpu_speed_table(speed), "",
         END,
     ]
     return "\n".join(parts)
