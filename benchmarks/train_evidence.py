@@ -15,7 +15,10 @@ with a one-cycle schedule (warm-up over 20 % of the steps from 8e-5 to 2e-3, cos
 clipped at norm 1 (EMTNet's attention diverges at 2e-3 without the warm-up), batch 8, 8 epochs of 17 steps
 (136 steps), ``ori+flip``, the head's bias at the training set's median depth, one thread; validation (the
 test rooms) before and after training. The RMS experiments (outdoor) use the RMS ``synth_outdoor`` preset's
-loss and peak learning rate instead: SigLoss (warm-up 20 steps), lr 3e-3.
+loss and peak learning rate instead: SigLoss (warm-up 20 steps), lr 3e-3. The ``models`` experiment (every
+real-time model against the constant, the ≥ 30 % goal) uses a larger recipe, ``RECIPE_96``: 80 rooms × 6 frames
+(71 train rooms = 426 frames, the last 8 rooms = 48 test frames), a 96×128 input, 8 epochs × 25 steps = 200
+steps; its eval phase also scores the shipped ``speed_synth_indoor`` on the same test rooms (the reference row).
 Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
 
     nice -n 10 python benchmarks/train_evidence.py                 # all experiments, then eval

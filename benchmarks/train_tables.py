@@ -37,8 +37,8 @@ experiments (output map, RMS recipes) use the RMS `synth_outdoor` preset's loss 
 MODELS_RECIPE = """This table's recipe (`train_evidence.py --only models`, run ids `r96_MODEL_s0`): 80 indoor rooms × 6 frames
 rendered at 128×96 (seed 0, `data/evidence/indoor80x6`), split by room: the first 71 rooms = 426 training
 frames, the last 8 rooms = **48 held-out test frames** (one room between them is the unused val split); every
-model at the render size, a **96×128 input**; 8 epochs × 50 steps = **400 steps** of batch 8, validated on the
-test rooms every 2 epochs; everything else as the shared recipe above (SPEED's loss, AMSGrad one-cycle to
+model at the render size, a **96×128 input**; 8 epochs × 25 steps = **200 steps** of batch 8 (1600 samples,
+3.8 passes over the training frames), validated on the test rooms every 2 epochs; everything else as the shared recipe above (SPEED's loss, AMSGrad one-cycle to
 2e-3, clip at 1, `ori+flip`, head bias at the training median, one thread; `emtnet` at 3e-4). The reference
 row is the shipped `speed_synth_indoor` model (trained by `configs/speed_synth.yaml` on other rooms of the
 same renderer) evaluated on the same 48 frames."""
