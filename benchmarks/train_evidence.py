@@ -257,8 +257,9 @@ def reference_path() -> Path:
 
 
 def eval_reference() -> None:
-    """The shipped SPEED model (192×256, trained by ``configs/speed_synth.yaml`` on other rooms) on the models
-    table's test rooms, beside the same constant: how far a longer, larger-input training gets on this split."""
+    """The shipped SPEED model (192×256, trained by ``configs/speed_synth.yaml`` on rooms that are among the models
+    recipe's training rooms, never its test rooms) on the models table's test rooms, beside the same constant:
+    how far a longer, larger-input training gets on this split."""
     import math
 
     import yaml
@@ -278,13 +279,17 @@ def eval_reference() -> None:
     info = json.loads((SHIPPED / "training.json").read_text())
     batch = yaml.safe_load((ROOT / "configs" / "speed_synth.yaml").read_text())["train"]["batch_size"]
     steps = math.ceil(info["data"]["train_samples"] / batch) * info["epochs"]
+    from rtdepth.data.synthetic import split_sequences
+
+    rooms = split_sequences(info["data"]["sequences"])["train"]
     median = median_depth(load_dataset("folder", root, split="train"))
     base = ConstantDepth(median, input_size=tuple(model.input_size))
     h, w = model.input_size
     rec = {"model_dir": str(SHIPPED.relative_to(ROOT)), "command": info["command"], "input": f"{h}×{w}",
            "steps": steps, "data_root": str(root.relative_to(ROOT)),
-           "about": (f"{info['data']['train_samples']} frames of other rooms rendered at "
-                     f"{info['data']['size'].replace('x', '×')}, {info['epochs']} epochs, batch {batch}"),
+           "about": (f"{info['data']['train_samples']} frames = {len(rooms)} rooms × {info['data']['frames']} views "
+                     f"at {info['data']['size'].replace('x', '×')}, rooms {rooms[0]}–{rooms[-1]} of seed "
+                     f"{info['data']['seed']}, {info['epochs']} epochs of batch {batch}"),
            "test": evaluate(model, test, structure=True, progress=False),
            "test_median": evaluate(model, test, align="median", progress=False),
            "baseline": {"value": median, "metrics": evaluate(base, test, structure=True, progress=False),

@@ -40,8 +40,9 @@ frames, the last 8 rooms = **48 held-out test frames** (one room between them is
 model at the render size, a **96×128 input**; 8 epochs × 25 steps = **200 steps** of batch 8 (1600 samples,
 3.8 passes over the training frames), validated on the test rooms every 2 epochs; everything else as the shared recipe above (SPEED's loss, AMSGrad one-cycle to
 2e-3, clip at 1, `ori+flip`, head bias at the training median, one thread; `emtnet` at 3e-4). The reference
-row is the shipped `speed_synth_indoor` model (trained by `configs/speed_synth.yaml` on other rooms of the
-same renderer) evaluated on the same 48 frames."""
+row is the shipped `speed_synth_indoor` model (`configs/speed_synth.yaml`: 600 steps at 192×256 on 10 rooms ×
+24 views; its rooms are the first 10 of this table's training rooms, none of its test rooms) evaluated on the
+same 48 frames."""
 CMD = """OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py   # every experiment (finished runs are skipped), then eval
 OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: models, models_first, probe,
                                   # depth_map, rasenet, dspp, emtnet, rms
