@@ -148,7 +148,8 @@ def experiments() -> dict[str, list[Run]]:
                       overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}",
                                  "train.val_every=1")),
                   # the models table's recipe with twice its steps (8 epochs × 50 = 400 steps)
-                  Run("r96_speed_400steps_s0", "speed", 0, **{**RECIPE_96, "steps_per_epoch": 50})],
+                  *(Run(f"r96_{m}_400steps_s0", m, 0, overrides=LR.get(m, ()), **{**RECIPE_96, "steps_per_epoch": 50})
+                    for m in ("speed", "fastdepth"))],
     }
 
 

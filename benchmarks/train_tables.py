@@ -236,7 +236,8 @@ def section() -> str:
         "multiplied by median(truth)/median(prediction) first (what is left once the global scale is given).", "",
         "### Every real-time model, one recipe (indoor, 1 seed)", "", MODELS_RECIPE, "",
         *models_table([(f"`{m}`", te.models_run(m).rid) for m in te.MODELS]
-                      + [("`speed`, twice the steps (8 × 50)", "r96_speed_400steps_s0")], reference=True), "",
+                      + [(f"`{m}`, twice the steps (8 × 50)", f"r96_{m}_400steps_s0") for m in ("speed", "fastdepth")
+                         if te.result_path(f"r96_{m}_400steps_s0").is_file()], reference=True), "",
         "#### First recipe (136 steps at 64×96, 35 rooms × 4 frames, 16 test frames of 4 rooms)", "",
         *models_table([(f"`{r.model}`", r.rid) for r in te.experiments()["models_first"]]), "",
         "### What the recipe lacks for −30 %: SPEED with one ingredient changed", "", *probe_table(), "",
