@@ -42,7 +42,7 @@ model at the render size, a **96×128 input**; 8 epochs × 25 steps = **200 step
 2e-3, clip at 1, `ori+flip`, head bias at the training median, one thread; `emtnet` at 3e-4). The reference
 row is the shipped `speed_synth_indoor` model (`configs/speed_synth.yaml`: 600 steps at 192×256 on 10 rooms ×
 24 views; its rooms are the first 10 of this table's training rooms, none of its test rooms) evaluated on the
-same 48 frames."""
+same 48 frames. Runs of 2026-12-17, 12:32–13:45 UTC, load average 4–9."""
 CMD = """OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py   # every experiment (finished runs are skipped), then eval
 OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: models, models_first, probe,
                                   # depth_map, rasenet, dspp, emtnet, rms
