@@ -240,7 +240,7 @@ def section() -> str:
                          if te.result_path(f"r96_{m}_400steps_s0").is_file()], reference=True), "",
         "#### First recipe (136 steps at 64×96, 35 rooms × 4 frames, 16 test frames of 4 rooms)", "",
         *models_table([(f"`{r.model}`", r.rid) for r in te.experiments()["models_first"]]), "",
-        "### What the recipe lacks for −30 %: SPEED with one ingredient changed", "", *probe_table(), "",
+        "### What the first recipe lacked for −30 %: SPEED with one ingredient changed (64×96)", "", *probe_table(), "",
         "### Output parametrization on 0.5–80 m streets (RMS recipe)", "", *map_table(), "",
         "### RASE-Net plug-ins on SPEED-0.5 (indoor)", "", *rasenet_table(), "",
         "### SPEED: DSPP vs SPP at equal training (indoor)", "",
