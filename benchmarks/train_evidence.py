@@ -109,6 +109,12 @@ def models_run(model: str) -> Run:
     return Run(f"r96_{model}_s0", model, 0, overrides=LR.get(model, ()), **RECIPE_96)
 
 
+def models400_run(model: str) -> Run:
+    """``model`` with the models table's recipe at twice its steps (run id ``r96_MODEL_400steps_s0``)."""
+    return Run(f"r96_{model}_400steps_s0", model, 0, overrides=LR.get(model, ()),
+               **{**RECIPE_96, "steps_per_epoch": 50})
+
+
 def experiments() -> dict[str, list[Run]]:
     """Experiment name → its runs (``Run.rid`` is shared where two experiments need the same run)."""
     seeds = (0, 1)
@@ -117,6 +123,8 @@ def experiments() -> dict[str, list[Run]]:
     return {
         # every real-time model, one recipe (RECIPE_96): the ≥ 30 % goal against the constant
         "models": [models_run(m) for m in MODELS],
+        # the same recipe with twice the steps (8 epochs × 50 = 400 steps), every model
+        "models400": [models400_run(m) for m in MODELS],
         # the first shared recipe (64×96, 136 steps, 35 rooms × 4 frames) for the models it was run for
         "models_first": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ()))
                          for m in ("speed", "speed_spp", "speed_050", "fastdepth", "emtnet_s")],
@@ -148,8 +156,7 @@ def experiments() -> dict[str, list[Run]]:
                       overrides=(f"model.options={json.dumps({**base, 'canonical_focal': 72.0})}",
                                  "train.val_every=1")),
                   # the models table's recipe with twice its steps (8 epochs × 50 = 400 steps)
-                  *(Run(f"r96_{m}_400steps_s0", m, 0, overrides=LR.get(m, ()), **{**RECIPE_96, "steps_per_epoch": 50})
-                    for m in ("speed", "fastdepth"))],
+                  *(models400_run(m) for m in ("speed", "fastdepth"))],
     }
 
 

@@ -235,9 +235,9 @@ def section() -> str:
         "Cells: mean ± half the range over the seeds (their number in brackets); median-scaled = each prediction "
         "multiplied by median(truth)/median(prediction) first (what is left once the global scale is given).", "",
         "### Every real-time model, one recipe (indoor, 1 seed)", "", MODELS_RECIPE, "",
-        *models_table([(f"`{m}`", te.models_run(m).rid) for m in te.MODELS]
-                      + [(f"`{m}`, twice the steps (8 × 50)", f"r96_{m}_400steps_s0") for m in ("speed", "fastdepth")
-                         if te.result_path(f"r96_{m}_400steps_s0").is_file()], reference=True), "",
+        *models_table([(f"`{m}`", te.models_run(m).rid) for m in te.MODELS], reference=True), "",
+        "#### The same recipe with twice the steps (8 epochs × 50 = 400 steps; `--only models400`)", "",
+        *models_table([(f"`{m}`", te.models400_run(m).rid) for m in te.MODELS]), "",
         "#### First recipe (136 steps at 64×96, 35 rooms × 4 frames, 16 test frames of 4 rooms)", "",
         *models_table([(f"`{r.model}`", r.rid) for r in te.experiments()["models_first"]]), "",
         "### What the first recipe lacked for −30 %: SPEED with one ingredient changed (64×96)", "", *probe_table(), "",
