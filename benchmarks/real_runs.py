@@ -11,6 +11,7 @@ test set), the optimisation steps, and the zero-shot accuracy of that model on t
     python benchmarks/real_runs.py --group rich_long shipped=src/rtdepth/assets/models/speed_synth_indoor \\
         rich_long=runs/synth_rich_long --markdown   # a shipped model folder (no log.csv) as the reference row
     python benchmarks/real_runs.py --group real_recipes --tta flip A=runs/real_aug ...   # + rows NAME+flip
+    python benchmarks/real_runs.py --group real_ema --final ema=runs/real_aug_ema ...     # RUN/last, not RUN/model
 
 Raw results: ``benchmarks/results/real_runs.json`` (one entry per group); ``--markdown`` rewrites the
 group's table in docs/REAL.md between ``<!-- real_runs:GROUP:begin/end -->`` (``--from-json`` re-renders a
@@ -66,7 +67,10 @@ def training_median(cfg: dict[str, Any]) -> float:
     return median_depth(ConcatDataset(sources))
 
 
-def measure(name: str, run: Path, sets: dict[str, Any], tta: str | None = None) -> dict[str, Any]:
+def measure(name: str, run: Path, sets: dict[str, Any], tta: str | None = None,
+            final: bool = False) -> dict[str, Any]:
+    """Zero-shot metrics of the run's selected model (``RUN/model``), or of its final weights (``RUN/last``: with
+    ``train.ema`` the final average) when ``final``; a shipped model folder is measured as it is."""
     if not (run / "log.csv").is_file():  # a shipped model folder: its training.json has the median
         info = json.loads((run / "training.json").read_text())
         model = load_any(run)
@@ -79,11 +83,14 @@ def measure(name: str, run: Path, sets: dict[str, Any], tta: str | None = None) 
     curve = val_curve(run)
     metric = cfg["train"].get("best_metric", "abs_rel")
     picked = min((r for r in curve), key=lambda r: r["abs_rel"]) if metric == "abs_rel" else None
-    model = load_any(run / "model")
+    if final:
+        picked = curve[-1]
+    model = load_any(run / ("last" if final else "model"))
     median = training_median(cfg)
     row: dict[str, Any] = {"run": str(run), "val_split": cfg["data"]["val_split"], "val_curve": curve,
                            "picked": picked, "steps_done": max(r["step"] for r in curve),
                            "batch_size": cfg["train"]["batch_size"], "train_median_depth": round(median, 4),
+                           "final": final, "ema": cfg["train"].get("ema"),
                            "mix": [m["root"] for m in cfg["data"].get("mix") or []], "tta": tta or "none",
                            "sets": {}}
     return _measure_sets(name, model, median, row, sets, tta)
@@ -105,7 +112,7 @@ def _measure_sets(name: str, model: Any, median: float, row: dict[str, Any], set
 def markdown(group: dict[str, Any]) -> str:
     runs = group["runs"]
     set_names = list(next(iter(runs.values()))["sets"])
-    head = "| run | steps × batch | picked (val abs_rel / δ1, step) | " + " | ".join(
+    head = "| run | steps × batch | model (val abs_rel / δ1, step) | " + " | ".join(
         f"{s} abs_rel / δ1 (median-scaled)" for s in set_names) + " |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, r in runs.items():
@@ -113,8 +120,9 @@ def markdown(group: dict[str, Any]) -> str:
         if r.get("shipped"):
             cells = [f"{name} (`{r['run']}`, as shipped)", "—", "—"]
         else:
+            how = "final" + (f" (EMA {r['ema']})" if r.get("ema") else "") if r.get("final") else "picked"
             cells = [f"{name} (`{r['run']}`)", f"{r['steps_done']} × {r['batch_size']}",
-                     f"{p['abs_rel']:.3f} / {p['d1']:.3f}, step {p['step']}"]
+                     f"{how}: {p['abs_rel']:.3f} / {p['d1']:.3f}, step {p['step']}"]
         for s in set_names:
             c = r["sets"][s]
             cells.append(f"{c['model']['abs_rel']:.3f} / {c['model']['d1']:.3f} "
@@ -134,6 +142,8 @@ def main() -> None:
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all indoor ones)")
     ap.add_argument("--tta", choices=("none", "flip"), default="none",
                     help="flip: also measure every run with horizontal-flip test-time augmentation (rows NAME+flip)")
+    ap.add_argument("--final", action="store_true", help="measure each run's final weights (RUN/last; with "
+                                                         "train.ema the average) instead of its selected RUN/model")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the group's table in docs/REAL.md")
     ap.add_argument("--update", action="store_true", help="add these runs to the stored group (keep its others)")
@@ -155,10 +165,10 @@ def main() -> None:
     pairs = []
     for item in args.runs:
         name, sep, folder = item.partition("=")
-        run_ok = (Path(folder) / "log.csv").is_file() and (Path(folder) / "model").is_dir()
+        run_ok = (Path(folder) / "log.csv").is_file() and (Path(folder) / ("last" if args.final else "model")).is_dir()
         shipped_ok = (Path(folder) / "config.json").is_file() and (Path(folder) / "training.json").is_file()
         if not sep or not (run_ok or shipped_ok):
-            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/model (or NAME=MODEL_DIR with "
+            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/{'last' if args.final else 'model'} (or NAME=MODEL_DIR with "
                      f"config.json and training.json)")
         pairs.append((name, Path(folder)))
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}
@@ -166,9 +176,9 @@ def main() -> None:
              "machine": "2-core x86_64 (AVX2) shared with other jobs, 1 torch thread",
              "runs": {}}
     for name, run in pairs:
-        group["runs"][name] = measure(name, run, sets)
+        group["runs"][name] = measure(name, run, sets, final=args.final)
         if args.tta == "flip":
-            group["runs"][f"{name}+flip"] = measure(f"{name}+flip", run, sets, "flip")
+            group["runs"][f"{name}+flip"] = measure(f"{name}+flip", run, sets, "flip", final=args.final)
     results = json.loads(args.out.read_text()) if args.out.is_file() else {}
     if args.update and args.group in results:  # keep the group's other runs (same sets)
         old = results[args.group]

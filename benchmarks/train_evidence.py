@@ -115,6 +115,19 @@ def models400_run(model: str) -> Run:
                **{**RECIPE_96, "steps_per_epoch": 50})
 
 
+#: the models table's recipe on 2.5× as many rooms (200 rooms × 4 frames: 179 train rooms = 716 frames, the last
+#: 20 rooms = 80 test frames), 400 steps: the scale learned from 71 rooms drifts on 8 test rooms (docs/BENCHMARKS.md)
+RECIPE_ROOMS200 = {**RECIPE_96, "dataset": "indoor200x4", "synthetic": {"sequences": 200, "frames": 4},
+                   "steps_per_epoch": 50}
+
+
+def rooms200_run(model: str, seed: int = 0, steps: int = 400) -> Run:
+    """``model`` with ``RECIPE_ROOMS200`` (run id ``r96_MODEL_rooms200_sSEED``; ``_800steps`` for 8 × 100 steps)."""
+    tag = "" if steps == 400 else f"_{steps}steps"
+    return Run(f"r96_{model}_rooms200{tag}_s{seed}", model, seed, overrides=LR.get(model, ()),
+               **{**RECIPE_ROOMS200, "steps_per_epoch": steps // RECIPE_ROOMS200["epochs"]})
+
+
 def experiments() -> dict[str, list[Run]]:
     """Experiment name → its runs (``Run.rid`` is shared where two experiments need the same run)."""
     seeds = (0, 1)
@@ -125,6 +138,11 @@ def experiments() -> dict[str, list[Run]]:
         "models": [models_run(m) for m in MODELS],
         # the same recipe with twice the steps (8 epochs × 50 = 400 steps), every model
         "models400": [models400_run(m) for m in MODELS],
+        # the same 400 steps on 200 rooms × 4 frames (a test set of 20 rooms)
+        "rooms200": [rooms200_run(m) for m in MODELS],
+        # ... at twice the steps (8 epochs × 100 = 800 steps); the slowest first, so that two workers end together
+        "rooms200_800": [rooms200_run(m, steps=800) for m in ("fastdepth", "emtnet_s", "monodepth_r50", "emtnet",
+                                                              "monodepth", "speed", "speed_spp", "speed_050")],
         # the first shared recipe (64×96, 136 steps, 35 rooms × 4 frames) for the models it was run for
         "models_first": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ()))
                          for m in ("speed", "speed_spp", "speed_050", "fastdepth", "emtnet_s")],

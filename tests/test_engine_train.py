@@ -261,3 +261,48 @@ def test_given_model_and_dataset_with_callbacks_and_no_files(tiny_root, tmp_path
     assert not out.exists()
     with pytest.raises(ValueError, match="resume"):
         Trainer(cfg, model=model, resume=True)
+
+
+# --- train.ema: the moving average of the weights --------------------------------------------------------
+def test_ema_average_computed_by_hand():
+    from rtdepth.engine.trainer import build_ema, ema_decay
+
+    assert ema_decay(0.99, 1) == pytest.approx(2 / 11) and ema_decay(0.9, 1000) == 0.9
+    model = torch.nn.Sequential(torch.nn.Linear(2, 1), torch.nn.BatchNorm1d(1))
+    ws = [torch.tensor([[1.0, -2.0]]), torch.tensor([[3.0, 0.0]]), torch.tensor([[-1.0, 4.0]])]
+    ema = build_ema(model, 0.5)
+    for i, w in enumerate(ws):
+        with torch.no_grad():
+            model[0].weight.copy_(w)
+            model[1].running_mean.fill_(float(i))
+            model[1].num_batches_tracked.fill_(10 * i)
+        ema.update_parameters(model)
+    b1, b2 = 2 / 11, min(0.5, 3 / 12)  # the second update averages one set, the third two
+    expect = b2 * (b1 * ws[0] + (1 - b1) * ws[1]) + (1 - b2) * ws[2]
+    assert torch.allclose(ema.module[0].weight, expect)
+    assert ema.module[1].running_mean.item() == pytest.approx(b2 * (1 - b1) * 1.0 + (1 - b2) * 2.0)
+    assert int(ema.module[1].num_batches_tracked) == 20  # integer buffers: the current value
+    assert ema.module[0].weight.data_ptr() != model[0].weight.data_ptr()
+
+
+def test_ema_run_validates_and_saves_the_average_and_resumes_exactly(tiny_root, tmp_path):
+    extra = ["train.epochs=2", "train.ema=0.9", "sched.name=onecycle", "train.seed=3"]
+    full = Trainer(_cfg(tiny_root, tmp_path / "full", *extra), progress=False)
+    summary = full.train()
+    saved = load_any(tmp_path / "full" / "last").state_dict()
+    avg, raw = full.ema.module.state_dict(), full.model.state_dict()
+    assert all(torch.equal(saved[k], avg[k]) for k in saved)
+    assert any(not torch.equal(avg[k], raw[k]) for k in raw if raw[k].is_floating_point())
+    again = evaluate(load_any(tmp_path / "full" / "last"), open_split(full.cfg.data, "val"), progress=False)
+    assert again["abs_rel"] == pytest.approx(summary["final"]["metrics"]["abs_rel"], rel=1e-6)
+    first = Trainer(_cfg(tiny_root, tmp_path / "cut", *extra), progress=False)
+    first.train(stop_after_epoch=1)
+    second = Trainer(_cfg(tiny_root, tmp_path / "cut", *extra), resume=True, progress=False)
+    second.train()
+    cut = load_any(tmp_path / "cut" / "last").state_dict()
+    assert all(torch.equal(cut[k], saved[k]) for k in saved)  # the average continues exactly too
+    with pytest.raises(ValueError, match="without train.ema"):
+        plain = _cfg(tiny_root, tmp_path / "plain", "train.epochs=2")
+        Trainer(plain, progress=False).train(stop_after_epoch=1)
+        Trainer(_cfg(tiny_root, tmp_path / "plain", "train.epochs=2", "train.ema=0.9"), resume=True,
+                progress=False)

@@ -186,6 +186,9 @@ class TrainConfig(Section):
     save_last: bool = True
     drop_last: bool = True
     freeze_bn: bool = False  # BatchNorm layers keep their running statistics (eval mode) while training
+    # exponential moving average of the weights (and BatchNorm statistics): validate, select and save the average
+    # θ̄ ← β_t θ̄ + (1 − β_t) θ after every step, β_t = min(ema, (1 + t) / (10 + t)); None: off
+    ema: float | None = Field(None, gt=0.0, lt=1.0)
     find_unused_parameters: bool = False  # DDP: set for models with parameters unused in some steps
 
     @field_validator("device")

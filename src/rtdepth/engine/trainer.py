@@ -12,6 +12,11 @@ Under ``torchrun`` each process trains on its shard (``DistributedSampler``), gr
 ``train.batch_size`` is the global batch (split evenly over processes), and rank 0 alone validates, logs and
 writes files; the validation metrics are broadcast to every rank.
 
+With ``train.ema`` the loop keeps an exponential moving average of the weights and BatchNorm statistics
+(:class:`torch.optim.swa_utils.AveragedModel`, timm's ``ModelEma`` warm-up ``β_t = min(β, (1+t)/(10+t))``);
+validation, the best/last models and ``metrics.json`` then describe the average, which removes most of the
+step-to-step wandering of a short run's last checkpoint. The checkpoint holds both.
+
 The run folder: ``config.yaml`` (resolved), ``log.csv``, ``tb/`` (TensorBoard, when installed),
 ``checkpoint.pt``, ``model/`` (best weights, ``save_pretrained``), ``last/`` and ``metrics.json``.
 
@@ -222,6 +227,7 @@ class Trainer:
                 self.model.init_output(d0)
         if t.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
+        self.ema = build_ema(self.model, t.ema) if t.ema is not None else None
         self.val_set = open_split(cfg.data, cfg.data.val_split) if cfg.data.val_split else None
         if t.batch_size % self.dist.world_size:
             raise ValueError(f"train.batch_size={t.batch_size} is not divisible by the {self.dist.world_size} "
@@ -280,6 +286,11 @@ class Trainer:
         self._tb: Any = None
 
     @property
+    def eval_model(self) -> torch.nn.Module:
+        """The weights that are validated and saved: the moving average with ``train.ema``, else the model."""
+        return self.ema.module if self.ema is not None else self.model
+
+    @property
     def total_steps(self) -> int:
         """Optimisation steps of the whole run (``train.max_steps``, else epochs × steps per epoch)."""
         full = self.cfg.train.epochs * self.steps_per_epoch
@@ -299,7 +310,7 @@ class Trainer:
                 if self.dist.is_main:
                     self._end_of_epoch_log(float("nan"), metrics, improved)
                     if improved and self.files:
-                        self.model.save_pretrained(self.out / "model")
+                        self.eval_model.save_pretrained(self.out / "model")
             for epoch in range(self.epoch, cfg.train.epochs):
                 mean_loss = self.train_epoch(epoch)
                 self.epoch = epoch + 1
@@ -312,7 +323,7 @@ class Trainer:
                     self._end_of_epoch_log(mean_loss, metrics, improved)
                     if self.files:
                         if improved:
-                            self.model.save_pretrained(self.out / "model")
+                            self.eval_model.save_pretrained(self.out / "model")
                         self.save_checkpoint(self.out / CHECKPOINT_NAME)
                 elif self.files:
                     self._gather_rng()  # matches rank 0's all-gather inside save_checkpoint
@@ -322,9 +333,9 @@ class Trainer:
             summary = self._summary()
             if self.dist.is_main and self.files and self.epoch == cfg.train.epochs:
                 if self.best.epoch is None:  # never validated: the model is the last weights
-                    self.model.save_pretrained(self.out / "model")
+                    self.eval_model.save_pretrained(self.out / "model")
                 if cfg.train.save_last:
-                    self.model.save_pretrained(self.out / "last")
+                    self.eval_model.save_pretrained(self.out / "last")
                 write_json_atomic(self.out / "metrics.json", summary)
             barrier()
             return summary
@@ -400,6 +411,8 @@ class Trainer:
             self.scheduler.step()
         for cb in self.callbacks:
             cb.after_step(self)
+        if self.ema is not None:  # after the callbacks, so the average sees e.g. pruning's masked weights
+            self.ema.update_parameters(self.model)
         value = loss.detach()
         if self.dist.enabled:
             value = all_reduce_mean(value)
@@ -410,7 +423,7 @@ class Trainer:
         metrics = None
         if self.dist.is_main:
             e = self.cfg.eval
-            metrics = evaluate(self.model, self.val_set, protocol=e.protocol, align=e.align, structure=e.structure,
+            metrics = evaluate(self.eval_model, self.val_set, protocol=e.protocol, align=e.align, structure=e.structure,
                                batch_size=e.batch_size or max(1, self.cfg.train.batch_size // self.dist.world_size),
                                min_depth=e.min_depth, max_depth=e.max_depth, num_workers=self.cfg.train.num_workers,
                                progress=self.progress, description=f"val {self.epoch}")
@@ -439,6 +452,7 @@ class Trainer:
             "scaler": self.scaler.state_dict(), "best": self.best.state_dict(), "rng": rng,
             "world_size": self.dist.world_size, "train_time": self.train_time, "samples_seen": self.samples_seen,
             "last_metrics": self.last_metrics,
+            "ema": self.ema.state_dict() if self.ema is not None else None,
         }
         with atomic_path(path) as tmp:
             torch.save(state, tmp)
@@ -467,6 +481,11 @@ class Trainer:
             raise ValueError(f"{path}: the checkpoint's weights do not fit model {is_!r} with options "
                              f"{now['model'].get('options')} ({first[0].strip()}); resume with the checkpoint's "
                              f"model options {saved['model'].get('options')}") from None
+        if self.ema is not None:
+            if state.get("ema") is None:
+                raise ValueError(f"{path}: the checkpoint was trained without train.ema; resume without it or "
+                                 f"start a new run in another out=DIR")
+            self.ema.load_state_dict(state["ema"])
         self.loss_fn.load_state_dict(state["loss"])  # e.g. SigLoss's warm-up counter
         self.optimizer.load_state_dict(state["optimizer"])
         if self.scheduler is not None and state["scheduler"] is not None:
@@ -550,6 +569,27 @@ class Trainer:
             "world_size": self.dist.world_size, "device": str(self.device),
             "init": self.cfg.model.init, "init_depth": self.init_depth,
         }
+
+
+def ema_decay(decay: float, averaged: int) -> float:
+    """The EMA factor once ``averaged`` weight sets are in the average: ``min(decay, (1 + t) / (10 + t))``, so the
+    first updates follow the weights instead of keeping the initialisation (timm's ``ModelEma`` warm-up)."""
+    return min(decay, (1.0 + averaged) / (10.0 + averaged))
+
+
+def build_ema(model: torch.nn.Module, decay: float) -> torch.optim.swa_utils.AveragedModel:
+    """An :class:`~torch.optim.swa_utils.AveragedModel` of ``model``'s parameters and buffers with
+    ``θ̄ ← β_t θ̄ + (1 − β_t) θ``, ``β_t = ema_decay(decay, t)`` (its first update copies the weights; integer
+    buffers such as BatchNorm's step counter take the current value)."""
+    from torch.optim.swa_utils import AveragedModel
+
+    def lerp(averaged: list[torch.Tensor], current: list[torch.Tensor], num_averaged: torch.Tensor) -> None:
+        if averaged[0].is_floating_point():  # one dtype per call: AveragedModel groups by device and dtype
+            torch._foreach_lerp_(averaged, current, 1.0 - ema_decay(decay, int(num_averaged)))
+        else:
+            torch._foreach_copy_(averaged, current)
+
+    return AveragedModel(model, multi_avg_fn=lerp, use_buffers=True)
 
 
 def train(cfg: RunConfig, *, resume: bool = False, progress: bool = True) -> dict[str, Any]:
