@@ -71,7 +71,7 @@ class Run:
     #: the model's input (H, W), the schedule (epochs × at most steps_per_epoch) and how often to validate
     input_size: tuple[int, int] = (64, 96)
     epochs: int = 8
-    steps_per_epoch: int = 17
+    steps_per_epoch: int | None = 17  # None: whole epochs
     val_every: int = 8
 
     @property
@@ -90,7 +90,8 @@ class Run:
             "data.val_split=test", f"data.size={w}x{h}", "data.augment=ori+flip",
             "loss.name=speed", "optim.name=adam", "optim.lr=2e-3", "optim.amsgrad=true",
             "sched.name=onecycle", "sched.pct_start=0.2", "train.grad_clip=1.0",
-            f"train.epochs={self.epochs}", f"train.max_steps_per_epoch={self.steps_per_epoch}",
+            f"train.epochs={self.epochs}",
+            f"train.max_steps_per_epoch={'null' if self.steps_per_epoch is None else self.steps_per_epoch}",
             "train.batch_size=8", "train.num_workers=0", f"train.val_every={self.val_every}",
             "train.val_at_start=true",
             f"train.seed={self.seed}", "train.tensorboard=false", "train.log_every=5",
@@ -116,16 +117,17 @@ def models400_run(model: str) -> Run:
 
 
 #: the models table's recipe on 2.5× as many rooms (200 rooms × 4 frames: 179 train rooms = 716 frames, the last
-#: 20 rooms = 80 test frames), 400 steps: the scale learned from 71 rooms drifts on 8 test rooms (docs/BENCHMARKS.md)
+#: 20 rooms = 80 test frames): the scale learned from 71 rooms drifts on 8 test rooms (docs/BENCHMARKS.md).
+#: ``rooms200_run(m)``: 8 epochs × 50 steps = 400 steps; ``rooms200_run(m, full=True)``: 8 whole epochs of 89 steps
 RECIPE_ROOMS200 = {**RECIPE_96, "dataset": "indoor200x4", "synthetic": {"sequences": 200, "frames": 4},
                    "steps_per_epoch": 50}
 
 
-def rooms200_run(model: str, seed: int = 0, steps: int = 400) -> Run:
-    """``model`` with ``RECIPE_ROOMS200`` (run id ``r96_MODEL_rooms200_sSEED``; ``_800steps`` for 8 × 100 steps)."""
-    tag = "" if steps == 400 else f"_{steps}steps"
-    return Run(f"r96_{model}_rooms200{tag}_s{seed}", model, seed, overrides=LR.get(model, ()),
-               **{**RECIPE_ROOMS200, "steps_per_epoch": steps // RECIPE_ROOMS200["epochs"]})
+def rooms200_run(model: str, seed: int = 0, full: bool = False) -> Run:
+    """``model`` with ``RECIPE_ROOMS200`` (run id ``r96_MODEL_rooms200_sSEED``, ``r96_MODEL_rooms200_8ep_sSEED``
+    for whole epochs)."""
+    return Run(f"r96_{model}_rooms200{'_8ep' if full else ''}_s{seed}", model, seed, overrides=LR.get(model, ()),
+               **{**RECIPE_ROOMS200, "steps_per_epoch": None if full else 50})
 
 
 def experiments() -> dict[str, list[Run]]:
@@ -138,11 +140,17 @@ def experiments() -> dict[str, list[Run]]:
         "models": [models_run(m) for m in MODELS],
         # the same recipe with twice the steps (8 epochs × 50 = 400 steps), every model
         "models400": [models400_run(m) for m in MODELS],
-        # the same 400 steps on 200 rooms × 4 frames (a test set of 20 rooms)
-        "rooms200": [rooms200_run(m) for m in MODELS],
-        # ... at twice the steps (8 epochs × 100 = 800 steps); the slowest first, so that two workers end together
-        "rooms200_800": [rooms200_run(m, steps=800) for m in ("fastdepth", "emtnet_s", "monodepth_r50", "emtnet",
-                                                              "monodepth", "speed", "speed_spp", "speed_050")],
+        # does a moving average of the weights stop the 400-step drift? (16 epochs × 25 steps, validated each)
+        "ema": [Run(f"r96_{m}_400steps{tag}_16x25_s0", m, 0, overrides=(*LR.get(m, ()), *ov),
+                    **{**RECIPE_96, "epochs": 16, "steps_per_epoch": 25, "val_every": 1})
+                for m in ("emtnet_s", "fastdepth") for tag, ov in (("", ()), ("_ema99", ("train.ema=0.99",)))],
+        # the two models short of −30 % at 400 steps, on 200 rooms × 4 frames (a test set of 20 rooms)
+        "rooms200": [rooms200_run(m) for m in ("emtnet_s", "fastdepth")],
+        # ... for 8 whole epochs (712 steps), two seeds: the ≥ 30 % table; the slowest first, so that two
+        # workers end together
+        "rooms200_8ep": [rooms200_run(m, s, full=True) for s in (0, 1)
+                         for m in ("monodepth_r50", "emtnet", "monodepth", "emtnet_s", "fastdepth", "speed",
+                                   "speed_spp", "speed_050")],
         # the first shared recipe (64×96, 136 steps, 35 rooms × 4 frames) for the models it was run for
         "models_first": [Run(f"{m}_s0", m, 0, overrides=LR.get(m, ()))
                          for m in ("speed", "speed_spp", "speed_050", "fastdepth", "emtnet_s")],

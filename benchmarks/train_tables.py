@@ -34,6 +34,20 @@ training set's median depth; one thread. One deviation: full-width `emtnet` peak
 output saturates at `max_depth` within three Adam steps and the sigmoid's gradient vanishes). The outdoor
 experiments (output map, RMS recipes) use the RMS `synth_outdoor` preset's loss and peak lr: SigLoss
 (warm-up 20 steps), 3e-3."""
+ROOMS200_RECIPE = """This table's recipe (`train_evidence.py --only rooms200_8ep`, run ids `r96_MODEL_rooms200_8ep_sSEED`): 200
+indoor rooms × 4 frames rendered at 128×96 (seed 0, `data/evidence/indoor200x4`, 9 s to render), split by room:
+the first 179 rooms = 716 training frames, the last 20 rooms = **80 held-out test frames** (one room between
+them is the unused val split); every model at a **96×128 input**; **8 whole epochs** of 89 steps = **712 steps** of
+batch 8 (5696 samples, 8 passes); the final weights, validated on the test rooms every 2 epochs only to show the
+curve; seeds 0 and 1 (the seed draws the initial weights, the batch order and the augmentation); everything else
+as the shared recipe above (SPEED's loss, AMSGrad one-cycle to 2e-3, clip at 1, `ori+flip`, head bias at the
+training median, one thread; `emtnet` at 3e-4). Why this recipe replaced the 71-room one below: there the
+unscaled error of every model sat near the −30 % line and moved across it with the schedule (emtnet_s −40 % at
+200 steps, −16 % at 400; fastdepth −27 % then −33 %) while the median-scaled error stayed at 0.09–0.11: the
+global scale learned from 71 rooms drifted on 8 test rooms. A moving average of the weights (`train.ema=0.99`)
+did not remove the drift (`--only ema`, the table after this one).
+More rooms did: at 400 steps on 200 rooms fastdepth and emtnet_s were still improving (−29 %, −33 %; `--only
+rooms200`), hence whole epochs. Runs of 2026-12-21, two at a time on the 2 cores (load 2–3)."""
 MODELS_RECIPE = """This table's recipe (`train_evidence.py --only models`, run ids `r96_MODEL_s0`): 80 indoor rooms × 6 frames
 rendered at 128×96 (seed 0, `data/evidence/indoor80x6`), split by room: the first 71 rooms = 426 training
 frames, the last 8 rooms = **48 held-out test frames** (one room between them is the unused val split); every
@@ -112,6 +126,30 @@ def models_table(rids: list[tuple[str, str]], reference: bool = False) -> list[s
                      f"{x['input']} | {x['steps']} | — | {rel:.3f} | {base:.3f} | {100 * (rel / base - 1):+.0f} % | "
                      f"{'✅' if rel <= 0.7 * base else '❌'} | {x['test']['d1']:.3f} | {x['test']['rmse']:.3f} | "
                      f"{x['test_median']['abs_rel']:.3f} / {x['baseline']['metrics_median']['abs_rel']:.3f} | — |")
+    return lines
+
+
+def models_seeds_table(rows: list[tuple[str, list[str]]]) -> list[str]:
+    """One row per model over its seeds' runs: test abs_rel of each seed and their mean against the constant
+    (the same test frames, so one constant), the ≥ 30 % goal for the mean and for every seed."""
+    lines = ["| model | input | steps | test abs_rel by seed | mean | constant | mean vs constant | ≥ 30 % better "
+             "(mean / every seed) | test δ1 | median-scaled abs_rel: model / constant | CPU s per run |",
+             "|---|---|---:|---|---:|---:|---:|:-:|---:|---:|---:|"]
+    for m, rids in rows:
+        recs = [r for r in (load(rid) for rid in rids) if r is not None]
+        if not recs:
+            lines.append(f"| {m} | — | — | not run | — | — | — | — | — | — | — |")
+            continue
+        rels = [r["test"]["abs_rel"] for r in recs]
+        base = recs[0]["baseline"]["metrics"]["abs_rel"]
+        mean = statistics.mean(rels)
+        ok_mean, ok_all = mean <= 0.7 * base, all(v <= 0.7 * base for v in rels)
+        lines.append(
+            f"| {m} | {_input(recs[0])} | {recs[0]['steps']} | " + " / ".join(f"{v:.3f}" for v in rels)
+            + f" ({len(rels)}) | {mean:.3f} | {base:.3f} | {100 * (mean / base - 1):+.0f} % | "
+            f"{'✅' if ok_mean else '❌'} / {'✅' if ok_all else '❌'} | {cell(metric(recs, 'd1'))} | "
+            f"{cell(metric(recs, 'abs_rel', 'test_median'))} / "
+            f"{recs[0]['baseline']['metrics_median']['abs_rel']:.3f} | {cell([r['cpu_s'] for r in recs], '{:.0f}')} |")
     return lines
 
 
@@ -234,7 +272,15 @@ def section() -> str:
         "weights (no model selection); the constant baseline predicts the training set's median depth everywhere. "
         "Cells: mean ± half the range over the seeds (their number in brackets); median-scaled = each prediction "
         "multiplied by median(truth)/median(prediction) first (what is left once the global scale is given).", "",
-        "### Every real-time model, one recipe (indoor, 1 seed)", "", MODELS_RECIPE, "",
+        "### Every real-time model, one recipe (indoor, 200 rooms, 2 seeds): the ≥ 30 % table", "", ROOMS200_RECIPE, "",
+        *models_seeds_table([(f"`{m}`", [te.rooms200_run(m, s, full=True).rid for s in (0, 1)])
+                             for m in te.MODELS]), "",
+        "#### A moving average of the weights on 71 rooms, 400 steps (`--only ema`: 16 epochs × 25 steps)", "",
+        *models_table([(f"`{r.model}`" + (" + `train.ema=0.99`" if "ema" in r.rid else ""), r.rid)
+                       for r in te.experiments()["ema"]]), "",
+        "#### The two models short of −30 % at 400 steps on 71 rooms, at 400 steps on 200 rooms (`--only rooms200`)",
+        "", *models_table([(f"`{r.model}`", r.rid) for r in te.experiments()["rooms200"]]), "",
+        "### Every real-time model, the earlier recipe (indoor, 71 rooms, 1 seed)", "", MODELS_RECIPE, "",
         *models_table([(f"`{m}`", te.models_run(m).rid) for m in te.MODELS], reference=True), "",
         "#### The same recipe with twice the steps (8 epochs × 50 = 400 steps; `--only models400`)", "",
         *models_table([(f"`{m}`", te.models400_run(m).rid) for m in te.MODELS]), "",
