@@ -165,10 +165,12 @@ def main() -> None:
     pairs = []
     for item in args.runs:
         name, sep, folder = item.partition("=")
-        run_ok = (Path(folder) / "log.csv").is_file() and (Path(folder) / ("last" if args.final else "model")).is_dir()
+        run_ok = ((Path(folder) / "log.csv").is_file()
+                  and (Path(folder) / ("last" if args.final else "model")).is_dir())
         shipped_ok = (Path(folder) / "config.json").is_file() and (Path(folder) / "training.json").is_file()
         if not sep or not (run_ok or shipped_ok):
-            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/{'last' if args.final else 'model'} (or NAME=MODEL_DIR with "
+            sub = "last" if args.final else "model"
+            sys.exit(f"error: {item!r} is not NAME=RUN with RUN/log.csv and RUN/{sub} (or NAME=MODEL_DIR with "
                      f"config.json and training.json)")
         pairs.append((name, Path(folder)))
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}

@@ -193,9 +193,10 @@ def markdown(results: dict[str, Any]) -> str:
 
 
 def write_doc(text: str, begin: str = "<!-- real_zero_shot:begin -->", end: str = "<!-- real_zero_shot:end -->") -> None:
-    doc = DOC.read_text()
-    a, b = doc.index(begin) + len(begin), doc.index(end)
-    DOC.write_text(doc[:a] + "\n" + text + "\n" + doc[b:])
+    """``text`` between the markers ``begin`` and ``end`` of docs/REAL.md (atomically: ``doc_sections``)."""
+    from doc_sections import write_section
+
+    write_section(DOC, f"{begin}\n{text}\n{end}", begin, end)
 
 
 def main() -> None:

@@ -34,20 +34,20 @@ training set's median depth; one thread. One deviation: full-width `emtnet` peak
 output saturates at `max_depth` within three Adam steps and the sigmoid's gradient vanishes). The outdoor
 experiments (output map, RMS recipes) use the RMS `synth_outdoor` preset's loss and peak lr: SigLoss
 (warm-up 20 steps), 3e-3."""
-ROOMS200_RECIPE = """This table's recipe (`train_evidence.py --only rooms200_8ep`, run ids `r96_MODEL_rooms200_8ep_sSEED`): 200
-indoor rooms × 4 frames rendered at 128×96 (seed 0, `data/evidence/indoor200x4`, 9 s to render), split by room:
-the first 179 rooms = 716 training frames, the last 20 rooms = **80 held-out test frames** (one room between
-them is the unused val split); every model at a **96×128 input**; **8 whole epochs** of 89 steps = **712 steps** of
-batch 8 (5696 samples, 8 passes); the final weights, validated on the test rooms every 2 epochs only to show the
-curve; seeds 0 and 1 (the seed draws the initial weights, the batch order and the augmentation); everything else
-as the shared recipe above (SPEED's loss, AMSGrad one-cycle to 2e-3, clip at 1, `ori+flip`, head bias at the
-training median, one thread; `emtnet` at 3e-4). Why this recipe replaced the 71-room one below: there the
-unscaled error of every model sat near the −30 % line and moved across it with the schedule (emtnet_s −40 % at
-200 steps, −16 % at 400; fastdepth −27 % then −33 %) while the median-scaled error stayed at 0.09–0.11: the
-global scale learned from 71 rooms drifted on 8 test rooms. A moving average of the weights (`train.ema=0.99`)
-did not remove the drift (`--only ema`, the table after this one).
-More rooms did: at 400 steps on 200 rooms fastdepth and emtnet_s were still improving (−29 %, −33 %; `--only
-rooms200`), hence whole epochs. Runs of 2026-12-21, two at a time on the 2 cores (load 2–3)."""
+ROOMS200_RECIPE = """This table's recipe (`train_evidence.py --only rooms200_8ep`, run ids `r96_MODEL_rooms200_8ep_sSEED`): 200 indoor
+rooms × 4 frames rendered at 128×96 (seed 0, `data/evidence/indoor200x4`, 9 s to render), split by room: the first
+179 rooms = 716 training frames, the last 20 rooms = **80 held-out test frames** (one room between them is the
+unused val split); every model at a **96×128 input**; **8 whole epochs** of 89 steps = **712 steps** of batch 8
+(5696 samples, 8 passes); the final weights, validated on the test rooms every 2 epochs only to show the curve;
+seeds 0 and 1 (the seed draws the initial weights, the batch order and the augmentation); everything else as the
+shared recipe above (SPEED's loss, AMSGrad one-cycle to 2e-3, clip at 1, `ori+flip`, head bias at the training
+median, one thread; `emtnet` at 3e-4). Why this recipe replaced the 71-room one below: there the unscaled error of
+every model sat near the −30 % line and moved across it with the schedule (emtnet_s −40 % at 200 steps, −16 % at
+400; fastdepth −27 % then −33 %) while the median-scaled error stayed at 0.09–0.11: the global scale learned from
+71 rooms drifted on 8 test rooms. A moving average of the weights (`train.ema=0.99`) did not remove the drift
+(`--only ema`, the table after this one). More rooms did: at 400 steps on 200 rooms fastdepth and emtnet_s were
+still improving (−29 %, −33 %; `--only rooms200`), hence whole epochs. Runs of 2026-12-21/22, two to five at a
+time on the 2 cores (load 2–5)."""
 MODELS_RECIPE = """This table's recipe (`train_evidence.py --only models`, run ids `r96_MODEL_s0`): 80 indoor rooms × 6 frames
 rendered at 128×96 (seed 0, `data/evidence/indoor80x6`), split by room: the first 71 rooms = 426 training
 frames, the last 8 rooms = **48 held-out test frames** (one room between them is the unused val split); every
@@ -58,8 +58,9 @@ row is the shipped `speed_synth_indoor` model (`configs/speed_synth.yaml`: 600 s
 24 views; its rooms are the first 10 of this table's training rooms, none of its test rooms) evaluated on the
 same 48 frames. Runs of 2026-12-17, 12:32–13:45 UTC, load average 4–9."""
 CMD = """OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py   # every experiment (finished runs are skipped), then eval
-OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: models, models_first, probe,
-                                  # depth_map, rasenet, dspp, emtnet, rms
+OMP_NUM_THREADS=1 nice -n 10 python benchmarks/train_evidence.py --only rasenet   # one table's runs: rooms200_8ep, rooms200,
+                                  # ema, models, models400, models_first, probe, depth_map, rasenet, dspp, emtnet, rms
+# two processes with the same arguments share the runs (each claims a run with a lock file)
 python benchmarks/train_tables.py                                  # this section"""
 MACHINE = ("Machine: AMD EPYC, 2 cores (AVX2 only: no AVX-512, VNNI, AMX or bf16), torch 2.13 CPU, **1 thread** per "
            "run, shared with the other jobs of this project (load average 10–16 during these runs, so wall times are "
@@ -267,8 +268,8 @@ def section() -> str:
         "Generated by `benchmarks/train_tables.py` from `benchmarks/results/train/*.json`; regenerate with", "",
         f"```bash\n{CMD}\n```", "",
         RECIPE, "", MACHINE, "",
-        "Test metrics are on the 16 frames of the 4 held-out rooms (streets) at 128×96 (the models table: 48 frames of "
-        "8 rooms), protocol `none`, the final "
+        "Test metrics are on the 16 frames of the 4 held-out rooms (streets) at 128×96 (the ≥ 30 % table: 80 frames "
+        "of 20 rooms; the 71-room models tables: 48 frames of 8 rooms), protocol `none`, the final "
         "weights (no model selection); the constant baseline predicts the training set's median depth everywhere. "
         "Cells: mean ± half the range over the seeds (their number in brackets); median-scaled = each prediction "
         "multiplied by median(truth)/median(prediction) first (what is left once the global scale is given).", "",

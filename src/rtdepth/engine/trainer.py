@@ -14,8 +14,8 @@ writes files; the validation metrics are broadcast to every rank.
 
 With ``train.ema`` the loop keeps an exponential moving average of the weights and BatchNorm statistics
 (:class:`torch.optim.swa_utils.AveragedModel`, timm's ``ModelEma`` warm-up ``β_t = min(β, (1+t)/(10+t))``);
-validation, the best/last models and ``metrics.json`` then describe the average, which removes most of the
-step-to-step wandering of a short run's last checkpoint. The checkpoint holds both.
+validation, the best/last models and ``metrics.json`` then describe the average, which smooths the step-to-step
+noise of the last weights (not a slow drift: docs/BENCHMARKS.md). The checkpoint holds both.
 
 The run folder: ``config.yaml`` (resolved), ``log.csv``, ``tb/`` (TensorBoard, when installed),
 ``checkpoint.pt``, ``model/`` (best weights, ``save_pretrained``), ``last/`` and ``metrics.json``.
@@ -423,7 +423,8 @@ class Trainer:
         metrics = None
         if self.dist.is_main:
             e = self.cfg.eval
-            metrics = evaluate(self.eval_model, self.val_set, protocol=e.protocol, align=e.align, structure=e.structure,
+            metrics = evaluate(self.eval_model, self.val_set, protocol=e.protocol, align=e.align,
+                               structure=e.structure,
                                batch_size=e.batch_size or max(1, self.cfg.train.batch_size // self.dist.world_size),
                                min_depth=e.min_depth, max_depth=e.max_depth, num_workers=self.cfg.train.num_workers,
                                progress=self.progress, description=f"val {self.epoch}")
