@@ -19,10 +19,12 @@ loss and peak learning rate instead: SigLoss (warm-up 20 steps), lr 3e-3. The ``
 real-time model against the constant, the ≥ 30 % goal) uses a larger recipe, ``RECIPE_96``: 80 rooms × 6 frames
 (71 train rooms = 426 frames, the last 8 rooms = 48 test frames), a 96×128 input, 8 epochs × 25 steps = 200
 steps; its eval phase also scores the shipped ``speed_synth_indoor`` on the same test rooms (the reference row).
-Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
+The ≥ 30 % table itself is ``rooms200_8ep``: ``RECIPE_ROOMS200`` (200 rooms × 4 frames, 179 train rooms, 20 test
+rooms = 80 frames, 96×128) for 8 whole epochs (712 steps), seeds 0 and 1; ``ema`` and ``rooms200`` are the
+ablations that led to it (docs/BENCHMARKS.md). Two processes may run the script at once: a run is claimed with a lock file, so each trains once.
 
     nice -n 10 python benchmarks/train_evidence.py                 # all experiments, then eval
-    python benchmarks/train_evidence.py --only models --phase train
+    python benchmarks/train_evidence.py --only rooms200_8ep --phase train
     python benchmarks/train_evidence.py --phase eval
 """
 
