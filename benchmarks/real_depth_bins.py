@@ -9,6 +9,7 @@ Pooled over pixels, so the all-pixels δ1 differs a little from the per-image me
 
     python benchmarks/real_depth_bins.py shipped=src/rtdepth/assets/models/speed_real_indoor \\
         synth=src/rtdepth/assets/models/speed_synth_indoor --sets tum_fr3_cabinet 7scenes_val --markdown
+    python benchmarks/real_depth_bins.py --plot-only     # docs/real_depth_bins.png from the stored JSON
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
 from rtdepth.utils import write_json_atomic  # noqa: E402
 
 OUT = HERE / "results" / "real_depth_bins.json"
+PLOT = HERE.parent / "docs" / "real_depth_bins.png"
 BINS = (0.0, 1.5, 2.5, 3.6, 5.0, 10.0)  # metres; 3.6 m: the far end of the 7-Scenes training depths
 
 
@@ -82,13 +84,59 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def plot(results: dict[str, Any], path: Path) -> None:
+    """One panel per real set: median(prediction ÷ truth) by ground-truth bin for each model, the δ1 band
+    (0.8–1.25) shaded, each bin's pixel share under its label."""
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sets = results["sets"]
+    fig, axes = plt.subplots(1, len(sets), figsize=(5.2 * len(sets), 3.8), sharey=True, squeeze=False)
+    for ax, (set_name, models) in zip(axes[0], sets.items()):
+        first = next(iter(models.values()))[1:]  # the bins (row 0 is all pixels)
+        labels = [f"{b['lo']:g}–{b['hi']:g} m\n{100 * b['share']:.0f} %" for b in first]
+        x = np.arange(len(first))
+        ax.axhspan(0.8, 1.25, color="0.9", zorder=0, label="δ1 band (×0.8–×1.25)")
+        ax.axhline(1.0, color="0.5", lw=0.8, zorder=1)
+        for name, rows in models.items():
+            y = [b["median_ratio"] if b["median_ratio"] is not None else np.nan for b in rows[1:]]
+            ax.plot(x, y, marker="o", label=name, zorder=2)
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.set_yscale("log")
+        ax.set_yticks([0.25, 0.5, 1, 2], ["×0.25", "×0.5", "×1", "×2"])
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_title(set_name)
+        ax.set_xlabel("ground-truth depth (share of pixels)")
+    axes[0][0].set_ylabel("median prediction ÷ truth")
+    axes[0][-1].legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    from rtdepth.utils import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("models", nargs="+", help="NAME=MODEL_DIR (a model folder: a shipped model or RUN/model)")
+    ap.add_argument("models", nargs="*", help="NAME=MODEL_DIR (a model folder: a shipped model or RUN/model)")
     ap.add_argument("--sets", nargs="*", default=["tum_fr3_cabinet", "7scenes_val"])
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the table in docs/REAL.md")
+    ap.add_argument("--plot", type=Path, default=PLOT, help="the figure's path (written with every run)")
+    ap.add_argument("--plot-only", action="store_true", help="measure nothing: draw --plot from --out")
     args = ap.parse_args()
+    if args.plot_only:
+        if not args.out.is_file():
+            sys.exit(f"error: {args.out} does not exist: measure first")
+        plot(json.loads(args.out.read_text()), args.plot)
+        print(f"wrote {args.plot}")
+        return
+    if not args.models:
+        sys.exit("error: give NAME=MODEL_DIR models to measure (or --plot-only)")
     torch.set_num_threads(1)
     pairs = []
     for item in args.models:
@@ -109,6 +157,7 @@ def main() -> None:
             results["sets"].setdefault(s, {})[name] = bin_table(truth, ratio)
             print(name, s, json.dumps(results["sets"][s][name][0]), flush=True)
     write_json_atomic(args.out, results)
+    plot(results, args.plot)
     text = markdown(results)
     print(text)
     if args.markdown:

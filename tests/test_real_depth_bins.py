@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from real_depth_bins import bin_table, markdown  # noqa: E402
+from real_depth_bins import bin_table, markdown, plot  # noqa: E402
 
 
 def test_bins_by_hand():
@@ -25,3 +25,10 @@ def test_bins_by_hand():
     assert empty["share"] == 0.0 and empty["d1"] is None
     text = markdown({"sets": {"s": {"m": rows}}})
     assert "| m | 0.500 / 1.00 | 0.500 / 1.20 | 0.000 / 0.50 | 1.000 / 0.90 |" in text
+
+
+def test_plot_writes_a_png(tmp_path):
+    rows = bin_table(np.array([1.0, 2.0, 4.0]), np.array([1.1, 0.7, 0.5]), bins=(0.0, 1.5, 3.0, 10.0))
+    out = tmp_path / "bins.png"
+    plot({"sets": {"a": {"m": rows}, "b": {"m": rows}}}, out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
