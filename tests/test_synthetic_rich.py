@@ -45,3 +45,38 @@ def test_rich_world_is_deterministic_keeps_the_layout_and_varies_the_camera():
     assert all(INDOOR_HFOV[0] - 1e-6 <= h <= INDOOR_HFOV[1] + 1e-6 for h in hfovs) and np.ptp(hfovs) > 5
     with pytest.raises(ValueError, match="world"):
         SequenceRenderer("indoor", 1, (24, 32), seed=0, world="fancy")
+
+
+# --- rich_parts: the rich world's changes one at a time (the per-change ablation) ------------------------
+def test_rich_parts_keep_only_the_named_changes_with_the_full_worlds_draws():
+    from rtdepth.data.synthetic.effects import RICH_PARTS
+
+    args = ("indoor", 3, (48, 64), 0, 1)
+    full, basic = SequenceRenderer(*args, "rich").frame(2), SequenceRenderer(*args, "basic").frame(2)
+    every = SequenceRenderer(*args, "rich", list(RICH_PARTS)).frame(2)
+    assert np.array_equal(every.rgb, full.rgb) and every.effects == full.effects  # all parts = the rich world
+    jpeg = SequenceRenderer(*args, "rich", ["jpeg"]).frame(2)
+    assert np.array_equal(jpeg.K, basic.K) and np.array_equal(jpeg.depth, basic.depth)  # no fov change
+    assert jpeg.effects == {**NONE.to_dict(), "jpeg_quality": full.effects["jpeg_quality"]}
+    fov = SequenceRenderer(*args, "rich", ["fov"]).frame(2)
+    assert np.array_equal(fov.K, full.K) and not np.array_equal(fov.K, basic.K)
+    assert fov.effects == NONE.to_dict()
+    blur_noise = SequenceRenderer(*args, "rich", ["noise", "blur"])
+    assert blur_noise.rich_parts == ("blur", "noise")  # sorted as RICH_PARTS
+    with pytest.raises(ValueError, match="non-empty subset"):
+        SequenceRenderer(*args, "rich", ["blurr"])
+    with pytest.raises(ValueError, match="needs world='rich'"):
+        SequenceRenderer(*args, "basic", ["jpeg"])
+
+
+def test_rich_parts_are_recorded_and_another_selection_is_another_dataset(tmp_path):
+    import json
+
+    from rtdepth.data.synthetic import render_dataset
+
+    out = render_dataset(tmp_path / "j", sequences=1, frames=1, size=(24, 32), progress=False, world="rich",
+                         rich_parts="jpeg")
+    syn = json.loads((out / "dataset.json").read_text())["synthetic"]
+    assert syn["rich_parts"] == ["jpeg"] and syn["photo_textures"] is False
+    with pytest.raises(FileExistsError, match="rich_parts"):
+        render_dataset(out, sequences=1, frames=1, size=(24, 32), progress=False, world="rich", rich_parts="blur")

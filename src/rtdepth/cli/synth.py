@@ -26,6 +26,10 @@ def synth(
     ),
     resume: bool = typer.Option(False, "--resume", help="Skip frames already written (their meta JSON exists)."),
     world: str = typer.Option("basic", "--world", help="basic | rich (varied field of view, camera effects)."),
+    rich_parts: Optional[str] = typer.Option(
+        None, "--rich-parts", help="With --world rich: keep only these of its changes, comma-separated "
+                                   "(fov,photos,blur,vignette,exposure,noise,tone,jpeg); default all."
+    ),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Render S synthetic scenes of N frames each: RGB, exact z-depth, instances, intrinsics and poses."""
@@ -35,7 +39,7 @@ def synth(
         hw = parse_size(size)
         t0 = time.perf_counter()
         root = render_dataset(out, scene=scene, sequences=sequences, frames=frames, size=hw, seed=seed,
-                              split=split, progress=progress, resume=resume, world=world)
+                              split=split, progress=progress, resume=resume, world=world, rich_parts=rich_parts)
         elapsed = time.perf_counter() - t0
     except (ValueError, FileExistsError) as e:
         fail(e)

@@ -80,6 +80,8 @@ class SyntheticConfig(Section):
     seed: int = 0
     split: Literal["train", "val", "test"] | None = None  # None: split by sequence (train / val / test)
     world: Literal["basic", "rich"] = "basic"  # rich: varied fields of view and camera effects
+    # rich only: keep just these of its changes (fov, photos, blur, vignette, exposure, noise, tone, jpeg); None: all
+    rich_parts: list[str] | None = None
 
 
 class MixConfig(Section):

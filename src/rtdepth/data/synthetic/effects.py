@@ -26,6 +26,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 WORLDS = ("basic", "rich")
+#: the rich world's changes, each of which can be kept alone (``rich_parts``) to measure what it does:
+#: the sequence's field of view, photo textures, and the per-frame camera effects
+RICH_PARTS = ("fov", "photos", "blur", "vignette", "exposure", "noise", "tone", "jpeg")
 _STREAM = 7919
 _PHOTO_STREAM = 6007
 INDOOR_HFOV = (50.0, 90.0)
@@ -75,6 +78,35 @@ def draw_effects(rng: np.random.Generator) -> CameraEffects:
                          exposure=float(np.exp(rng.uniform(np.log(0.55), np.log(1.6)))), shot_noise=float(shot),
                          read_noise=float(rng.uniform(0.0, 0.01)), gamma=float(rng.uniform(0.8, 1.25)),
                          jpeg_quality=quality)
+
+
+def check_rich_parts(parts) -> tuple[str, ...] | None:
+    """``parts`` as a sorted tuple of ``RICH_PARTS`` names (None: all of them); a ``ValueError`` names an
+    unknown one or an empty selection."""
+    if parts is None:
+        return None
+    if isinstance(parts, str):
+        parts = [p for p in parts.split(",") if p]
+    parts = list(parts)
+    if not parts or any(p not in RICH_PARTS for p in parts):
+        raise ValueError(f"rich_parts must be a non-empty subset of {RICH_PARTS}, got {parts!r}")
+    return tuple(sorted(set(parts), key=RICH_PARTS.index))
+
+
+def keep_parts(fx: CameraEffects, parts: tuple[str, ...] | None) -> CameraEffects:
+    """``fx`` with the effects not in ``parts`` set to their identity (no blur, no vignette, exposure 1, no
+    noise, γ 1, no JPEG); ``parts=None`` keeps all. The draws are made in full either way, so a kept effect has
+    the same value as in the full rich world."""
+    if parts is None:
+        return fx
+    on = set(parts)
+    return CameraEffects(blur_sigma=fx.blur_sigma if "blur" in on else 0.0,
+                         vignette=fx.vignette if "vignette" in on else 0.0,
+                         exposure=fx.exposure if "exposure" in on else 1.0,
+                         shot_noise=fx.shot_noise if "noise" in on else 0.0,
+                         read_noise=fx.read_noise if "noise" in on else 0.0,
+                         gamma=fx.gamma if "tone" in on else 1.0,
+                         jpeg_quality=fx.jpeg_quality if "jpeg" in on else 100)
 
 
 def apply_effects(rgb: np.ndarray, fx: CameraEffects, rng: np.random.Generator) -> np.ndarray:

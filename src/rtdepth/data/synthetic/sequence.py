@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterator
+from typing import Iterator, Sequence
 
 import numpy as np
 
 from .camera import intrinsics
 from .render import Renderer
-from .effects import WORLDS, apply_effects, draw_effects, draw_fx_over_width, photo_rng, world_rng
+from .effects import (WORLDS, apply_effects, check_rich_parts, draw_effects, draw_fx_over_width, keep_parts,
+                      photo_rng, world_rng)
 from .photos import with_photo_textures
 from .scenes import _SCENE_CODE, SCENES, Scene, make_scene
 
@@ -69,11 +70,14 @@ class SequenceRenderer:
     (frames do not depend on each other, so a sequence can be resumed anywhere)."""
 
     def __init__(self, scene: str, frames: int, size: tuple[int, int], seed: int, sequence: int = 0,
-                 world: str = "basic"):
+                 world: str = "basic", rich_parts: Sequence[str] | None = None):
         if scene not in SCENES:
             raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
         if world not in WORLDS:
             raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        self.rich_parts = check_rich_parts(rich_parts)
+        if self.rich_parts is not None and world != "rich":
+            raise ValueError(f"rich_parts {list(self.rich_parts)} needs world='rich', got world={world!r}")
         self.world = world
         self.kind = scene
         self.frames = check_int("frames", frames, 1)
@@ -83,11 +87,16 @@ class SequenceRenderer:
         self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames)
         fx_over_width = self.scene.fx_over_width
         if world == "rich":  # the sequence's own field of view (effects module) and photo textures (photos)
-            fx_over_width = draw_fx_over_width(world_rng(self.seed, self.sequence, _SCENE_CODE[scene]), scene,
-                                               fx_over_width)
-            self.scene = with_photo_textures(self.scene, photo_rng(self.seed, self.sequence, _SCENE_CODE[scene]))
+            drawn = draw_fx_over_width(world_rng(self.seed, self.sequence, _SCENE_CODE[scene]), scene, fx_over_width)
+            if self._keeps("fov"):
+                fx_over_width = drawn
+            if self._keeps("photos"):
+                self.scene = with_photo_textures(self.scene, photo_rng(self.seed, self.sequence, _SCENE_CODE[scene]))
         self.K = intrinsics(self.size, fx_over_width)
         self.renderer = Renderer(self.scene, self.K, self.size)
+
+    def _keeps(self, part: str) -> bool:
+        return self.rich_parts is None or part in self.rich_parts
 
     def pose(self, i: int) -> np.ndarray:
         return self.scene.path.pose(i)
@@ -102,7 +111,7 @@ class SequenceRenderer:
         rgb, effects = out.rgb, None
         if self.world == "rich":
             rng = world_rng(self.seed, self.sequence, _SCENE_CODE[self.kind], i)
-            effects = draw_effects(rng)
+            effects = keep_parts(draw_effects(rng), self.rich_parts)
             rgb = apply_effects(rgb, effects, rng)
         return Frame(rgb, out.depth, out.instances, self.K.copy(), pose, classes, self.kind, self.sequence, i,
                      None if effects is None else effects.to_dict())
@@ -114,11 +123,11 @@ class SequenceRenderer:
 
 def render_sequence(
     scene: str = "indoor", frames: int = 8, size: tuple[int, int] = (192, 256), seed: int = 0, sequence: int = 0,
-    world: str = "basic",
+    world: str = "basic", rich_parts: Sequence[str] | None = None,
 ) -> Iterator[Frame]:
     """Render ``frames`` frames of a camera moving smoothly through scene ``sequence`` of ``seed``.
 
     Deterministic: the same arguments give identical frames; scenes of different seeds (or sequences) are
     drawn independently.
     """
-    return iter(SequenceRenderer(scene, frames, size, seed, sequence, world))
+    return iter(SequenceRenderer(scene, frames, size, seed, sequence, world, rich_parts))

@@ -19,12 +19,13 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Sequence
 
 from tqdm import tqdm
 
 from ...utils import write_bytes_atomic, write_json_atomic
 from ..io import write_depth_png, write_rgb, write_uint16_png
-from .effects import WORLDS
+from .effects import WORLDS, check_rich_parts
 from .scenes import CLASSES, DEPTH_RANGE, DEPTH_SCALE, SCENES, STUFF
 from .sequence import SequenceRenderer, check_int, check_size, sample_name
 
@@ -51,8 +52,9 @@ def split_sequences(sequences: int, split: str | None = None) -> dict[str, list[
 
 
 def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int], seed: int, split: str | None,
-                 world: str = "basic") -> dict:
-    """The ``dataset.json`` content for these arguments (``world`` is recorded when it is not ``basic``)."""
+                 world: str = "basic", rich_parts: tuple[str, ...] | None = None) -> dict:
+    """The ``dataset.json`` content for these arguments (``world`` is recorded when it is not ``basic``,
+    ``rich_parts`` when only some of the rich world's changes are kept)."""
     lo, hi = DEPTH_RANGE[scene]
     info = {
         "name": f"synthetic-{scene}",
@@ -75,7 +77,9 @@ def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int],
     if world != "basic":
         info["synthetic"]["world"] = world
     if world == "rich":  # rich folders rendered before the photo textures existed are a different dataset
-        info["synthetic"]["photo_textures"] = True
+        info["synthetic"]["photo_textures"] = rich_parts is None or "photos" in rich_parts
+    if rich_parts is not None:
+        info["synthetic"]["rich_parts"] = list(rich_parts)
     return info
 
 
@@ -110,12 +114,15 @@ def render_dataset(
     progress: bool = True,
     resume: bool = False,
     world: str = "basic",
+    rich_parts: Sequence[str] | str | None = None,
 ) -> Path:
     """Render ``sequences`` scenes of ``frames`` frames each at ``size = (H, W)`` into ``out``; returns ``out``.
 
     Sample names are ``{scene}_s{seq:03d}_f{frame:04d}``; sequence ``s`` of seed ``k`` is the scene drawn from
     ``SeedSequence([k, s, scene])``, so datasets of different seeds hold disjoint scenes. ``world="rich"``
-    adds per-sequence fields of view and per-frame camera effects (:mod:`.effects`; ``meta["effects"]``).
+    adds per-sequence fields of view and per-frame camera effects (:mod:`.effects`; ``meta["effects"]``);
+    ``rich_parts`` (a subset of ``RICH_PARTS``, e.g. ``("jpeg",)``) keeps only those of its changes, with every
+    draw made as in the full rich world (the ablation of one change at a time).
     """
     if scene not in SCENES:
         raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
@@ -127,7 +134,10 @@ def render_dataset(
     out = Path(out)
     if world not in WORLDS:
         raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
-    info = dataset_info(scene, sequences, frames, size, seed, split, world)
+    rich_parts = check_rich_parts(rich_parts)
+    if rich_parts is not None and world != "rich":
+        raise ValueError(f"rich_parts {list(rich_parts)} needs world='rich', got world={world!r}")
+    info = dataset_info(scene, sequences, frames, size, seed, split, world, rich_parts)
     _check_out(out, info)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "dataset.json", info)
@@ -144,7 +154,7 @@ def render_dataset(
                     bar.update(1)
                     continue
                 if seq is None:
-                    seq = SequenceRenderer(scene, frames, size, seed, s, world)
+                    seq = SequenceRenderer(scene, frames, size, seed, s, world, rich_parts)
                 f = seq.frame(i)
                 write_rgb(out / "rgb" / f"{name}.png", f.rgb)
                 write_depth_png(out / "depth" / f"{name}.png", f.depth, scale)
