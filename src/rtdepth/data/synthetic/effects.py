@@ -22,6 +22,7 @@ also gives about a third of a scene's materials real photographs as textures (``
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def draw_effects(rng: np.random.Generator) -> CameraEffects:
                          jpeg_quality=quality)
 
 
-def check_rich_parts(parts) -> tuple[str, ...] | None:
+def check_rich_parts(parts: Sequence[str] | str | None) -> tuple[str, ...] | None:
     """``parts`` as a sorted tuple of ``RICH_PARTS`` names (None: all of them); a ``ValueError`` names an
     unknown one or an empty selection."""
     if parts is None:
