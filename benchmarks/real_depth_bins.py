@@ -10,6 +10,11 @@ Pooled over pixels, so the all-pixels δ1 differs a little from the per-image me
     python benchmarks/real_depth_bins.py shipped=src/rtdepth/assets/models/speed_real_indoor \\
         synth=src/rtdepth/assets/models/speed_synth_indoor --sets tum_fr3_cabinet 7scenes_val --markdown
     python benchmarks/real_depth_bins.py --plot-only     # docs/real_depth_bins.png from the stored JSON
+    python benchmarks/real_depth_bins.py --from-json --out benchmarks/results/real_depth_bins_scenes.json \
+        --section real_depth_bins_scenes --markdown   # another stored comparison into its own doc section
+
+Every measuring run also draws ``--plot`` (default docs/real_depth_bins.png): give another path for a
+comparison that is not the doc's figure.
 """
 
 from __future__ import annotations
@@ -128,7 +133,19 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true", help="rewrite the table in docs/REAL.md")
     ap.add_argument("--plot", type=Path, default=PLOT, help="the figure's path (written with every run)")
     ap.add_argument("--plot-only", action="store_true", help="measure nothing: draw --plot from --out")
+    ap.add_argument("--from-json", action="store_true", help="measure nothing: print (and --markdown) the tables "
+                    "stored in --out")
+    ap.add_argument("--section", default="real_depth_bins", help="the doc markers' name: <!-- SECTION:begin/end -->")
     args = ap.parse_args()
+    begin, end = f"<!-- {args.section}:begin -->", f"<!-- {args.section}:end -->"
+    if args.from_json:
+        if not args.out.is_file():
+            sys.exit(f"error: {args.out} does not exist: measure first")
+        text = markdown(json.loads(args.out.read_text()))
+        print(text)
+        if args.markdown:
+            write_doc(text, begin, end)
+        return
     if args.plot_only:
         if not args.out.is_file():
             sys.exit(f"error: {args.out} does not exist: measure first")
@@ -161,7 +178,7 @@ def main() -> None:
     text = markdown(results)
     print(text)
     if args.markdown:
-        write_doc(text, "<!-- real_depth_bins:begin -->", "<!-- real_depth_bins:end -->")
+        write_doc(text, begin, end)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
 """Zero-shot accuracy of depth models on real RGB-D frames no training saw, beside the baselines.
 
 For every model × real set: the model's metric depth as it is (no scaling), the same with per-image median
-scaling (``align=median``: the scale-free quality), and the constant baseline (every pixel at the model's
-training-set median depth). Models with a canonical camera (``canonical_focal``) are also run *as if without
+scaling (``align=median``: the scale-free quality), the constant baseline (every pixel at the model's
+training-set median depth) and the flat oracle (every pixel at the frame's own ground-truth median: what
+perfect scale with no structure at all scores; a model whose median-scaled figures do not beat it has
+learned no depth structure on that set). Models with a canonical camera (``canonical_focal``) are also run *as if without
 the transform*: every test image is given the training camera's focal length (scaled to its width), which is
 exactly what a model trained on that one camera without the transform would predict (for a single training
 camera the transform is a fixed rescaling of the labels).
@@ -47,8 +49,15 @@ METRICS = ("abs_rel", "rmse", "d1")
 DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "speed_synth_outdoor", "speed_050_synth_outdoor")
 
 
+#: the cameras of the two small real sets in the ``frames`` layout (their SOURCE.md files give them)
+REAL_FRAMES: dict[str, dict[str, Any]] = {
+    "nyu_like_5": {"intrinsics": [518.0, 519.0, 325.5, 253.5], "depth_scale": 1000.0},
+    "icl_nuim_5": {"intrinsics": [481.2, -480.0, 319.5, 239.5], "depth_scale": 5000.0},
+}
+
+
 class FramesDataset(torch.utils.data.Dataset):
-    """Colour + uint16 depth file pairs with one pinhole K (the slambook / fixture layouts)."""
+    """Named colour + uint16 depth file pairs with one pinhole K (the single-frame fixtures)."""
 
     def __init__(self, name: str, pairs: list[tuple[Path, Path]], K: tuple[float, float, float, float],
                  depth_scale: float, max_depth: float) -> None:
@@ -87,15 +96,11 @@ def real_sets() -> dict[str, tuple[str, Any]]:
     add("tum_fr3_cabinet", "indoor", lambda: load_dataset("tum", str(REAL / "tum_fr3_cabinet_keyframes")))
     add("tum_fr1_desk", "indoor", lambda: load_dataset("tum", str(FIX / "tum_fr1_desk"),
                                                         associations=str(FIX / "tum_fr1_desk" / "associations.txt")))
-    add("nyu_like_5", "indoor", lambda: FramesDataset(
-        "nyu_like_5", [(REAL / "nyu_like_5" / "color" / f"{i}.png", REAL / "nyu_like_5" / "depth" / f"{i}.pgm")
-                       for i in range(1, 6)], (518.0, 519.0, 325.5, 253.5), 1000.0, 10.0))
+    add("nyu_like_5", "indoor", lambda: load_dataset("frames", str(REAL / "nyu_like_5"), **REAL_FRAMES["nyu_like_5"]))
     add("nyu_fixture", "indoor", lambda: FramesDataset(
         "nyu_fixture", [(FIX / "nyu" / "rgb_00000.jpg", FIX / "nyu" / "sync_depth_00000.png")],
         (518.8579, 519.4696, 325.5825, 253.7362), 1000.0, 10.0))
-    add("icl_nuim_5", "indoor", lambda: FramesDataset(
-        "icl_nuim_5", [(REAL / "icl_nuim_5" / "color" / f"{i}.png", REAL / "icl_nuim_5" / "depth" / f"{i}.png")
-                       for i in range(1, 6)], (481.2, -480.0, 319.5, 239.5), 5000.0, 10.0))
+    add("icl_nuim_5", "indoor", lambda: load_dataset("frames", str(REAL / "icl_nuim_5"), **REAL_FRAMES["icl_nuim_5"]))
     add("kitti_fixture", "outdoor", lambda: FramesDataset(
         "kitti_fixture", [(FIX / "kitti" / "rgb_0000000005.png", FIX / "kitti" / "depth_0000000005.png")],
         (707.0493, 707.0493, 604.0814, 180.5066), 256.0, 80.0))
@@ -123,7 +128,7 @@ def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None, t
     meta = ds[0]["meta"]
     rng = {"min_depth": float(meta.get("min_depth", 1e-3)) or 1e-3, "max_depth": float(meta.get("max_depth", 10.0))}
     accs = {"model": MetricAccumulator(**rng), "median_scaled": MetricAccumulator(align="median", **rng),
-            "constant": MetricAccumulator(**rng)}
+            "constant": MetricAccumulator(**rng), "oracle_constant": MetricAccumulator(align="median", **rng)}
     if train_focal is not None:
         accs["without_canonical"] = MetricAccumulator(**rng)
     W_in = model.input_size[1]
@@ -136,6 +141,7 @@ def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None, t
         accs["model"].update(pred, gt, name=name)
         accs["median_scaled"].update(pred, gt, name=name)
         accs["constant"].update(torch.full_like(gt, median), gt, name=name)
+        accs["oracle_constant"].update(torch.full_like(gt, median), gt, name=name)  # = the frame's own median
         if train_focal is not None and fx is not None:
             f_in = fx * W_in / s["image"].shape[-1]
             accs["without_canonical"].update(pred * (train_focal / f_in), gt, name=name)
@@ -176,14 +182,17 @@ def markdown(results: dict[str, Any]) -> str:
         lines.append(f"**{name}** (canonical focal {row['canonical_focal']}, constant baseline "
                      f"{row['train_median_depth']:.2f} m)\n")
         has_wo = any("without_canonical" in c for c in row["sets"].values())
-        head = "| real set | frames | abs_rel | RMSE (m) | δ1 | median-scaled abs_rel / δ1 | constant abs_rel / δ1 |"
+        head = ("| real set | frames | abs_rel | RMSE (m) | δ1 | median-scaled abs_rel / δ1 | constant abs_rel / δ1 |"
+                " flat at each frame's median abs_rel / δ1 |")
         head += " without canonical abs_rel / δ1 |" if has_wo else ""
         lines += [head, "|" + "---|" * (head.count("|") - 1)]
         for s, c in row["sets"].items():
-            m, ms, k = c["model"], c["median_scaled"], c["constant"]
-            seen = " (its scene: frames not trained on)" if s == "7scenes_val" else ""
+            m, ms, k, o = c["model"], c["median_scaled"], c["constant"], c.get("oracle_constant")
+            seen = (" (**in its training data**: not zero-shot)" if c.get("seen_in_training")
+                    else " (its scene: frames not trained on)" if s == "7scenes_val" else "")
             cells = [f"{s}{seen}", str(m["count"]), f"{m['abs_rel']:.3f}", f"{m['rmse']:.3f}", f"{m['d1']:.3f}",
-                     f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}"]
+                     f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}",
+                     f"{o['abs_rel']:.3f} / {o['d1']:.3f}" if o else "–"]
             if has_wo:
                 w = c.get("without_canonical")
                 cells.append(f"{w['abs_rel']:.3f} / {w['d1']:.3f}" if w else "–")

@@ -166,7 +166,7 @@ def test_one_split_rule_for_every_kind(tmp_path):
     assert resolve_split("diml", tmp_path / "diml", "test")[0] is None
     (tmp_path / "diml" / "test").mkdir()
     assert resolve_split("diml", tmp_path / "diml", "test") == ("test", None)
-    with pytest.raises(ValueError, match=r"unknown dataset kind 'foo' in 'foo:/x'; valid kinds: 7scenes, diml, folder, kitti"):
+    with pytest.raises(ValueError, match=r"unknown dataset kind 'foo' in 'foo:/x'; valid kinds: 7scenes, diml, folder, frames, kitti"):
         parse_data_spec("foo:/x")
     assert parse_data_spec("nyu:/d") == ("nyu", "/d") and parse_data_spec("/d/x") == ("folder", "/d/x")
 

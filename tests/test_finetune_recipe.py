@@ -66,6 +66,29 @@ def test_focal_keeps_depth_and_projects_points_where_drawn():
     torch.testing.assert_close(sc["depth"] * s, out["depth"], rtol=1e-6, atol=0)
 
 
+def test_focal_zoom_out_leaves_an_invalid_border_and_keeps_depth_inside():
+    """s < 1 (a wider lens): the frame shrinks to s·(W, H) about the centre; outside it nothing was seen
+    (depth 0, black), inside every depth is an input depth, and fx, fy scale by s."""
+    src = _sample(1)
+    s = 0.5
+    out = focal(src, s)
+    assert float(out["K"][0, 0]) == pytest.approx(s * FX) and float(out["K"][1, 1]) == pytest.approx(s * FX)
+    d = out["depth"][0].numpy()
+    img = out["image"].numpy()
+    cu, cv = (W - 1) / 2, (H - 1) / 2
+    vv, uu = np.mgrid[0:H, 0:W]
+    # source coordinates of each output pixel: u = (u' − c_u)/s + c_u; outside [−0.5, W − 0.5) is unseen
+    us, vs = (uu - cu) / s + cu, (vv - cv) / s + cv
+    outside = (us < -1) | (us > W) | (vs < -1) | (vs > H)
+    inside = (us > 0.5) & (us < W - 1.5) & (vs > 0.5) & (vs < H - 1.5)
+    assert outside.any() and inside.any()
+    assert (d[outside] == 0).all() and (img[:, outside] == 0).all()
+    assert (d[inside] > 0).all()
+    assert set(np.round(d[inside], 5)) <= set(np.round(src["depth"].numpy().ravel(), 5))
+    # the valid area is about s² of the frame
+    assert (d > 0).mean() == pytest.approx(s * s, abs=0.08)
+
+
 def test_focal_recipe_draws_from_focal_range_and_is_deterministic():
     base = [_sample(i) for i in range(4)]
     ds = AugmentedDataset(base, "ori+focal", mode="random", p=1.0, seed=3, focal_range=(1.2, 1.3))

@@ -1,6 +1,6 @@
 """Dataset readers: ``load_dataset(kind, root, split=None, **options)`` → a ``torch.utils.data.Dataset``.
 
-Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``, ``sevenscenes``) and
+Each kind lives in its own module (``folder``, ``kitti``, ``nyu``, ``diml``, ``tum``, ``sevenscenes``, ``frames``) and
 exposes a Dataset class whose items follow the sample contract (``rtdepth.data.sample``). :func:`resolve_split`
 (``splits``) is the one rule for which split a command opens (``''`` = all; no split structure = all, with
 a notice).
@@ -24,6 +24,7 @@ DATASET_KINDS: dict[str, str] = {
     "diml": "diml:DimlDataset",
     "tum": "tum:TumDataset",
     "7scenes": "sevenscenes:SevenScenesDataset",
+    "frames": "frames:FramesDataset",
 }
 
 
