@@ -30,6 +30,8 @@ def synth(
         None, "--rich-parts", help="With --world rich: keep only these of its changes, comma-separated "
                                    "(fov,photos,blur,vignette,exposure,noise,tone,jpeg); default all."
     ),
+    floor_views: bool = typer.Option(False, "--floor-views", help="Indoor: the same rooms with plain floors and the "
+                                     "camera pitched 25-45 deg down."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Render S synthetic scenes of N frames each: RGB, exact z-depth, instances, intrinsics and poses."""
@@ -39,7 +41,8 @@ def synth(
         hw = parse_size(size)
         t0 = time.perf_counter()
         root = render_dataset(out, scene=scene, sequences=sequences, frames=frames, size=hw, seed=seed,
-                              split=split, progress=progress, resume=resume, world=world, rich_parts=rich_parts)
+                              split=split, progress=progress, resume=resume, world=world, rich_parts=rich_parts,
+                              floor_views=floor_views)
         elapsed = time.perf_counter() - t0
     except (ValueError, FileExistsError) as e:
         fail(e)

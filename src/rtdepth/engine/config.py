@@ -82,6 +82,8 @@ class SyntheticConfig(Section):
     world: Literal["basic", "rich"] = "basic"  # rich: varied fields of view and camera effects
     # rich only: keep just these of its changes (fov, photos, blur, vignette, exposure, noise, tone, jpeg); None: all
     rich_parts: list[str] | None = None
+    # indoor only: the same rooms with plain floors and the camera pitched 25-45 deg down (docs/REAL.md)
+    floor_views: bool = False
 
 
 class MixConfig(Section):

@@ -125,7 +125,8 @@ def _render(root: Path, syn: SyntheticConfig, progress: bool) -> None:
     from ..data.synthetic import render_dataset
 
     render_dataset(root, scene=syn.scene, sequences=syn.sequences, frames=syn.frames, size=parse_size(syn.size),
-                   seed=syn.seed, split=syn.split, progress=progress, world=syn.world, rich_parts=syn.rich_parts)
+                   seed=syn.seed, split=syn.split, progress=progress, world=syn.world, rich_parts=syn.rich_parts,
+                   floor_views=syn.floor_views)
 
 
 def prepare_data(cfg: DataConfig, progress: bool = False) -> None:

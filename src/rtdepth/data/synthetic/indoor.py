@@ -172,9 +172,27 @@ def _add_shelf(rng, b: SceneBuilder, fp, height: float) -> list[tuple[float, flo
     return boards[:-1]
 
 
-def make_indoor(rng: np.random.Generator, frames: int) -> Scene:
+#: ``floor_views``: the camera's mean pitch range (degrees; the default rooms draw from -18..-4) and the plain
+#: floor's colour range (a light, untextured floor like an office's or a hall's)
+FLOOR_VIEW_PITCH = (-45.0, -25.0)
+DEFAULT_PITCH = (-18.0, -4.0)
+
+
+def _pitch(drawn: float, floor_views: bool) -> float:
+    """The drawn default pitch (degrees), mapped linearly onto ``FLOOR_VIEW_PITCH`` for floor views."""
+    if not floor_views:
+        return drawn
+    (a, b), (c, d) = DEFAULT_PITCH, FLOOR_VIEW_PITCH
+    return c + (drawn - a) / (b - a) * (d - c)
+
+
+def make_indoor(rng: np.random.Generator, frames: int, floor_views: bool = False) -> Scene:
     """A furnished room with a camera looping through its free space (``frames`` is not needed: the loop
-    repeats)."""
+    repeats).
+
+    ``floor_views=True`` makes the same room (every random draw as without it) with a plain, untextured floor
+    and the camera pitched 25–45° down instead of 4–18°: views whose depth structure is in a large plain
+    floor, which patterned floors and level cameras do not teach (docs/REAL.md, "Where δ1 is lost")."""
     Lx, Ly, Hz = rng.uniform(4.5, 7.5), rng.uniform(3.5, 6.0), rng.uniform(2.6, 3.1)
     b = SceneBuilder()
 
@@ -186,6 +204,9 @@ def make_indoor(rng: np.random.Generator, frames: int) -> Scene:
         Material(CHECKER, jitter(rng, (0.82, 0.8, 0.76)), jitter(rng, (0.2, 0.2, 0.22)), scale=rng.uniform(0.3, 0.5), grain=0.06),
         Material(NOISE, jitter(rng, pick(rng, BRIGHT)) , jitter(rng, (0.3, 0.3, 0.3)), scale=rng.uniform(1.0, 3.0), grain=0.2),
     ])
+    if floor_views:  # the same draws were made above; only the material differs
+        grey = float(np.clip(np.mean(floor_m.c0) + 0.25, 0.55, 0.85))
+        floor_m = Material(SOLID, (grey, grey * 0.99, grey * 0.97), grain=0.02)
     floor_mat = b.material(floor_m)
     paint = pick(rng, _PAINTS)
     wall_mat = b.material(Material(pick(rng, [SOLID, NOISE]), jitter(rng, paint), jitter(rng, np.array(paint) * 0.85),
@@ -216,7 +237,7 @@ def make_indoor(rng: np.random.Generator, frames: int) -> Scene:
         wobble=(rng.uniform(0, 0.1), rng.uniform(0, 0.1)), phases=tuple(rng.uniform(0, 2 * np.pi, 3)),
         height=rng.uniform(1.15, 1.5), dheight=rng.uniform(0.0, 0.08),
         yaw_amp=np.radians(rng.uniform(0, 25)), yaw_period=rng.uniform(80, 200), yaw_phase=rng.uniform(0, 2 * np.pi),
-        pitch_mean=np.radians(rng.uniform(-18, -4)), pitch_amp=np.radians(rng.uniform(0, 6)),
+        pitch_mean=np.radians(_pitch(rng.uniform(*DEFAULT_PITCH), floor_views)), pitch_amp=np.radians(rng.uniform(0, 6)),
         pitch_period=rng.uniform(60, 150), roll_amp=np.radians(rng.uniform(0, 2.5)),
         look_in=np.radians(rng.uniform(10, 40)),
     )

@@ -70,7 +70,7 @@ class SequenceRenderer:
     (frames do not depend on each other, so a sequence can be resumed anywhere)."""
 
     def __init__(self, scene: str, frames: int, size: tuple[int, int], seed: int, sequence: int = 0,
-                 world: str = "basic", rich_parts: Sequence[str] | None = None):
+                 world: str = "basic", rich_parts: Sequence[str] | None = None, floor_views: bool = False):
         if scene not in SCENES:
             raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
         if world not in WORLDS:
@@ -84,7 +84,7 @@ class SequenceRenderer:
         self.size = check_size(size)
         self.seed = check_int("seed", seed, 0)
         self.sequence = check_int("sequence", sequence, 0)
-        self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames)
+        self.scene: Scene = make_scene(scene, self.seed, self.sequence, self.frames, floor_views)
         fx_over_width = self.scene.fx_over_width
         if world == "rich":  # the sequence's own field of view (effects module) and photo textures (photos)
             drawn = draw_fx_over_width(world_rng(self.seed, self.sequence, _SCENE_CODE[scene]), scene, fx_over_width)

@@ -52,9 +52,9 @@ def split_sequences(sequences: int, split: str | None = None) -> dict[str, list[
 
 
 def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int], seed: int, split: str | None,
-                 world: str = "basic", rich_parts: tuple[str, ...] | None = None) -> dict:
+                 world: str = "basic", rich_parts: tuple[str, ...] | None = None, floor_views: bool = False) -> dict:
     """The ``dataset.json`` content for these arguments (``world`` is recorded when it is not ``basic``,
-    ``rich_parts`` when only some of the rich world's changes are kept)."""
+    ``rich_parts`` when only some of the rich world's changes are kept, ``floor_views`` when set)."""
     lo, hi = DEPTH_RANGE[scene]
     info = {
         "name": f"synthetic-{scene}",
@@ -80,6 +80,8 @@ def dataset_info(scene: str, sequences: int, frames: int, size: tuple[int, int],
         info["synthetic"]["photo_textures"] = rich_parts is None or "photos" in rich_parts
     if rich_parts is not None:
         info["synthetic"]["rich_parts"] = list(rich_parts)
+    if floor_views:
+        info["synthetic"]["floor_views"] = True
     return info
 
 
@@ -115,6 +117,7 @@ def render_dataset(
     resume: bool = False,
     world: str = "basic",
     rich_parts: Sequence[str] | str | None = None,
+    floor_views: bool = False,
 ) -> Path:
     """Render ``sequences`` scenes of ``frames`` frames each at ``size = (H, W)`` into ``out``; returns ``out``.
 
@@ -122,7 +125,8 @@ def render_dataset(
     ``SeedSequence([k, s, scene])``, so datasets of different seeds hold disjoint scenes. ``world="rich"``
     adds per-sequence fields of view and per-frame camera effects (:mod:`.effects`; ``meta["effects"]``);
     ``rich_parts`` (a subset of ``RICH_PARTS``, e.g. ``("jpeg",)``) keeps only those of its changes, with every
-    draw made as in the full rich world (the ablation of one change at a time).
+    draw made as in the full rich world (the ablation of one change at a time). ``floor_views`` (indoor): the
+    same rooms with plain floors and cameras pitched 25–45° down.
     """
     if scene not in SCENES:
         raise ValueError(f"scene must be one of {SCENES}, got {scene!r}")
@@ -137,7 +141,9 @@ def render_dataset(
     rich_parts = check_rich_parts(rich_parts)
     if rich_parts is not None and world != "rich":
         raise ValueError(f"rich_parts {list(rich_parts)} needs world='rich', got world={world!r}")
-    info = dataset_info(scene, sequences, frames, size, seed, split, world, rich_parts)
+    if floor_views and scene != "indoor":
+        raise ValueError(f"floor_views (pitched-down views over a plain floor) is an indoor option, got scene {scene!r}")
+    info = dataset_info(scene, sequences, frames, size, seed, split, world, rich_parts, bool(floor_views))
     _check_out(out, info)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "dataset.json", info)
@@ -154,7 +160,7 @@ def render_dataset(
                     bar.update(1)
                     continue
                 if seq is None:
-                    seq = SequenceRenderer(scene, frames, size, seed, s, world, rich_parts)
+                    seq = SequenceRenderer(scene, frames, size, seed, s, world, rich_parts, bool(floor_views))
                 f = seq.frame(i)
                 write_rgb(out / "rgb" / f"{name}.png", f.rgb)
                 write_depth_png(out / "depth" / f"{name}.png", f.depth, scale)
