@@ -59,3 +59,17 @@ def test_floor_fills_more_of_the_frame_and_the_dataset_records_it(tmp_path):
     assert json.loads((root / "dataset.json").read_text())["synthetic"]["floor_views"] is True
     with pytest.raises(ValueError, match="indoor option"):
         render_dataset(tmp_path / "street", "outdoor", 1, 2, (48, 64), 3, progress=False, floor_views=True)
+
+
+def test_cli_floor_views(tmp_path):
+    from typer.testing import CliRunner
+
+    from rtdepth.cli import app
+
+    runner = CliRunner()
+    res = runner.invoke(app, ["synth", str(tmp_path / "fv"), "--floor-views", "--frames", "1", "--size", "40x30",
+                              "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "fv" / "dataset.json").read_text())["synthetic"]["floor_views"] is True
+    res = runner.invoke(app, ["synth", str(tmp_path / "st"), "--scene", "outdoor", "--floor-views", "--no-progress"])
+    assert res.exit_code == 2 and "floor_views" in res.stderr and "indoor option" in res.stderr
