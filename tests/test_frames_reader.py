@@ -51,6 +51,8 @@ def test_clear_errors(tmp_path: Path):
         load_dataset("frames", str(tmp_path), intrinsics=[1.0, 2.0])
     with pytest.raises(ValueError, match="no named splits"):
         load_dataset("frames", str(tmp_path), split="train", intrinsics=[5, 5, 4, 3])
+    with pytest.raises(ValueError, match="frames split ':5:2'"):
+        load_dataset("frames", str(tmp_path), split=":5:2", intrinsics=[5, 5, 4, 3])
     (tmp_path / "depth" / "b.png").unlink()
     with pytest.raises(DataError, match="colour frame 'b' has no partner"):
         load_dataset("frames", str(tmp_path), intrinsics=[5, 5, 4, 3])

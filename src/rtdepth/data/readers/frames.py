@@ -79,7 +79,10 @@ class FramesDataset(RGBDDataset):
         if split and ":" not in split:
             raise ValueError(f"{self.root}: the frames layout has no named splits; use '' (all) or "
                              f"':START:STOP[:STEP]' over its {len(stems)} frames, got {split!r}")
-        _, start, stop, step = parse_frame_split(split or None)
+        try:
+            _, start, stop, step = parse_frame_split(split or None)
+        except ValueError as err:
+            raise ValueError(f"{self.root}: {str(err).replace('7-Scenes split', 'frames split')}") from None
         self.items = [(i, s, colours[s], depths[s]) for i, s in list(enumerate(stems))[start:stop:step]]
         if not self.items:
             raise ValueError(f"{self.root}: split {split!r} selects none of its {len(stems)} frames")

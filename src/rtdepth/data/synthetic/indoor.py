@@ -172,8 +172,8 @@ def _add_shelf(rng, b: SceneBuilder, fp, height: float) -> list[tuple[float, flo
     return boards[:-1]
 
 
-#: ``floor_views``: the camera's mean pitch range (degrees; the default rooms draw from -18..-4) and the plain
-#: floor's colour range (a light, untextured floor like an office's or a hall's)
+#: the camera's mean pitch (degrees, negative = down) is drawn from DEFAULT_PITCH; with ``floor_views`` the same
+#: draw is mapped onto FLOOR_VIEW_PITCH (the oscillation of up to ±6° comes on top of either)
 FLOOR_VIEW_PITCH = (-45.0, -25.0)
 DEFAULT_PITCH = (-18.0, -4.0)
 
