@@ -69,8 +69,10 @@ def test_a_frame_resized_with_its_intrinsics_gives_the_same_metric_depth():
     rel = ((d_small - d_big_at_small).abs() / d_big_at_small).median()
     assert rel < 0.02
     # and ignoring the focal length would be wrong by the lens ratio: fx 585 at 640 px vs the canonical 250 at 96 px
-    d_ignored = model.predict(big)
+    d_ignored = model.predict(big, fx=250.0 * 640 / 96)  # the canonical camera itself
     assert torch.allclose(d_big / d_ignored, torch.full_like(d_big, 585.0 * 96 / 640 / 250.0), rtol=1e-5)
+    # no camera given: the assumed camera of the predict contract (60° horizontal field of view), not the canonical
+    assert torch.allclose(model.predict(big), model.predict(big, fx=focal_from_fov(60.0, 640)), rtol=1e-6)
 
 
 def test_inference_and_evaluation_use_each_sample_focal_length():

@@ -233,9 +233,11 @@ def test_oversize_streamed_without_length_is_413(server):
 @pytest.mark.parametrize("params,status,words", [
     ({"format": "tiff"}, 422, "format"),
     ({"model": "nope"}, 404, "no model named 'nope'"),
-    ({"fov": 200}, 400, "fov"),
-    ({"fy": 100}, 400, "need fx"),
-    ({"fx": -3}, 400, "fx must be positive"),
+    ({"fov": 200}, 422, "fov"),
+    ({"fy": 100}, 422, "need fx"),
+    ({"fx": -3}, 422, "fx must be a positive number"),
+    ({"fx": "nan"}, 422, "fx must be a finite number"),
+    ({"cx": "inf", "fx": 500}, 422, "cx must be a finite number"),
     ({"restore": "true"}, 400, "restoration is not available"),
     ({"max_points": 0}, 422, "max_points"),
 ])

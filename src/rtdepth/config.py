@@ -37,7 +37,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from .utils import write_bytes_atomic
 
 __all__ = ["ConfigError", "Section", "YamlLoader", "apply_overrides", "config_to_dict", "deep_merge",
-           "format_errors", "parse_override", "read_yaml", "save_yaml", "validate"]
+           "format_errors", "parse_override", "read_yaml", "resolve_config_path", "save_yaml", "shipped_configs",
+           "validate"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -131,12 +132,38 @@ def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, An
 
 
 # --- files -------------------------------------------------------------------------------------------
+#: the configs shipped inside the package (``configs/`` in the repository is a link to this folder)
+SHIPPED_CONFIGS = Path(__file__).resolve().parent / "configs"
+
+
+def shipped_configs() -> list[str]:
+    """The names of the shipped configs (``speed_synth`` for ``configs/speed_synth.yaml``), sorted."""
+    return sorted(p.stem for p in SHIPPED_CONFIGS.glob("*.yaml")) if SHIPPED_CONFIGS.is_dir() else []
+
+
+def resolve_config_path(path: str | os.PathLike, what: str = "config file") -> Path:
+    """``path`` when it is a file; else a shipped config: a bare name (``speed_synth``, ``speed_synth.yaml``) or
+    the repository path ``configs/NAME.yaml`` used from another working directory. A folder, or a name that is
+    neither, is a :class:`ConfigError` naming it (and the shipped configs)."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a folder, not a {what} (give a YAML file)")
+    name = p.name if p.suffix in (".yaml", ".yml") else p.name + ".yaml"
+    if p.parent in (Path("."), Path("configs")):
+        shipped = SHIPPED_CONFIGS / name
+        if shipped.is_file():
+            return shipped
+    raise ConfigError(f"{p}: {what} not found (shipped configs, usable by name from anywhere: "
+                      f"{', '.join(shipped_configs()) or 'none'})")
+
+
 def read_yaml(path: str | os.PathLike, what: str = "config file") -> dict[str, Any]:
     """The mapping in YAML file ``path`` (empty file: ``{}``); a missing file, bad YAML or a top level that is
-    not a mapping is a :class:`ConfigError` naming the file (``what`` says what it was meant to be)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: {what} not found")
+    not a mapping is a :class:`ConfigError` naming the file (``what`` says what it was meant to be). ``path`` may
+    name a shipped config (:func:`resolve_config_path`)."""
+    path = resolve_config_path(path, what)
     try:
         data = yaml.load(path.read_text(), Loader=YamlLoader)
     except yaml.YAMLError as err:

@@ -1,14 +1,17 @@
-"""Small helpers shared by every layer: atomic file writes, reading a JSON object, seeding, size parsing."""
+"""Small helpers shared by every layer: atomic file writes, reading a JSON object, seeding, size parsing, option
+errors that name their field, the one finite-number check."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import random
+import string
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -84,3 +87,30 @@ def parse_size(text: str) -> tuple[int, int]:
     if w <= 0 or h <= 0:
         raise ValueError(f"size {text!r} must have positive width and height")
     return h, w
+
+
+class OptionError(ValueError):
+    """A bad option value. The message is a template whose ``{fields}`` name options: ``str(err)`` uses the
+    parameter names (``fx``), :meth:`with_names` lets the CLI put its flags instead (``--fx``) and the service
+    its query parameters."""
+
+    def __init__(self, template: str, *values: Any) -> None:
+        self.template, self.values = template, values
+        super().__init__(self.with_names(lambda name: name))
+
+    def with_names(self, name: Callable[[str], str]) -> str:
+        fields = {f for _, f, _, _ in string.Formatter().parse(self.template) if f}
+        text = self.template.format(**{f: name(f) for f in fields})
+        return text % self.values if self.values else text
+
+
+def check_finite(name: str, value: Any) -> float:
+    """``value`` as a float, or :class:`OptionError` naming ``name`` when it is not a finite number (NaN and
+    ±inf pass every ``> 0`` check, so every numeric option goes through this first)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise OptionError("{%s} must be a number, got %r" % (name, "%s"), value) from None
+    if not math.isfinite(number):
+        raise OptionError("{%s} must be a finite number, got %s" % (name, "%s"), value)
+    return number

@@ -67,6 +67,7 @@ class Perceiver:
     assessor: Any = "learned"
     slam: Any = None
     fixed: str | None = None
+    camera: Any = None  # rtdepth.data.camera.Camera of the frames (None: the assumed camera)
     plan: Plan | None = None
     records: list[FrameRecord] = field(default_factory=list)
 
@@ -75,7 +76,7 @@ class Perceiver:
             raise ValueError("Perceiver: give a team (agents) or a fixed expert")
         if self.fixed is not None and self.fixed not in self.router.experts:
             raise ValueError(f"fixed expert must be one of {self.router.experts}, got {self.fixed!r}")
-        self.ctx = FrameContext(router=self.router, assessor=self.assessor, slam=self.slam)
+        self.ctx = FrameContext(router=self.router, assessor=self.assessor, slam=self.slam, camera=self.camera)
 
     def _apply(self, ctx: FrameContext, plan: Plan) -> None:
         i = ctx.frame.index
@@ -84,7 +85,7 @@ class Perceiver:
         t0 = time.perf_counter()
         k = self.router.experts.index(plan.expert)
         ctx.decision = RouteDecision(plan.expert, k, plan.scale, [])
-        ctx.depth = run_expert(self.router, ctx.rgb, ctx.decision)
+        ctx.depth = run_expert(self.router, ctx.rgb, ctx.decision, ctx.camera)
         ctx.ms["depth"] = ctx.ms.get("depth", 0.0) + (time.perf_counter() - t0) * 1e3
         if self.slam is not None:
             vo_step(ctx, i)

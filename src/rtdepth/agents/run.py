@@ -14,7 +14,6 @@ folder dataset, video) or a plain folder of images. Writes:
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from dataclasses import asdict
@@ -23,6 +22,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from ..data.camera import DEFAULT_FOV, camera_from_K, intrinsics_from_fov
 from ..utils import atomic_path, write_json_atomic
 from .pipeline import Perceiver
 from .plan import SegmentRule
@@ -54,9 +54,7 @@ class _ImageFolder:
         first = read_rgb(self.paths[0])
         self.size = tuple(size) if size is not None else first.shape[:2]
         H, W = self.size
-        self.K = (parse_intrinsics(intrinsics) if intrinsics is not None else
-                  np.array([[W / (2 * math.tan(math.radians(30))), 0, (W - 1) / 2],
-                            [0, W / (2 * math.tan(math.radians(30))), (H - 1) / 2], [0, 0, 1]]))
+        self.K = parse_intrinsics(intrinsics) if intrinsics is not None else intrinsics_from_fov(W, H, DEFAULT_FOV)
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -93,8 +91,8 @@ def open_input(path: str | os.PathLike, *, size: tuple[int, int] | None = None, 
         if not ok:
             raise ValueError(f"{p}: OpenCV cannot read a frame of this video")
         H, W = img.shape[:2]
-        f = W / (2 * math.tan(math.radians(30)))
-        intrinsics = f"{f},{f},{(W - 1) / 2},{(H - 1) / 2}"  # nominal 60° horizontal field of view
+        K = intrinsics_from_fov(W, H, DEFAULT_FOV)  # the assumed camera: 60° horizontal field of view
+        intrinsics = f"{K[0, 0]},{K[1, 1]},{K[0, 2]},{K[1, 2]}"
     try:
         return open_sequence(p, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride,
                              max_frames=max_frames)
@@ -172,7 +170,8 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     trace = TraceWriter(out / "trace.jsonl")
     team = (Team(trace, slam=slam, llm=llm, timeout_s=timeout_s, mapping=runner is not None and runner.map is not None)
             if fixed is None else None)
-    p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed)
+    p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed,
+                  camera=camera_from_K(seq.K))
     depth_dir = out / "depth"
     if save:
         depth_dir.mkdir(exist_ok=True)

@@ -24,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from ..data.camera import Camera
 from ..perception import DEGRADATIONS, QualityReport, assess, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
@@ -44,6 +45,7 @@ class FrameContext:
 
     router: Router
     assessor: Any = "learned"
+    camera: Camera | None = None  # the frames' intrinsics (None: the assumed camera); reaches the depth experts
     slam: Any = None  # rtdepth.slam.run.SlamRunner or None
     frame: Any = None  # rtdepth.slam.sequence.SlamFrame
     report: QualityReport | None = None
@@ -138,13 +140,11 @@ def choose_expert(router: Router, rgb: np.ndarray, expert: str = "auto") -> Rout
 
 
 @torch.inference_mode()
-def run_expert(router: Router, rgb: np.ndarray, decision: RouteDecision) -> np.ndarray:
-    """Depth ``[H,W]`` (metres) at the frame's resolution from ``decision``'s expert and scale."""
-    from ..models import resize_depth
-
-    x = _tensor(rgb)
-    H, W = x.shape[-2:]
-    d = resize_depth(router.run(_router_input(router, x), [decision]), (H, W))
+def run_expert(router: Router, rgb: np.ndarray, decision: RouteDecision, camera: Camera | None = None) -> np.ndarray:
+    """Depth ``[H,W]`` (metres) at the frame's resolution from ``decision``'s expert and scale, the camera's focal
+    length reaching canonical-camera experts (the predict contract; None: the assumed camera)."""
+    H, W = rgb.shape[:2]
+    d = router.predict_decided(_tensor(rgb), [decision], camera)
     d = d.float().cpu().numpy().reshape(H, W)
     return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
 
@@ -154,7 +154,7 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
     ctx._check_frame(frame)
     t0 = time.perf_counter()
     ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
-    ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision)
+    ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
     ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))
     valid = ctx.depth[ctx.depth > 0]

@@ -71,23 +71,4 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_NAMES))
 
 
-def _register_engine_loaders() -> None:
-    """Let ``rtdepth.engine.load_any`` open ``.onnx`` files and artifact folders through the runtime."""
-    try:
-        from ..engine.inference import register_loader
-    except ImportError:  # engine layer absent: nothing to register
-        return
-
-    def _load(path: Any) -> Any:
-        from .runtime import load_runtime
-
-        return load_runtime(path)
-
-    register_loader(".onnx", _load)
-    register_loader(".xml", _load)  # an OpenVINO IR
-    register_loader(".json", _load)  # artifact.json / model.onnx.json given directly
-
-
-_register_engine_loaders()
-
 __all__ = sorted(_NAMES)

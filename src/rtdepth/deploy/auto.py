@@ -163,6 +163,7 @@ def open_model(model: Any, backend: str | None = None, precision: str | None = N
     from pathlib import Path
 
     from ..engine import load_any
+    from ..models.assets import resolve_model_path, shipped_path
     from .artifact import ArtifactError, read_artifact
 
     if backend is None:
@@ -170,9 +171,9 @@ def open_model(model: Any, backend: str | None = None, precision: str | None = N
             raise ValueError("--precision needs --backend (torch, onnxruntime, openvino or auto)")
         return load_any(model), None
     source: Any = None
-    if isinstance(model, (str, Path)) and Path(model).exists():
+    if isinstance(model, (str, Path)) and (Path(model).exists() or shipped_path(model) is not None):
         try:
-            source = read_artifact(model)
+            source = read_artifact(resolve_model_path(model))
         except ArtifactError:
             source = None  # a run folder and the like: load_any knows them
     if source is None:

@@ -8,8 +8,9 @@ a backend of :mod:`rtdepth.deploy.backends` (``torch``, ``onnxruntime``, ``openv
 
 * ``forward(image)`` — ``[B,3,H,W]`` RGB in [0, 1] **at the native size** → depth ``[B,1,h,w]`` (float32, CPU);
   also ``runtime(image)``, so :func:`rtdepth.engine.load_any` and ``infer_images`` accept it;
-* ``predict(image)`` — the :meth:`DepthModel.predict` contract: ``[B,3,H,W]`` or ``[3,H,W]`` at any size, the
-  image resized bilinearly to the native size, the depth resized back with :func:`rtdepth.models.resize_depth`;
+* ``predict(image, camera=None)`` — the predict contract (:func:`rtdepth.models.predict.predict_depth`):
+  ``[B,3,H,W]`` or ``[3,H,W]`` at any size, the image resized bilinearly to the native size, the camera's focal
+  length handed to a canonical-camera graph, the depth resized back with :func:`rtdepth.models.resize_depth`;
 * ``input_size`` (H, W), ``backend``, ``name`` (``torch/jit``, ``onnxruntime/CPUExecutionProvider``,
   ``openvino/CPU``), ``threads``, ``precision`` (what it computes in: ``fp32``/``fp16``/``bf16``/``int8``; a
   requested precision the hardware lacks is reported as what actually runs), ``device``, ``min_depth``,
@@ -32,11 +33,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from ..models import load_model, resize_depth
-from ..models.canonical import from_canonical, input_focal
+from ..data.camera import Camera, make_camera
+from ..models import load_model
+from ..models.canonical import from_canonical
+from ..models.predict import predict_batch
 from .artifact import ArtifactInfo, read_artifact
 
 # names that moved into the backend modules, still importable from here
@@ -117,21 +119,22 @@ class Runtime(ABC):
         return image
 
     @torch.no_grad()
-    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None) -> torch.Tensor:
-        """Depth at the input's resolution: ``[B,3,H,W]``/``[3,H,W]`` in [0, 1] → ``[B,1,H,W]`` (float32, CPU).
-        ``fx``: the focal length in pixels of ``image`` (used by canonical-camera models)."""
+    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None, *,
+                camera: Camera | None = None, tta: str | None = None) -> torch.Tensor:
+        """Depth at the input's resolution: ``[B,3,H,W]``/``[3,H,W]`` in [0, 1] → ``[B,1,H,W]`` (float32, CPU),
+        through the predict contract (:func:`rtdepth.models.predict.predict_depth`). ``camera`` (or ``fx``, the
+        focal length in pixels of ``image``): used by canonical-camera models; none: the assumed camera."""
         if isinstance(image, torch.Tensor) and image.ndim == 3:
             image = image[None]
         image = self._check(image, native=False)
-        H, W = image.shape[-2:]
-        x = image.float()
-        if resize_input and (H, W) != self.input_size:
-            x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-        elif not resize_input and (H, W) != self.input_size:
-            raise ValueError(f"{self.name}: resize_input=False needs the native size {self.input_size}, got {(H, W)}")
-        focal = None if fx is None or self.canonical_focal is None else input_focal(fx, int(W), int(x.shape[-1]))
-        depth = (self(x) if focal is None else self(x, focal)).float().cpu()
-        return resize_depth(depth, (int(H), int(W)))
+        if not resize_input and tuple(image.shape[-2:]) != self.input_size:
+            raise ValueError(f"{self.name}: resize_input=False needs the native size {self.input_size}, got "
+                             f"{tuple(image.shape[-2:])}")
+        if fx is not None:
+            if camera is not None:
+                raise ValueError(f"{self.name}.predict: give camera or fx, not both")
+            camera = make_camera(fx=fx)
+        return predict_batch(self, image.float().cpu(), camera, tta=tta)
 
     def files(self) -> list[Path]:
         """Files loaded from disk (empty for an in-memory model)."""

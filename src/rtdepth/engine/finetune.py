@@ -20,9 +20,9 @@ from typing import Any, Sequence
 import numpy as np
 from torch.utils.data import Dataset
 
+from ..models.assets import shipped_kind, shipped_models, shipped_path
 from ..models.base import CONFIG_NAME, read_model_config
 
-ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
 #: the options that define the model's output; fine-tuning must keep them
 OUTPUT_OPTIONS = ("min_depth", "max_depth", "depth_map")
 
@@ -30,17 +30,17 @@ OUTPUT_OPTIONS = ("min_depth", "max_depth", "depth_map")
 def resolve_init_path(path: str | Path) -> Path:
     """The model folder behind ``model.init``: ``path`` itself, or a run folder's ``model/`` (else ``last/``)."""
     p = Path(path)
-    if not p.exists() and (ASSETS / str(path) / CONFIG_NAME).is_file():
-        return ASSETS / str(path)  # a shipped model by name
+    shipped = shipped_path(path) if not p.exists() else None
+    if shipped is not None and shipped_kind(shipped) == "depth":
+        return shipped  # a shipped depth model by name
     if (p / CONFIG_NAME).is_file():
         return p
     for sub in ("model", "last"):
         if (p / sub / CONFIG_NAME).is_file():
             return p / sub
     if not p.exists():
-        shipped = sorted(d.name for d in ASSETS.iterdir() if (d / CONFIG_NAME).is_file()) if ASSETS.is_dir() else []
         raise FileNotFoundError(f"model.init: {p} does not exist (expected a model folder, a run folder or a "
-                                f"shipped model: {shipped})")
+                                f"shipped depth model: {', '.join(shipped_models('depth'))})")
     raise FileNotFoundError(f"model.init: {p} is neither a model folder ({CONFIG_NAME} + model.safetensors) nor a "
                             f"run folder (with model/ or last/)")
 

@@ -1,31 +1,32 @@
 """Loading a model from anything a user may pass, and batched inference at native size.
 
-:func:`load_any` is the one model loader of ``eval``, ``predict`` and the search: a ``DepthModel``, a model
-folder (``save_pretrained``), or a training run folder (its ``model/``). Other formats register a loader
-by file suffix with :func:`register_loader` (the deploy layer adds ``.onnx``), and other kinds of folder by a
-marker file with :func:`register_folder_loader` (the route layer adds router folders, marked by
-``router.json``), so that this layer need not import the layers below it.
+:func:`load_any` is the one model loader of ``eval``, ``predict``, ``serve``, ``slam`` and the search: a
+``DepthModel``, a model folder (``save_pretrained``), a training run folder (its ``model/``) or a shipped model's
+name. Other formats are declared as entry points of the group :data:`FORMAT_GROUP` in ``pyproject.toml`` (the
+deploy layer's ``.onnx``/``.xml``/``.json`` files and ``artifact.json`` folders, the route layer's ``router.json``
+folders) and loaded on first use, so that this layer need not import the layers below it and no caller imports a
+layer for its side effect; :func:`register_loader` / :func:`register_folder_loader` add one at run time.
 
 A "model" here is anything with ``input_size = (H, W)`` that maps RGB ``[B,3,H,W]`` in [0, 1] to depth
-``[B,1,h,w]`` when called; :func:`infer_images` resizes each image to the native size (bilinear,
-align_corners=False, as ``DepthModel.predict``), runs one batch, and resizes each prediction back to its
-image's size with :func:`rtdepth.models.resize_depth`.
+``[B,1,h,w]`` when called; :func:`infer_images` is the predict contract of
+:func:`rtdepth.models.predict.predict_depth` for a list of images (the camera reaches the model there).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from ..models import load_model, resize_depth
+from ..data.camera import Camera, make_camera
+from ..models import load_model
+from ..models.assets import resolve_model_path
 from ..models.base import CONFIG_NAME
+from ..models.predict import TTA_MODES, check_tta, model_device, native_size, predict_depth  # noqa: F401
 
 _LOADERS: dict[str, Callable[[Path], Any]] = {}
 _FOLDER_LOADERS: dict[str, Callable[[Path], Any]] = {}
@@ -46,23 +47,47 @@ def register_folder_loader(marker: str, loader: Callable[[Path], Any]) -> None:
     _FOLDER_LOADERS[marker] = loader
 
 
+#: the entry-point group through which packages declare model formats (``pyproject.toml``): an entry named
+#: ``.SUFFIX`` opens files, any other name is a marker file that identifies a folder; the value is a loader
+#: ``path -> model``. rtdepth's own lower layers declare theirs there (ONNX / OpenVINO files and artifact folders
+#: from ``rtdepth.deploy``, router folders from ``rtdepth.route``), so no command imports a layer for its side
+#: effect, and a plug-in package can add a format without touching rtdepth.
+FORMAT_GROUP = "rtdepth.model_formats"
+_PLUGINS_READ = False
+
+
+def _read_plugins() -> None:
+    """Register the loaders declared in the :data:`FORMAT_GROUP` entry points, once (explicit registrations
+    made before keep precedence)."""
+    global _PLUGINS_READ
+    if _PLUGINS_READ:
+        return
+    _PLUGINS_READ = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=FORMAT_GROUP):
+        def loader(path: Path, _ep: Any = ep) -> Any:
+            return _ep.load()(path)
+
+        table = _LOADERS if ep.name.startswith(".") else _FOLDER_LOADERS
+        table.setdefault(ep.name.lower() if ep.name.startswith(".") else ep.name, loader)
+
+
 def load_any(model_or_path: Any, device: str | torch.device | None = None) -> Any:
-    """Return a ready-to-run model (in eval mode) from a model object, a model folder or a run folder."""
+    """Return a ready-to-run model (in eval mode) from a model object, a model folder, a run folder, a file a
+    registered loader opens, or the name of a shipped model (from any working directory)."""
     if isinstance(model_or_path, nn.Module):
         model = model_or_path
     elif callable(model_or_path) and hasattr(model_or_path, "input_size"):
         return model_or_path  # an already-built runtime (e.g. an ONNX session wrapper)
     else:
-        path = Path(os.fspath(model_or_path))
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such model folder or file")
+        path = resolve_model_path(model_or_path)  # a path, or a shipped model's name
+        _read_plugins()
         if path.is_dir():
             for marker, folder_loader in _FOLDER_LOADERS.items():
                 for folder in (path, path / "model"):
                     if (folder / marker).is_file():
                         return folder_loader(folder)
-            if (path / "artifact.json").is_file() and ".json" in _LOADERS:  # a deploy artifact folder
-                return _LOADERS[".json"](path / "artifact.json")
             if (path / CONFIG_NAME).is_file():
                 model = load_model(path)
             elif (path / "model" / CONFIG_NAME).is_file():  # a training run folder
@@ -83,94 +108,28 @@ def load_any(model_or_path: Any, device: str | torch.device | None = None) -> An
     return model
 
 
-def model_device(model: Any) -> torch.device:
-    """The device of a module's parameters (CPU for parameter-less modules and non-module runtimes)."""
-    if isinstance(model, nn.Module):
-        p = next(model.parameters(), None)
-        if p is not None:
-            return p.device
-        b = next(model.buffers(), None)
-        if b is not None:
-            return b.device
-    return torch.device("cpu")
-
-
-def native_size(model: Any) -> tuple[int, int]:
-    size = getattr(model, "input_size", None)
-    if size is None or len(size) != 2:
-        raise ValueError(f"{type(model).__name__}: model declares no input_size (H, W)")
-    return int(size[0]), int(size[1])
-
-
 def canonical_focal(model: Any) -> float | None:
     """The model's canonical-camera focal length (:mod:`rtdepth.models.canonical`), or None."""
     value = getattr(model, "canonical_focal", None)
     return None if value is None else float(value)
 
 
-TTA_MODES = (None, "none", "flip")
-
-
-def check_tta(tta: str | None) -> str | None:
-    """``None`` (or ``"none"``) or ``"flip"``; anything else raises ``ValueError`` naming the choices."""
-    if tta not in TTA_MODES:
-        raise ValueError(f"tta must be 'none' or 'flip', got {tta!r}")
-    return None if tta in (None, "none") else tta
-
-
-def _run(model: Any, batch: torch.Tensor, focal: torch.Tensor | None) -> torch.Tensor:
-    if isinstance(model, nn.Module) and model.training:  # switching modes walks every submodule: only if needed
-        model.eval()
-        try:
-            pred = model(batch) if focal is None else model(batch, focal)
-        finally:
-            model.train(True)
-    else:
-        pred = model(batch) if focal is None else model(batch, focal)
-    return torch.as_tensor(pred).float()
-
-
-@torch.no_grad()
 def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float | None] | None = None,
-                 tta: str | None = None) -> list[torch.Tensor]:
-    """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1], in one batch at native size.
+                 tta: str | None = None, cameras: Sequence[Camera | None] | Camera | None = None
+                 ) -> list[torch.Tensor]:
+    """Depth ``[1,H,W]`` (float32, CPU) for each RGB ``[3,H,W]`` image in [0, 1]: the predict contract,
+    :func:`rtdepth.models.predict.predict_depth` (one batch at native size, each prediction resized back).
 
-    ``fx``: each image's focal length in its own pixels; a model with ``canonical_focal`` gets the focal
-    length at its input (``fx · w / W``), an image without one (None) the canonical camera's.
-    ``tta="flip"``: horizontal-flip test-time augmentation (as Monodepth2's and BTS's post-processing, without
-    the edge ramp), ``d = ½ (f(x) + flip(f(flip(x))))`` at the network's output; a mirrored camera has the same
-    focal length, and ``cx`` is not a network input. The result is exactly mirror-equivariant:
-    ``tta(flip(x)) = flip(tta(x))``. Costs two forward passes."""
-    tta = check_tta(tta)
-    if len(images) == 0:
-        return []
-    if fx is not None and len(fx) != len(images):
-        raise ValueError(f"infer_images: {len(fx)} focal length(s) for {len(images)} image(s)")
-    size = native_size(model)
-    f_c = canonical_focal(model)
-    focal = None
-    if f_c is not None and fx is not None and any(f is not None for f in fx):
-        focal = torch.tensor([f_c if f is None else float(f) * size[1] / img.shape[-1] for f, img in zip(fx, images)])
-    device = model_device(model)
-    xs = []
-    for i, img in enumerate(images):
-        if not isinstance(img, torch.Tensor) or img.ndim != 3 or img.shape[0] != 3:
-            raise ValueError(f"image {i} of the batch must be a [3,H,W] tensor, got "
-                             f"{tuple(img.shape) if isinstance(img, torch.Tensor) else type(img).__name__}")
-        x = img[None].to(device=device, dtype=torch.float32)
-        if tuple(x.shape[-2:]) != size:
-            x = F.interpolate(x, size=size, mode="bilinear", align_corners=False)
-        xs.append(x)
-    batch = torch.cat(xs)
-    if focal is not None:
-        focal = focal.to(device)
-    pred = _run(model, batch, focal)
-    if pred.ndim != 4 or pred.shape[0] != len(images) or pred.shape[1] != 1:
-        raise ValueError(f"model output must be [B,1,h,w] with B={len(images)}, got {tuple(pred.shape)}")
-    if tta == "flip":
-        mirrored = _run(model, batch.flip(-1).contiguous(), focal).flip(-1)
-        pred = 0.5 * (pred + mirrored)
-    return [resize_depth(pred[i:i + 1], tuple(img.shape[-2:]))[0].cpu() for i, img in enumerate(images)]
+    ``cameras``: one :class:`~rtdepth.data.camera.Camera` for all or one per image (None: the assumed
+    camera); ``fx`` instead: each image's focal length in its own pixels (None: the assumed camera's).
+    ``tta="flip"``: horizontal-flip test-time augmentation (2 passes, exactly mirror-equivariant)."""
+    if fx is not None:
+        if cameras is not None:
+            raise ValueError("infer_images: give cameras or fx, not both")
+        if len(fx) != len(images):
+            raise ValueError(f"infer_images: {len(fx)} focal length(s) for {len(images)} image(s)")
+        cameras = [None if f is None else make_camera(fx=float(f)) for f in fx]
+    return predict_depth(model, list(images), cameras, tta=tta)
 
 
 def model_identity(model: Any) -> str | None:

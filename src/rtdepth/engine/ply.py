@@ -10,25 +10,17 @@ element of ``float x, y, z`` and ``uchar red, green, blue`` — what Open3D, Mes
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from ..data.camera import intrinsics_from_fov  # noqa: F401 - re-exported: K from a field of view
 from ..utils import atomic_path
 
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
               "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
-
-
-def intrinsics_from_fov(width: int, height: int, fov_deg: float) -> np.ndarray:
-    """K for a horizontal field of view: ``fx = fy = (W/2)/tan(fov/2)``, principal point at the centre."""
-    if not 0.0 < fov_deg < 180.0:
-        raise ValueError(f"field of view must lie in (0, 180) degrees, got {fov_deg}")
-    f = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
-    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]], dtype=np.float64)
 
 
 def depth_to_points(depth: np.ndarray, K: np.ndarray, rgb: np.ndarray | None = None,

@@ -25,7 +25,6 @@ Decoding runs ahead of inference in a prefetch thread and writing behind it in a
 from __future__ import annotations
 
 import os
-import string
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,13 +34,15 @@ import numpy as np
 import torch
 from rich.markup import escape
 
+from ..data.camera import DEFAULT_FOV, Camera, make_camera
 from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
-from ..utils import atomic_path
+from ..utils import OptionError, atomic_path
 from .colormap import COLORMAPS, colorize
-from .inference import TTA_MODES, canonical_focal, check_tta, infer_images, model_identity
+from ..models.predict import uses_focal
+from .inference import TTA_MODES, check_tta, infer_images, model_identity
 from .ledger import JOURNAL, MANIFEST, PredictionLedger
 from .pipeline import AsyncWriter, prefetch
-from .ply import depth_to_points, intrinsics_from_fov, write_ply
+from .ply import depth_to_points, write_ply
 from .progress import console, make_progress
 from .sources import (IMAGE_EXTS, VIDEO_EXTS, Frame, FrameItem, Source, collect_sources, frame_count,
                       iter_frame_items, iter_frames, scan_inputs, source_key)
@@ -51,76 +52,13 @@ __all__ = ["Camera", "DEFAULT_FOV", "DEPTH_PNG_SCALE", "IMAGE_EXTS", "JOURNAL", 
            "make_camera", "output_paths", "parse_save", "predict_paths", "Frame"]
 
 SAVE_CHOICES = ("color", "png16", "npy", "ply")
-DEFAULT_FOV = 60.0
 DEPTH_PNG_SCALE = 1000.0
 #: bumped when the outputs for the same model and options would change (invalidates earlier results)
 OUTPUT_FORMAT = 1
 
 
-class OptionError(ValueError):
-    """A bad option value. The message is a template whose ``{fields}`` name options: ``str(err)`` uses the
-    parameter names (``fx``), :meth:`with_names` lets the CLI put its flags instead (``--fx``)."""
-
-    def __init__(self, template: str, *values: Any) -> None:
-        self.template, self.values = template, values
-        super().__init__(self.with_names(lambda name: name))
-
-    def with_names(self, name: Callable[[str], str]) -> str:
-        fields = {f for _, f, _, _ in string.Formatter().parse(self.template) if f}
-        text = self.template.format(**{f: name(f) for f in fields})
-        return text % self.values if self.values else text
-
-
 class OutputPathError(ValueError):
     """The output folder cannot be used (it is a file, or lies under a file); the message names the path."""
-
-
-@dataclass(frozen=True)
-class Camera:
-    """Intrinsics in pixels of the input image; missing ``fy`` = ``fx``, missing centre = image centre.
-    Without ``fx``, a horizontal field of view ``fov`` (degrees) defines them; ``assumed`` marks the default."""
-
-    fx: float | None = None
-    fy: float | None = None
-    cx: float | None = None
-    cy: float | None = None
-    fov: float | None = None
-    assumed: bool = False
-
-    def K(self, width: int, height: int) -> np.ndarray:
-        """The 3×3 intrinsics for an image of ``width × height`` pixels."""
-        if self.fx is None:
-            return intrinsics_from_fov(width, height, self.fov if self.fov is not None else DEFAULT_FOV)
-        fy = self.fx if self.fy is None else self.fy
-        cx = (width - 1) / 2.0 if self.cx is None else self.cx
-        cy = (height - 1) / 2.0 if self.cy is None else self.cy
-        return np.array([[self.fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-
-    def describe(self) -> dict[str, Any]:
-        if self.fx is not None:
-            return {"source": "given", "fx": self.fx, "fy": self.fy if self.fy is not None else self.fx,
-                    "cx": self.cx if self.cx is not None else "image centre",
-                    "cy": self.cy if self.cy is not None else "image centre"}
-        return {"source": "assumed" if self.assumed else "given", "horizontal_fov_deg":
-                self.fov if self.fov is not None else DEFAULT_FOV, "principal_point": "image centre"}
-
-
-def make_camera(fx: float | None = None, fy: float | None = None, cx: float | None = None,
-                cy: float | None = None, fov: float | None = None) -> Camera:
-    """Validate intrinsics options: ``fx`` (with optional fy, cx, cy) or ``fov``, not both; none → assumed 60°."""
-    if fx is None and any(v is not None for v in (fy, cx, cy)):
-        raise OptionError("{fy}/{cx}/{cy} need {fx} (or give {fov} alone)")
-    if fx is not None and fov is not None:
-        raise OptionError("give either {fx}/{fy}/{cx}/{cy} or {fov}, not both")
-    if fx is not None and fx <= 0:
-        raise OptionError("{fx} must be positive, got %s", fx)
-    if fy is not None and fy <= 0:
-        raise OptionError("{fy} must be positive, got %s", fy)
-    if fov is not None and not 0 < fov < 180:
-        raise OptionError("{fov} must lie in (0, 180) degrees, got %s", fov)
-    if fx is None and fov is None:
-        return Camera(fov=DEFAULT_FOV, assumed=True)
-    return Camera(fx=fx, fy=fy, cx=cx, cy=cy, fov=fov)
 
 
 def parse_save(text: str | Sequence[str]) -> tuple[str, ...]:
@@ -156,15 +94,18 @@ def prepare_output_folder(out: str | os.PathLike) -> Path:
     return out
 
 
-def output_options(save: Sequence[str], colormap: str, camera: Camera, ply_stride: int) -> dict[str, Any]:
-    """The options that shape the written files (part of each frame's resume key)."""
+def output_options(save: Sequence[str], colormap: str, camera: Camera, ply_stride: int,
+                   camera_sets_depth: bool = False) -> dict[str, Any]:
+    """The options that shape the written files (part of each frame's resume key): the camera when point clouds
+    are written or when it sets the depth itself (``camera_sets_depth``: a canonical-camera model)."""
     opts: dict[str, Any] = {"format": OUTPUT_FORMAT, "save": sorted(save)}
     if "color" in save:
         opts["colormap"] = colormap
     if "png16" in save:
         opts["depth_png_scale"] = DEPTH_PNG_SCALE
-    if "ply" in save:
+    if "ply" in save or camera_sets_depth:
         opts["camera"] = camera.describe()
+    if "ply" in save:
         opts["ply_stride"] = int(ply_stride)
     return opts
 
@@ -235,7 +176,7 @@ def predict_paths(
     if "ply" in save and camera.assumed:
         console.print(f"[yellow]warning:[/] no intrinsics given: point clouds assume a pinhole camera with a "
                       f"{DEFAULT_FOV:g}° horizontal field of view")
-    if camera.assumed and canonical_focal(model) is not None:
+    if camera.assumed and uses_focal(model):
         console.print(f"[yellow]warning:[/] no intrinsics given: this model's metric scale depends on the focal "
                       f"length; assuming a {DEFAULT_FOV:g}° horizontal field of view (pass --fx or --fov)")
     scan = scan_inputs(inputs, exclude=[out])
@@ -246,7 +187,7 @@ def predict_paths(
     if model_id is None:
         console.print(f"[yellow]warning:[/] cannot identify the model ({type(model).__name__}): earlier outputs "
                       f"in {escape(str(out))} are not reused")
-    options = output_options(save, colormap, camera, ply_stride)
+    options = output_options(save, colormap, camera, ply_stride, uses_focal(model))
     if tta is not None:  # only when set, so that the outputs of earlier runs without it stay reusable
         options["tta"] = tta
     total = sum(1 if s.kind == "image" else max(frame_count(s.path), 1) for s in scan.sources)
@@ -326,9 +267,8 @@ def predict_paths(
         if not pending:
             return
         images = [image for _, image in pending]
-        # a canonical-camera model maps its depth back with each frame's focal length (given or assumed)
-        fx = [float(camera.K(img.shape[-1], img.shape[-2])[0, 0]) for img in images]
-        depths = infer_images(model, images, fx=fx, tta=tta)
+        # the predict contract: a canonical-camera model maps its depth back with the camera's focal length
+        depths = infer_images(model, images, cameras=camera, tta=tta)
         for (f, _), d in zip(pending, depths):
             submit(_Written(f, d[0].numpy(), output_paths(out, f.name, save), key_of(f.source, f.index),
                             because.get(f.name, "new")))
@@ -367,7 +307,7 @@ def predict_paths(
             "model": getattr(model, "model_name", None) or type(model).__name__,
             "model_identity": model_id,
             "outputs": list(save), "colormap": colormap, "depth_png_scale": DEPTH_PNG_SCALE,
-            "intrinsics": camera.describe() if "ply" in save else None,
+            "intrinsics": camera.describe() if "ply" in save or uses_focal(model) else None,
             "counts": dict(counts), "errors": errors, "ignored": list(scan.ignored),
         })
     if saturated:

@@ -28,7 +28,8 @@ import cv2
 import numpy as np
 import torch
 
-from .inference import infer_images
+from ..data.camera import Camera
+from ..models.predict import predict_depth
 
 TEMPORAL_MODES = ("off", "ema", "flow")
 
@@ -131,8 +132,11 @@ class TemporalFilter:
 class StreamPredictor:
     """Depth of a stream of frames with a model and a :class:`TemporalFilter` (one per stream)."""
 
-    def __init__(self, model: Any, temporal: str | TemporalFilter = "ema", **filter_options: float):
+    def __init__(self, model: Any, temporal: str | TemporalFilter = "ema", camera: Camera | None = None,
+                 **filter_options: float):
         self.model = model
+        #: the frames' camera (None: the assumed camera), handed to the model by the predict contract
+        self.camera = camera
         self.filter = temporal if isinstance(temporal, TemporalFilter) else TemporalFilter(temporal, **filter_options)
 
     def raw(self, rgb: np.ndarray) -> np.ndarray:
@@ -140,20 +144,21 @@ class StreamPredictor:
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
             raise ValueError(f"frame must be uint8 [H,W,3] RGB, got {rgb.dtype} {rgb.shape}")
         image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
-        return infer_images(self.model, [image])[0][0].numpy()
+        return predict_depth(self.model, [image], self.camera)[0][0].numpy()
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
         """Filtered depth of the next frame."""
         return self.filter(self.raw(rgb), rgb)
 
 
-def iter_video_depth(model: Any, path: str | os.PathLike, temporal: str = "ema",
+def iter_video_depth(model: Any, path: str | os.PathLike, temporal: str = "ema", camera: Camera | None = None,
                      **filter_options: float) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Yield ``(index, rgb, depth)`` for every frame of a video file, filtered with ``temporal``."""
+    """Yield ``(index, rgb, depth)`` for every frame of a video file, filtered with ``temporal`` (``camera``: the
+    video's intrinsics, None: the assumed camera)."""
     cap = cv2.VideoCapture(os.fspath(path))
     if not cap.isOpened():
         raise ValueError(f"{path}: cannot open video")
-    stream = StreamPredictor(model, temporal, **filter_options)
+    stream = StreamPredictor(model, temporal, camera, **filter_options)
     index = 0
     try:
         while True:

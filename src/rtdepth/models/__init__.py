@@ -1,7 +1,8 @@
 """Depth models: registry, building blocks, SPEED, EMTNet, FastDepth, MonoDepth-style, refinement
 plug-ins (RASE-Net) and foundation experts (through ``transformers``)."""
 
-from .base import DepthModel, resize_depth
+from .base import DepthModel
+from .predict import predict_batch, predict_depth, resize_depth
 from .profile import count_macs, count_parameters
 from .registry import create_model, list_models, load_model, model_tags, register_model
 
@@ -21,5 +22,7 @@ __all__ = [
     "load_model",
     "model_tags",
     "register_model",
+    "predict_batch",
+    "predict_depth",
     "resize_depth",
 ]

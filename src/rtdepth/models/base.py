@@ -30,11 +30,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from ..utils import atomic_path, read_json_object, write_json_atomic
-from .canonical import from_canonical, input_focal
+from ..data.camera import Camera, make_camera
+from .canonical import from_canonical
+from .predict import predict_batch
 from .refine import SEU, NoEffectSimAM, check_refine
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -107,19 +108,6 @@ def check_divisible(owner: str, what: str, size: Sequence[int], multiple: int) -
     if h <= 0 or w <= 0 or h % multiple or w % multiple:
         raise ValueError(f"{owner}: {what} must have H and W divisible by {multiple} (sides multiples of "
                          f"{multiple}: the network downsamples by {multiple}), got H×W = {h}×{w}")
-
-
-def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Resize depth ``[B,1,h,w]`` to ``size = (H, W)`` bilinearly (align_corners=False).
-
-    The one resize of predictions used by every command (predict, eval, the runtimes)."""
-    if not isinstance(depth, torch.Tensor) or depth.ndim != 4:
-        got = tuple(depth.shape) if isinstance(depth, torch.Tensor) else type(depth).__name__
-        raise ValueError(f"resize_depth: depth must be a [B,C,h,w] tensor, got {got}")
-    size = check_int_tuple("resize_depth", "size (H, W)", size, 2, 1)  # type: ignore[assignment]
-    if tuple(depth.shape[-2:]) == size:
-        return depth
-    return F.interpolate(depth, size=size, mode="bilinear", align_corners=False)
 
 
 class DepthModel(nn.Module, metaclass=ABCMeta):
@@ -261,31 +249,21 @@ class DepthModel(nn.Module, metaclass=ABCMeta):
         return depth
 
     @torch.no_grad()
-    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None) -> torch.Tensor:
-        """Depth at the input's resolution: ``[B,3,H,W]`` (or ``[3,H,W]``) in [0,1] → ``[B,1,H,W]`` metres.
-
-        The image is resized to the model's native ``input_size`` (bilinear) when ``resize_input``, the
-        prediction resized back to ``H×W`` with :func:`resize_depth`. Runs in eval mode, restoring the mode after.
-        ``fx``: the camera's focal length in pixels of ``image`` (used by models with ``canonical_focal``).
-        """
-        if image.ndim == 3:
+    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None, *,
+                camera: Camera | None = None, tta: str | None = None) -> torch.Tensor:
+        """Depth at the input's resolution: ``[B,3,H,W]`` (or ``[3,H,W]``) in [0,1] → ``[B,1,H,W]`` metres,
+        through the predict contract (:func:`rtdepth.models.predict.predict_depth`): the image resized to the
+        native ``input_size`` (when ``resize_input``), the camera's focal length handed to a canonical-camera
+        model at the network input, the depth resized back. ``camera`` (or just ``fx``, pixels of ``image``);
+        none: the assumed camera. Runs in eval mode, restoring the mode after."""
+        if fx is not None:
+            if camera is not None:
+                raise ValueError(f"{self.model_name}.predict: give camera or fx, not both")
+            camera = make_camera(fx=fx)
+        if isinstance(image, torch.Tensor) and image.ndim == 3:
             image = image[None]
         self.check_rgb(image)  # shape only: the size rule (input_multiple) applies after the resize
-        H, W = image.shape[-2:]
-        was_training = self.training
-        self.eval()
-        try:
-            param = next(self.parameters(), None)
-            x = image.to(device=param.device if param is not None else image.device, dtype=torch.float32)
-            if resize_input and (H, W) != self.input_size:
-                x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-            if fx is not None and self.canonical_focal is not None:
-                depth = self(x, input_focal(fx, W, x.shape[-1])).float()
-            else:  # subclasses with their own forward (experts) take the image only
-                depth = self(x).float()
-            return resize_depth(depth, (H, W))
-        finally:
-            self.train(was_training)
+        return predict_batch(self, image, camera, tta=tta, resize=resize_input)
 
     # --- persistence (Hugging Face layout: config.json + model.safetensors) ---------------------------
     def config_json(self) -> dict[str, Any]:

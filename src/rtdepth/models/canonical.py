@@ -23,6 +23,8 @@ from typing import Sequence
 
 import torch
 
+from ..data.camera import focal_from_fov  # noqa: F401 - the one focal-from-field-of-view formula
+
 __all__ = ["focal_from_fov", "input_focal", "from_canonical", "to_canonical", "check_focal"]
 
 
@@ -31,15 +33,6 @@ def check_focal(value: float, name: str = "focal length") -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a positive number of pixels, got {value}")
     return value
-
-
-def focal_from_fov(fov_degrees: float, width: int) -> float:
-    """Horizontal focal length in pixels of a pinhole camera ``width`` pixels wide with horizontal field of
-    view ``fov`` degrees: ``fx = (W / 2) / tan(fov / 2)``."""
-    fov = float(fov_degrees)
-    if not 0.0 < fov < 180.0:
-        raise ValueError(f"field of view must be in (0, 180) degrees, got {fov}")
-    return 0.5 * int(width) / math.tan(math.radians(fov) / 2.0)
 
 
 def input_focal(fx: float, image_width: int, input_width: int) -> float:

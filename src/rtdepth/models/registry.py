@@ -23,9 +23,9 @@ import fnmatch
 import inspect
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from .assets import resolve_model_path
 from .base import CONFIG_NAME, DEFAULT_DEPTH_MAP, WEIGHTS_NAME, DepthModel, check_depth_map, read_model_config
 from .canonical import check_focal
 
@@ -163,10 +163,11 @@ def create_model(name: str, **config: Any) -> DepthModel:
 
 
 def load_model(path: str | os.PathLike, map_location: str = "cpu") -> DepthModel:
-    """Load a folder written by ``save_pretrained`` (``config.json`` + ``model.safetensors``) exactly."""
+    """Load a folder written by ``save_pretrained`` (``config.json`` + ``model.safetensors``) exactly, or a
+    shipped model by name (``load_model("speed_real_indoor")``, :mod:`rtdepth.models.assets`)."""
     from safetensors.torch import load_file
 
-    path = Path(path)
+    path = resolve_model_path(path)
     cfg = read_model_config(path)
     name = cfg["rtdepth_model"]
     if name not in _ENTRY_POINTS:

@@ -2,9 +2,9 @@
 
 ``from rtdepth.route import load_router, Router, RouteDecision``; ``router = load_router(path_or_asset_name)``;
 ``router(image [B,3,H,W]) → depth [B,1,H,W]``; ``router.decide(image) → list[RouteDecision]``;
-``router.experts`` (names). Importing this package registers router folders (``router.json``) with
-:func:`rtdepth.engine.load_any`, so ``predict``, ``eval``, ``slam`` and the agents accept a router wherever
-they accept a model.
+``router.experts`` (names). Router folders (``router.json``) are a model format of
+:func:`rtdepth.engine.load_any` (declared as an entry point in ``pyproject.toml``), so ``predict``, ``eval``,
+``serve``, ``slam`` and the agents accept a router wherever they accept a model.
 
 Modules: ``grpo`` (Eqs. 1–8, pure functions), ``experts`` (references → models), ``embed`` (CLIP / built-in
 encoder embeddings), ``policy`` (PolicyNet), ``router`` (the router, its folder format), ``cache`` (expert
@@ -12,7 +12,6 @@ predictions summarised once per frame), ``config`` (the validated YAML of ``rtde
 ``train`` (the GRPO loop), ``evaluate`` (the Table-3 comparison).
 """
 
-from ..engine.inference import register_folder_loader
 from .grpo import (
     lstsq_scale,
     normalize_rewards,
@@ -24,9 +23,7 @@ from .grpo import (
     scale_loss,
     total_loss,
 )
-from .router import ROUTER_FILE, RouteDecision, Router, load_router
-
-register_folder_loader(ROUTER_FILE, load_router)
+from .router import RouteDecision, Router, load_router
 
 __all__ = [
     "RouteDecision",

@@ -21,20 +21,16 @@ from typing import Any
 import torch
 
 from ..engine.inference import load_any, native_size
-
-ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
-
+from ..models.assets import shipped_models, shipped_path
+from ..models.predict import uses_focal
 
 def asset_path(name: str) -> Path | None:
     """The folder of the shipped model ``name`` under ``rtdepth/assets/models/``, or ``None``."""
-    if not name or "/" in name or "\\" in name or name.startswith("."):
-        return None
-    p = ASSETS / name
-    return p if p.is_dir() else None
+    return shipped_path(name)
 
 
 def list_assets() -> list[str]:
-    return sorted(p.name for p in ASSETS.iterdir() if p.is_dir()) if ASSETS.is_dir() else []
+    return shipped_models(None)
 
 
 def resolve_ref(ref: str | os.PathLike, base: Path | None = None) -> Path:
@@ -76,13 +72,26 @@ class Expert:
     def max_depth(self) -> float:
         return float(getattr(self.model, "max_depth", 80.0))
 
+    @property
+    def uses_focal(self) -> bool:
+        """Whether the expert's metric scale depends on the focal length (a canonical-camera model)."""
+        return uses_focal(self.model)
+
     @torch.no_grad()
-    def __call__(self, image: torch.Tensor) -> torch.Tensor:
-        """Depth (up to the policy's scale) ``[B,1,h,w]`` of RGB ``[B,3,H,W]`` resized to the native size."""
+    def __call__(self, image: torch.Tensor, focal: float | torch.Tensor | None = None) -> torch.Tensor:
+        """Depth (up to the policy's scale) ``[B,1,h,w]`` of RGB ``[B,3,H,W]`` resized to the native size.
+
+        ``focal``: fx in pixels of ``image`` (one value or one per frame); a canonical-camera expert gets it at
+        its own input, ``f · w_in / W`` (the predict contract, :mod:`rtdepth.models.predict`)."""
         x = image
         if tuple(x.shape[-2:]) != self.input_size:
             x = torch.nn.functional.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-        out = torch.as_tensor(self.model(x)).float()
+        if focal is not None and self.uses_focal:
+            f = torch.as_tensor(focal, dtype=torch.float32, device=x.device).reshape(-1)
+            out = self.model(x, f * (x.shape[-1] / image.shape[-1]))
+        else:
+            out = self.model(x)
+        out = torch.as_tensor(out).float()
         if self.output_kind == "relative_inverse":
             floor = 1e-6 * out.flatten(1).amax(1).clamp_min(1e-12).view(-1, 1, 1, 1)
             out = 1.0 / torch.maximum(out, floor)

@@ -24,10 +24,11 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
+from ..data.camera import Camera, make_camera
 from ..models import resize_depth
+from ..models.predict import predict_batch
 from ..utils import atomic_path, write_json_atomic
 from .embed import build_embedder
 from .experts import Expert, asset_path, list_assets, load_expert
@@ -115,9 +116,17 @@ class Router(nn.Module):
                               float(scales[b, a]) if self.use_scale else 1.0, [float(p) for p in probs[b]])
                 for b, a in enumerate(idx)]
 
+    @property
+    def uses_focal(self) -> bool:
+        """Whether some expert's metric scale depends on the focal length (the predict contract then hands the
+        camera's focal length at the router's input to :meth:`forward`)."""
+        return any(e.uses_focal for e in self.expert_list)
+
     @torch.no_grad()
-    def run(self, image: torch.Tensor, decisions: Sequence[RouteDecision]) -> torch.Tensor:
-        """Depth ``[B,1,H,W]`` with each frame's expert and scale taken from ``decisions``."""
+    def run(self, image: torch.Tensor, decisions: Sequence[RouteDecision],
+            focal: float | Sequence[float] | torch.Tensor | None = None) -> torch.Tensor:
+        """Depth ``[B,1,H,W]`` with each frame's expert and scale taken from ``decisions``; ``focal``: fx in pixels
+        of ``image`` (one value or one per frame), passed to canonical-camera experts."""
         image = self._check(image)
         if len(decisions) != image.shape[0]:
             raise ValueError(f"router: {len(decisions)} decisions for a batch of {image.shape[0]}")
@@ -125,31 +134,48 @@ class Router(nn.Module):
         out = image.new_zeros(image.shape[0], 1, H, W)
         index = torch.tensor([d.index for d in decisions], device=image.device)
         scale = torch.tensor([d.scale for d in decisions], dtype=out.dtype, device=image.device).view(-1, 1, 1, 1)
+        f = None
+        if focal is not None:
+            f = torch.as_tensor(focal, dtype=torch.float32, device=image.device).reshape(-1)
+            f = f.expand(image.shape[0]) if f.numel() == 1 else f
+            if f.numel() != image.shape[0]:
+                raise ValueError(f"router: {f.numel()} focal lengths for a batch of {image.shape[0]}")
         for k in index.unique().tolist():
             rows = (index == k).nonzero().flatten()
-            depth = resize_depth(self.expert_list[k](image[rows]), (H, W))
+            depth = resize_depth(self.expert_list[k](image[rows], None if f is None else f[rows]), (H, W))
             out[rows] = depth.to(out.dtype) * scale[rows]
         return out.clamp(self.min_depth, self.max_depth)
 
     @torch.no_grad()
-    def route(self, image: torch.Tensor) -> tuple[torch.Tensor, list[RouteDecision]]:
-        """``(depth [B,1,H,W], decisions)``: one policy pass, then only the chosen experts."""
+    def route(self, image: torch.Tensor, focal: float | Sequence[float] | torch.Tensor | None = None
+              ) -> tuple[torch.Tensor, list[RouteDecision]]:
+        """``(depth [B,1,H,W], decisions)``: one policy pass, then only the chosen experts (``focal`` as in
+        :meth:`run`)."""
         decisions = self.decide(image)
-        return self.run(image, decisions), decisions
+        return self.run(image, decisions, focal), decisions
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        return self.route(image)[0]
+    def forward(self, image: torch.Tensor, focal: float | Sequence[float] | torch.Tensor | None = None
+                ) -> torch.Tensor:
+        return self.route(image, focal)[0]
 
     @torch.no_grad()
-    def predict(self, image: torch.Tensor, resize_input: bool = True) -> torch.Tensor:
-        """As ``DepthModel.predict``: ``[B,3,H,W]`` (or ``[3,H,W]``) → ``[B,1,H,W]`` at the input's resolution."""
+    def predict(self, image: torch.Tensor, resize_input: bool = True, fx: float | None = None, *,
+                camera: Camera | None = None, tta: str | None = None) -> torch.Tensor:
+        """The predict contract (:func:`rtdepth.models.predict.predict_depth`): ``[B,3,H,W]`` (or ``[3,H,W]``)
+        → ``[B,1,H,W]`` at the input's resolution, the camera's focal length reaching canonical experts."""
         image = self._check(image)
-        H, W = image.shape[-2:]
-        param = next(self.parameters(), None)
-        x = image if param is None else image.to(param.device)
-        if resize_input and (H, W) != self.input_size:
-            x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
-        return resize_depth(self(x), (H, W))
+        if fx is not None:
+            if camera is not None:
+                raise ValueError("router.predict: give camera or fx, not both")
+            camera = make_camera(fx=fx)
+        return predict_batch(self, image, camera, tta=tta, resize=resize_input)
+
+    @torch.no_grad()
+    def predict_decided(self, image: torch.Tensor, decisions: Sequence[RouteDecision],
+                        camera: Camera | None = None) -> torch.Tensor:
+        """The predict contract with the experts and scales fixed by ``decisions`` (the agents' depth tool):
+        ``[B,3,H,W]`` at any size → ``[B,1,H,W]``, the camera's focal length reaching canonical experts."""
+        return predict_batch(_Decided(self, list(decisions)), self._check(image), camera)
 
     def with_scale(self, use_scale: bool) -> "Router":
         """The same router sharing its modules, with the scale head on or off (off: routed = D_a)."""
@@ -176,6 +202,17 @@ class Router(nn.Module):
             save_file(state, str(tmp), metadata={"rtdepth_router": str(FORMAT_VERSION)})
         write_json_atomic(directory / ROUTER_FILE, {**self.config_json(), **(extra or {})})
         return directory
+
+
+class _Decided:
+    """A router whose decisions are given: what :func:`predict_batch` runs for :meth:`Router.predict_decided`."""
+
+    def __init__(self, router: Router, decisions: list[RouteDecision]) -> None:
+        self.router, self.decisions = router, decisions
+        self.input_size, self.uses_focal = router.input_size, router.uses_focal
+
+    def __call__(self, image: torch.Tensor, focal: torch.Tensor | None = None) -> torch.Tensor:
+        return self.router.run(image, self.decisions, focal)
 
 
 def _router_folder(path_or_name: str | os.PathLike) -> Path:

@@ -34,6 +34,7 @@ from .errors import ServeError
 from .extras import Extras
 from .models import ModelSet, ServedModel
 from .pool import InferencePool
+from ..data.camera import Camera
 from .predict import Prediction, check_extras, parse_camera, response_headers, run_prediction
 from .stream import stream_frames
 from .upload import IMAGE_BODY, read_upload
@@ -82,7 +83,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         return {name: apply_colormap(t, name)[0].tolist() for name in COLORMAPS}
 
     async def predict_request(request: Request, model: str | None, assess: bool,
-                              restore: bool) -> tuple[ServedModel, Prediction, float]:
+                              restore: bool, camera: Camera) -> tuple[ServedModel, Prediction, float]:
         t_start = time.perf_counter()
         served = models.get(model)
         check_extras(extras, assess, restore)
@@ -91,13 +92,14 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                 data, name = await asyncio.wait_for(read_upload(request, config), config.upload_timeout)
             except asyncio.TimeoutError:
                 raise ServeError(408, f"body: upload not received within {config.upload_timeout:g} s") from None
-            pred = await pool.run(run_prediction, served, data, name, config, extras, assess, restore)
+            pred = await pool.run(run_prediction, served, data, name, config, extras, assess, restore, None, camera)
         return served, pred, t_start
 
     @app.post("/v1/depth", tags=["depth"], openapi_extra={"requestBody": IMAGE_BODY},
               responses={200: {"content": {"image/png": {}, "application/x-npy": {}, "application/json": {}},
                                "description": "depth in the requested format"},
                          400: {"description": "corrupt or empty image, bad parameter"},
+                         422: {"description": "invalid intrinsics (non-finite, not positive, out of range)"},
                          408: {"description": "upload too slow"}, 413: {"description": "upload or image too large"},
                          415: {"description": "not an image"},
                          503: {"description": "busy (retry after the Retry-After header)"}})
@@ -116,7 +118,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
                     ) -> Response:
         """Metric depth of one image at the image's size."""
         camera = parse_camera(fx, fy, cx, cy, fov)
-        served, pred, t_start = await predict_request(request, model, assess, restore)
+        served, pred, t_start = await predict_request(request, model, assess, restore, camera)
         headers = response_headers(served, pred, t_start, camera)
         if format == "png16":
             if pred.depth.max() > 65.535:
@@ -145,7 +147,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None) -> Fas
         """Coloured point cloud of one image (camera frame: x right, y down, z forward, metres)."""
         camera = parse_camera(fx, fy, cx, cy, fov)
         cap = min(max_points or config.max_points, config.max_points)
-        served, pred, t_start = await predict_request(request, model, assess, restore)
+        served, pred, t_start = await predict_request(request, model, assess, restore, camera)
         stats = depth_stats(pred.depth)
         body, n, stride = ply_bytes(pred.depth, camera.K(stats["width"], stats["height"]), pred.rgb, cap)
         headers = response_headers(served, pred, t_start, camera)

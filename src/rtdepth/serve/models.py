@@ -1,12 +1,11 @@
 """The models a service holds: loaded once with :func:`rtdepth.engine.inference.load_any`, named, described.
 
-``MODEL`` arguments are paths (model folder, run folder, ONNX file or artifact, and a router once
-``rtdepth.route`` registers its loader) or ``NAME=PATH``; the name defaults to the folder or file stem.
+``MODEL`` arguments are paths (model folder, run folder, ONNX file or artifact, router folder), shipped model
+names, or ``NAME=PATH``; the name defaults to the folder or file stem.
 """
 
 from __future__ import annotations
 
-import importlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,24 +55,10 @@ def _default_name(path: str) -> str:
     return p.stem if p.suffix else p.name
 
 
-#: layers that register file loaders with ``load_any`` when imported (ONNX files and artifacts; routers)
-LOADER_MODULES = ("rtdepth.deploy", "rtdepth.route")
-
-
-def register_loaders() -> None:
-    """Import the layers that teach ``load_any`` more formats; a layer that is not installed is skipped."""
-    for name in LOADER_MODULES:
-        try:
-            importlib.import_module(name)
-        except ImportError:
-            pass
-
-
 class ModelSet:
     """Named models; the first is the default."""
 
     def __init__(self, models: Mapping[str, Any] | Iterable[str | tuple[str, Any]]):
-        register_loaders()
         self._models: dict[str, ServedModel] = {}
         items = models.items() if isinstance(models, Mapping) else models
         for item in items:

@@ -9,11 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.predict import Camera, make_camera
+from ..data.camera import Camera, make_camera
 from ..engine.temporal import StreamPredictor
+from ..utils import OptionError
 from .config import ServeConfig
 from .encode import depth_stats
-from .errors import bad_request
+from .errors import ServeError, bad_request
 from .extras import Extras
 from .images import decode_image
 from .models import ServedModel
@@ -33,16 +34,19 @@ class Prediction:
 
 
 def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
-    """The intrinsics of a request (query parameters), or a 400 naming the bad one."""
+    """The intrinsics of a request (query parameters), or a 422 naming the bad one (a non-finite, non-positive
+    or out-of-range value, or a centre without a focal length)."""
     try:
         return make_camera(fx, fy, cx, cy, fov)
-    except ValueError as err:
-        raise bad_request("intrinsics: " + str(err).replace("--", "")) from None
+    except OptionError as err:
+        raise ServeError(422, "intrinsics: " + err.with_names(lambda name: name)) from None
 
 
 def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
-             assess: bool, restore: bool, stream: StreamPredictor | None = None) -> Prediction:
-    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread)."""
+                   assess: bool, restore: bool, stream: StreamPredictor | None = None,
+                   camera: Camera | None = None) -> Prediction:
+    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread) through the
+    predict contract with ``camera`` (the stream's own camera when ``stream`` is given; None: the assumed one)."""
     t0 = time.perf_counter()
     rgb = decode_image(data, name, config)
     t1 = time.perf_counter()
@@ -53,7 +57,7 @@ def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeCon
         restored = error or "yes"
     route = extras.decide(served.model, rgb)
     t2 = time.perf_counter()
-    predictor = stream or StreamPredictor(served.model, "off")
+    predictor = stream or StreamPredictor(served.model, "off", camera)
     raw = predictor.raw(rgb)
     depth = predictor.filter(raw, rgb) if stream is not None else raw
     t3 = time.perf_counter()

@@ -20,7 +20,21 @@ from .errors import ServeError, bad_request, too_large
 from .extras import Extras
 from .models import ModelSet, ServedModel
 from .pool import InferencePool
-from .predict import check_extras, run_prediction
+from .predict import check_extras, parse_camera, run_prediction
+
+#: the camera's settings keys (pixels of the frames, or the horizontal field of view in degrees)
+CAMERA_KEYS = ("fx", "fy", "cx", "cy", "fov")
+
+
+def _number(key: str, value: Any) -> float | None:
+    """A camera setting as a float (None/empty: not given); 422 naming ``key`` otherwise."""
+    if value is None or value == "":
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ServeError(422, f"intrinsics: {key} must be a number, got {value!r}") from None
+
 
 #: what follows each frame's JSON message (``none``: nothing, only the statistics)
 OUTPUTS = {"npy": npy_bytes, "png16": png16_bytes, "none": lambda depth: None}
@@ -31,12 +45,15 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
     """Frames in (binary: an encoded image; text: JSON settings), per frame JSON + depth out.
 
     Settings (query string at connect, or a text message later): ``model``, ``temporal`` (off|ema|flow),
-    ``alpha``, ``output`` (npy: float32 metres | png16: uint16 millimetres | none), ``assess`` and ``restore`` (bool); every settings message restarts the
-    filter (send ``{"reset": true}`` at a cut).
+    ``alpha``, ``output`` (npy: float32 metres | png16: uint16 millimetres | none), ``assess`` and ``restore``
+    (bool), the camera ``fx``, ``fy``, ``cx``, ``cy`` (pixels of the frames) or ``fov`` (degrees; none: the assumed
+    60° camera, handed to the model by the predict contract); every settings message restarts the filter (send
+    ``{"reset": true}`` at a cut).
     """
     await ws.accept()
     settings: dict[str, Any] = {"model": None, "temporal": "ema", "alpha": 0.3, "output": "npy",
-                                "assess": False, "restore": False}
+                                "assess": False, "restore": False, "fx": None, "fy": None, "cx": None, "cy": None,
+                                "fov": None}
 
     def configure(update: dict[str, Any]) -> tuple[ServedModel, StreamPredictor]:
         unknown = set(update) - set(settings) - {"reset"}
@@ -53,9 +70,10 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
         except (TypeError, ValueError) as err:
             raise bad_request(f"temporal: {err}") from None
         check_extras(extras, new["assess"], new["restore"])
+        camera = parse_camera(*(_number(key, new[key]) for key in CAMERA_KEYS))
         served_ = models.get(new["model"])
         settings.update(new)
-        return served_, StreamPredictor(served_.model, flt)
+        return served_, StreamPredictor(served_.model, flt, camera)
 
     try:
         try:
@@ -64,7 +82,8 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
             await ws.send_json({"type": "error", "status": err.status, "message": err.message})
             await ws.close(code=1008)
             return
-        await ws.send_json({"type": "ready", "settings": settings, "model": served.name})
+        await ws.send_json({"type": "ready", "settings": settings, "model": served.name,
+                            "camera": predictor.camera.describe()})
         frame = 0
         while True:
             msg = await ws.receive()
@@ -77,7 +96,8 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
                     if not isinstance(update, dict):
                         raise bad_request("settings: send a JSON object")
                     served, predictor = configure(update)
-                    await ws.send_json({"type": "ready", "settings": settings, "model": served.name})
+                    await ws.send_json({"type": "ready", "settings": settings, "model": served.name,
+                            "camera": predictor.camera.describe()})
                 except json.JSONDecodeError as err:
                     await ws.send_json({"type": "error", "status": 400, "message": f"settings: invalid JSON ({err})"})
                 except ServeError as err:

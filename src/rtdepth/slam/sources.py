@@ -9,12 +9,11 @@ A source maps ``(rgb uint8 [H,W,3], frame)`` to depth ``[H,W]`` float32 metres (
 - ``route:PATH``: a router from ``rtdepth.route`` (``load_router``), which honours the model contract.
 
 Models predict at their native size; the prediction is resized to the frame with
-:func:`rtdepth.models.resize_depth` (through ``Runtime.predict``).
+:func:`rtdepth.models.resize_depth` (the predict contract, :func:`rtdepth.models.predict_depth`).
 """
 
 from __future__ import annotations
 
-import inspect
 import os
 import tempfile
 from pathlib import Path
@@ -23,6 +22,9 @@ from typing import Any, Callable
 
 import numpy as np
 import torch
+
+from ..data.camera import Camera, camera_from_K
+from ..models.predict import predict_depth
 
 SENSOR_NAMES = ("sensor", "gt")
 
@@ -33,12 +35,17 @@ class DepthSource(ABC):
 
     name = "depth"
     needs_sensor = False
-    #: the camera's focal length in pixels of the frames (set by :meth:`bind_camera`)
-    fx: float | None = None
+    #: the frames' camera (set by :meth:`bind_camera`; None: the assumed camera of the predict contract)
+    camera: Camera | None = None
 
     def bind_camera(self, K: np.ndarray) -> None:
-        """Record the frames' intrinsics (canonical-camera models need ``fx`` to return metres)."""
-        self.fx = float(np.asarray(K, dtype=np.float64)[0, 0])
+        """Record the frames' intrinsics (canonical-camera models need the focal length to return metres)."""
+        self.camera = camera_from_K(K)
+
+    @property
+    def fx(self) -> float | None:
+        """The frames' focal length in pixels (None before :meth:`bind_camera`)."""
+        return None if self.camera is None else self.camera.fx
 
     @abstractmethod
     def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
@@ -56,27 +63,24 @@ class SensorDepth(DepthSource):
 
 
 class ModelDepth(DepthSource):
-    """A depth model or runtime with ``predict(image [1,3,H,W]) -> [1,1,H,W]`` (the ``DepthModel`` contract)."""
+    """A depth model, runtime or router, run through the predict contract (:func:`rtdepth.models.predict_depth`)."""
 
     #: what ``backend="auto"`` chose and why (``select_runtime``'s sentence), else ``None``
     chosen: str | None = None
 
     def __init__(self, model: Any, name: str) -> None:
-        if not hasattr(model, "predict"):
-            raise TypeError(f"{name}: a depth source needs a predict(image) method (the DepthModel contract)")
+        if getattr(model, "input_size", None) is None or not callable(model):
+            raise TypeError(f"{name}: a depth source needs a depth model (input_size and a call, the predict "
+                            f"contract), got {type(model).__name__}")
         self.model = model
         self.name = name
-        try:
-            self._takes_fx = "fx" in inspect.signature(model.predict).parameters
-        except (TypeError, ValueError):
-            self._takes_fx = False
 
     @torch.inference_mode()
     def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
-        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
-        # a canonical-camera model (``canonical_focal``) maps its output to metres with the frame's focal
-        d = self.model.predict(x, fx=self.fx) if self._takes_fx and self.fx is not None else self.model.predict(x)
-        d = d.detach().float().cpu().numpy().reshape(rgb.shape[:2])
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+        # the predict contract: a canonical-camera model maps its output to metres with the frames' focal length
+        d = predict_depth(self.model, [x], self.camera)[0]
+        d = d.float().numpy().reshape(rgb.shape[:2])
         return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..camera import focal_from_fov
+
 UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -23,8 +25,9 @@ def intrinsics(size: tuple[int, int], fx_over_width: float) -> np.ndarray:
 
 
 def fx_over_width_for_hfov(hfov_deg: float) -> float:
-    """``fx / W`` giving a horizontal field of view of ``hfov_deg``: ``1 / (2 tan(hfov/2))``."""
-    return 0.5 / np.tan(np.radians(hfov_deg) / 2.0)
+    """``fx / W`` giving a horizontal field of view of ``hfov_deg``: ``1 / (2 tan(hfov/2))``
+    (:func:`rtdepth.data.camera.focal_from_fov` for a width of 1)."""
+    return focal_from_fov(float(hfov_deg), 1.0)
 
 
 def look_rotation(yaw: float, pitch: float, roll: float = 0.0) -> np.ndarray:

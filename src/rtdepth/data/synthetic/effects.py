@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .camera import fx_over_width_for_hfov
+
 WORLDS = ("basic", "rich")
 #: the rich world's changes, each of which can be kept alone (``rich_parts``) to measure what it does:
 #: the sequence's field of view, photo textures, and the per-frame camera effects
@@ -66,7 +68,7 @@ def draw_fx_over_width(rng: np.random.Generator, kind: str, base: float) -> floa
     """The sequence's ``fx / W``: indoor from a horizontal FoV uniform in 50–90°, outdoor ``base·(1 ± 0.2)``."""
     if kind == "indoor":
         hfov = rng.uniform(*INDOOR_HFOV)
-        return float(0.5 / np.tan(np.radians(hfov) / 2.0))
+        return fx_over_width_for_hfov(hfov)
     return float(base * rng.uniform(1 - OUTDOOR_FOCAL_JITTER, 1 + OUTDOOR_FOCAL_JITTER))
 
 

@@ -5,7 +5,7 @@
 # configs/speed_synth_indoor_basic.yaml (the same budget on the basic world) are the rich-world ablation.
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: folder

@@ -12,7 +12,7 @@
 # TUM fr3/cabinet decides nothing: it is the reported test set.
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: 7scenes

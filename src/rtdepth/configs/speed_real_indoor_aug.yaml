@@ -5,7 +5,7 @@
 # the epoch picked on the 7-Scenes validation split (docs/REAL.md).
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: 7scenes

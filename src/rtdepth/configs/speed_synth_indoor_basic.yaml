@@ -3,7 +3,7 @@
 # the same rooms and camera paths, one field of view, a perfect camera).
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: folder

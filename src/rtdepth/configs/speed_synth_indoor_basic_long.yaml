@@ -4,7 +4,7 @@
 # textures only). The model is the one this run's own (basic-world) validation sequence picks.
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: folder

@@ -16,7 +16,7 @@
 # If A and B hold, this file's seed-0 run replaces speed_real_indoor; seed 1 is run for the spread only.
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: 7scenes

@@ -7,7 +7,7 @@
 # the shipped speed_synth_indoor on the synthetic indoor test and zero-shot on real frames.
 model:
   name: speed
-  init: src/rtdepth/assets/models/speed_synth_indoor
+  init: speed_synth_indoor
   options: {canonical_focal: 250.0}
 data:
   kind: folder
