@@ -116,3 +116,35 @@ def test_exported_onnx_carries_the_canonical_camera(tmp_path):
     assert torch.allclose(got, want, rtol=1e-3, atol=1e-4)
     a, b = infer_images(rt, [img[0], img[0]], fx=[140.0, 280.0])
     assert torch.allclose(b, 2 * a, rtol=1e-5)
+
+
+def test_the_trainer_hands_each_sample_focal_length_to_a_canonical_model(tmp_path):
+    """A spy on ``forward``: every training step of a canonical-camera model receives ``K[:, 0, 0]`` of its batch
+    (at the training size), one value per sample; a trainer that drops it would pass ``None``."""
+    from test_engine_support import write_folder_dataset
+
+    from rtdepth.engine import Trainer, load_config
+
+    root = write_folder_dataset(tmp_path / "data", n_train=4, n_val=1)
+    cfg = load_config(None, ["loss.name=l1", "train.batch_size=2", "train.num_workers=0", "train.epochs=1",
+                             "train.tensorboard=false", "sched.name=none", f"data.root={root}",
+                             f"out={tmp_path / 'run'}"])
+    model = create_model("speed", width=0.25, input_size=(64, 96), canonical_focal=F_C_TRAIN)
+    seen: list[torch.Tensor | None] = []
+    forward = model.forward
+
+    def spy(image, focal=None):
+        if model.training:
+            seen.append(None if focal is None else torch.as_tensor(focal).detach().clone())
+        return forward(image, focal)
+
+    model.forward = spy
+    trainer = Trainer(cfg, model=model, progress=False, files=False)
+    want = {round(float(trainer.train_set[i]["K"][0, 0]), 4) for i in range(len(trainer.train_set))}
+    trainer.train()
+    assert seen and all(f is not None for f in seen)
+    assert all(f.numel() == 2 for f in seen)  # one focal length per sample of the batch
+    assert {round(float(v), 4) for f in seen for v in f} <= want
+
+
+F_C_TRAIN = 250.0

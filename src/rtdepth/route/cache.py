@@ -24,6 +24,7 @@ from typing import Any, Iterator, Sequence
 import torch
 import torch.nn.functional as F
 
+from ..data.camera import assumed_camera
 from ..models import resize_depth
 from ..utils import atomic_path
 from .grpo import EPS
@@ -127,6 +128,18 @@ def count_frames(sources: Sequence[Any]) -> int:
     return total
 
 
+def sample_focals(samples: Sequence[dict[str, Any]], width: int) -> torch.Tensor:
+    """Each sample's focal length at a network input ``width`` pixels wide, ``fx · width / W`` (the predict
+    contract); a sample without ``K`` gets the assumed camera's (60° horizontal field of view)."""
+    out = []
+    for s in samples:
+        W = int(s["image"].shape[-1])
+        K = s.get("K")
+        fx = float(K[0, 0]) if K is not None else assumed_camera().focal(W)
+        out.append(fx * width / W)
+    return torch.tensor(out, dtype=torch.float32)
+
+
 @torch.no_grad()
 def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequence[Any],
                 input_size: tuple[int, int], batch_size: int = 8, key: dict[str, Any] | None = None,
@@ -147,11 +160,12 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
         xs = [F.interpolate(s["image"][None].float(), size=input_size, mode="bilinear", align_corners=False)
               for _, s in pending]
         x = torch.cat(xs)
+        focal = sample_focals([s for _, s in pending], input_size[1])
         embs.append(embedder(x).float())
         preds = []
         for k, e in enumerate(experts):
             t0 = time.perf_counter()
-            preds.append(resize_depth(e(x), input_size))  # [B,1,H,W]
+            preds.append(resize_depth(e(x, focal), input_size))  # [B,1,H,W]
             times[k].append((time.perf_counter() - t0) * 1e3 / len(pending))
         for b, (domain, s) in enumerate(pending):
             gt = s["depth"].float()

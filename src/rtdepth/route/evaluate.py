@@ -28,7 +28,7 @@ import torch.nn.functional as F
 
 from ..metrics import MetricAccumulator
 from ..models import resize_depth
-from .cache import count_frames, iter_sources, valid_pixels
+from .cache import count_frames, iter_sources, sample_focals, valid_pixels
 from .grpo import lstsq_scale, rmse
 from .router import Router
 
@@ -69,9 +69,10 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
             x = F.interpolate(s["image"][None].float(), size=router.input_size, mode="bilinear",
                               align_corners=False)
             size = tuple(gt.shape[-2:])
+            focal = sample_focals([s], router.input_size[1])
             preds, total = [], 0.0
             for e in experts:
-                p, ms = _ms(lambda e=e: e(x))
+                p, ms = _ms(lambda e=e: e(x, focal))
                 times[e.name].append(ms)
                 total += ms
                 preds.append(resize_depth(resize_depth(p, router.input_size), size)[0])
@@ -80,7 +81,7 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
             (logits, sc), t_pol = _ms(lambda: router.policy(emb))
             times["embedding"].append(t_emb)
             times["policy"].append(t_pol)
-            _, t_route = _ms(lambda: router(x))
+            _, t_route = _ms(lambda: router(x, focal))
             times[ROUTED].append(t_route)
             a = int(logits.argmax(1))
             scale = float(sc[0, a])

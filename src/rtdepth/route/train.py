@@ -178,8 +178,9 @@ def _write_log(path: Path, log: list[dict[str, Any]]) -> None:
 
 def cache_key(cfg: RouteConfig, sources: Any, input_size: tuple[int, int]) -> dict[str, Any]:
     d = route_config_dict(cfg)
+    # "camera": 2 since the experts get each sample's focal length (the predict contract); caches of 1 did not
     return {"experts": d["experts"], "embedding": d["embedding"], "sources": [s.model_dump(mode="json") for s in sources],
-            "input_size": list(input_size)}
+            "input_size": list(input_size), "camera": 2}
 
 
 def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
