@@ -136,7 +136,7 @@ def router():
 
 
 def _run(router, frames, team, trace):
-    p = Perceiver(router, team, trace, SegmentRule(every=0))
+    p = Perceiver(router, team, trace, SegmentRule(every=0, hold=1))
     for f in frames:
         p.process(f)
     return p
@@ -241,7 +241,7 @@ def test_timeout_falls_back_without_stalling_the_loop(server, router, frames):
     server.add("transfer_to_assessor", delay=3.0)
     trace = TraceWriter()
     team = Team(trace, llm=(server.url, "slow"), timeout_s=0.5)
-    p = Perceiver(router, team, trace, SegmentRule(every=0))
+    p = Perceiver(router, team, trace, SegmentRule(every=0, hold=1))
     t0 = time.perf_counter()
     rec = p.process(frames[0])
     assert time.perf_counter() - t0 < 2.9  # the frame did not wait for the server's 3 s answer
@@ -383,7 +383,7 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
     seq = open_sequence(rendered)
     runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
-    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0), slam=runner)
+    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     recs = [p.process(f) for f in frames[:3]]
     assert [r.ok for r in recs[:2]] == [True, False] and recs[2].ok is not None
     assert runner.logs[1].reason.startswith("odometry failed: ValueError") and len(runner.trajectory) == 3
@@ -413,7 +413,7 @@ def test_map_update_goes_through_the_runners_fusion_guard(router, frames, render
     seq = open_sequence(rendered)
     runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
-    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0), slam=runner)
+    p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     for f in frames[:2]:
         p.process(f)
     assert runner.logs[0].fused and runner.map.frames == 1

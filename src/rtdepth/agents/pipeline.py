@@ -19,6 +19,7 @@ import numpy as np
 
 from ..route import RouteDecision, Router
 from .plan import Plan, SegmentRule
+from .scale import MapScale
 from .team import Team
 from .tools import (FrameContext, assess_quality, choose_expert, estimate_depth, map_update, restore_image,
                     run_expert, vo_step)
@@ -68,6 +69,7 @@ class Perceiver:
     slam: Any = None
     fixed: str | None = None
     camera: Any = None  # rtdepth.data.camera.Camera of the frames (None: the assumed camera)
+    map_scale: MapScale | None = field(default_factory=MapScale)  # None: the router's scale at each decision
     plan: Plan | None = None
     records: list[FrameRecord] = field(default_factory=list)
 
@@ -76,7 +78,8 @@ class Perceiver:
             raise ValueError("Perceiver: give a team (agents) or a fixed expert")
         if self.fixed is not None and self.fixed not in self.router.experts:
             raise ValueError(f"fixed expert must be one of {self.router.experts}, got {self.fixed!r}")
-        self.ctx = FrameContext(router=self.router, assessor=self.assessor, slam=self.slam, camera=self.camera)
+        self.ctx = FrameContext(router=self.router, assessor=self.assessor, slam=self.slam, camera=self.camera,
+                                map_scale=self.map_scale)
 
     def _apply(self, ctx: FrameContext, plan: Plan) -> None:
         i = ctx.frame.index
@@ -109,16 +112,20 @@ class Perceiver:
         if self.fixed is None:
             assess_quality(ctx, frame.index)
             since = frame.index - self.plan.frame if self.plan is not None else 0
-            reason = self.rule.reason(self.plan, ctx.report.primary, since)
+            quality = self.rule.quality_class(ctx.report.primary, ctx.report.severity)
+            reason = self.rule.reason(self.plan, quality, since)
         elif self.plan is None:
             d = choose_expert(self.router, frame.rgb, self.fixed)
             self.plan = Plan(None, "none", d.expert, d.scale, "any", backend="fixed", frame=frame.index)
         if reason is not None:
             self.plan = self.team.decide(ctx, reason)
+            self.plan.quality = quality  # the class the rule compares (mild JPEG is clean)
             if self.slam is not None and not ctx.mapped and self.slam.map is not None and ctx.track is not None:
                 map_update(ctx, frame.index)
         else:
             self._apply(ctx, self.plan)
+        if ctx.track is not None:
+            self.rule.track(bool(ctx.track[1].ok))
         total = (time.perf_counter() - t0) * 1e3
         rep = ctx.report
         rec = FrameRecord(frame.index, frame.name, rep.primary if rep else None, rep.severity if rep else None,
@@ -159,5 +166,8 @@ class Perceiver:
                        "frames": len(d_rel), "reference": "the input's depth (sensor / ground truth)"}
                       if d_rel else None),
             "backend": self.team.backend if self.team is not None else f"fixed:{self.fixed}",
-            "decide_every": self.rule.every,
+            "decision_backends": dict(Counter(x.get("backend") for x in self.trace.records
+                                              if x["event"] == "decision")),
+            "map_scale": self.map_scale.to_dict() if self.map_scale is not None else None,
+            "decide_every": self.rule.every, "quality_hold": self.rule.hold,
         }

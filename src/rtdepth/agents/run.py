@@ -135,7 +135,8 @@ def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str
 
 
 def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str, str] | None = None,
-             slam: bool = False, slam_map: str = "tsdf", every: int = 30, router: str = DEFAULT_ROUTER, assessor: str = "learned",
+             slam: bool = False, slam_map: str = "tsdf", every: int = 30, hold: int = 3, router: str = DEFAULT_ROUTER,
+             assessor: str = "learned",
              fixed: str | None = None, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              timeout_s: float = 20.0, save: Iterable[str] = ("color", "png16"), progress: bool = True,
@@ -170,7 +171,7 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     trace = TraceWriter(out / "trace.jsonl")
     team = (Team(trace, slam=slam, llm=llm, timeout_s=timeout_s, mapping=runner is not None and runner.map is not None)
             if fixed is None else None)
-    p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed,
+    p = Perceiver(rt, team, trace, SegmentRule(every=every, hold=hold), assessor=assessor, slam=runner, fixed=fixed,
                   camera=camera_from_K(seq.K))
     depth_dir = out / "depth"
     if save:

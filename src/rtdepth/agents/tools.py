@@ -46,6 +46,7 @@ class FrameContext:
     router: Router
     assessor: Any = "learned"
     camera: Camera | None = None  # the frames' intrinsics (None: the assumed camera); reaches the depth experts
+    map_scale: Any = None  # rtdepth.agents.scale.MapScale: one metric scale per map (None: the router's per decision)
     slam: Any = None  # rtdepth.slam.run.SlamRunner or None
     frame: Any = None  # rtdepth.slam.sequence.SlamFrame
     report: QualityReport | None = None
@@ -154,6 +155,12 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
     ctx._check_frame(frame)
     t0 = time.perf_counter()
     ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
+    if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert is tied to it
+        def depth_of(name: str, scale: float) -> np.ndarray:
+            d = RouteDecision(name, ctx.router.experts.index(name), scale, [])
+            return run_expert(ctx.router, ctx.rgb, d, ctx.camera)
+
+        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index)
     ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
     ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))

@@ -43,6 +43,8 @@ def perceive_command(
     slam_map: str = typer.Option("tsdf", "--map", help="with --slam: tsdf (fused map, views) | none (odometry only)"),
     every: int = typer.Option(30, "--every", min=0, help="also decide every N frames (0: only on start and "
                                                          "quality changes)"),
+    hold: int = typer.Option(3, "--hold", min=1, help="frames a new quality class must hold before a decision "
+                                                       "(hysteresis; 1: decide on the first frame of a change)"),
     router: str = typer.Option("router_indoor_outdoor", "--router", help="router folder or shipped name"),
     assessor: str = typer.Option("learned", "--assessor", help="learned | classical | model folder"),
     fixed: Optional[str] = typer.Option(None, "--fixed", help="baseline: this expert, no restoration, no agents"),
@@ -63,7 +65,7 @@ def perceive_command(
     if slam_map not in ("tsdf", "none"):
         fail(f"--map must be tsdf or none, got {slam_map!r}")
     try:
-        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, router=router, assessor=assessor, fixed=fixed,
+        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, hold=hold, router=router, assessor=assessor, fixed=fixed,
                      size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
                      intrinsics=intrinsics, timeout_s=llm_timeout,
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
