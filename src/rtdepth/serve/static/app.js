@@ -2,13 +2,19 @@
 // colour-mapped depth with a colour bar and a readout under the cursor, and a three.js point cloud.
 import * as THREE from 'three';
 import { OrbitControls } from '/static/vendor/three/OrbitControls.js';
+import { cameraText, intrinsics, parseCamera, scaledParams } from '/static/camera.js';
+import { renderQuality, renderRoute } from '/static/panels.js';
 
 const $ = (id) => document.getElementById(id);
-const state = { lut: null, caps: null, last: null, file: null, ws: null, stream: null, busy: false };
+const state = { lut: null, caps: null, models: [], last: null, file: null, ws: null, stream: null, pointer: null };
 const MAX_POINTS = 120000;
 
 function setState(s) { document.body.dataset.state = s; }
-function showError(msg) { const e = $('error'); e.textContent = msg; e.hidden = false; setState('error'); }
+// the status line (#latency) says what happened last: latencies, "predicting…", or the error itself
+function setStatus(text, failed = false) { const s = $('latency'); s.textContent = text; s.classList.toggle('err', failed); }
+function showError(msg) {
+  const e = $('error'); e.textContent = msg; e.hidden = false; setStatus(`failed: ${msg}`, true); setState('error');
+}
 function clearError() { $('error').hidden = true; $('error').textContent = ''; }
 
 // ---- .npy (format 1.0/2.0, little-endian float32, C order) ----
@@ -57,15 +63,24 @@ function drawColorbar(lo, hi) {
   // index 0 (left) is the far end (hi), 255 (right) the near end (lo)
   $('cb-far').textContent = `far ${hi.toFixed(2)} m`; $('cb-near').textContent = `${lo.toFixed(2)} m near`;
 }
-$('depth-canvas').addEventListener('mousemove', (ev) => {
-  const d = state.last; if (!d) return;
-  const r = ev.target.getBoundingClientRect();
-  const x = Math.min(d.w - 1, Math.max(0, Math.floor((ev.clientX - r.left) / r.width * d.w)));
-  const y = Math.min(d.h - 1, Math.max(0, Math.floor((ev.clientY - r.top) / r.height * d.h)));
+// the readout always belongs to the depth on screen: redrawn for every new image under a still cursor,
+// back to the hint when the cursor is away (no value left over from the previous image)
+function resetReadout() {
+  const ro = $('readout'); delete ro.dataset.x; delete ro.dataset.y; delete ro.dataset.value;
+  ro.textContent = 'move the cursor over the depth';
+}
+function updateReadout() {
+  const d = state.last; const p = state.pointer;
+  if (!d || !p) { resetReadout(); return; }
+  const r = $('depth-canvas').getBoundingClientRect();
+  const x = Math.min(d.w - 1, Math.max(0, Math.floor((p.x - r.left) / r.width * d.w)));
+  const y = Math.min(d.h - 1, Math.max(0, Math.floor((p.y - r.top) / r.height * d.h)));
   const v = d.data[y * d.w + x];
   const ro = $('readout'); ro.dataset.x = x; ro.dataset.y = y; ro.dataset.value = v;
   ro.textContent = v > 0 ? `(${x}, ${y}): ${v.toFixed(3)} m` : `(${x}, ${y}): invalid`;
-});
+}
+$('depth-canvas').addEventListener('mousemove', (ev) => { state.pointer = { x: ev.clientX, y: ev.clientY }; updateReadout(); });
+$('depth-canvas').addEventListener('mouseleave', () => { state.pointer = null; resetReadout(); });
 $('colormap').addEventListener('change', () => { if (state.last) drawDepth(state.last); });
 
 // ---- point cloud (three.js) ----
@@ -133,35 +148,62 @@ function imageRGBA(source, w, h) {
   const ctx = c.getContext('2d', { willReadFrequently: true }); ctx.drawImage(source, 0, 0, w, h);
   return ctx.getImageData(0, 0, w, h).data;
 }
+function expertNames() {
+  const m = state.models.find((d) => d.name === $('model').value);
+  return m && Array.isArray(m.experts) ? m.experts : null;  // the service's description may name them
+}
 function showPanels(info) {
-  const set = (panel, pre, value) => {
-    if (value === null || value === undefined) { $(panel).hidden = true; return; }
-    $(panel).hidden = false; $(pre).textContent = typeof value === 'string' ? value : JSON.stringify(value, null, 1);
-  };
-  const quality = info.quality && info.restored ? { ...info.quality, restored: info.restored } : info.quality;
-  set('quality-panel', 'quality', quality);
-  set('route-panel', 'route', info.route);
-  set('temporal-panel', 'temporal-state', info.temporal);
+  const has = (v) => v !== null && v !== undefined;
+  $('quality-panel').hidden = !has(info.quality) && !has(info.restored);
+  if (!$('quality-panel').hidden) renderQuality($('quality'), info.quality || {}, info.restored);
+  $('route-panel').hidden = !has(info.route);
+  if (has(info.route)) renderRoute($('route'), info.route, expertNames());
+  $('temporal-panel').hidden = !has(info.temporal);
+  if (has(info.temporal)) $('temporal-state').textContent = JSON.stringify(info.temporal, null, 1);
 }
 function showResult(depth, source, K, info, first) {
   depth.range = percentileRange(depth.data);
   state.last = depth;
   const rgba = imageRGBA(source, depth.w, depth.h);
   drawDepth(depth);
+  updateReadout();
   updateCloud(depth, K, rgba, first);
   showPanels(info);
   $('image-info').textContent = `${depth.w}×${depth.h}`;
   const parts = [`server ${info.latency_ms.toFixed(0)} ms`, `inference ${info.inference_ms.toFixed(0)} ms`];
   if (info.roundtrip_ms !== undefined) parts.push(`round trip ${info.roundtrip_ms.toFixed(0)} ms`);
   if (info.fps !== undefined) parts.push(`${info.fps.toFixed(1)} fps`);
-  $('latency').textContent = parts.join(' · ');
+  setStatus(parts.join(' · '));
   setState('done');
 }
-function kFromFov(w, h, fovDeg) { const f = (w / 2) / Math.tan(fovDeg * Math.PI / 360); return [f, f, (w - 1) / 2, (h - 1) / 2]; }
+
+// ---- the camera (field of view or focal length), checked before anything is sent ----
+function camera() {
+  const cam = parseCamera($('cam-kind').value, $('cam-value').value);
+  const msg = $('cam-msg');
+  msg.hidden = !cam.error; msg.textContent = cam.error || '';
+  $('cam-value').setAttribute('aria-invalid', cam.error ? 'true' : 'false');
+  return cam;
+}
+function cameraOrError() {
+  const cam = camera();
+  if (cam.error) { showError(`camera: ${cam.error} (nothing was sent)`); return null; }
+  return cam;
+}
+function onCameraChange() {
+  const cam = camera();
+  if (cam.error) return;
+  $('camera-info').textContent = cameraText(cam);
+  if (state.stream) startWebcam(state.stream === 'file' ? state.streamFile : undefined);
+  else if (state.file) predictFile(state.file);
+}
+$('cam-value').addEventListener('input', camera);
+$('cam-value').addEventListener('change', onCameraChange);
+$('cam-kind').addEventListener('change', onCameraChange);
 
 // ---- upload (REST) ----
-function query(extra) {
-  const p = new URLSearchParams({ model: $('model').value, ...extra });
+function query(extra, cam) {
+  const p = new URLSearchParams({ model: $('model').value, ...cam.params, ...extra });
   if (state.caps && state.caps.perception.assess) p.set('assess', 'true');
   if ($('restore').checked) p.set('restore', 'true');
   return p.toString();
@@ -172,31 +214,37 @@ async function errorText(resp) {
 }
 async function predictFile(file) {
   if ((file.type || '').startsWith('video/')) { startWebcam(file); return; }
-  stopWebcam(); clearError(); setState('busy'); state.file = file;
-  $('latency').textContent = 'predicting…';
+  stopWebcam(); clearError();
+  const cam = cameraOrError(); if (!cam) return;
+  setState('busy'); setStatus('predicting…'); resetReadout();
   const form = new FormData(); form.append('file', file, file.name || 'image');
   const t0 = performance.now();
+  const name = file.name || 'upload';
   let resp;
-  try { resp = await fetch('/v1/depth?' + query({ format: 'npy' }), { method: 'POST', body: form }); }
-  catch (err) { showError(`request failed: ${err}`); return; }
-  if (!resp.ok) { showError(`${file.name || 'upload'}: ${resp.status} — ${await errorText(resp)}`); return; }
-  const buf = await resp.arrayBuffer(); const rt = performance.now() - t0;
-  let bitmap;
+  try { resp = await fetch('/v1/depth?' + query({ format: 'npy' }, cam), { method: 'POST', body: form }); }
+  catch (err) { showError(`${name}: the request failed (${err.message || err})`); return; }
+  if (!resp.ok) { showError(`${name}: ${resp.status} — ${await errorText(resp)}`); return; }
+  let buf, bitmap, depth;
+  try { buf = await resp.arrayBuffer(); depth = parseNpy(buf); }
+  catch (err) { showError(`${name}: the response could not be read (${err.message || err})`); return; }
+  const rt = performance.now() - t0;
   try { bitmap = await createImageBitmap(file); }
-  catch (err) { showError(`the browser cannot show ${file.name}: ${err}`); return; }
-  const depth = parseNpy(buf);
+  catch (err) { showError(`the browser cannot show ${name}: ${err.message || err}`); return; }
+  state.file = file; state.cam = cam;
   const K = (resp.headers.get('X-Intrinsics') || '').split(',').map(Number);
+  $('camera-info').textContent = resp.headers.get('X-Intrinsics-Source') === 'assumed' ? cameraText(null) : cameraText(cam);
   const info = { latency_ms: +resp.headers.get('X-Latency-Ms'), inference_ms: +resp.headers.get('X-Inference-Ms'),
                  roundtrip_ms: rt, quality: JSON.parse(resp.headers.get('X-Quality') || 'null'),
                  route: JSON.parse(resp.headers.get('X-Route') || 'null'), temporal: null,
                  restored: resp.headers.get('X-Restored') };
-  showResult(depth, bitmap, K.length === 4 ? K : kFromFov(depth.w, depth.h, 60), info, true);
+  showResult(depth, bitmap, K.length === 4 && K.every(Number.isFinite) ? K : intrinsics(cam, depth.w, depth.h), info, true);
   $('downloads').hidden = false;
 }
 async function download(kind) {
   if (!state.file) return;
   const form = new FormData(); form.append('file', state.file, state.file.name || 'image');
-  const url = kind === 'ply' ? '/v1/pointcloud?' + query({}) : '/v1/depth?' + query({ format: kind });
+  const cam = state.cam;  // the camera the shown result was computed with
+  const url = kind === 'ply' ? '/v1/pointcloud?' + query({}, cam) : '/v1/depth?' + query({ format: kind }, cam);
   const resp = await fetch(url, { method: 'POST', body: form });
   if (!resp.ok) { showError(`${resp.status} — ${await errorText(resp)}`); return; }
   const a = document.createElement('a'); a.href = URL.createObjectURL(await resp.blob());
@@ -222,14 +270,15 @@ function stopWebcam() {
   const video = $('video');
   if (state.stream && state.stream !== 'file') state.stream.getTracks().forEach((t) => t.stop());
   if (state.stream === 'file') { video.pause(); URL.revokeObjectURL(video.src); video.removeAttribute('src'); }
-  state.stream = null;
+  state.stream = null; state.streamFile = null;
   $('webcam').textContent = 'start webcam'; video.hidden = true;
 }
 async function startWebcam(file) {
   stopWebcam(); clearError();
+  const cam = cameraOrError(); if (!cam) return;
   const video = $('video');
   if (file) {  // a video file plays in a loop and is streamed like the webcam
-    video.srcObject = null; video.src = URL.createObjectURL(file); video.loop = true; state.stream = 'file';
+    video.srcObject = null; video.src = URL.createObjectURL(file); video.loop = true; state.stream = 'file'; state.streamFile = file;
     try { await video.play(); } catch (err) { stopWebcam(); showError(`${file.name}: the browser cannot play this video (${err.message})`); return; }
     $('webcam').textContent = 'stop video';
   } else {
@@ -239,19 +288,24 @@ async function startWebcam(file) {
     state.stream = media; video.srcObject = media; await video.play();
     $('webcam').textContent = 'stop webcam';
   }
-  setState('busy');
+  setState('busy'); setStatus('streaming…'); resetReadout();
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
-  const params = new URLSearchParams({ model: $('model').value, temporal: $('temporal').value, output: 'npy' });
+  // frames go out at most 640 px wide: a focal length in pixels of the source scales with them
+  const frameW = (vw) => Math.min(640, vw || 640);
+  const scale = frameW(video.videoWidth) / (video.videoWidth || 640);
+  const params = new URLSearchParams({ model: $('model').value, temporal: $('temporal').value, output: 'npy',
+                                       ...scaledParams(cam, scale) });
+  $('camera-info').textContent = cameraText(cam, scale);
   if (state.caps && state.caps.perception.assess) params.set('assess', 'true');
   if ($('restore').checked) params.set('restore', 'true');
   const ws = new WebSocket(`${proto}://${location.host}/v1/stream?${params}`); ws.binaryType = 'arraybuffer';
   state.ws = ws;
   const grab = document.createElement('canvas'); let pending = null; let sent = 0; let first = true;
-  let inflight = false; const times = [];
+  let inflight = false; let refused = false; const times = [];
   const sendFrame = () => {
     if (inflight || ws.readyState !== WebSocket.OPEN || !state.stream) return;
     inflight = true;
-    const w = Math.min(640, video.videoWidth || 640); const h = Math.round(w * (video.videoHeight || 480) / (video.videoWidth || 640));
+    const w = frameW(video.videoWidth); const h = Math.round(w * (video.videoHeight || 480) / (video.videoWidth || 640));
     grab.width = w; grab.height = h; grab.getContext('2d').drawImage(video, 0, 0, w, h);
     sent = performance.now();
     grab.toBlob((b) => { if (b && ws.readyState === WebSocket.OPEN) ws.send(b); }, 'image/jpeg', 0.85);
@@ -261,6 +315,7 @@ async function startWebcam(file) {
       const msg = JSON.parse(ev.data);
       if (msg.type === 'ready') sendFrame();
       else if (msg.type === 'error') {
+        if (msg.frame === undefined) refused = true;  // settings refused: the close that follows adds nothing
         showError(`stream: ${msg.message}`);
         if (msg.frame !== undefined) { inflight = false; sendFrame(); }
       } else if (msg.type === 'depth') { pending = msg; if (!msg.bytes) { inflight = false; sendFrame(); } }
@@ -271,12 +326,13 @@ async function startWebcam(file) {
     const info = { ...pending, roundtrip_ms: now - sent,
                    fps: times.length > 1 ? 1000 * (times.length - 1) / (now - times[0]) : undefined };
     const depth = parseNpy(ev.data);
-    const K = kFromFov(depth.w, depth.h, 60);
+    const k = pending.intrinsics && pending.intrinsics.K;  // the service's, where it says (else as it computes)
+    const K = Array.isArray(k) ? [k[0][0], k[1][1], k[0][2], k[1][2]] : intrinsics(cam, depth.w, depth.h, scale);
     showResult(depth, grab, K, info, first); first = false; pending = null;
     $('depth-canvas').dataset.stream = String(info.frame + 1);
     inflight = false; sendFrame();
   };
-  ws.onclose = (ev) => { if (state.ws === ws && ev.code !== 1000 && ev.code !== 1005) showError(`stream closed (${ev.code}) ${ev.reason}`); };
+  ws.onclose = (ev) => { if (state.ws === ws && !refused && ev.code !== 1000 && ev.code !== 1005) showError(`stream closed (${ev.code}) ${ev.reason}`); };
 }
 $('webcam').addEventListener('click', () => (state.stream ? stopWebcam() : startWebcam()));
 $('temporal').addEventListener('change', () => { if (state.ws && state.ws.readyState === WebSocket.OPEN) state.ws.send(JSON.stringify({ temporal: $('temporal').value })); });
@@ -285,7 +341,7 @@ $('temporal').addEventListener('change', () => { if (state.ws && state.ws.readyS
 async function init() {
   try {
     const [models, maps] = await Promise.all([fetch('/v1/models').then((r) => r.json()), fetch('/v1/colormaps').then((r) => r.json())]);
-    state.lut = maps; state.caps = models.capabilities;
+    state.lut = maps; state.caps = models.capabilities; state.models = models.models;
     const sel = $('model');
     for (const m of models.models) {
       const o = document.createElement('option'); o.value = m.name;
