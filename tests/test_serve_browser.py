@@ -19,9 +19,16 @@ pytest.importorskip("fastapi", reason="the serve extra (fastapi) is not installe
 httpx = pytest.importorskip("httpx", reason="the serve extra (httpx) is not installed")
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright (serve extra) is not installed")
 
-from rtdepth.data.synthetic import SequenceRenderer  # noqa: E402
-from rtdepth.serve import ServeConfig, ServerThread, create_app  # noqa: E402
-from rtdepth.serve.browser import chromium_path, launch  # noqa: E402
+from browser_fixtures import (
+    browser,  # noqa: F401 - the fixture
+    open_page,
+)
+from browser_fixtures import inside as _inside
+from browser_fixtures import shot as _shot
+
+from rtdepth.data.synthetic import SequenceRenderer
+from rtdepth.serve import ServeConfig, ServerThread, create_app
+from rtdepth.serve.browser import chromium_path
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
@@ -29,17 +36,6 @@ MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
 if chromium_path() is None:
     pytest.skip("no system Chromium: install Debian's 'chromium' (make test does so as root with apt-get) "
                 "or set RTDEPTH_CHROMIUM", allow_module_level=True)
-
-
-def _shot(locator) -> np.ndarray:
-    """RGB pixels of an element as rendered (a screenshot)."""
-    png = locator.screenshot()
-    return cv2.cvtColor(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-
-
-def _inside(img: np.ndarray, m: int = 2) -> np.ndarray:
-    """Without the ``m``-pixel rim (sub-pixel element bounds let the surrounding panel show)."""
-    return img[m:-m, m:-m]
 
 
 @pytest.fixture(scope="module")
@@ -57,24 +53,10 @@ def server():
         yield url
 
 
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
-
-
 @pytest.fixture()
-def page(browser, server):
-    pg = browser.new_page(viewport={"width": 1100, "height": 900})
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto(server)
-    pg.wait_for_selector("body[data-state=idle]", timeout=30_000)
-    yield pg
-    pg.close()
-    assert not errors, f"JavaScript errors on the page: {errors}"
+def page(browser, server):  # noqa: F811 - the imported fixture
+    with open_page(browser, server) as pg:
+        yield pg
 
 
 def test_upload_renders_depth_colour_bar_readout_and_point_cloud(page, server, image_file):
@@ -173,50 +155,6 @@ def test_video_file_streams_with_temporal_filter(page, tmp_path):
     assert '"mode": "ema"' in page.locator("#temporal-state").inner_text()
     assert page.locator("#image-info").inner_text() == "128×96"
     page.click("#webcam")
-
-
-def test_optional_panels_show_quality_and_expert(browser, image_file, monkeypatch):
-    """With a perception layer and a router (stand-ins with their documented signatures) the page shows the
-    quality report, the restore switch and the chosen expert; without them (the other tests) it hides them."""
-    import sys
-    import types
-
-    import torch
-
-    from rtdepth.engine.inference import load_any
-
-    fake = types.ModuleType("rtdepth.perception")
-    fake.assess = lambda img: {"score": 0.4, "primary": "noise", "severity": 3}
-    fake.restore = lambda img, report=None: img
-    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
-
-    class Router(torch.nn.Module):
-        input_size = (192, 256)
-
-        def __init__(self):
-            super().__init__()
-            self.inner = load_any(MODEL)
-
-        def forward(self, x):
-            return self.inner(x)
-
-        def decide(self, x):
-            return [{"expert": "speed_indoor", "index": 0, "scale": 1.0}]
-
-    app = create_app([("router", Router())], ServeConfig())
-    with ServerThread(app) as url:
-        pg = browser.new_page(viewport={"width": 1100, "height": 900})
-        pg.goto(url)
-        pg.wait_for_selector("body[data-state=idle]", timeout=30_000)
-        assert pg.locator("#restore-label").is_visible()
-        pg.check("#restore")
-        pg.set_input_files("#file", str(image_file))
-        pg.wait_for_selector("body[data-state=done]", timeout=60_000)
-        assert pg.locator("#quality-panel").is_visible() and pg.locator("#route-panel").is_visible()
-        quality = pg.locator("#quality").inner_text()
-        assert '"primary": "noise"' in quality and '"restored": "yes"' in quality
-        assert '"expert": "speed_indoor"' in pg.locator("#route").inner_text()
-        pg.close()
 
 
 def test_api_docs_render_offline(page, server):

@@ -6,7 +6,8 @@ import { cameraText, intrinsics, parseCamera, scaledParams } from '/static/camer
 import { renderQuality, renderRoute } from '/static/panels.js';
 
 const $ = (id) => document.getElementById(id);
-const state = { lut: null, caps: null, models: [], last: null, file: null, ws: null, stream: null, pointer: null };
+const state = { lut: null, caps: null, models: [], last: null, file: null, cam: null, ws: null, stream: null,
+                pointer: null, seq: 0 };
 const MAX_POINTS = 120000;
 
 function setState(s) { document.body.dataset.state = s; }
@@ -166,7 +167,6 @@ function showResult(depth, source, K, info, first) {
   state.last = depth;
   const rgba = imageRGBA(source, depth.w, depth.h);
   drawDepth(depth);
-  updateReadout();
   updateCloud(depth, K, rgba, first);
   showPanels(info);
   $('image-info').textContent = `${depth.w}×${depth.h}`;
@@ -174,6 +174,7 @@ function showResult(depth, source, K, info, first) {
   if (info.roundtrip_ms !== undefined) parts.push(`round trip ${info.roundtrip_ms.toFixed(0)} ms`);
   if (info.fps !== undefined) parts.push(`${info.fps.toFixed(1)} fps`);
   setStatus(parts.join(' · '));
+  updateReadout();  // last: the texts above may have moved the canvas under the cursor
   setState('done');
 }
 
@@ -217,19 +218,22 @@ async function predictFile(file) {
   stopWebcam(); clearError();
   const cam = cameraOrError(); if (!cam) return;
   setState('busy'); setStatus('predicting…'); resetReadout();
+  const seq = ++state.seq; const stale = () => seq !== state.seq;  // a newer upload supersedes this one
   const form = new FormData(); form.append('file', file, file.name || 'image');
   const t0 = performance.now();
   const name = file.name || 'upload';
   let resp;
   try { resp = await fetch('/v1/depth?' + query({ format: 'npy' }, cam), { method: 'POST', body: form }); }
-  catch (err) { showError(`${name}: the request failed (${err.message || err})`); return; }
+  catch (err) { if (!stale()) showError(`${name}: the request failed (${err.message || err})`); return; }
+  if (stale()) return;
   if (!resp.ok) { showError(`${name}: ${resp.status} — ${await errorText(resp)}`); return; }
   let buf, bitmap, depth;
   try { buf = await resp.arrayBuffer(); depth = parseNpy(buf); }
   catch (err) { showError(`${name}: the response could not be read (${err.message || err})`); return; }
   const rt = performance.now() - t0;
   try { bitmap = await createImageBitmap(file); }
-  catch (err) { showError(`the browser cannot show ${name}: ${err.message || err}`); return; }
+  catch (err) { if (!stale()) showError(`the browser cannot show ${name}: ${err.message || err}`); return; }
+  if (stale() || state.stream) return;
   state.file = file; state.cam = cam;
   const K = (resp.headers.get('X-Intrinsics') || '').split(',').map(Number);
   $('camera-info').textContent = resp.headers.get('X-Intrinsics-Source') === 'assumed' ? cameraText(null) : cameraText(cam);
@@ -274,7 +278,7 @@ function stopWebcam() {
   $('webcam').textContent = 'start webcam'; video.hidden = true;
 }
 async function startWebcam(file) {
-  stopWebcam(); clearError();
+  stopWebcam(); clearError(); state.seq++;  // an upload still in flight is not shown over the stream
   const cam = cameraOrError(); if (!cam) return;
   const video = $('video');
   if (file) {  // a video file plays in a loop and is streamed like the webcam
