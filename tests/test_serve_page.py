@@ -249,7 +249,7 @@ def test_camera_reaches_the_service_and_the_point_cloud(page_on_server, images):
         page.wait_for_selector("body[data-state=error]")
         page.wait_for_timeout(200)
         assert len(sent) == n, sent[n:]
-        assert "nothing was sent" in page.locator("#latency").inner_text()
+        assert "nothing was sent" in page.locator("#latency").inner_text(), (value, sent[-3:])
         page.evaluate("document.body.dataset.state = 'idle'")
     page.fill("#cam-value", "")
     assert page.locator("#cam-msg").is_hidden()

@@ -216,9 +216,9 @@ async function errorText(resp) {
 async function predictFile(file) {
   if ((file.type || '').startsWith('video/')) { startWebcam(file); return; }
   stopWebcam(); clearError();
+  const seq = ++state.seq; const stale = () => seq !== state.seq;  // a newer upload supersedes this one
   const cam = cameraOrError(); if (!cam) return;
   setState('busy'); setStatus('predicting…'); resetReadout();
-  const seq = ++state.seq; const stale = () => seq !== state.seq;  // a newer upload supersedes this one
   const form = new FormData(); form.append('file', file, file.name || 'image');
   const t0 = performance.now();
   const name = file.name || 'upload';
