@@ -1,5 +1,6 @@
-"""Screenshot of the page (docs/serve.png): the shipped model served, a synthetic indoor frame uploaded,
-depth, colour bar, cursor readout and point cloud rendered in headless Chromium.
+"""Screenshot of the page (docs/serve.png): the shipped model and router served, a synthetic indoor frame
+uploaded to the router, depth, colour bar, cursor readout, point cloud and the quality and expert panels
+rendered in headless Chromium.
 
     python benchmarks/serve_screenshot.py [--out docs/serve.png]
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 import cv2
 
 REPO = Path(__file__).resolve().parents[1]
-MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
+MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 
 
 def main() -> int:
@@ -33,12 +34,14 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         image = Path(tmp) / "indoor.png"
         cv2.imwrite(str(image), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-        app = create_app([f"speed_synth_indoor={MODEL}"], ServeConfig())
+        app = create_app([f"speed_synth_indoor={MODELS / 'speed_synth_indoor'}",
+                          f"router_indoor_outdoor_fast={MODELS / 'router_indoor_outdoor_fast'}"], ServeConfig())
         with ServerThread(app) as url, sync_playwright() as p:
             browser = launch(p)
             page = browser.new_page(viewport={"width": 1280, "height": 980})
             page.goto(url)
             page.wait_for_selector("body[data-state=idle]")
+            page.select_option("#model", "router_indoor_outdoor_fast")
             page.set_input_files("#file", str(image))
             page.wait_for_selector("body[data-state=done]", timeout=60_000)
             box = page.locator("#depth-canvas").bounding_box()

@@ -140,7 +140,7 @@ function updateCloud(depth, K, rgba, first) {
   }
   renderCloud();
   $('cloud').dataset.points = String(n);
-  $('cloud-info').textContent = `${n} points (pixel stride ${stride}), fx ${fx.toFixed(1)} px`;
+  $('cloud-info').textContent = `· ${n} points (pixel stride ${stride}), fx ${fx.toFixed(1)} px`;
 }
 
 // ---- showing one result ----
