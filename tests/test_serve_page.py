@@ -178,8 +178,19 @@ def test_failed_upload_says_why_in_the_status(page_on_server, images):
 def test_readout_belongs_to_the_image_on_screen(page_on_server, server, images):
     page = page_on_server
     ro = page.locator("#readout")
-    _upload(page, images[0])
+    with page.expect_response(lambda r: "/v1/depth" in r.url) as resp_info:
+        _upload(page, images[0])
     assert ro.get_attribute("data-value") is None and "move the cursor" in ro.inner_text()
+    # the real assessor's report (perception is installed here), in words; no router: no expert panel
+    report = json.loads(resp_info.value.headers.get("x-quality", "null"))
+    if report is None:  # an install without the perception layer's runtime: no panel at all
+        assert page.locator("#quality-panel").is_hidden()
+    else:
+        words = page.locator("#quality .sentence").inner_text()
+        assert words.startswith("Looks clean" if report["primary"] == "clean" else "Probably "), words
+        assert f"(score {report['score']:.2f})" in words
+        assert page.locator("#quality .bar").count() == len(report["probs"])
+    assert page.locator("#route-panel").is_hidden()
     box = page.locator("#depth-canvas").bounding_box()
     page.mouse.move(box["x"] + 0.3 * box["width"], box["y"] + 0.7 * box["height"])
     first = float(ro.get_attribute("data-value"))
