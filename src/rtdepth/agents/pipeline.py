@@ -95,11 +95,13 @@ class Perceiver:
             if self.slam.map is not None:
                 map_update(ctx, i)
 
-    def process(self, frame: Any) -> FrameRecord:
-        """One frame through the pipeline; the frame's outputs stay in ``self.ctx`` until the next call."""
+    def process(self, frame: Any, report: Any = None) -> FrameRecord:
+        """One frame through the pipeline; the frame's outputs stay in ``self.ctx`` until the next call.
+        ``report``: the frame's quality report when it was assessed ahead (``perceive``'s prefetch thread)."""
         t0 = time.perf_counter()
         ctx = self.ctx
         ctx.start(frame)
+        ctx.report = report
         self.trace.frame = frame.index
         if frame.rgb is None:
             if self.slam is not None:

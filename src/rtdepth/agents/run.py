@@ -134,17 +134,37 @@ def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str
     return m, why
 
 
+def _assessed(seq: Any, transform: Callable[[Any], Any] | None, p: Perceiver, overlap: bool) -> Any:
+    """``(frame, quality report or None)`` for each frame: transformed, and assessed ahead in a prefetch thread
+    when ``overlap`` (the assessment is a pure function of the frame; the agents' loop reuses it)."""
+    from ..engine.pipeline import prefetch
+    from ..perception import assess
+
+    def items() -> Any:
+        for frame in seq:
+            if transform is not None and frame.rgb is not None:
+                frame = transform(frame)
+            report = assess(frame.rgb, p.assessor) if overlap and frame.rgb is not None and p.fixed is None \
+                else None
+            yield frame, report
+
+    return prefetch(items(), depth=2) if overlap else items()
+
+
 def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str, str] | None = None,
              slam: bool = False, slam_map: str = "tsdf", every: int = 30, hold: int = 3, router: str = DEFAULT_ROUTER,
              assessor: str = "learned",
              fixed: str | None = None, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              timeout_s: float = 20.0, save: Iterable[str] = ("color", "png16"), progress: bool = True,
-             transform: Callable[[Any], Any] | None = None, frames: Any = None) -> dict[str, Any]:
+             transform: Callable[[Any], Any] | None = None, frames: Any = None, backend: str | None = None,
+             threads: int | None = None, overlap: bool = True) -> dict[str, Any]:
     """Run the pipeline on ``input`` (or on ``frames``, an already opened sequence) and write ``out``; return
     the summary. ``transform(frame) -> frame`` alters frames before the pipeline (benchmarks degrade with it).
     ``fixed`` names an expert for the baseline plan (no agents, no restoration); ``slam_map`` is
-    ``tsdf`` or ``none`` (odometry only)."""
+    ``tsdf`` or ``none`` (odometry only). ``backend``: the deploy runtime of the depth experts (``onnxruntime``,
+    ``openvino``, ``torch`` or ``auto``; None: PyTorch eager). ``overlap``: read and assess the next frame in a
+    prefetch thread while the current one goes through depth and odometry."""
     from rich.progress import TextColumn
 
     from ..data.io import write_depth_png, write_rgb
@@ -159,7 +179,7 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     bad = [s for s in save if s not in ("color", "png16", "npy")]
     if bad:
         raise ValueError(f"save: unknown output(s) {bad}; choose from color, png16, npy")
-    rt = load_router(router)
+    rt = load_router(router, backend=backend, threads=threads)
     runner = None
     if slam:
         from ..slam.run import SlamConfig, SlamRunner
@@ -183,10 +203,8 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
         with atomic_path(out / "frames.jsonl") as tmp, open(tmp, "w", encoding="utf-8") as flog, \
                 make_progress(progress, TextColumn("{task.fields[status]}")) as bar:
             task = bar.add_task(f"perceive {Path(str(seq.name)).name}", total=len(seq), status="")
-            for k, frame in enumerate(seq):
-                if transform is not None and frame.rgb is not None:
-                    frame = transform(frame)
-                rec = p.process(frame)
+            for k, (frame, report) in enumerate(_assessed(seq, transform, p, overlap)):
+                rec = p.process(frame, report)
                 flog.write(json.dumps(asdict(rec)) + "\n")
                 if rec.error is None and save:
                     d = p.ctx.depth

@@ -46,6 +46,10 @@ def perceive_command(
     hold: int = typer.Option(3, "--hold", min=1, help="frames a new quality class must hold before a decision "
                                                        "(hysteresis; 1: decide on the first frame of a change)"),
     router: str = typer.Option("router_indoor_outdoor", "--router", help="router folder or shipped name"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="runtime of the depth experts: auto | torch | "
+                                          "onnxruntime | openvino (default: PyTorch eager; onnxruntime is the "
+                                          "fastest CPU path measured in docs/AGENTS.md)"),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="threads of the experts' runtime"),
     assessor: str = typer.Option("learned", "--assessor", help="learned | classical | model folder"),
     fixed: Optional[str] = typer.Option(None, "--fixed", help="baseline: this expert, no restoration, no agents"),
     size: Optional[str] = typer.Option(None, "--size", help="process at WIDTHxHEIGHT (default: native)"),
@@ -65,8 +69,8 @@ def perceive_command(
     if slam_map not in ("tsdf", "none"):
         fail(f"--map must be tsdf or none, got {slam_map!r}")
     try:
-        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, hold=hold, router=router, assessor=assessor, fixed=fixed,
-                     size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
+        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, hold=hold, router=router,
+                     backend=backend, threads=threads, assessor=assessor, fixed=fixed, size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
                      intrinsics=intrinsics, timeout_s=llm_timeout,
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
     except (FileNotFoundError, ValueError, TypeError) as err:

@@ -48,13 +48,37 @@ def resolve_ref(ref: str | os.PathLike, base: Path | None = None) -> Path:
                             f"shipped model (assets: {', '.join(list_assets()) or 'none'})")
 
 
+#: what ``load_router(..., backend=...)`` runs each expert on (None: as loaded, PyTorch eager for model folders)
+EXPERT_BACKENDS = (None, "auto", "torch", "onnxruntime", "openvino")
+
+
+def expert_runtime(model: Any, backend: str | None, threads: int | None = None) -> Any:
+    """``model`` on a deploy runtime: ``onnxruntime`` (exported once, verified, intra-op threads not spinning),
+    ``openvino``/``torch``, or ``auto`` (:func:`rtdepth.deploy.auto.select_runtime`: the fastest installed within
+    1 % of the model's own depth); ``None`` or a model that is already a runtime: unchanged."""
+    if backend not in EXPERT_BACKENDS:
+        raise ValueError(f"backend must be one of {[b for b in EXPERT_BACKENDS if b]}, got {backend!r}")
+    if backend is None or not isinstance(model, torch.nn.Module):
+        return model
+    from ..deploy import load_runtime
+    from ..deploy.auto import select_runtime
+    from ..deploy.backends.onnxruntime import NO_SPIN
+
+    if backend == "onnxruntime":
+        return load_runtime(model, backend="onnxruntime", threads=threads, session_config=NO_SPIN)
+    return select_runtime(model, backend=backend, threads=threads)[0]
+
+
 @dataclass
 class Expert:
-    """A named depth model with its native input size and output kind."""
+    """A named depth model with its native input size and output kind; ``backend``: the deploy runtime it is
+    moved to on first use (:func:`expert_runtime`), so that only the experts a run picks are converted."""
 
     name: str
     ref: str
     model: Any
+    backend: str | None = None
+    threads: int | None = None
 
     @property
     def input_size(self) -> tuple[int, int]:
@@ -83,6 +107,8 @@ class Expert:
 
         ``focal``: fx in pixels of ``image`` (one value or one per frame); a canonical-camera expert gets it at
         its own input, ``f · w_in / W`` (the predict contract, :mod:`rtdepth.models.predict`)."""
+        if self.backend is not None:
+            self.model, self.backend = expert_runtime(self.model, self.backend, self.threads), None
         x = image
         if tuple(x.shape[-2:]) != self.input_size:
             x = torch.nn.functional.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
@@ -98,8 +124,12 @@ class Expert:
         return out
 
 
-def load_expert(ref: str | os.PathLike, name: str | None = None, base: Path | None = None) -> Expert:
-    """Open the expert ``ref``; its name defaults to the asset name or the folder/file stem."""
+def load_expert(ref: str | os.PathLike, name: str | None = None, base: Path | None = None,
+                backend: str | None = None, threads: int | None = None) -> Expert:
+    """Open the expert ``ref``; its name defaults to the asset name or the folder/file stem; ``backend`` (see
+    :func:`expert_runtime`) is applied on the expert's first use."""
+    if backend not in EXPERT_BACKENDS:
+        raise ValueError(f"backend must be one of {[b for b in EXPERT_BACKENDS if b]}, got {backend!r}")
     path = resolve_ref(ref, base)
     model = load_any(path)
     kind = str(getattr(model, "output_kind", "metric"))
@@ -109,4 +139,4 @@ def load_expert(ref: str | os.PathLike, name: str | None = None, base: Path | No
     stem = path.name if path.is_dir() else path.stem
     if path.is_dir() and stem == "model" and path.parent.name:  # a run folder's model/
         stem = path.parent.name
-    return Expert(name=name or stem, ref=os.fspath(ref), model=model)
+    return Expert(name=name or stem, ref=os.fspath(ref), model=model, backend=backend, threads=threads)

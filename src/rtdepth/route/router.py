@@ -248,13 +248,15 @@ def read_router_config(folder: Path) -> dict[str, Any]:
     return cfg
 
 
-def load_router(path_or_name: str | os.PathLike) -> Router:
-    """Open a router from its folder, a ``route train`` run folder, or the name of a shipped router."""
+def load_router(path_or_name: str | os.PathLike, backend: str | None = None, threads: int | None = None) -> Router:
+    """Open a router from its folder, a ``route train`` run folder, or the name of a shipped router; ``backend``
+    runs each expert on a deploy runtime from its first use (:func:`rtdepth.route.experts.expert_runtime`)."""
     from safetensors.torch import load_file
 
     folder = _router_folder(path_or_name)
     cfg = read_router_config(folder)
-    experts = [load_expert(e["ref"], e.get("name"), base=folder) for e in cfg["experts"]]
+    experts = [load_expert(e["ref"], e.get("name"), base=folder, backend=backend, threads=threads)
+               for e in cfg["experts"]]
     embedder = build_embedder(cfg["embedding"], base=folder)
     pc = cfg["policy"]
     policy = PolicyNet(int(pc["embed_dim"]), int(pc["num_experts"]), pc.get("hidden", (128,)),

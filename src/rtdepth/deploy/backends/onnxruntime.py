@@ -34,6 +34,11 @@ PROVIDER_ALIASES = {
     "dnnl": "DnnlExecutionProvider",
 }
 
+#: session options that stop ONNX Runtime's intra-op threads from spin-waiting after each run: in a loop where
+#: other work (odometry, the next frame's assessment) runs right after the depth model on the same cores, the
+#: spinning threads take the cores from it (benchmarks/slam_speed.py measures both)
+NO_SPIN = {"session.intra_op.allow_spinning": "0"}
+
 
 def is_available() -> bool:
     try:
