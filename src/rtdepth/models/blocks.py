@@ -68,17 +68,26 @@ def make_bn(channels: int, eps: float = 1e-5, momentum: float = 0.1) -> nn.Batch
     return nn.BatchNorm2d(channels, eps=eps, momentum=momentum)
 
 
+def make_norm(channels: int, bn: bool, eps: float = 1e-5, momentum: float = 0.1) -> nn.Module:
+    """:func:`make_bn` when ``bn``, else ``Identity`` (BatchNorm folded into the preceding conv's bias)."""
+    return make_bn(channels, eps, momentum) if bn else nn.Identity()
+
+
 class ConvBNAct(nn.Sequential):
-    """``[pad] → Conv2d k×k (stride s, no bias) → BatchNorm → act``: MobileNet v1's first layer."""
+    """``[pad] → Conv2d k×k (stride s) → BatchNorm → act``: MobileNet v1's first layer.
+
+    ``bn=False``: the BatchNorm is folded into the conv (``y = γ(Wx − μ)/σ + β = W'x + b'`` with
+    ``W' = γW/σ``, ``b' = β − γμ/σ``), so the conv carries a bias and ``bn`` is ``Identity`` (imported
+    inference graphs such as TFLite files, which store only W' and b')."""
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int = 3, stride: int = 1,
                  padding: str = "same-tf", act: str = "relu6", bn_eps: float = 1e-5,
-                 bn_momentum: float = 0.1) -> None:
+                 bn_momentum: float = 0.1, bn: bool = True) -> None:
         pad, conv_pad = _pad_and_conv_padding(kernel_size, stride, padding)
         super().__init__(OrderedDict([
             ("pad", pad),
-            ("conv", nn.Conv2d(in_channels, out_channels, kernel_size, stride, conv_pad, bias=False)),
-            ("bn", make_bn(out_channels, bn_eps, bn_momentum)),
+            ("conv", nn.Conv2d(in_channels, out_channels, kernel_size, stride, conv_pad, bias=not bn)),
+            ("bn", make_norm(out_channels, bn, bn_eps, bn_momentum)),
             ("act", make_activation(act)),
         ]))
 
@@ -86,21 +95,22 @@ class ConvBNAct(nn.Sequential):
 class DepthwiseSeparable(nn.Module):
     """MobileNet v1 block: ``[pad] → depthwise k×k (stride s) → BN → act → pointwise 1×1 → BN → act``.
 
-    Both convolutions are bias-free (the BatchNorms carry the shifts). ``forward_with_depthwise`` also returns
-    the raw depthwise output (before its BatchNorm), which SPEED uses as a skip connection.
+    Both convolutions are bias-free (the BatchNorms carry the shifts); with ``bn=False`` the BatchNorms are
+    folded into the convs, which then carry biases (:class:`ConvBNAct`). ``forward_with_depthwise`` also
+    returns the raw depthwise output (before its BatchNorm), which SPEED uses as a skip connection.
     """
 
     def __init__(self, in_channels: int, out_channels: int, stride: int = 1, kernel_size: int = 3,
                  padding: str = "same-tf", act: str = "relu6", bn_eps: float = 1e-5,
-                 bn_momentum: float = 0.1) -> None:
+                 bn_momentum: float = 0.1, bn: bool = True) -> None:
         super().__init__()
         self.pad, conv_pad = _pad_and_conv_padding(kernel_size, stride, padding)
         self.dw = nn.Conv2d(in_channels, in_channels, kernel_size, stride, conv_pad, groups=in_channels,
-                            bias=False)
-        self.dw_bn = make_bn(in_channels, bn_eps, bn_momentum)
+                            bias=not bn)
+        self.dw_bn = make_norm(in_channels, bn, bn_eps, bn_momentum)
         self.dw_act = make_activation(act)
-        self.pw = nn.Conv2d(in_channels, out_channels, 1, bias=False)
-        self.pw_bn = make_bn(out_channels, bn_eps, bn_momentum)
+        self.pw = nn.Conv2d(in_channels, out_channels, 1, bias=not bn)
+        self.pw_bn = make_norm(out_channels, bn, bn_eps, bn_momentum)
         self.pw_act = make_activation(act)
         self.in_channels, self.out_channels, self.stride = in_channels, out_channels, stride
 

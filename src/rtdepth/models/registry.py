@@ -50,11 +50,14 @@ def register_model(fn: Callable[..., DepthModel] | None = None, *, tags: tuple[s
 @dataclass(frozen=True)
 class Variant:
     """One registered variant of a builder: ``doc`` (its one-line description), ``defaults`` (the options whose
-    default differs from the builder's) and ``fixed`` (arguments the variant sets and does not expose)."""
+    default differs from the builder's), ``fixed`` (arguments the variant sets and does not expose) and
+    ``depth_map`` (its default logits → depth map when not ``log_sigmoid``, e.g. an imported network that
+    regresses metres: ``linear``)."""
 
     doc: str
     defaults: Mapping[str, Any] = field(default_factory=dict)
     fixed: Mapping[str, Any] = field(default_factory=dict)
+    depth_map: str | None = None
 
 
 def _builder_signature(builder: Callable[..., DepthModel]) -> inspect.Signature:
@@ -92,6 +95,8 @@ def variant_entry_point(name: str, builder: Callable[..., DepthModel], variant: 
     entry_point.__doc__ = variant.doc
     entry_point.__signature__ = signature  # type: ignore[attr-defined]
     entry_point.__module__ = module or builder.__module__
+    if variant.depth_map is not None:
+        entry_point.default_depth_map = check_depth_map(variant.depth_map)  # type: ignore[attr-defined]
     return entry_point
 
 
@@ -124,7 +129,8 @@ def create_model(name: str, **config: Any) -> DepthModel:
     """Build the registered model ``name`` with configuration overrides ``config``.
 
     Every model whose ``forward`` maps logits (all real-time ones) also takes ``depth_map`` (``log_sigmoid`` by
-    default, ``sigmoid``, ``linear``; see :mod:`rtdepth.models.base`); it is always recorded in the config."""
+    default — or the variant's own, :attr:`Variant.depth_map` —, ``sigmoid``, ``linear``; see
+    :mod:`rtdepth.models.base`); it is always recorded in the config."""
     fn = _ENTRY_POINTS[_check_name(name)]
     canonical_focal = config.pop("canonical_focal", None)
     if canonical_focal is not None:
@@ -147,7 +153,7 @@ def create_model(name: str, **config: Any) -> DepthModel:
     model.model_name = name
     model.model_config = dict(config)
     if model.maps_logits():
-        model.set_depth_map(depth_map or DEFAULT_DEPTH_MAP)
+        model.set_depth_map(depth_map or getattr(fn, "default_depth_map", DEFAULT_DEPTH_MAP))
         model.model_config["depth_map"] = model.depth_map
     elif depth_map is not None:
         raise ValueError(f"model {name!r} has its own output (not a logit map); it takes no depth_map")
