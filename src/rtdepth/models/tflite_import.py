@@ -25,6 +25,7 @@ from __future__ import annotations
 import inspect
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -303,8 +304,10 @@ def tflite_interpreter(path: str | os.PathLike, threads: int = 1, reference: boo
     except ImportError as err:
         raise ImportError("running .tflite files needs 'ai-edge-litert': pip install 'rtdepth[tflite]'") from err
     kind = OpResolverType.BUILTIN_REF if reference else OpResolverType.AUTO
-    it = Interpreter(model_path=str(path), num_threads=threads, experimental_op_resolver_type=kind,
-                     experimental_preserve_all_tensors=keep_tensors)
+    with warnings.catch_warnings():  # keep_tensors is for debugging, it warns: that is what it is used for here
+        warnings.simplefilter("ignore", UserWarning)
+        it = Interpreter(model_path=str(path), num_threads=threads, experimental_op_resolver_type=kind,
+                         experimental_preserve_all_tensors=keep_tensors)
     it.allocate_tensors()
     return it
 
