@@ -12,8 +12,10 @@ Needs the ``tflite`` extra (``tflite`` to read the file, ``ai-edge-litert`` to r
 3. on the sanity frame (dwofk/fast-depth's deploy/data: one NYU v2 test frame, its ground truth, the authors'
    fp32 prediction): PyTorch fp32 vs TFLite int8 and vs the authors' fp32, in metres, and each one's metrics
    against the ground truth (protocol none: every pixel with depth > 0);
-4. writes ``config.json`` + ``model.safetensors`` (atomically), ``SOURCE.md`` with these numbers, keeps the
-   folder's ``LICENSE``, and checks that ``load_model`` of the written folder gives the same depth.
+4. writes ``config.json`` + ``model.safetensors`` (atomically), ``SOURCE.md`` with these numbers,
+   ``training.json`` (provenance, NYU's camera), keeps the folder's ``LICENSE``, and checks that ``load_model`` of
+   the written folder gives the same depth; the same for ``OUT_metric`` (``fastdepth_nyu_metric``: the same
+   weights with NYU's camera at the input, 199.12 px, as ``canonical_focal``).
 """
 
 from __future__ import annotations
@@ -33,10 +35,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
 from rtdepth.metrics.depth import depth_metrics  # noqa: E402
-from rtdepth.models import count_parameters, load_model  # noqa: E402
+from rtdepth.models import count_parameters, create_model, load_model  # noqa: E402
+from rtdepth.models.fastdepth import NYU_FX, NYU_PREPROCESS, nyu_input_focal  # noqa: E402
 from rtdepth.models.tflite_import import (conv_errors, fastdepth_from_tflite, read_tflite,  # noqa: E402
                                           tflite_interpreter, tflite_predict)
-from rtdepth.utils import atomic_path  # noqa: E402
+from rtdepth.utils import atomic_path, write_json_atomic  # noqa: E402
 
 WEIGHTS = REPO.parent / "shared" / "data" / "real" / "weights" / "fastdepth_nyu_224_int8"
 OUT = REPO / "src" / "rtdepth" / "assets" / "models" / "fastdepth_nyu"
@@ -86,11 +89,24 @@ def verify(path: Path, weights: Path, model: torch.nn.Module) -> dict:
     return out
 
 
-def source_md(path: Path, report: dict, params: int) -> str:
+FIXED_CAMERA = """- **a fixed-camera model**: NYU's Kinect, fx = 518.86 px at 640 px width, seen through the preprocessing above
+  (fx = 199.12 px at the 224-pixel input). Its metres are right for that camera and view; another camera's
+  focal length (or the uncropped view) scales its depth. `fastdepth_nyu_metric` is the same weights with that
+  camera as its canonical camera."""
+METRIC_CAMERA = """- **canonical camera**: NYU's Kinect seen through the preprocessing above, `canonical_focal` = 518.86 ·
+  (250/480) · (224/304) = {focal:.2f} px at the input; `predict(image, fx=...)` maps the prediction to the image's
+  camera, d = d_c · (fx · 224 / W) / {focal:.2f} (no fx: NYU's camera, i.e. `fastdepth_nyu` itself). For 4:3
+  frames the input keeps the training view's aspect, so fx is the whole difference; other aspects are resized
+  differently in x and y from training, and only fx is corrected."""
+
+
+def source_md(path: Path, report: dict, params: int, canonical_focal: float | None = None) -> str:
     sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    camera = FIXED_CAMERA if canonical_focal is None else METRIC_CAMERA.format(focal=canonical_focal)
+    title = "fastdepth_nyu" if canonical_focal is None else "fastdepth_nyu_metric"
     m, v = report["metrics"], report["vs_tflite"]["xnnpack"]
     rows = "\n".join(f"| {name} | {r['abs_rel']:.4f} | {r['rmse']:.4f} | {r['d1']:.4f} |" for name, r in m.items())
-    return f"""# fastdepth_nyu: FastDepth trained on NYU Depth v2 (the published weights), float32
+    return f"""# {title}: FastDepth trained on NYU Depth v2 (the published weights), float32
 
 FastDepth (Wofk et al., ICRA 2019): MobileNet encoder, NNConv5 depthwise decoder, additive skips,
 NetAdapt-pruned; trained by its authors on NYU Depth v2 (~50k frames of 464 indoor scenes). Licence: LICENSE
@@ -108,12 +124,11 @@ in this folder (Apache-2.0 for the distributed int8 file, MIT upstream).
 ## The model
 - input: RGB in [0, 1] (RGB/255, no mean/std), 224×224; output: metres, 224×224, ReLU → `linear` map clamped to
   [0.001, 18.283] m (18.283 m = 255 × the file's output step {report['int8_step_m']:.7f} m).
-- preprocessing of the training data (dwofk/fast-depth, NYU 640×480): resize to 320×240, centre-crop 304×228,
-  resize to 224×224. rtdepth's `predict` resizes the whole frame to 224×224 instead (no crop); for a 640×480
-  frame that is the training view zoomed out by 0.95 (both crops keep 95 % of each side).
-- **a fixed-camera model**: NYU's Kinect, fx ≈ 518.9 px at 640 px width. Its metres are right for that camera
-  (and the crop above); another camera's focal length scales its errors. No canonical-camera variant is
-  shipped (docs/MODELS.md says why).
+- preprocessing of the training data (dwofk/fast-depth `dataloaders/nyu.py`, NYU 640×480): resize ×250/480
+  (to 333×250), centre-crop 304×228, resize to 224×224 (the weights folder's own SOURCE.md says 320×240; the
+  authors' code says 250/480). rtdepth's `predict` resizes the whole frame to 224×224 instead (no crop); for
+  a 640×480 frame that is the training view zoomed out by 0.912 (the crop keeps 91.2 % of each side).
+{camera}
 
 ## Verification (sanity frame: dwofk/fast-depth deploy/data, one NYU v2 test frame)
 - every conv of the file, run by PyTorch on the interpreter's own int8 input: at most
@@ -149,17 +164,34 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(report, indent=2))
     if args.check_only:
         return 0
-    model.save_pretrained(args.out)
-    with atomic_path(args.out / "SOURCE.md") as tmp:
-        tmp.write_text(source_md(path, report, count_parameters(model)))
-    if not (args.out / "LICENSE").is_file():
-        shutil.copyfile(OUT / "LICENSE", args.out / "LICENSE")
+    metric = create_model("fastdepth_nyu", canonical_focal=round(nyu_input_focal(), 2))
+    metric.load_state_dict(model.state_dict())
     rgb, _, _ = sanity_frame(args.weights)
-    if not np.array_equal(torch_depth(load_model(args.out), rgb), torch_depth(model, rgb)):
-        print(f"error: {args.out} does not load back to the same model", file=sys.stderr)
-        return 1
-    print(f"wrote {args.out}")
+    for out, m, focal in ((args.out, model, None), (args.out.with_name(args.out.name + "_metric"), metric,
+                                                    metric.canonical_focal)):
+        m.save_pretrained(out)
+        with atomic_path(out / "SOURCE.md") as tmp:
+            tmp.write_text(source_md(path, report, count_parameters(m), focal))
+        write_json_atomic(out / "training.json", training_json(report, focal))
+        if not (out / "LICENSE").is_file():
+            shutil.copyfile(OUT / "LICENSE", out / "LICENSE")
+        if not np.array_equal(torch_depth(load_model(out), rgb), torch_depth(model, rgb)):
+            print(f"error: {out} does not load back to the same model", file=sys.stderr)
+            return 1
+        print(f"wrote {out}")
     return 0
+
+
+def training_json(report: dict, canonical_focal: float | None) -> dict:
+    """What the shipped-model tools read (``scene_kind``, ``train_camera_fx_over_width``) and where it came from."""
+    scale, crop, size = NYU_PREPROCESS
+    return {"model": "fastdepth_nyu", "trained_by": "Wofk et al., ICRA 2019 (dwofk/fast-depth); not trained here",
+            "data": "NYU Depth v2 (~50k frames of 464 indoor scenes)", "scene_kind": "indoor",
+            "imported_with": "python benchmarks/import_fastdepth_nyu.py", "canonical_focal": canonical_focal,
+            "train_camera": {"fx": NYU_FX, "width": 640, "height": 480,
+                             "preprocess": {"resize": scale, "center_crop_hw": list(crop), "input_hw": list(size)}},
+            "train_camera_fx_over_width": nyu_input_focal() / size[1],
+            "sanity_frame": report["metrics"], "vs_tflite_int8_m": report["vs_tflite"]["xnnpack"]}
 
 
 if __name__ == "__main__":

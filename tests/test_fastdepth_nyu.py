@@ -67,9 +67,26 @@ def test_shipped_folder_is_the_pruned_folded_network_with_its_licence(shipped):
     licence = (ASSET / "LICENSE").read_text()
     assert "Apache License" in licence and "MIT License" in licence
     source = (ASSET / "SOURCE.md").read_text()
-    assert "e8957602750f16ac130210868f4403b38b4042f0d10c00b89ec03fc3dc840125" in source and "518.9" in source
+    assert "e8957602750f16ac130210868f4403b38b4042f0d10c00b89ec03fc3dc840125" in source and "518.86" in source
     depth = shipped.predict(torch.rand(1, 3, 120, 160))
     assert depth.shape == (1, 1, 120, 160) and float(depth.min()) >= 1e-3 and float(depth.max()) <= 18.283
+
+
+def test_metric_folder_is_the_same_weights_with_nyus_camera_at_the_input(shipped):
+    from rtdepth.models.fastdepth import nyu_input_focal
+
+    metric = load_model(ASSET.with_name("fastdepth_nyu_metric"))
+    # 518.8579 px at 640 wide, ×250/480 (resize), crop 304 wide kept, ×224/304 (resize to the input)
+    assert nyu_input_focal() == pytest.approx(518.8579 * 250 / 480 * 224 / 304) == pytest.approx(199.123, abs=1e-3)
+    assert metric.canonical_focal == 199.12 and shipped.canonical_focal is None
+    a, b = metric.state_dict(), shipped.state_dict()
+    assert list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in a)
+    frame = torch.rand(1, 3, 480, 640)
+    plain = shipped.predict(frame)
+    assert torch.equal(metric.predict(frame), plain)  # no fx: the canonical camera, i.e. the original model
+    for fx in (518.8579, 585.0):  # NYU's Kinect seen uncropped (×0.912), 7-Scenes' Kinect
+        torch.testing.assert_close(metric.predict(frame, fx=fx), plain * (fx * 224 / 640) / 199.12)
+    assert (ASSET.with_name("fastdepth_nyu_metric") / "LICENSE").read_text() == (ASSET / "LICENSE").read_text()
 
 
 def test_the_variant_defaults_are_the_files_graph_and_widths_are_checked():

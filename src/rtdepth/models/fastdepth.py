@@ -35,6 +35,13 @@ input RGB in [0, 1] without mean/std normalisation (``mean = 0, std = 1``, as dw
 the head ``conv 1×1 → ReLU`` regressing metres, i.e. the ``linear`` depth map ``clamp(z, d_min, d_max)`` with
 d_max = 255 · 0.0716998 m = 18.28 m (the largest value of the file's uint8 output) and d_min = 1 mm in place of
 the ReLU's 0 (depth must be positive).
+
+It is a fixed-camera model: trained on NYU's Kinect (fx = 518.86 px at 640×480) through dwofk's preprocessing
+``resize ×250/480 → centre-crop 228×304 → resize 224×224`` (:data:`NYU_PREPROCESS`), so at the network input
+fx = 518.86 · (250/480) · (224/304) = 199.12 px and fy = 519.47 · (250/480) · (224/228) = 265.8 px (the last
+resize is anisotropic). The crop keeps 91.2 % of both sides, so a 4:3 frame resized whole to 224×224 (what
+``predict`` does) has the same aspect at the input and only its fx differs: :func:`nyu_input_focal` is the
+canonical focal of ``assets/models/fastdepth_nyu_metric`` (the same weights with ``canonical_focal``).
 """
 
 from __future__ import annotations
@@ -61,6 +68,18 @@ DECODER_CHANNELS = (512, 256, 128, 64, 32)
 NYU_ENCODER_CHANNELS = (16, 56, 88, 120, 144, 256, 408, 376, 272, 288, 296, 328, 480, 512)
 NYU_DECODER_CHANNELS = (200, 256, 120, 56, 16)
 NO_NORMALISATION = dict(mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0))
+#: NYU Depth v2's colour camera (the NYU toolbox's fx_rgb, pixels at 640×480)
+NYU_FX = 518.8579
+#: dwofk/fast-depth's NYU evaluation transform (dataloaders/nyu.py): (resize factor of the 480×640 frame,
+#: centre crop (H, W), network input (H, W))
+NYU_PREPROCESS = (250.0 / 480.0, (228, 304), (224, 224))
+
+
+def nyu_input_focal(fx: float = NYU_FX) -> float:
+    """fx at the network input of an image taken with ``fx`` at 640×480 after :data:`NYU_PREPROCESS`:
+    ``fx · s · W_in / W_crop`` (the resize scales it, the crop keeps it) = 199.12 px for NYU's camera."""
+    scale, (_, crop_w), (_, in_w) = NYU_PREPROCESS
+    return float(fx) * scale * in_w / crop_w
 #: decoder block (1-based) → encoder layer whose output it adds after upsampling
 SKIPS = {2: 5, 3: 3, 4: 1}
 
