@@ -17,7 +17,7 @@ from rtdepth.deploy import ExportError, export_onnx, read_artifact, verification
 from rtdepth.models import create_model, list_models
 
 # SPEED and FastDepth at their native size (the sizes the speed goals are stated at), the rest small
-NATIVE = {"speed", "fastdepth", "speed_96x128"}
+NATIVE = {"speed", "fastdepth", "fastdepth_nyu", "speed_96x128"}
 SMALL = {"emtnet": (64, 128), "monodepth": (64, 128), "speed": (96, 128)}
 
 
