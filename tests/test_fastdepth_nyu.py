@@ -189,12 +189,12 @@ def test_pytorch_matches_the_int8_file_and_the_ground_truth_on_the_sanity_frame(
     assert abs(depth_metrics(pt, gt)["abs_rel"] - depth_metrics(authors, gt)["abs_rel"]) <= 0.002
 
 
-def test_onnx_runtime_and_openvino_give_pytorchs_depth(shipped, real):
-    from rtdepth.deploy import load_runtime
+def test_onnx_runtime_and_openvino_give_pytorchs_depth(shipped):
+    from rtdepth.deploy import load_runtime, verification_samples
 
-    _, rgb, _, _ = real
-    x = torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0
+    x = torch.stack(verification_samples((224, 224), 1)[0])  # a rendered room (no ../shared needed)
     ref = shipped(x).detach()
+    assert float(ref.std()) > 0.05  # real weights: a structured map, so the comparison means something
     backends = ["onnxruntime"]
     try:
         import openvino  # noqa: F401

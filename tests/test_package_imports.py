@@ -11,7 +11,7 @@ import sys
 # the extras of pyproject.toml and the packages other layers use when present
 OPTIONAL = ["transformers", "huggingface_hub", "onnx", "onnxruntime", "onnxscript", "openvino", "nncf", "open3d",
             "ray", "torch_pruning", "matplotlib", "tensorboard", "h5py", "scipy", "skimage", "fastapi", "uvicorn",
-            "httpx", "openai", "agents", "playwright", "evo", "tensorrt"]
+            "httpx", "openai", "agents", "playwright", "evo", "tensorrt", "tflite", "ai_edge_litert"]
 
 _SCRIPT = """
 import importlib, json, pkgutil, sys
