@@ -238,3 +238,11 @@ def test_model_init_fastdepth_nyu_fine_tunes_from_the_shipped_weights(tmp_path, 
     with pytest.raises(ValueError, match=r"outputs max_depth=18\.283, the model to train max_depth=10\.0"):
         Trainer(load_config(None, [*cfg_args[:-1], "model.options.max_depth=10.0", f"out={tmp_path / 'x'}"]),
                 progress=False)
+
+
+def test_batchnorm_option_builds_the_pruned_network_with_or_without_its_batchnorms():
+    with_bn = create_model("fastdepth_nyu", batchnorm=True)
+    assert count_parameters(with_bn) == 1_360_785  # the authors' 1.36 M: + γ/β per channel, − the conv biases
+    assert sum(isinstance(m, nn.BatchNorm2d) for m in with_bn.modules()) == 37  # every conv but the head
+    with pytest.raises(ValueError, match="batchnorm must be true or false"):
+        create_model("fastdepth_nyu", batchnorm="false")

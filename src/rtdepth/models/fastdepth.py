@@ -29,7 +29,8 @@ Variants (``VARIANTS``): ``fastdepth`` (above) and ``fastdepth_nyu``, the author
 the channel widths of the published NYU Depth v2 weights (:mod:`rtdepth.models.tflite_import` reads them from
 the int8 TFLite file; ``rtdepth/assets/models/fastdepth_nyu`` ships them):
   encoder 16, 56, 88, 120↓, 144, 256↓, 408, 376, 272, 288, 296, 328, 480↓, 512 (strides as above),
-  decoder 200, 256, 120, 56, 16 — 1,339,917 parameters (the unpruned network above: 3.96 M).
+  decoder 200, 256, 120, 56, 16 — 1,352,225 parameters, 0.366 GMACs (the unpruned network above: 3.96 M,
+  0.737 GMACs); with its BatchNorms unfolded 1,360,785, the 1.36 M quoted for the authors' release.
 It is the inference graph of the file: BatchNorm folded into the convs (``batchnorm=False``: convs with bias),
 input RGB in [0, 1] without mean/std normalisation (``mean = 0, std = 1``, as dwofk's loader feeds it), and
 the head ``conv 1×1 → ReLU`` regressing metres, i.e. the ``linear`` depth map ``clamp(z, d_min, d_max)`` with
@@ -67,6 +68,8 @@ DECODER_CHANNELS = (512, 256, 128, 64, 32)
 #: the published NetAdapt-pruned NYU network (the TFLite file's widths, module docstring)
 NYU_ENCODER_CHANNELS = (16, 56, 88, 120, 144, 256, 408, 376, 272, 288, 296, 328, 480, 512)
 NYU_DECODER_CHANNELS = (200, 256, 120, 56, 16)
+#: decoder block (1-based) → encoder layer whose output it adds after upsampling
+SKIPS = {2: 5, 3: 3, 4: 1}
 NO_NORMALISATION = dict(mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0))
 #: NYU Depth v2's colour camera (the NYU toolbox's fx_rgb, pixels at 640×480)
 NYU_FX = 518.8579
@@ -80,8 +83,6 @@ def nyu_input_focal(fx: float = NYU_FX) -> float:
     ``fx · s · W_in / W_crop`` (the resize scales it, the crop keeps it) = 199.12 px for NYU's camera."""
     scale, (_, crop_w), (_, in_w) = NYU_PREPROCESS
     return float(fx) * scale * in_w / crop_w
-#: decoder block (1-based) → encoder layer whose output it adds after upsampling
-SKIPS = {2: 5, 3: 3, 4: 1}
 
 
 class MobileNetV1Encoder(nn.Module):
@@ -112,7 +113,7 @@ class MobileNetV1Encoder(nn.Module):
 
 class NNConv5Decoder(nn.Module):
     """Five ``[dw 5×5 + BN + ReLU → pw + BN + ReLU → nearest ×2]`` blocks with additive skips, ``channels`` =
-    the encoder's output width then the five blocks' ; ``forward`` returns the head's input (full
+    the encoder's output width then the five blocks'; ``forward`` returns the head's input (full
     resolution), ``head`` is ``conv 1×1`` with bias (the logit; no BN)."""
 
     def __init__(self, channels: Sequence[int] = (1024, *DECODER_CHANNELS), bn_eps: float = 1e-5,
@@ -156,10 +157,12 @@ class FastDepth(DepthModel):
                  mean: Sequence[float] = IMAGENET_MEAN, std: Sequence[float] = IMAGENET_STD) -> None:
         input_size = check_int_tuple("fastdepth", "input_size (H, W)", input_size, 2)
         enc, dec = check_widths(encoder_channels, decoder_channels)
+        if not isinstance(batchnorm, bool):
+            raise ValueError(f"fastdepth: batchnorm must be true or false, got {batchnorm!r}")
         super().__init__(input_size=input_size, output_stride=1, min_depth=min_depth, max_depth=max_depth,
                          refine=refine, mean=mean, std=std)
-        self.encoder = MobileNetV1Encoder(channels=enc, batchnorm=bool(batchnorm))
-        self.decoder = NNConv5Decoder((enc[-1], *dec), batchnorm=bool(batchnorm))
+        self.encoder = MobileNetV1Encoder(channels=enc, batchnorm=batchnorm)
+        self.decoder = NNConv5Decoder((enc[-1], *dec), batchnorm=batchnorm)
         init_he_fan_out_(self.encoder)
         init_he_fan_out_(self.decoder)
         self.decoder.head[0].reset_parameters()  # fan-in init for the logit (module docstring)
@@ -182,7 +185,7 @@ VARIANTS = {
     "fastdepth": Variant("FastDepth (3.96 M parameters, 0.74 GMACs; head without its BatchNorm): 224×224 → "
                          "224×224, NYU range 0.1–10 m."),
     "fastdepth_nyu": Variant(
-        "FastDepth as published for NYU Depth v2 (NetAdapt-pruned, 1.34 M parameters, BatchNorm folded, "
+        "FastDepth as published for NYU Depth v2 (NetAdapt-pruned, 1.35 M parameters, BatchNorm folded, "
         "RGB/255 input, ReLU metres 0–18.3 m): 224×224 → 224×224; weights in assets/models/fastdepth_nyu.",
         defaults={"min_depth": 1e-3, "max_depth": NYU_MAX_DEPTH, "encoder_channels": NYU_ENCODER_CHANNELS,
                   "decoder_channels": NYU_DECODER_CHANNELS, "batchnorm": False, **NO_NORMALISATION},
