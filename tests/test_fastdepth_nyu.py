@@ -246,3 +246,31 @@ def test_batchnorm_option_builds_the_pruned_network_with_or_without_its_batchnor
     assert sum(isinstance(m, nn.BatchNorm2d) for m in with_bn.modules()) == 37  # every conv but the head
     with pytest.raises(ValueError, match="batchnorm must be true or false"):
         create_model("fastdepth_nyu", batchnorm="false")
+
+
+def test_graph_checks_refuse_tf_same_padding_a_wrong_stride_and_activation():
+    """A hand-made two-op graph: ``PAD`` → ``CONV_2D`` 3×3 stride 2 against a PyTorch conv with padding 1."""
+    from rtdepth.models.tflite_import import Graph, Op, check_conv
+
+    def graph(pads, stride=(2, 2), act="relu6"):
+        t = [Tensor(0, "x", (1, 8, 8, 3), np.int8), Tensor(1, "pads", (4, 2), np.int32, data=np.array(pads, np.int32)),
+             Tensor(2, "xp", (1, 10, 10, 3), np.int8), Tensor(3, "w", (4, 3, 3, 3), np.int8),
+             Tensor(4, "b", (4,), np.int32), Tensor(5, "y", (1, 4, 4, 4), np.int8)]
+        ops = [Op("PAD", (0, 1), (2,), {}),
+               Op("CONV_2D", (2, 3, 4), (5,), {"padding": "valid", "stride": stride, "dilation": (1, 1),
+                                               "activation": act})]
+        return Graph(t, ops, (0,), (5,))
+
+    conv = nn.Conv2d(3, 4, 3, 2, 1)
+    symmetric = [[0, 0], [1, 1], [1, 1], [0, 0]]
+    g = graph(symmetric)
+    check_conv(g, g.ops[1], conv, "relu6", "ok")  # PAD 1 all round + VALID = PyTorch's padding=1
+    g = graph([[0, 0], [0, 1], [0, 1], [0, 0]])  # TensorFlow "same" for a stride-2 3×3: bottom/right only
+    with pytest.raises(ValueError, match=r"the file pads \(0, 1, 0, 1\), the model 1 on every side"):
+        check_conv(g, g.ops[1], conv, "relu6", "conv 0")
+    g = graph(symmetric, stride=(1, 1))
+    with pytest.raises(ValueError, match=r"stride \(1, 1\) in the file, \(2, 2\) in the model"):
+        check_conv(g, g.ops[1], conv, "relu6", "conv 0")
+    g = graph(symmetric, act="relu")
+    with pytest.raises(ValueError, match="fused activation 'relu' in the file, 'relu6' in the model"):
+        check_conv(g, g.ops[1], conv, "relu6", "conv 0")
