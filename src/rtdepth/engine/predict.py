@@ -176,6 +176,9 @@ def predict_paths(
     if "ply" in save and camera.assumed:
         console.print(f"[yellow]warning:[/] no intrinsics given: point clouds assume a pinhole camera with a "
                       f"{DEFAULT_FOV:g}° horizontal field of view")
+    if not camera.assumed and not uses_focal(model):
+        console.print("[yellow]note:[/] this is a fixed-camera model: the depth does not depend on the intrinsics "
+                      "given (they shape the point clouds only); a canonical-camera model (canonical_focal) uses them")
     if camera.assumed and uses_focal(model):
         console.print(f"[yellow]warning:[/] no intrinsics given: this model's metric scale depends on the focal "
                       f"length; assuming a {DEFAULT_FOV:g}° horizontal field of view (pass --fx or --fov)")
@@ -308,6 +311,7 @@ def predict_paths(
             "model_identity": model_id,
             "outputs": list(save), "colormap": colormap, "depth_png_scale": DEPTH_PNG_SCALE,
             "intrinsics": camera.describe() if "ply" in save or uses_focal(model) else None,
+            "model_camera": "canonical" if uses_focal(model) else "fixed",
             "counts": dict(counts), "errors": errors, "ignored": list(scan.ignored),
         })
     if saturated:
