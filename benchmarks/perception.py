@@ -34,7 +34,7 @@ from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degr
 from rtdepth.perception.degradations import degrade_sample
 from rtdepth.perception.frames import FrameSet, load_7scenes_frames, load_folder_frames
 from rtdepth.perception.report import one_hot
-from rtdepth.perception.restoration import AUTO_FILE, AUTO_METHOD, choose_auto_methods, restore
+from rtdepth.perception.restoration import AUTO_FILE, AUTO_OVERRIDES, choose_auto_methods, restore
 from rtdepth.utils import write_json_atomic
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
@@ -176,7 +176,7 @@ def eval_restoration(sets: dict[str, FrameSet], per_set: int = 6, kinds=DEGRADAT
                 tables[set_name][f"{k}/{s}"] = {m: np.mean(v, 0).tolist() for m, v in acc.items()}
         chosen = choose_auto_methods({n: {key: v for key, v in t.items() if key.startswith(k + "/")}
                                       for n, t in tables.items()})["methods"][k]
-        AUTO_METHOD[k] = chosen  # what restore(method="auto") uses from here on, in this process
+        AUTO_OVERRIDES[k] = chosen  # what restore(method="auto") uses from here on, in this process
         for set_name in sets:
             for s in range(1, 6):
                 tables[set_name][f"{k}/{s}"]["auto"] = np.mean([score(x, restore(y)) for x, y in

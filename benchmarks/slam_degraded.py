@@ -118,7 +118,7 @@ def one(seq, frames: list, name: str, kind: str | None, mode: str, source: str, 
 
 def run(only: list[str]) -> None:
     from rtdepth.perception import DEGRADATIONS
-    from rtdepth.perception.restoration import DECONVOLVED
+    from rtdepth.perception.restoration import deconvolved
     from rtdepth.slam.sources import Restorer, load_depth_source
 
     restorer = Restorer()
@@ -137,7 +137,7 @@ def run(only: list[str]) -> None:
             for mode in ("degraded", "restored"):
                 for src in SOURCES:
                     one(seq, frames, name, kind, mode, src, sources, restorer)
-            if kind in DECONVOLVED:
+            if kind in deconvolved():
                 for src in SOURCES:
                     one(seq, frames, name, kind, "deconvolved", src, sources, forced)
 

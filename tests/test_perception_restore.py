@@ -8,11 +8,17 @@ import pytest
 from skimage.metrics import peak_signal_noise_ratio as psnr
 
 from rtdepth.data.synthetic import render_sequence
-from rtdepth.perception import DEGRADATIONS, QualityReport, degrade, load_restorer, restore
+from rtdepth.perception import (
+    DEGRADATIONS,
+    QualityReport,
+    degrade,
+    load_restorer,
+    restore,
+)
 from rtdepth.perception import classical_restore as C
 from rtdepth.perception.degradations import convolve, disk_kernel, line_kernel
 from rtdepth.perception.report import one_hot
-from rtdepth.perception.restoration import AUTO_METHOD, DECONVOLVED
+from rtdepth.perception.restoration import auto_methods, deconvolved
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +48,7 @@ def test_assess_then_restore_pipeline_helps_or_abstains(frames, kind):
         y = degrade(x, kind, 4, 11 + i, depth=f.depth)
         z = restore(y)
         gains.append(psnr(x, z, data_range=1) - psnr(x, y, data_range=1))
-    if kind in DECONVOLVED:
+    if kind in deconvolved():
         assert min(gains) > -0.5, gains
     else:
         assert np.mean(gains) > 0.05, gains
@@ -56,7 +62,8 @@ def test_learned_restorer_improves_psnr(frames, kind):
 
 
 def test_auto_uses_a_known_method_for_every_kind():
-    assert set(AUTO_METHOD) == set(DEGRADATIONS) and set(AUTO_METHOD.values()) <= {"classical", "learned"}
+    methods = auto_methods()
+    assert set(methods) == set(DEGRADATIONS) and set(methods.values()) <= {"classical", "learned"}
 
 
 def _check_gain(frames, kind, method):

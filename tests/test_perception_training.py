@@ -14,8 +14,17 @@ from rtdepth.perception import restoration as R
 from rtdepth.perception.frames import FrameSet
 from rtdepth.perception.modelio import load_net, save_net
 from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorNet
-from rtdepth.perception.training import (SampleBuffer, build_net, distillation_loss, draw, init_from,
-                                         parse_base_jpeg, parse_label_weights, train)
+from rtdepth.perception.registry import get_kind
+from rtdepth.perception.training import (
+    SampleBuffer,
+    build_net,
+    distillation_loss,
+    draw,
+    init_from,
+    parse_base_jpeg,
+    parse_label_weights,
+    train,
+)
 
 
 def _pool(n: int = 3, h: int = 48, w: int = 64) -> FrameSet:
@@ -145,13 +154,15 @@ def test_auto_choice_is_the_better_measured_method(tmp_path):
 
 def test_shipped_auto_choice_is_consistent_with_its_numbers(tmp_path):
     doc = json.loads(R.AUTO_FILE.read_text())
-    assert R.AUTO_METHOD == R.load_auto_methods() == doc["methods"]
+    assert R.auto_methods() == R.load_auto_methods() == doc["methods"]
     for k in DEGRADATIONS:
         p = doc["mean_psnr"][k]
         assert doc["methods"][k] == ("learned" if p["learned"] > p["classical"] else "classical"), k
     bad = tmp_path / "auto.json"
-    bad.write_text(json.dumps({"methods": {"noise": "classical"}}))
-    with pytest.raises(ValueError, match="must name every kind"):
+    bad.write_text(json.dumps({"methods": {"noise": "learned"}}))  # kinds it lacks: each record's default
+    assert R.load_auto_methods(bad) == {k: "learned" if k == "noise" else get_kind(k).auto for k in DEGRADATIONS}
+    bad.write_text(json.dumps({"methods": {"snow": "classical"}}))
+    with pytest.raises(ValueError, match="unknown kinds"):
         R.load_auto_methods(bad)
     bad.write_text(json.dumps({"methods": {k: "magic" for k in DEGRADATIONS}}))
     with pytest.raises(ValueError, match="'classical' or 'learned'"):

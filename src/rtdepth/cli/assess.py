@@ -42,7 +42,7 @@ def assess_command(
 ) -> None:
     """Assess image quality: primary degradation, severity 0-5, score (1 = clean), per-image ms."""
     from ..engine.progress import make_progress
-    from ..perception import LABELS, assess
+    from ..perception import assess, labels
     from ..perception.batch import BatchResult, run_batch
     from ..utils import write_json_atomic
 
@@ -56,7 +56,7 @@ def assess_command(
         task = bar.add_task(f"assess ({assessor})", total=len(items))
         run_batch(items, one, result, bar, task)
     counts = Counter(r["primary"] for r in result.records)
-    counts_all = {k: counts.get(k, 0) for k in LABELS}
+    counts_all = {k: counts.get(k, 0) for k in labels()}
     if table and result.records:
         t = Table("image", "primary", "severity", "score", "ms", title=f"quality ({assessor})")
         for r in result.records:

@@ -14,7 +14,8 @@ from .console import EXIT_SOME_FAILED, fail, info, warn
 @app.command("degrade")
 def degrade_command(
     inputs: List[Path] = typer.Argument(..., help="images or folders (searched recursively)"),
-    kind: str = typer.Option(..., "--kind", help="noise | motion_blur | defocus | low_light | haze | rain | jpeg"),
+    kind: str = typer.Option(..., "--kind", help="a registered degradation kind (rtdepth.perception.kinds; an "
+                             "unknown one is refused with the list)"),
     severity: int = typer.Option(3, "--severity", min=1, max=5, help="1 (slight) .. 5 (extreme)"),
     seed: int = typer.Option(0, "--seed", help="seed of the random parts (each image adds its index)"),
     out: Path = typer.Option(..., "--out", help="output folder: NAME.png + degradations.json"),
@@ -23,13 +24,13 @@ def degrade_command(
     """Degrade images; haze uses the depth of a folder dataset (rtdepth synth layout), else a ground-plane prior."""
     from ..data.io import write_rgb
     from ..engine.progress import make_progress
-    from ..perception import DEGRADATIONS, degrade
+    from ..perception import degrade, kind_names
     from ..perception.batch import BatchResult, collect_images, run_batch
     from ..perception.degradations import degradation_params, to_uint8
     from ..utils import write_json_atomic
 
-    if kind not in DEGRADATIONS:
-        fail(f"--kind must be one of {', '.join(DEGRADATIONS)}, got {kind!r}")
+    if kind not in kind_names():
+        fail(f"--kind must be one of {', '.join(kind_names())}, got {kind!r}")
     items, skipped = collect_images(inputs)
     for s in skipped:
         warn(f"skipped {s}")

@@ -1,8 +1,9 @@
 """The classical assessor: the estimators of :mod:`estimators` and a fixed decision list.
 
-The rules are checked in order (first match wins); the thresholds were read off the estimators'
+Each kind's record (:mod:`.kinds`) holds its rule on the features and its severity thresholds; the rules are
+checked in increasing ``priority`` (first match wins). The thresholds were read off the estimators'
 distributions on degraded *training* frames (10th/90th percentiles per kind and severity; see
-docs/PERCEPTION.md) and are fixed data here, not fitted at run time:
+docs/PERCEPTION.md) and are fixed data, not fitted at run time. For the shipped kinds the list is:
 
 1. low light  — ``p95(Y) < 0.45`` and ``mean(Y) < 0.25``; severity from ``mean(Y)``;
 2. noise      — wavelet-MAD ``σ̂ > 0.022``; severity from ``σ̂``;
@@ -19,45 +20,31 @@ It has no notion of scene content, which is its known weakness (a textureless fr
 from __future__ import annotations
 
 import time
+from typing import cast
 
 import numpy as np
 
 from .estimators import classical_features
+from .registry import CLEAN, DegradationKind, SeverityRule, get_kind, kind_names
 from .report import QualityReport, one_hot
-
-#: (feature, thresholds for severity 2..5, increasing severity when the feature *decreases*)
-SEVERITY_RULES: dict[str, tuple[str, tuple[float, ...], bool]] = {
-    "low_light": ("lum_mean", (0.16, 0.10, 0.06, 0.035), True),
-    "noise": ("noise_sigma", (0.039, 0.055, 0.078, 0.105), False),
-    "haze": ("dark_channel", (0.46, 0.55, 0.63, 0.69), False),
-    "jpeg": ("blockiness", (1.55, 1.8, 2.3, 2.9), False),
-    "rain": ("streaks", (0.08, 0.13, 0.19, 0.25), False),
-    "motion_blur": ("laplacian_var", (0.0022, 0.0014, 0.0009, 0.0007), True),
-    "defocus": ("laplacian_var", (0.001, 0.0005, 0.0002, 0.0001), True),
-}
 
 
 def _severity(kind: str, f: dict[str, float]) -> int:
-    name, th, decreasing = SEVERITY_RULES[kind]
-    v = f[name]
-    return 1 + int(sum((v < t) if decreasing else (v > t) for t in th))
+    """The kind's severity rule on the features (every kind with a ``detect`` rule has one)."""
+    return cast(SeverityRule, get_kind(kind).severity)(f)
+
+
+def decision_list() -> list[DegradationKind]:
+    """The kinds the classical assessor can report, in the order their rules are checked."""
+    return sorted((get_kind(k) for k in kind_names() if get_kind(k).detect is not None), key=lambda r: r.priority)
 
 
 def classify(f: dict[str, float]) -> str:
     """The decision list above, on the features of :func:`classical_features`."""
-    if f["lum_p95"] < 0.45 and f["lum_mean"] < 0.25:
-        return "low_light"
-    if f["noise_sigma"] > 0.022:
-        return "noise"
-    if f["dark_channel"] > 0.38:
-        return "haze"
-    if f["blockiness"] > 1.2:
-        return "jpeg"
-    if f["streaks"] > 0.06:
-        return "rain"
-    if f["laplacian_var"] < 0.0045:
-        return "motion_blur" if f["anisotropy"] > 0.5 else "defocus"
-    return "clean"
+    for kind in decision_list():
+        if kind.detect(f):  # type: ignore[misc]
+            return kind.name
+    return CLEAN
 
 
 class ClassicalAssessor:
@@ -69,7 +56,7 @@ class ClassicalAssessor:
         t0 = time.perf_counter()
         f = classical_features(image)
         label = classify(f)
-        sev = 0 if label == "clean" else _severity(label, f)
+        sev = 0 if label == CLEAN else _severity(label, f)
         return QualityReport(score=1.0 - sev / 5.0, probs=one_hot(label), primary=label, severity=sev,
                              source=self.name, ms=(time.perf_counter() - t0) * 1e3,
                              details={k: round(v, 6) for k, v in f.items()})

@@ -14,13 +14,12 @@
 
 from __future__ import annotations
 
-from typing import Callable
-
 import cv2
 import numpy as np
 
-from .degradations import SEVERITY_TABLE, disk_kernel, line_kernel, to_uint8
+from .degradations import disk_kernel, line_kernel, to_uint8
 from .estimators import dark_channel, luminance, noise_sigma
+from .registry import severity_params
 from .report import QualityReport
 
 
@@ -85,8 +84,8 @@ def estimated_kernel(image: np.ndarray, report: QualityReport) -> np.ndarray:
     """The blur kernel for the report: the severity's length at :func:`motion_angle`, or its disk."""
     sev = max(1, report.severity)
     if report.primary == "defocus":
-        return disk_kernel(SEVERITY_TABLE["defocus"][sev - 1]["radius"])
-    return line_kernel(SEVERITY_TABLE["motion_blur"][sev - 1]["length"], motion_angle(image))
+        return disk_kernel(severity_params("defocus", sev)["radius"])
+    return line_kernel(severity_params("motion_blur", sev)["length"], motion_angle(image))
 
 
 def deblur(image: np.ndarray, report: QualityReport, nsr: float = 0.008, iterations: int = 10) -> np.ndarray:
@@ -142,7 +141,7 @@ def derain(image: np.ndarray, report: QualityReport, width: int = 7, threshold: 
     top = (image - opened).max(axis=2, keepdims=True)
     mask = cv2.GaussianBlur((top > threshold).astype(np.float32)[..., 0], (3, 3), 0)[..., None]
     x = image * (1 - mask) + opened * mask
-    v = SEVERITY_TABLE["rain"][max(1, report.severity) - 1]["veil"]
+    v = severity_params("rain", max(1, report.severity))["veil"]
     return _clip((x - v * 0.8) / (1.0 - v))
 
 
@@ -151,15 +150,3 @@ def deblock(image: np.ndarray, report: QualityReport) -> np.ndarray:
     """Edge-preserving smoothing of block edges: a bilateral filter, range σ growing with the severity."""
     sev = max(1, report.severity)
     return _clip(cv2.bilateralFilter(image.astype(np.float32), 5, 0.03 + 0.02 * sev, 1.5 + 0.25 * sev))
-
-
-#: kind -> classical restorer ``(image, report) -> image``
-CLASSICAL: dict[str, Callable[[np.ndarray, QualityReport], np.ndarray]] = {
-    "noise": lambda x, r: nlmeans(x),
-    "motion_blur": deblur,
-    "defocus": deblur,
-    "low_light": lambda x, r: enhance_low_light(x),
-    "haze": lambda x, r: dehaze(x),
-    "rain": derain,
-    "jpeg": deblock,
-}

@@ -1,8 +1,8 @@
 """Degradation synthesis (MAV-SLAM §4.2): the corruptions the front-end must recognise and undo.
 
 Every degradation is a pure function of an RGB float image ``[H,W,3]`` in [0,1] and explicit physical
-parameters; :func:`degrade` maps a *severity* 1–5 to those parameters (``SEVERITY_TABLE``, variants as data)
-and a *seed* to the random parts, so ``degrade(x, kind, s, seed)`` is deterministic.
+parameters; :func:`degrade` maps a *severity* 1–5 to those parameters (each kind's record in
+:mod:`.kinds`, variants as data) and a *seed* to the random parts, so ``degrade(x, kind, s, seed)`` is deterministic.
 
 - ``noise``: Poisson shot noise at ``peak`` photons per unit intensity plus Gaussian read noise σ,
   ``y = Poisson(peak·x)/peak + N(0, σ²)``.
@@ -18,34 +18,12 @@ and a *seed* to the random parts, so ``degrade(x, kind, s, seed)`` is determinis
 from __future__ import annotations
 
 import copy
-from typing import Any, Callable
+from typing import Any
 
 import cv2
 import numpy as np
 
-#: the degradation kinds, in the order of the assessor's classes (after ``clean``)
-DEGRADATIONS: tuple[str, ...] = ("noise", "motion_blur", "defocus", "low_light", "haze", "rain", "jpeg")
-#: the label of an undegraded frame
-CLEAN = "clean"
-#: every assessor class: ``clean`` then the kinds
-LABELS: tuple[str, ...] = (CLEAN, *DEGRADATIONS)
-
-#: severity (1..5) -> physical parameters, per kind; variants as data, not code
-SEVERITY_TABLE: dict[str, list[dict[str, float]]] = {
-    "noise": [dict(sigma=s, peak=p) for s, p in
-              [(0.02, 1000.0), (0.035, 500.0), (0.05, 250.0), (0.07, 120.0), (0.10, 60.0)]],
-    "motion_blur": [dict(length=v) for v in (4.0, 7.0, 10.0, 14.0, 19.0)],
-    "defocus": [dict(radius=v) for v in (1.2, 1.8, 2.6, 3.6, 5.0)],
-    "low_light": [dict(exposure=e, gamma=g, peak=600.0, read_sigma=r) for e, g, r in
-                  [(0.55, 1.2, 0.004), (0.4, 1.35, 0.005), (0.28, 1.5, 0.006), (0.18, 1.7, 0.007),
-                   (0.10, 1.9, 0.008)]],
-    # optical depth at the median scene depth: beta = k / median(d) (scale-free across indoor/outdoor)
-    "haze": [dict(k=v) for v in (0.35, 0.7, 1.05, 1.45, 2.0)],
-    "rain": [dict(density=d, length=l, veil=v) for d, l, v in
-             [(0.004, 8.0, 0.04), (0.007, 11.0, 0.07), (0.011, 14.0, 0.10), (0.016, 17.0, 0.14),
-              (0.022, 20.0, 0.18)]],
-    "jpeg": [dict(quality=q) for q in (45.0, 30.0, 18.0, 11.0, 6.0)],
-}
+from .registry import get_kind, severity_params
 
 
 # --- input checks --------------------------------------------------------------------------------------------
@@ -72,11 +50,7 @@ def check_image(image: Any, name: str = "image") -> np.ndarray:
 
 def check_severity(kind: str, severity: int) -> dict[str, float]:
     """The parameters of ``kind`` at ``severity`` (1..5); errors name the valid values."""
-    if kind not in SEVERITY_TABLE:
-        raise ValueError(f"unknown degradation {kind!r}; choose one of {list(DEGRADATIONS)}")
-    if isinstance(severity, bool) or not isinstance(severity, (int, np.integer)) or not 1 <= severity <= 5:
-        raise ValueError(f"severity must be an integer 1..5, got {severity!r}")
-    return dict(SEVERITY_TABLE[kind][int(severity) - 1])
+    return severity_params(kind, severity)
 
 
 def _finish(x: np.ndarray) -> np.ndarray:
@@ -270,39 +244,17 @@ def _fill_invalid(depth: np.ndarray) -> np.ndarray:
 
 def degradation_params(kind: str, severity: int, seed: int, shape: tuple[int, int],
                        depth: np.ndarray | None = None) -> dict[str, Any]:
-    """The exact parameters ``degrade`` uses (severity table + the seeded random draws), for ``meta``."""
+    """The exact parameters ``degrade`` uses (severity table + the kind's seeded random draws), for ``meta``."""
     p: dict[str, Any] = check_severity(kind, severity)
-    rng = np.random.default_rng([int(seed), 7])
-    if kind == "motion_blur":
-        p["angle"] = float(rng.uniform(0, 180))
-    elif kind == "rain":
-        p["angle"] = float(90 + rng.uniform(-20, 20))
-    elif kind == "haze":
-        d = _fill_invalid(depth) if depth is not None else prior_depth(*shape)
-        p["beta"] = haze_beta(d, p["k"])
-        p["airlight"] = [float(v) for v in np.clip(rng.uniform(0.75, 0.95) + rng.normal(0, 0.02, 3), 0, 1)]
-        p["depth_source"] = "sample" if depth is not None else "prior"
+    draw = get_kind(kind).draw
+    if draw is not None:
+        p.update(draw(np.random.default_rng([int(seed), 7]), shape, depth, p))
     return p
 
 
-def _apply(kind: str, x: np.ndarray, p: dict[str, Any], rng: np.random.Generator,
-           depth: np.ndarray | None) -> np.ndarray:
-    if kind == "noise":
-        return sensor_noise(x, p["sigma"], p["peak"], rng)
-    if kind == "motion_blur":
-        return motion_blur(x, p["length"], p["angle"])
-    if kind == "defocus":
-        return defocus_blur(x, p["radius"])
-    if kind == "low_light":
-        return low_light(x, p["exposure"], p["gamma"], p["peak"], p["read_sigma"], rng)
-    if kind == "haze":
-        d = _fill_invalid(depth) if depth is not None else prior_depth(*x.shape[:2])
-        return haze(x, d, p["beta"], np.asarray(p["airlight"]))
-    if kind == "rain":
-        return rain(x, p["density"], p["length"], p["angle"], p["veil"], rng)
-    if kind == "jpeg":
-        return jpeg(x, int(p["quality"]))
-    raise ValueError(f"unknown degradation {kind!r}")  # pragma: no cover - checked before
+def haze_depth(depth: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    """The depth ``haze`` works on: the sample's with invalid pixels at the farthest depth, or the prior."""
+    return _fill_invalid(depth) if depth is not None else prior_depth(*shape)
 
 
 def degrade(image: np.ndarray, kind: str, severity: int, seed: int, depth: np.ndarray | None = None
@@ -318,7 +270,7 @@ def degrade(image: np.ndarray, kind: str, severity: int, seed: int, depth: np.nd
         if depth.shape != x.shape[:2]:
             raise ValueError(f"depth must be [H,W] = {list(x.shape[:2])} like the image, got {list(depth.shape)}")
     p = degradation_params(kind, severity, seed, x.shape[:2], depth)
-    return _apply(kind, x, p, np.random.default_rng([int(seed), 11]), depth)
+    return get_kind(kind).apply(x, p, np.random.default_rng([int(seed), 11]), depth)
 
 
 def degrade_sample(sample: dict[str, Any], kind: str, severity: int, seed: int,
@@ -370,10 +322,3 @@ def _like(ref: Any, arr: np.ndarray) -> Any:
 
         return torch.from_numpy(arr.astype(np.float32))
     return arr.astype(np.float32)
-
-
-#: kind -> the pure function behind it (for documentation and direct use)
-FUNCTIONS: dict[str, Callable[..., np.ndarray]] = {
-    "noise": sensor_noise, "motion_blur": motion_blur, "defocus": defocus_blur, "low_light": low_light,
-    "haze": haze, "rain": rain, "jpeg": jpeg,
-}

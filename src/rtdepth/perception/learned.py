@@ -6,15 +6,16 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Sequence
 
 import cv2
 import numpy as np
 import torch
 
-from .degradations import CLEAN, LABELS
 from .frames import WORK_SIZE
 from .modelio import DEFAULT_ASSESSOR, DEFAULT_RESTORER, OnnxSession, load_net
-from .nets import COND_DIM
+from .nets import LEGACY_LABELS
+from .registry import CLEAN
 from .report import QualityReport
 
 BACKENDS = ("onnxruntime", "torch")
@@ -36,13 +37,14 @@ def to_work_size(image: np.ndarray) -> np.ndarray:
     return cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
 
 
-def report_from_outputs(logits: np.ndarray, sev_hat: float, source: str, ms: float) -> QualityReport:
+def report_from_outputs(logits: np.ndarray, sev_hat: float, source: str, ms: float,
+                        labels: Sequence[str] = LEGACY_LABELS) -> QualityReport:
     """Softmax probabilities, ``primary = argmax``, ``severity = round(clip(ŝ, 1, 5))`` unless clean, and
     ``score = 1 − (1 − p_clean)·ŝ/5``."""
     e = np.exp(np.asarray(logits, np.float64) - float(np.max(logits)))
     p = (e / e.sum()).tolist()
-    probs = dict(zip(LABELS, p))
-    primary = LABELS[p.index(max(p))]
+    probs = dict(zip(labels, p))
+    primary = labels[p.index(max(p))]
     s = min(max(float(sev_hat), 1.0), 5.0)
     severity = 0 if primary == CLEAN else int(round(s))
     score = min(max(1.0 - (1.0 - probs[CLEAN]) * s / 5.0, 0.0), 1.0)
@@ -65,6 +67,7 @@ class LearnedAssessor:
         self.session = OnnxSession(self.path / "model.onnx", threads) if backend == "onnxruntime" else None
         self.name = f"learned/{backend}"
         self.clean_bias = float(self.config.get("clean_logit_bias", 0.0))
+        self.labels: list[str] = self.config["labels"]
 
     def raw(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The network's logits ``[C]`` (before ``clean_logit_bias``) and the regressed severity for one float
@@ -81,16 +84,17 @@ class LearnedAssessor:
     def __call__(self, image: np.ndarray) -> QualityReport:
         t0 = time.perf_counter()
         logits, sev = self.raw(image)
-        logits[LABELS.index(CLEAN)] += self.clean_bias
-        return report_from_outputs(logits, sev, self.name, (time.perf_counter() - t0) * 1e3)
+        logits[self.labels.index(CLEAN)] += self.clean_bias
+        return report_from_outputs(logits, sev, self.name, (time.perf_counter() - t0) * 1e3, self.labels)
 
 
-def condition_vector(report: QualityReport) -> np.ndarray:
-    """The restorer's condition ``c = [p(label) for label in LABELS] + [severity/5]``."""
-    c = np.zeros(COND_DIM, np.float32)
-    for i, k in enumerate(LABELS):
+def condition_vector(report: QualityReport, labels: Sequence[str]) -> np.ndarray:
+    """The restorer's condition ``c = [p(label) for label in labels] + [severity/5]`` over the restorer's own
+    ``labels`` (its ``config.json``)."""
+    c = np.zeros(len(labels) + 1, np.float32)
+    for i, k in enumerate(labels):
         c[i] = float(report.probs.get(k, 0.0))
-    c[:len(LABELS)] /= max(float(c[:len(LABELS)].sum()), 1e-8)
+    c[:len(labels)] /= max(float(c[:len(labels)].sum()), 1e-8)
     c[-1] = report.severity / 5.0
     return c
 
@@ -113,7 +117,7 @@ class LearnedRestorer:
         ph, pw = (-h) % 4, (-w) % 4
         x = np.pad(image, ((0, ph), (0, pw), (0, 0)), mode="reflect") if (ph or pw) else image
         x = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
-        c = condition_vector(report)[None]
+        c = condition_vector(report, self.config["labels"])[None]
         if self.session is not None:
             y = self.session.run(x, c)[0]
         else:

@@ -14,7 +14,15 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from ..utils import atomic_path, write_json_atomic
-from .nets import AssessorConfig, AssessorNet, COND_DIM, RestorerConfig, RestorerNet, net_config_json
+from .nets import (
+    LEGACY_LABELS,
+    AssessorConfig,
+    AssessorNet,
+    RestorerConfig,
+    RestorerNet,
+    net_config_json,
+)
+from .registry import labels
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "models"
 #: the shipped models
@@ -30,7 +38,11 @@ def save_net(net: torch.nn.Module, directory: str | os.PathLike, arch: str, extr
     dynamic H, W), all atomically."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    cfg = {"arch": arch, "config": net_config_json(net.config), **(extra or {})}
+    n = net.config.num_classes if arch == "assessor" else net.config.cond_dim - 1
+    names = list(labels())
+    if len(names) != n:
+        raise ValueError(f"{arch} has {n} label outputs but {len(names)} labels are registered ({names})")
+    cfg = {"arch": arch, "config": net_config_json(net.config), "labels": names, **(extra or {})}
     write_json_atomic(directory / "config.json", cfg)
     state = {k: v.detach().contiguous().cpu() for k, v in net.state_dict().items()}
     with atomic_path(directory / "model.safetensors") as tmp:
@@ -50,7 +62,7 @@ def export_onnx(net: torch.nn.Module, path: Path, arch: str, size: tuple[int, in
                               output_names=["logits", "severity"], opset_version=17,
                               dynamic_axes={"image": {2: "H", 3: "W"}})
         else:
-            c = torch.zeros(1, COND_DIM)
+            c = torch.zeros(1, net.config.cond_dim)
             torch.onnx.export(net, (x, c), str(tmp), dynamo=False, input_names=["image", "cond"],
                               output_names=["restored"], opset_version=17,
                               dynamic_axes={"image": {2: "H", 3: "W"}, "restored": {2: "H", 3: "W"}})
@@ -71,7 +83,21 @@ def load_net(directory: str | os.PathLike) -> tuple[torch.nn.Module, dict[str, A
     conf = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["config"].items()}
     net = net_cls(conf_cls(**conf))
     net.load_state_dict(load_file(str(directory / "model.safetensors")))
+    cfg["labels"] = net_labels(cfg, net, cfg_path)
     return net.eval(), cfg
+
+
+def net_labels(cfg: dict[str, Any], net: torch.nn.Module, cfg_path: Path) -> list[str]:
+    """The labels a saved network's outputs stand for: its ``config.json``'s ``"labels"`` (``LEGACY_LABELS``
+    when it has none), as many as the network has label outputs, each a registered label."""
+    names = cfg.get("labels", list(LEGACY_LABELS))
+    n = net.config.num_classes if cfg["arch"] == "assessor" else net.config.cond_dim - 1
+    if not isinstance(names, list) or len(names) != n or names[:1] != ["clean"]:
+        raise ValueError(f"{cfg_path}: 'labels' must list the network's {n} labels, 'clean' first, got {names!r}")
+    unknown = [k for k in names if k not in labels()]
+    if unknown:
+        raise ValueError(f"{cfg_path}: 'labels' names unregistered degradations {unknown}")
+    return names
 
 
 class OnnxSession:

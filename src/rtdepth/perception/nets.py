@@ -1,6 +1,6 @@
 """The two small networks of the front-end (PyTorch; exported to ONNX for the per-frame path).
 
-- :class:`AssessorNet`: a strided CNN on the full frame → class logits over ``LABELS`` (clean + kinds) and a
+- :class:`AssessorNet`: a strided CNN on the full frame → class logits over its labels (clean + kinds) and a
   regressed severity. Full-resolution first layer (noise, JPEG blocks and rain streaks live in the highest
   frequencies), global mean + standard-deviation pooling (haze and low light are global statistics). The
   unstrided layers at the two coarse levels are full 3×3 convolutions (``extra="full"``, ``assessor_tiny``)
@@ -21,16 +21,17 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .degradations import LABELS
-
+#: the labels of the shipped networks' outputs, in order; a model folder's ``config.json`` names its own
+#: (``"labels"``), and a folder from before it did has these
+LEGACY_LABELS: tuple[str, ...] = ("clean", "noise", "motion_blur", "defocus", "low_light", "haze", "rain", "jpeg")
 #: the condition vector of the restorer: one probability per label, then severity / 5
-COND_DIM = len(LABELS) + 1
+COND_DIM = len(LEGACY_LABELS) + 1
 
 
 @dataclass(frozen=True)
 class AssessorConfig:
     widths: tuple[int, ...] = (16, 32, 48, 64)
-    num_classes: int = len(LABELS)
+    num_classes: int = len(LEGACY_LABELS)
     extra: str = "full"      # the unstrided layer at levels >= 2: "full" 3×3 conv or "separable" dw 3×3 + pw 1×1
 
     def __post_init__(self) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from .degradations import CLEAN, LABELS
+from .registry import CLEAN, labels
 
 
 @dataclass
@@ -26,8 +26,8 @@ class QualityReport:
     details: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.primary not in LABELS:
-            raise ValueError(f"primary must be one of {list(LABELS)}, got {self.primary!r}")
+        if self.primary not in labels():
+            raise ValueError(f"primary must be one of {list(labels())}, got {self.primary!r}")
         if self.primary == CLEAN and self.severity != 0:
             raise ValueError(f"a clean report has severity 0, got {self.severity}")
         if self.primary != CLEAN and not 1 <= self.severity <= 5:
@@ -55,5 +55,6 @@ class QualityReport:
 
 def one_hot(label: str, confidence: float = 1.0) -> dict[str, float]:
     """``probs`` with ``confidence`` on ``label`` and the rest spread evenly over the other labels."""
-    rest = (1.0 - confidence) / (len(LABELS) - 1)
-    return {k: (confidence if k == label else rest) for k in LABELS}
+    names = labels()
+    rest = (1.0 - confidence) / (len(names) - 1)
+    return {k: (confidence if k == label else rest) for k in names}

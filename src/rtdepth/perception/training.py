@@ -22,6 +22,7 @@ folders for a validation split to choose from; rerunning the same command resume
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -32,10 +33,11 @@ import torch
 from torch.nn import functional as F
 
 from ..utils import write_json_atomic
-from .degradations import LABELS, degrade, jpeg
+from .degradations import degrade, jpeg
 from .frames import FrameSet, load_7scenes_frames, load_folder_frames
 from .modelio import load_net, save_net
-from .nets import ASSESSOR_VARIANTS, COND_DIM, RESTORER_VARIANTS, AssessorNet, RestorerNet
+from .nets import ASSESSOR_VARIANTS, RESTORER_VARIANTS, AssessorNet, RestorerNet
+from .registry import labels as registered_labels
 
 _NETS = {"assessor": (AssessorNet, ASSESSOR_VARIANTS, "assessor_tiny"),
          "restorer": (RestorerNet, RESTORER_VARIANTS, "restorer_film")}
@@ -47,7 +49,8 @@ def build_net(kind: str, variant: str | None = None) -> torch.nn.Module:
     variant = variant or default
     if variant not in variants:
         raise ValueError(f"--variant: {variant!r} is not a {kind} variant; choose one of {list(variants)}")
-    return net_cls(variants[variant])
+    n = len(registered_labels())  # the registered labels: clean + every kind
+    return net_cls(dataclasses.replace(variants[variant], **({"num_classes": n} if kind == "assessor" else {"cond_dim": n + 1})))
 
 
 def _block(key: str) -> str:
@@ -90,12 +93,12 @@ def build_pool(synthetic: list[str], real: list[str]) -> FrameSet:
 
 def parse_label_weights(spec: str | None) -> np.ndarray:
     """``"clean=2,defocus=1.5"`` → sampling weights over ``LABELS`` (unnamed labels weigh 1), normalised."""
-    w = np.ones(len(LABELS))
+    w = np.ones(len(registered_labels()))
     for part in filter(None, (spec or "").split(",")):
         name, _, val = part.partition("=")
-        if name not in LABELS or not val:
-            raise ValueError(f"--label-weights: {part!r} is not LABEL=WEIGHT with LABEL in {list(LABELS)}")
-        w[LABELS.index(name)] = float(val)
+        if name not in registered_labels() or not val:
+            raise ValueError(f"--label-weights: {part!r} is not LABEL=WEIGHT with LABEL in {list(registered_labels())}")
+        w[registered_labels().index(name)] = float(val)
     if (w < 0).any() or w.sum() <= 0:
         raise ValueError(f"--label-weights: weights must be >= 0 with a positive sum, got {spec!r}")
     return w / w.sum()
@@ -124,16 +127,16 @@ def draw(pool: FrameSet, rng: np.random.Generator, n: int, crop: int | None,
     ``weights``: label sampling probabilities (uniform if None); ``base_jpeg`` = (p, qlo, qhi): with
     probability p the base frame is JPEG-compressed at quality ~ U{qlo..qhi} before the degradation (and is
     then also the restoration target)."""
-    weights = np.full(len(LABELS), 1.0 / len(LABELS)) if weights is None else weights
+    weights = np.full(len(registered_labels()), 1.0 / len(registered_labels())) if weights is None else weights
     xs, ys, labels, sevs = [], [], [], []
     for _ in range(n):
         i = int(rng.integers(len(pool)))
         clean = pool.images[i].astype(np.float32) / 255.0
         if base_jpeg[0] > 0 and rng.random() < base_jpeg[0]:
             clean = jpeg(clean, int(rng.integers(base_jpeg[1], base_jpeg[2] + 1)))
-        label = int(rng.choice(len(LABELS), p=weights))
+        label = int(rng.choice(len(registered_labels()), p=weights))
         sev = 0 if label == 0 else int(rng.integers(1, 6))
-        x = clean if label == 0 else degrade(clean, LABELS[label], sev, int(rng.integers(2**31)), depth=pool.depth[i])
+        x = clean if label == 0 else degrade(clean, registered_labels()[label], sev, int(rng.integers(2**31)), depth=pool.depth[i])
         if rng.random() < 0.5:
             x, clean = x[:, ::-1], clean[:, ::-1]
         if crop is not None:
@@ -150,12 +153,12 @@ def draw(pool: FrameSet, rng: np.random.Generator, n: int, crop: int | None,
 
 def soft_condition(labels: np.ndarray, sevs: np.ndarray, rng: np.random.Generator, smooth: float = 0.15
                    ) -> np.ndarray:
-    """A softened one-hot (as an imperfect assessor would give) plus severity/5: ``[n, COND_DIM]``."""
+    """A softened one-hot (as an imperfect assessor would give) plus severity/5: ``[n, labels + 1]``."""
     n = len(labels)
-    cond = np.zeros((n, COND_DIM), np.float32)
-    noise = rng.dirichlet(np.ones(len(LABELS)), size=n).astype(np.float32)
+    cond = np.zeros((n, len(registered_labels()) + 1), np.float32)
+    noise = rng.dirichlet(np.ones(len(registered_labels())), size=n).astype(np.float32)
     amount = rng.uniform(0, smooth, (n, 1)).astype(np.float32)
-    cond[:, :len(LABELS)] = (1 - amount) * np.eye(len(LABELS), dtype=np.float32)[labels] + amount * noise
+    cond[:, :len(registered_labels())] = (1 - amount) * np.eye(len(registered_labels()), dtype=np.float32)[labels] + amount * noise
     cond[:, -1] = sevs / 5.0
     return cond
 
@@ -325,8 +328,8 @@ def main(argv: list[str] | None = None) -> None:
     if res["done"]:
         info = {"arch": a.kind, "command": "python -m rtdepth.perception.training " + " ".join(argv or []),
                 "data": {"synthetic": a.synthetic, "real": a.real, "frames": len(pool),
-                         "labels": list(LABELS), "severities": [1, 2, 3, 4, 5]},
-                "label_weights": dict(zip(LABELS, np.round(weights, 4).tolist())), "base_jpeg": a.base_jpeg,
+                         "labels": list(registered_labels()), "severities": [1, 2, 3, 4, 5]},
+                "label_weights": dict(zip(registered_labels(), np.round(weights, 4).tolist())), "base_jpeg": a.base_jpeg,
                 "full_frames": a.full_frames, "buffer": a.buffer, "reuse": a.reuse, "init": str(a.init) if a.init else None,
                 "variant": a.variant, "teacher": str(a.teacher) if a.teacher else None, "distill": a.distill,
                 "steps": a.steps, "batch": a.batch, "crop": a.crop, "lr": a.lr, "seed": a.seed,

@@ -24,18 +24,19 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from .degradations import CLEAN, LABELS, to_uint8
+from .degradations import to_uint8
+from .registry import CLEAN, labels
 from .report import QualityReport, one_hot
 
 log = logging.getLogger("rtdepth.perception.vlm")
 
-PROMPT = (
-    "You are an image-quality assessor for a robot's camera. Look at the image and name its main "
-    "degradation, one of: " + ", ".join(LABELS) + " ('clean' if none). Rate its severity from 1 (slight) to 5 "
-    "(extreme), 0 for clean, and a quality score from 0 (unusable) to 1 (perfect). Answer with ONE JSON "
-    'object only, no prose: {"primary": "<label>", "severity": <int>, "score": <float>, '
-    '"probs": {"<label>": <float>, ...}}'
-)
+def prompt() -> str:
+    """The VLM's instruction, naming every registered label."""
+    return ("You are an image-quality assessor for a robot's camera. Look at the image and name its main "
+            "degradation, one of: " + ", ".join(labels()) + " ('clean' if none). Rate its severity from 1 (slight) "
+            "to 5 (extreme), 0 for clean, and a quality score from 0 (unusable) to 1 (perfect). Answer with ONE "
+            'JSON object only, no prose: {"primary": "<label>", "severity": <int>, "score": <float>, '
+            '"probs": {"<label>": <float>, ...}}')
 
 
 class VLMConfigError(ValueError):
@@ -73,8 +74,8 @@ def parse_answer(text: str | None, source: str) -> QualityReport:
     if not isinstance(obj, dict):
         raise VLMAnswerError(f"answer must be a JSON object, got {type(obj).__name__}")
     primary = obj.get("primary")
-    if primary not in LABELS:
-        raise VLMAnswerError(f"'primary' must be one of {list(LABELS)}, got {primary!r}")
+    if primary not in labels():
+        raise VLMAnswerError(f"'primary' must be one of {list(labels())}, got {primary!r}")
     sev = obj.get("severity")
     if isinstance(sev, bool) or not isinstance(sev, (int, float)) or float(sev) != int(sev):
         raise VLMAnswerError(f"'severity' must be an integer 0..5, got {sev!r}")
@@ -87,9 +88,9 @@ def parse_answer(text: str | None, source: str) -> QualityReport:
     if probs is None:
         probs = one_hot(primary)
     else:
-        if not isinstance(probs, dict) or not all(k in LABELS for k in probs):
-            raise VLMAnswerError(f"'probs' must map labels {list(LABELS)} to numbers, got {probs!r}")
-        vals = {k: probs.get(k, 0.0) for k in LABELS}
+        if not isinstance(probs, dict) or not all(k in labels() for k in probs):
+            raise VLMAnswerError(f"'probs' must map labels {list(labels())} to numbers, got {probs!r}")
+        vals = {k: probs.get(k, 0.0) for k in labels()}
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0 for v in vals.values()):
             raise VLMAnswerError(f"'probs' values must be non-negative numbers, got {probs!r}")
         total = float(sum(vals.values()))
@@ -135,7 +136,7 @@ class VLMAssessor:
         resp = self.client.chat.completions.create(
             model=self.model, temperature=0,
             messages=[{"role": "user", "content": [
-                {"type": "text", "text": PROMPT},
+                {"type": "text", "text": prompt()},
                 {"type": "image_url", "image_url": {"url": image_data_url(image)}}]}])
         return resp.choices[0].message.content if resp.choices else None
 
