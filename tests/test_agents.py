@@ -11,11 +11,18 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from rtdepth.agents import (FrameContext, Perceiver, Plan, SegmentRule, Team, TraceWriter, check_response,
-                            next_action)
+from rtdepth.agents import (
+    FrameContext,
+    Perceiver,
+    Plan,
+    SegmentRule,
+    Team,
+    TraceWriter,
+    check_response,
+    next_action,
+)
 from rtdepth.agents.history import History
 from rtdepth.perception import degrade
 from rtdepth.perception.degradations import to_uint8
@@ -289,7 +296,7 @@ def test_check_response_rejects_refusals_and_schema_violations():
 
     from rtdepth.agents.backends import MalformedCall
     from rtdepth.agents.policy import response
-    from rtdepth.agents.tools import sdk_tools
+    from rtdepth.agents.toolbox import sdk_tools
 
     restore_image_tool = sdk_tools()["restore_image"]
 

@@ -2,7 +2,8 @@
 
 It reads the run's conversation (the same input items an LLM would get) and answers with one thought and one
 call — a tool or a handoff — through the SDK's ordinary function-calling interface, so the frames, tools,
-handoffs and trace are exactly those of an LLM run. The rules (the Orchestrator's plan, Fig. 1–2):
+handoffs and trace are exactly those of an LLM run. The rules come from the tool records of :mod:`.toolbox`
+(each tool's ``due``); for the shipped tools they are the Orchestrator's plan (Fig. 1–2):
 
 1. Orchestrator → Assessor (``assess_quality``) → back;
 2. degraded (``primary != clean``) → Augmenter: ``restore_image(degradation=primary, method=auto)`` → back;
@@ -18,44 +19,30 @@ from typing import Any
 
 from ._sdk import Model, require_sdk
 from .history import History
-
-ROLES = ("orchestrator", "assessor", "augmenter", "estimator")
+from .toolbox import ROLES, agent_tools
 
 
 def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]:
-    """``(thought, call name or None for the final answer, arguments)`` for ``role`` after history ``h``."""
-    frame = int(h.request.get("frame", 0))
-    slam = bool(h.request.get("slam", False))
-    mapping = bool(h.request.get("map", slam))
-    q = h.observations.get("assess_quality")
-    if role == "assessor":
-        if q is None:
-            return "I need the frame's quality before anything else.", "assess_quality", {"frame": frame}
-        return f"Quality is {q['primary']} (severity {q['severity']}); reporting back.", "transfer_to_orchestrator", {}
-    if role == "augmenter":
-        if q is not None and q["primary"] != "clean" and not h.done("restore_image"):
-            return (f"The frame shows {q['primary']} at severity {q['severity']}; restore it with the method "
-                    "measured best for that kind.", "restore_image",
-                    {"frame": frame, "degradation": q["primary"], "method": "auto"})
-        return "Restoration done; reporting back.", "transfer_to_orchestrator", {}
-    if role == "estimator":
-        if not h.done("estimate_depth"):
-            return "Let the router pick the depth expert and scale for this frame.", "estimate_depth", \
-                {"frame": frame, "expert": "auto"}
-        e = h.observations["estimate_depth"]
-        return f"Depth from {e['expert']} at scale {e['scale']}; reporting back.", "transfer_to_orchestrator", {}
-    if role != "orchestrator":
+    """``(thought, call name or None for the final answer, arguments)`` for ``role`` after history ``h``.
+
+    The Orchestrator walks the registered tools in order (:mod:`.toolbox`): the first one due it calls if it
+    holds it, else it hands off to the agent that does; with none due it answers with the plan. A specialist
+    calls its first due tool, else hands back."""
+    if role not in ROLES:
         raise ValueError(f"unknown role {role!r}; choose from {ROLES}")
-    if q is None:
-        return "A new segment: first find out what the camera sees.", "transfer_to_assessor", {}
-    if q["primary"] != "clean" and not h.done("restore_image"):
-        return f"The frame is degraded ({q['primary']}); the Augmenter restores it.", "transfer_to_augmenter", {}
-    if not h.done("estimate_depth"):
-        return "The image is ready; the Estimator routes it to a depth expert.", "transfer_to_estimator", {}
-    if slam and not h.done("vo_step"):
-        return "Depth is ready; track the camera.", "vo_step", {"frame": frame}
-    if slam and mapping and not h.done("map_update"):
-        return "Tracked; fuse the frame into the map.", "map_update", {"frame": frame}
+    for tool in agent_tools():
+        if role != "orchestrator" and tool.holder != role:
+            continue
+        args = tool.due(h)
+        if args is None:
+            continue
+        if tool.holder == role:
+            return tool.thought(h), tool.name, args
+        return tool.handoff_thought(h), f"transfer_to_{tool.holder}", {}
+    if role != "orchestrator":
+        own = [t for t in agent_tools() if t.holder == role]
+        return (own[0].report_thought(h) if own else "Nothing to do; reporting back."), "transfer_to_orchestrator", {}
+    q = h.observations["assess_quality"]
     e = h.observations["estimate_depth"]
     r = h.observations.get("restore_image")
     plan = {"restore": r["restored"] if r else None, "method": r["method"] if r else "none",
@@ -66,7 +53,11 @@ def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]
 def response(thought: str, call: str | None, arguments: dict[str, Any]) -> Any:
     """A ``ModelResponse`` with the thought as a message and (optionally) one function call."""
     from agents import ModelResponse, Usage
-    from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputText
+    from openai.types.responses import (
+        ResponseFunctionToolCall,
+        ResponseOutputMessage,
+        ResponseOutputText,
+    )
 
     out: list[Any] = [ResponseOutputMessage(
         id=f"msg_{uuid.uuid4().hex[:12]}", type="message", role="assistant", status="completed",

@@ -15,28 +15,41 @@ import json
 import time
 from typing import Any
 
-from ..perception import DEGRADATIONS
+from ..perception import kind_names
+from ._sdk import require_sdk
 from .backends import DecisionState, FallbackModel, llm_model
 from .plan import Plan
 from .policy import EmbeddedPolicyModel
-from ._sdk import require_sdk
-from .tools import FrameContext, sdk_tools
+from .toolbox import ROLES, held_by, sdk_tools
+from .tools import FrameContext
 from .trace import TraceHooks, TraceWriter
 
-INSTRUCTIONS = {
-    "orchestrator": (
-        "You are the Orchestrator of a robot's depth-perception pipeline. The user message is JSON with the "
-        "frame index, why a decision is due and whether SLAM is on. First hand off to the Assessor to assess "
-        "image quality. If the frame is degraded, hand off to the Augmenter to restore it. Then hand off to the "
-        "Estimator for depth. If slam is true, call vo_step and then map_update for the frame. Finally answer "
-        "with the plan as one sentence. Use each tool once per decision; always pass the frame index given."),
-    "assessor": ("You are the Assessor. Call assess_quality for the frame, then hand back to the Orchestrator."),
-    "augmenter": (
-        "You are the Augmenter. If assess_quality reported a degradation (primary is not 'clean'), call "
-        f"restore_image with that degradation (one of {', '.join(DEGRADATIONS)}) and method 'auto'; then hand "
-        "back to the Orchestrator."),
-    "estimator": ("You are the Estimator. Call estimate_depth for the frame with expert 'auto' (the learned "
-                  "router picks the expert and scale), then hand back to the Orchestrator."),
+
+def instructions() -> dict[str, str]:
+    """Each agent's instructions (the Augmenter's names the registered degradation kinds)."""
+    return {
+        "orchestrator": (
+            "You are the Orchestrator of a robot's depth-perception pipeline. The user message is JSON with the "
+            "frame index, why a decision is due and whether SLAM is on. First hand off to the Assessor to assess "
+            "image quality. If the frame is degraded, hand off to the Augmenter to restore it. Then hand off to the "
+            "Estimator for depth. If slam is true, call vo_step and then map_update for the frame. Finally answer "
+            "with the plan as one sentence. Use each tool once per decision; always pass the frame index given."),
+        "assessor": ("You are the Assessor. Call assess_quality for the frame, then hand back to the Orchestrator."),
+        "augmenter": (
+            "You are the Augmenter. If assess_quality reported a degradation (primary is not 'clean'), call "
+            f"restore_image with that degradation (one of {', '.join(kind_names())}) and method 'auto'; then hand "
+            "back to the Orchestrator."),
+        "estimator": ("You are the Estimator. Call estimate_depth for the frame with expert 'auto' (the learned "
+                      "router picks the expert and scale), then hand back to the Orchestrator."),
+    }
+
+
+#: the specialists the Orchestrator hands off to, and what each is for
+SPECIALISTS = ROLES[1:]
+HANDOFF_DESCRIPTIONS = {
+    "assessor": "assesses image quality (degradation class and severity)",
+    "augmenter": "restores a degraded frame (denoise, deblur, dehaze, low light ...)",
+    "estimator": "estimates metric depth with the routed expert",
 }
 
 
@@ -46,20 +59,16 @@ def build_agents(models: dict[str, Any], slam: bool, mapping: bool = True) -> An
     require_sdk()
     from agents import Agent
 
-    t = sdk_tools()
-    orch_tools = ([t["vo_step"]] + ([t["map_update"]] if mapping else [])) if slam else []
-    orch = Agent(name="Orchestrator", instructions=INSTRUCTIONS["orchestrator"], model=models["orchestrator"],
-                 tools=orch_tools)
-    assessor = Agent(name="Assessor", instructions=INSTRUCTIONS["assessor"], model=models["assessor"],
-                     tools=[t["assess_quality"]], handoffs=[orch],
-                     handoff_description="assesses image quality (degradation class and severity)")
-    augmenter = Agent(name="Augmenter", instructions=INSTRUCTIONS["augmenter"], model=models["augmenter"],
-                      tools=[t["restore_image"]], handoffs=[orch],
-                      handoff_description="restores a degraded frame (denoise, deblur, dehaze, low light ...)")
-    estimator = Agent(name="Estimator", instructions=INSTRUCTIONS["estimator"], model=models["estimator"],
-                      tools=[t["estimate_depth"]], handoffs=[orch],
-                      handoff_description="estimates metric depth with the routed expert")
-    orch.handoffs = [assessor, augmenter, estimator]
+    t, text = sdk_tools(), instructions()
+
+    def tools(role: str) -> list[Any]:
+        return [t[x.name] for x in held_by(role, slam, mapping)]
+
+    orch = Agent(name="Orchestrator", instructions=text["orchestrator"], model=models["orchestrator"],
+                 tools=tools("orchestrator"))
+    orch.handoffs = [Agent(name=role.title(), instructions=text[role], model=models[role], tools=tools(role),
+                           handoffs=[orch], handoff_description=HANDOFF_DESCRIPTIONS[role])
+                     for role in SPECIALISTS]
     return orch
 
 
@@ -81,13 +90,13 @@ class Team:
         self.mapping = bool(mapping) and self.slam
         self.state = DecisionState()
         self.backend = "embedded" if llm is None else f"llm:{llm[1]}"
-        embedded = {r: EmbeddedPolicyModel(r) for r in INSTRUCTIONS}
+        embedded = {r: EmbeddedPolicyModel(r) for r in ROLES}
         self.embedded = build_agents(embedded, self.slam, self.mapping)
         if llm is None:
             self.entry = self.embedded
         else:
             primary = llm_model(llm[0], llm[1], timeout_s=timeout_s)
-            self.entry = build_agents({r: FallbackModel(primary, r, self.state, timeout_s) for r in INSTRUCTIONS},
+            self.entry = build_agents({r: FallbackModel(primary, r, self.state, timeout_s) for r in ROLES},
                                       self.slam, self.mapping)
         self.hooks = TraceHooks(trace, self.state)
         self.loop = asyncio.new_event_loop()

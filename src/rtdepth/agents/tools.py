@@ -1,8 +1,9 @@
 """The agents' tools: the real rtdepth functions on the current frame, with typed arguments.
 
 Each tool is a plain function on a :class:`FrameContext` (so the frame loop calls the very same code for the
-frames between decisions) and a ``function_tool`` wrapper the SDK exposes to the agents, whose JSON schema
-comes from the type hints. Tools answer the model with a short JSON observation (never the arrays).
+frames between decisions); its record in :mod:`.toolbox` (the one place to add a tool) gives the SDK's
+``FunctionTool`` with its JSON schema, the agent that holds it and the embedded policy's rule. Tools answer
+the model with a short JSON observation (never the arrays).
 
 - ``assess_quality(frame)`` — :func:`rtdepth.perception.assess` (the shipped assessor by default);
 - ``restore_image(frame, degradation, method)`` — :func:`rtdepth.perception.restore` for that kind;
@@ -17,21 +18,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from functools import lru_cache
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import torch
 
-from ..perception import DEGRADATIONS, QualityReport, assess, restore
+from ..perception import METHODS, QualityReport, assess, kind_names, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
-from ._sdk import RunContextWrapper  # noqa: F401 - resolves the tools' annotations
-
-Degradation = Literal["noise", "motion_blur", "defocus", "low_light", "haze", "rain", "jpeg"]
-RestoreMethod = Literal["auto", "classical", "learned", "none"]
-assert set(Degradation.__args__) == set(DEGRADATIONS), "tool schema out of step with rtdepth.perception"
 
 
 class ToolError(ValueError):
@@ -93,10 +89,10 @@ def assess_quality(ctx: FrameContext, frame: int) -> dict[str, Any]:
 def restore_image(ctx: FrameContext, frame: int, degradation: str, method: str = "auto") -> dict[str, Any]:
     """Restore the frame as ``degradation`` with ``method``; the assessed severity is kept when it matches."""
     ctx._check_frame(frame)
-    if degradation not in DEGRADATIONS:
-        raise ToolError(f"degradation must be one of {list(DEGRADATIONS)}, got {degradation!r}")
-    if method not in ("auto", "classical", "learned", "none"):
-        raise ToolError(f"method must be auto, classical, learned or none, got {method!r}")
+    if degradation not in kind_names():
+        raise ToolError(f"degradation must be one of {list(kind_names())}, got {degradation!r}")
+    if method not in METHODS:
+        raise ToolError(f"method must be one of {list(METHODS)}, got {method!r}")
     rep = ctx.report
     if rep is None or rep.primary != degradation:
         sev = rep.severity if rep is not None and rep.severity > 0 else 3
@@ -274,74 +270,13 @@ def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
     return {**out, "reason": log.fusion_note} if log.fusion_note else out
 
 
-# -- the SDK tools ------------------------------------------------------------------------------------
-def _observe(fn, *args: Any) -> str:
+# -- the observation the agents see --------------------------------------------------------------------
+def observe(fn: Any, ctx: FrameContext, **arguments: Any) -> str:
     """The tool's JSON observation; a wrong call or a failure inside the tool becomes ``{"error": ...}``
-    (the model sees it and the frame loop goes on)."""
+    (the model sees it and the frame loop goes on). The tools' records are in :mod:`.toolbox`."""
     try:
-        return json.dumps(fn(*args))
+        return json.dumps(fn(ctx, **arguments))
     except ToolError as err:
         return json.dumps({"error": str(err)})
     except Exception as err:  # noqa: BLE001 - reported to the model and the trace, never raised into the run
         return json.dumps({"error": f"{fn.__name__} failed: {type(err).__name__}: {str(err)[:300]}"})
-
-
-@lru_cache(maxsize=1)
-def sdk_tools() -> dict[str, Any]:
-    """The five tools as SDK ``FunctionTool`` objects (JSON schemas from the type hints), by name."""
-    from agents import function_tool
-
-    @function_tool(name_override="assess_quality")
-    def assess_quality_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-        """Assess the image quality of a frame (degradation class, severity 0-5, quality score in [0,1]).
-
-        Args:
-            frame: index of the current frame.
-        """
-        return _observe(assess_quality, ctx.context, frame)
-
-    @function_tool(name_override="restore_image")
-    def restore_image_tool(ctx: RunContextWrapper[FrameContext], frame: int, degradation: Degradation,
-                           method: RestoreMethod = "auto") -> str:
-        """Restore a degraded frame before depth estimation.
-
-        Args:
-            frame: index of the current frame.
-            degradation: the degradation to remove (as reported by assess_quality).
-            method: restoration method: auto (best measured per kind), classical, learned or none.
-        """
-        return _observe(restore_image, ctx.context, frame, degradation, method)
-
-    @function_tool(name_override="estimate_depth")
-    def estimate_depth_tool(ctx: RunContextWrapper[FrameContext], frame: int, expert: str = "auto") -> str:
-        """Estimate metric depth for the (restored) frame with a routed depth expert.
-
-        Args:
-            frame: index of the current frame.
-            expert: 'auto' lets the learned router pick the expert and scale; or an expert name.
-        """
-        return _observe(estimate_depth, ctx.context, frame, expert)
-
-    @function_tool(name_override="vo_step")
-    def vo_step_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-        """Track the camera for this frame (visual odometry on the restored image and estimated depth).
-
-        Args:
-            frame: index of the current frame.
-        """
-        return _observe(vo_step, ctx.context, frame)
-
-    @function_tool(name_override="map_update")
-    def map_update_tool(ctx: RunContextWrapper[FrameContext], frame: int) -> str:
-        """Fuse the tracked frame into the 3D map (TSDF).
-
-        Args:
-            frame: index of the current frame.
-        """
-        return _observe(map_update, ctx.context, frame)
-
-    tools = (assess_quality_tool, restore_image_tool, estimate_depth_tool, vo_step_tool, map_update_tool)
-    return {t.name: t for t in tools}
-
-
-TOOL_NAMES = ("assess_quality", "restore_image", "estimate_depth", "vo_step", "map_update")
