@@ -11,18 +11,11 @@ import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from rtdepth.agents import (
-    FrameContext,
-    Perceiver,
-    Plan,
-    SegmentRule,
-    Team,
-    TraceWriter,
-    check_response,
-    next_action,
-)
+from rtdepth.agents import (FrameContext, Perceiver, Plan, SegmentRule, Team, TraceWriter, check_response,
+                            next_action)
 from rtdepth.agents.history import History
 from rtdepth.perception import degrade
 from rtdepth.perception.degradations import to_uint8

@@ -11,12 +11,12 @@
 """
 
 from .backends import DecisionState, FallbackModel, check_response, llm_model
-from .pipeline import FrameRecord, Perceiver, depth_errors
 from .plan import Plan, SegmentRule
 from .policy import EmbeddedPolicyModel, next_action
 from .team import Team, build_agents
 from .tools import FrameContext, ToolError
 from .trace import TraceHooks, TraceWriter
+from .pipeline import FrameRecord, Perceiver, depth_errors
 
 __all__ = ["DecisionState", "EmbeddedPolicyModel", "FallbackModel", "FrameContext", "FrameRecord", "Perceiver",
            "Plan", "SegmentRule", "Team", "ToolError", "TraceHooks", "TraceWriter", "build_agents",

@@ -42,11 +42,7 @@ def check_response(resp: Any, tools: list[Any], handoffs: list[Any]) -> None:
     """Raise :class:`MalformedCall` on a refusal, an empty answer or a tool call the tools cannot take
     (``resp`` is the SDK's ``ModelResponse``)."""
     import jsonschema
-    from openai.types.responses import (
-        ResponseFunctionToolCall,
-        ResponseOutputMessage,
-        ResponseOutputRefusal,
-    )
+    from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage, ResponseOutputRefusal
 
     schemas = {t.name: getattr(t, "params_json_schema", None) for t in tools}
     names = set(schemas) | {h.tool_name for h in handoffs}

@@ -20,15 +20,8 @@ import numpy as np
 from ..route import RouteDecision, Router
 from .plan import Plan, SegmentRule
 from .team import Team
-from .tools import (
-    FrameContext,
-    assess_quality,
-    choose_expert,
-    map_update,
-    restore_image,
-    run_expert,
-    vo_step,
-)
+from .tools import (FrameContext, assess_quality, choose_expert, estimate_depth, map_update, restore_image,
+                    run_expert, vo_step)
 from .trace import TraceWriter
 
 STAGES = ("assess", "restore", "depth", "vo", "fusion")

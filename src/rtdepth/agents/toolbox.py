@@ -123,18 +123,21 @@ def _sdk_tools() -> dict[str, Any]:
 
 
 class _Cached:
-    """``sdk_tools()``: the SDK ``FunctionTool`` per registered tool, built once per registry state."""
+    """``sdk_tools()``: the SDK ``FunctionTool`` per registered tool, rebuilt when the tools or the degradation
+    kinds (the ``restore_image`` choices) change."""
 
     def __init__(self) -> None:
-        self._value: dict[str, Any] | None = None
+        self._key: tuple[Any, ...] | None = None
+        self._value: dict[str, Any] = {}
 
     def __call__(self) -> dict[str, Any]:
-        if self._value is None:
-            self._value = _sdk_tools()
+        key = (tuple(_TOOLS.items()), kind_names())
+        if key != self._key:
+            self._value, self._key = _sdk_tools(), key
         return self._value
 
     def cache_clear(self) -> None:
-        self._value = None
+        self._key = None
 
 
 sdk_tools = _Cached()

@@ -76,10 +76,7 @@ class TraceHooks(RunHooks):
         self._llm_t0[agent.name] = time.perf_counter()
 
     async def on_llm_end(self, context, agent, response) -> None:
-        from openai.types.responses import (
-            ResponseFunctionToolCall,
-            ResponseOutputMessage,
-        )
+        from openai.types.responses import ResponseFunctionToolCall, ResponseOutputMessage
 
         ms = (time.perf_counter() - self._llm_t0.pop(agent.name, time.perf_counter())) * 1e3
         self._fallbacks()
