@@ -9,7 +9,7 @@ import pytest
 
 from rtdepth.data.synthetic import render_dataset
 from rtdepth.data.synthetic.indoor import DEFAULT_PITCH, FLOOR_VIEW_PITCH, _pitch
-from rtdepth.data.synthetic.scenes import make_scene
+from rtdepth.data.synthetic.layouts import make_scene
 from rtdepth.data.synthetic.sequence import SequenceRenderer
 from rtdepth.data.synthetic.textures import SOLID
 

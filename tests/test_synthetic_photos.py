@@ -7,7 +7,7 @@ import pytest
 
 from rtdepth.data.synthetic import dataset_info
 from rtdepth.data.synthetic.photos import PHOTO_SIZE, PHOTOS, photo_bank, sample_photo, with_photo_textures
-from rtdepth.data.synthetic.scenes import make_scene
+from rtdepth.data.synthetic.layouts import make_scene
 from rtdepth.data.synthetic.sequence import SequenceRenderer
 from rtdepth.data.synthetic.textures import PHOTO, ROAD, Material, MaterialTable, albedo
 

@@ -103,7 +103,7 @@ def select_runtime(path_or_model: Any, *, backend: str = "auto", precision: str 
     try:
         if fmt == "torch":
             reference = load_runtime(source, threads=threads, provider=device, backend="torch")
-            from .backends import onnx_source
+            from .backends.convert import onnx_source
 
             path, tmp, _ = onnx_source(reference.model, "auto")
             exported = read_artifact(path)

@@ -38,6 +38,7 @@ from torch import nn
 from ..models import load_model, resize_depth
 from ..models.canonical import from_canonical, input_focal
 from .artifact import ArtifactInfo, read_artifact
+from .errors import RuntimeConfigError
 
 # names that moved into the backend modules, still importable from here
 _MOVED = {"TorchRuntime": "pytorch", "TORCH_MODES": "pytorch", "OnnxRuntime": "onnxruntime",
@@ -51,10 +52,6 @@ def __getattr__(name: str) -> Any:
 
         return getattr(importlib.import_module(f"{__package__}.backends.{_MOVED[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-class RuntimeConfigError(ValueError):
-    """An option of :func:`load_runtime` cannot be honoured here (unknown mode, unavailable provider…)."""
 
 
 class Runtime(ABC):

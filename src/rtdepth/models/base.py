@@ -36,6 +36,7 @@ from torch import nn
 from ..utils import atomic_path, read_json_object, write_json_atomic
 from .canonical import from_canonical, input_focal
 from .refine import SEU, NoEffectSimAM, check_refine
+from .tags import model_tags
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -331,8 +332,6 @@ def upgrade_model_config(cfg: dict[str, Any]) -> dict[str, Any]:
     version = int(cfg.get("format_version", 1))
     options = cfg.get("config", {})
     if version < 2 and "depth_map" not in options:
-        from .registry import model_tags  # here, not at the top: the registry imports this module
-
         try:
             realtime = "realtime" in model_tags(str(cfg["rtdepth_model"]))
         except KeyError:

@@ -28,9 +28,10 @@ from typing import Any, Callable, Mapping
 
 from .base import CONFIG_NAME, DEFAULT_DEPTH_MAP, WEIGHTS_NAME, DepthModel, check_depth_map, read_model_config
 from .canonical import check_focal
+from .tags import TAGS as _TAGS
+from .tags import model_tags
 
 _ENTRY_POINTS: dict[str, Callable[..., DepthModel]] = {}
-_TAGS: dict[str, set[str]] = {}
 
 
 def register_model(fn: Callable[..., DepthModel] | None = None, *, tags: tuple[str, ...] = ("realtime",)):
@@ -106,10 +107,6 @@ def register_variants(builder: Callable[..., DepthModel], variants: Mapping[str,
 def list_models(pattern: str = "*", tag: str | None = None) -> list[str]:
     """Registered model names matching the shell ``pattern`` (and ``tag``, if given), sorted."""
     return sorted(n for n in _ENTRY_POINTS if fnmatch.fnmatch(n, pattern) and (tag is None or tag in _TAGS[n]))
-
-
-def model_tags(name: str) -> set[str]:
-    return set(_TAGS[_check_name(name)])
 
 
 def _check_name(name: str) -> str:

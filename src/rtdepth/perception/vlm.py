@@ -125,10 +125,10 @@ class VLMAssessor:
 
     @property
     def fallback(self) -> Callable[[np.ndarray], QualityReport]:
-        if self._fallback is None:
-            from .assessment import load_assessor
+        if self._fallback is None:  # the shipped learned assessor (not through assessment: it imports this module)
+            from .learned import LearnedAssessor
 
-            self._fallback = load_assessor("learned")
+            self._fallback = LearnedAssessor()
         return self._fallback
 
     def ask(self, image: np.ndarray) -> str | None:

@@ -13,7 +13,8 @@ Modules: ``geometry`` (primitives, intersections), ``textures``, ``scenes`` (lay
 (intrinsics, trajectories), ``render`` (ray casting, shading, shadows), ``sequence``, ``writer``.
 """
 
-from .scenes import CLASSES, DEPTH_RANGE, DEPTH_SCALE, INDOOR_OBJECTS, OUTDOOR_OBJECTS, SCENES, STUFF, make_scene
+from .layouts import make_scene
+from .scenes import CLASSES, DEPTH_RANGE, DEPTH_SCALE, INDOOR_OBJECTS, OUTDOOR_OBJECTS, SCENES, STUFF
 from .sequence import Frame, SequenceRenderer, check_size, render_sequence, sample_name
 from .writer import dataset_info, render_dataset, split_sequences
 

@@ -1,5 +1,5 @@
 """Scenes: what a scene holds (primitives, materials, instances, background, light, camera path), the class
-list, and ``make_scene``; the layouts themselves are in ``indoor`` (rooms) and ``outdoor`` (streets).
+list; the layouts themselves are in ``indoor`` (rooms) and ``outdoor`` (streets), ``make_scene`` in ``layouts``.
 
 Instance ids (uint16, 0 = background): every surface segment carries an id, *stuff* as well as objects.
 
@@ -146,20 +146,3 @@ def pick(rng: np.random.Generator, options):
 def local(center, yaw: float, offset) -> tuple[float, float, float]:
     """World position of ``offset`` given in the frame of an object at ``center`` rotated by ``yaw``."""
     return tuple(np.asarray(center, dtype=np.float64) + rot_z(yaw) @ np.asarray(offset, dtype=np.float64))
-
-
-def make_scene(kind: str, seed: int, sequence: int, frames: int, floor_views: bool = False) -> Scene:
-    """Scene ``sequence`` of ``seed`` for ``kind`` ("indoor" or "outdoor"), sized for ``frames`` frames.
-
-    Rooms do not depend on ``frames`` (the camera loop repeats); a street is laid out along the whole drive
-    (160 m beyond its last frame), so its layout depends on ``frames``. ``floor_views`` (indoor only): the same
-    room with a plain floor and a camera pitched 25–45° down (:func:`.indoor.make_indoor`)."""
-    if kind not in SCENES:
-        raise ValueError(f"scene must be one of {SCENES}, got {kind!r}")
-    from .indoor import make_indoor
-    from .outdoor import make_outdoor
-
-    if floor_views and kind != "indoor":
-        raise ValueError(f"floor_views (pitched-down views over a plain floor) is an indoor option, got scene {kind!r}")
-    rng = scene_rng(kind, seed, sequence)
-    return make_indoor(rng, frames, floor_views) if kind == "indoor" else make_outdoor(rng, frames)

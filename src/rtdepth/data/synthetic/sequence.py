@@ -12,7 +12,8 @@ from .render import Renderer
 from .effects import (WORLDS, apply_effects, check_rich_parts, draw_effects, draw_fx_over_width, keep_parts,
                       photo_rng, world_rng)
 from .photos import with_photo_textures
-from .scenes import _SCENE_CODE, SCENES, Scene, make_scene
+from .layouts import make_scene
+from .scenes import _SCENE_CODE, SCENES, Scene
 
 MIN_SIZE, MAX_SIZE = 8, 4096
 

@@ -206,7 +206,7 @@ def albedo(table: MaterialTable, mat: np.ndarray, u: np.ndarray, v: np.ndarray) 
     c0 = table.c0[mat]
     col = (c0 + (table.c1[mat] - c0) * f[:, None]) * mod[:, None]
     if present[PHOTO]:  # only the rich world makes photo materials (``photos.with_photo_textures``)
-        from .photos import sample_photo
+        from .photo_bank import sample_photo
 
         idx = np.nonzero(pat == PHOTO)[0]
         m = mat[idx]

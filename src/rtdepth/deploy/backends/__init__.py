@@ -22,10 +22,7 @@ Adding a backend is adding a module and one line to :data:`BACKENDS` (or :func:`
 from __future__ import annotations
 
 import importlib
-import tempfile
-from pathlib import Path
 from types import ModuleType
-from typing import Any, Callable
 
 #: backend name -> module (relative to this package, or absolute for a plug-in)
 BACKENDS: dict[str, str] = {"torch": ".pytorch", "onnxruntime": ".onnxruntime", "openvino": ".openvino"}
@@ -46,7 +43,7 @@ def list_backends() -> list[str]:
 
 
 def _module(name: str) -> ModuleType:
-    from ..runtime import RuntimeConfigError
+    from ..errors import RuntimeConfigError
 
     if name not in BACKENDS:
         raise RuntimeConfigError(f"unknown backend {name!r}; choose one of {list(BACKENDS)}")
@@ -57,7 +54,7 @@ def _module(name: str) -> ModuleType:
 def get_backend(name: str) -> ModuleType:
     """The module of backend ``name``; a backend whose library is not installed raises
     :class:`~rtdepth.deploy.runtime.RuntimeConfigError` saying what to install."""
-    from ..runtime import RuntimeConfigError
+    from ..errors import RuntimeConfigError
 
     module = _module(name)
     if not module.is_available():
@@ -77,43 +74,5 @@ def default_backend(fmt: str) -> str:
     return DEFAULT_FOR_FORMAT[fmt]
 
 
-def onnx_source(source: Any, where: str) -> tuple[Path, tempfile.TemporaryDirectory | None, Any]:
-    """``(ONNX file, temporary folder holding it or None, the PyTorch model or None)`` for a backend that runs
-    ONNX: an ONNX artifact as is; a PyTorch folder or ``DepthModel`` exported (and verified against PyTorch) into
-    a temporary folder that the caller keeps alive as long as the runtime."""
-    from ..artifact import ArtifactInfo
-    from ..runtime import RuntimeConfigError, load_torch_model
-
-    if isinstance(source, ArtifactInfo) and source.format == "onnx":
-        return source.file, None, None
-    if isinstance(source, ArtifactInfo) and source.format != "torch":
-        raise RuntimeConfigError(f"{source.path}: {where} cannot run a {source.format!r} artifact")
-    from ..export import export_onnx
-
-    model = load_torch_model(source.file) if isinstance(source, ArtifactInfo) else source
-    tmp = tempfile.TemporaryDirectory(prefix="rtdepth-export-")
-    path = Path(tmp.name) / "model.onnx"
-    try:
-        export_onnx(model, path, num_samples=1,
-                    source_model=str(source.path) if isinstance(source, ArtifactInfo) else None)
-    except Exception:
-        tmp.cleanup()
-        raise
-    return path, tmp, model
-
-
-def keep_export_alive(build: Callable[[], Any], tmp: tempfile.TemporaryDirectory | None) -> Any:
-    """``build()`` — a runtime over a file that may live in ``tmp`` (:func:`onnx_source`'s export) — holding
-    ``tmp`` for the runtime's lifetime; ``tmp`` is removed at once when the build fails."""
-    try:
-        rt = build()
-    except Exception:
-        if tmp is not None:
-            tmp.cleanup()
-        raise
-    rt._tmpdir = tmp
-    return rt
-
-
 __all__ = ["BACKENDS", "DEFAULT_FOR_FORMAT", "available_backends", "default_backend", "get_backend",
-           "keep_export_alive", "list_backends", "onnx_source", "register_backend"]
+           "list_backends", "register_backend"]

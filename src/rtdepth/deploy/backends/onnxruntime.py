@@ -67,7 +67,7 @@ def resolve_provider(provider: str | None) -> str:
 def build(source: Any, *, threads: int | None = None, device: str | None = None, precision: str | None = None,
           mode: str = "eager", **options: Any) -> "OnnxRuntime":
     """An :class:`OnnxRuntime` of an ONNX artifact, or of a PyTorch folder / ``DepthModel`` exported first."""
-    from . import keep_export_alive, onnx_source
+    from .convert import keep_export_alive, onnx_source
 
     if mode != "eager":
         where = getattr(source, "path", type(source).__name__)

@@ -68,7 +68,7 @@ def build(source: Any, *, threads: int | None = None, device: str | None = None,
           mode: str = "eager", **options: Any) -> "OpenVinoRuntime":
     """An :class:`OpenVinoRuntime` of an IR or ONNX artifact, or of a PyTorch folder / ``DepthModel`` exported
     to ONNX first."""
-    from . import keep_export_alive, onnx_source
+    from .convert import keep_export_alive, onnx_source
 
     if mode != "eager":
         where = getattr(source, "path", type(source).__name__)
