@@ -27,15 +27,12 @@ from typing import Any
 
 import numpy as np
 import torch
+from real_data import real_sets, write_doc
+
+from rtdepth.engine.inference import infer_images, load_any
+from rtdepth.utils import write_json_atomic
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from real_zero_shot import real_sets, write_doc  # noqa: E402
-
-from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
-from rtdepth.utils import write_json_atomic  # noqa: E402
-
 OUT = HERE / "results" / "real_depth_bins.json"
 PLOT = HERE.parent / "docs" / "real_depth_bins.png"
 BINS = (0.0, 1.5, 2.5, 3.6, 5.0, 10.0)  # metres; 3.6 m: the far end of the 7-Scenes training depths
@@ -137,14 +134,13 @@ def main() -> None:
                     "stored in --out")
     ap.add_argument("--section", default="real_depth_bins", help="the doc markers' name: <!-- SECTION:begin/end -->")
     args = ap.parse_args()
-    begin, end = f"<!-- {args.section}:begin -->", f"<!-- {args.section}:end -->"
     if args.from_json:
         if not args.out.is_file():
             sys.exit(f"error: {args.out} does not exist: measure first")
         text = markdown(json.loads(args.out.read_text()))
         print(text)
         if args.markdown:
-            write_doc(text, begin, end)
+            write_doc(args.section, text)
         return
     if args.plot_only:
         if not args.out.is_file():
@@ -178,7 +174,7 @@ def main() -> None:
     text = markdown(results)
     print(text)
     if args.markdown:
-        write_doc(text, begin, end)
+        write_doc(args.section, text)
 
 
 if __name__ == "__main__":

@@ -14,14 +14,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from real_data import real_sets
+
+from rtdepth.engine.inference import infer_images, load_any
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from real_zero_shot import real_sets  # noqa: E402
-
-from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
-
 PLOT = HERE.parent / "docs" / "real_fr3_examples.png"
 
 

@@ -30,15 +30,12 @@ from typing import Any
 
 import torch
 import yaml
+from real_data import real_sets, set_metrics, write_doc
+
+from rtdepth.engine.inference import load_any
+from rtdepth.utils import write_json_atomic
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from real_zero_shot import DOC, real_sets, set_metrics, write_doc  # noqa: E402
-
-from rtdepth.engine.inference import load_any  # noqa: E402
-from rtdepth.utils import write_json_atomic  # noqa: E402
-
 OUT = HERE / "results" / "real_runs.json"
 
 
@@ -158,7 +155,7 @@ def main() -> None:
         text = markdown(stored[args.group])
         print(text)
         if args.markdown:
-            write_doc(text, f"<!-- real_runs:{args.group}:begin -->", f"<!-- real_runs:{args.group}:end -->")
+            write_doc(f"real_runs:{args.group}", text)
         return
     if not args.runs:
         sys.exit("error: give NAME=RUN folders to measure (or --from-json)")
@@ -191,7 +188,7 @@ def main() -> None:
     text = markdown(group)
     print(text)
     if args.markdown:
-        write_doc(text, f"<!-- real_runs:{args.group}:begin -->", f"<!-- real_runs:{args.group}:end -->")
+        write_doc(f"real_runs:{args.group}", text)
 
 
 if __name__ == "__main__":

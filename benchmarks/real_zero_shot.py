@@ -27,125 +27,22 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))
+from common import MODELS, REPO, host, host_line
+from real_data import real_sets, set_metrics, write_doc
 
-from rtdepth.data import load_dataset  # noqa: E402
-from rtdepth.data.sample import make_sample  # noqa: E402
-from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
-from rtdepth.metrics import MetricAccumulator  # noqa: E402
-from rtdepth.utils import write_json_atomic  # noqa: E402
+from rtdepth.engine.inference import load_any
+from rtdepth.utils import write_json_atomic
 
-REAL = REPO.parent / "shared" / "data" / "real"
-FIX = REPO.parent / "shared" / "fixtures" / "real"
-MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 OUT = REPO / "benchmarks" / "results" / "real_zero_shot.json"
-DOC = REPO / "docs" / "REAL.md"
-METRICS = ("abs_rel", "rmse", "d1")
 #: the shipped depth models measured by default (the assets folder also holds routers and perception models)
 DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "speed_synth_outdoor", "speed_050_synth_outdoor")
-
-
-#: the cameras of the two small real sets in the ``frames`` layout (their SOURCE.md files give them)
-REAL_FRAMES: dict[str, dict[str, Any]] = {
-    "nyu_like_5": {"intrinsics": [518.0, 519.0, 325.5, 253.5], "depth_scale": 1000.0},
-    "icl_nuim_5": {"intrinsics": [481.2, -480.0, 319.5, 239.5], "depth_scale": 5000.0},
-}
-
-
-class FramesDataset(torch.utils.data.Dataset):
-    """Named colour + uint16 depth file pairs with one pinhole K (the single-frame fixtures)."""
-
-    def __init__(self, name: str, pairs: list[tuple[Path, Path]], K: tuple[float, float, float, float],
-                 depth_scale: float, max_depth: float) -> None:
-        self.name, self.pairs, self.K, self.scale, self.max_depth = name, pairs, K, depth_scale, max_depth
-
-    def __len__(self) -> int:
-        return len(self.pairs)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:
-        import cv2
-
-        rgb_path, depth_path = self.pairs[i]
-        bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
-        raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
-        if bgr is None or raw is None or raw.dtype != np.uint16:
-            raise ValueError(f"{rgb_path} / {depth_path}: cannot read a colour image and a uint16 depth")
-        fx, fy, cx, cy = self.K
-        K = np.array([[fx, 0, cx], [0, abs(fy), cy], [0, 0, 1]], dtype=np.float64)
-        meta = {"dataset": self.name, "name": f"{self.name}/{rgb_path.stem}", "min_depth": 1e-3,
-                "max_depth": self.max_depth}
-        return make_sample(bgr[..., ::-1].copy(), raw.astype(np.float32) / self.scale, meta, K=K)
-
-
-def real_sets() -> dict[str, tuple[str, Any]]:
-    """name → (scene kind, dataset); sets whose files are absent are left out (and reported)."""
-    sets: dict[str, tuple[str, Any]] = {}
-
-    def add(name: str, kind: str, make: Any) -> None:
-        try:
-            sets[name] = (kind, make())
-        except (FileNotFoundError, OSError, ValueError) as err:
-            print(f"skip {name}: {err}", file=sys.stderr)
-
-    add("7scenes_val", "indoor", lambda: load_dataset("7scenes", str(REAL / "7scenes_400"), split=":320:400",
-                                                       register=True))
-    add("tum_fr3_cabinet", "indoor", lambda: load_dataset("tum", str(REAL / "tum_fr3_cabinet_keyframes")))
-    add("tum_fr1_desk", "indoor", lambda: load_dataset("tum", str(FIX / "tum_fr1_desk"),
-                                                        associations=str(FIX / "tum_fr1_desk" / "associations.txt")))
-    add("nyu_like_5", "indoor", lambda: load_dataset("frames", str(REAL / "nyu_like_5"), **REAL_FRAMES["nyu_like_5"]))
-    add("nyu_fixture", "indoor", lambda: FramesDataset(
-        "nyu_fixture", [(FIX / "nyu" / "rgb_00000.jpg", FIX / "nyu" / "sync_depth_00000.png")],
-        (518.8579, 519.4696, 325.5825, 253.7362), 1000.0, 10.0))
-    add("icl_nuim_5", "indoor", lambda: load_dataset("frames", str(REAL / "icl_nuim_5"), **REAL_FRAMES["icl_nuim_5"]))
-    add("kitti_fixture", "outdoor", lambda: FramesDataset(
-        "kitti_fixture", [(FIX / "kitti" / "rgb_0000000005.png", FIX / "kitti" / "depth_0000000005.png")],
-        (707.0493, 707.0493, 604.0814, 180.5066), 256.0, 80.0))
-    for name, (_, ds) in list(sets.items()):
-        if not (REAL.is_dir() or FIX.is_dir()) or len(ds) == 0:
-            del sets[name]
-    return sets
-
-
-def pick(metrics: dict[str, Any]) -> dict[str, float]:
-    return {k: round(float(metrics[k]), 4) for k in METRICS} | {"count": int(metrics["count"])}
 
 
 def model_info(folder: Path) -> dict[str, Any]:
     info = json.loads((folder / "training.json").read_text()) if (folder / "training.json").is_file() else {}
     return info
-
-
-def set_metrics(model: Any, ds: Any, median: float, train_focal: float | None, tta: str | None = None
-                ) -> dict[str, Any]:
-    """One inference pass over ``ds``; metrics without scaling, median-scaled, of the constant baseline and
-    (``train_focal``: the training camera's focal length at the input) as if without the transform, which for
-    a canonical-camera model is exactly ``pred · f_train / f`` (``d = d_c · f / f_c``). ``tta="flip"``:
-    horizontal-flip test-time augmentation (``infer_images``)."""
-    meta = ds[0]["meta"]
-    rng = {"min_depth": float(meta.get("min_depth", 1e-3)) or 1e-3, "max_depth": float(meta.get("max_depth", 10.0))}
-    accs = {"model": MetricAccumulator(**rng), "median_scaled": MetricAccumulator(align="median", **rng),
-            "constant": MetricAccumulator(**rng), "oracle_constant": MetricAccumulator(align="median", **rng)}
-    if train_focal is not None:
-        accs["without_canonical"] = MetricAccumulator(**rng)
-    W_in = model.input_size[1]
-    for i in range(len(ds)):
-        s = ds[i]
-        fx = float(s["K"][0, 0]) if s.get("K") is not None else None
-        pred = infer_images(model, [s["image"]], fx=[fx], tta=tta)[0][None]
-        gt = s["depth"][None].float()
-        name = str(s["meta"].get("name", i))
-        accs["model"].update(pred, gt, name=name)
-        accs["median_scaled"].update(pred, gt, name=name)
-        accs["constant"].update(torch.full_like(gt, median), gt, name=name)
-        accs["oracle_constant"].update(torch.full_like(gt, median), gt, name=name)  # = the frame's own median
-        if train_focal is not None and fx is not None:
-            f_in = fx * W_in / s["image"].shape[-1]
-            accs["without_canonical"].update(pred * (train_focal / f_in), gt, name=name)
-    return {k: pick({**a.compute(), "count": a.count}) for k, a in accs.items()}
 
 
 def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
@@ -201,13 +98,6 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_doc(text: str, begin: str = "<!-- real_zero_shot:begin -->", end: str = "<!-- real_zero_shot:end -->") -> None:
-    """``text`` between the markers ``begin`` and ``end`` of docs/REAL.md (atomically: ``doc_sections``)."""
-    from doc_sections import write_section
-
-    write_section(DOC, f"{begin}\n{text}\n{end}", begin, end)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("models", nargs="*", type=Path, help="model folders (default: DEFAULT_MODELS)")
@@ -224,12 +114,13 @@ def main() -> None:
         results["models"] = {**old.get("models", {}), **results["models"]}
         results["sets"] = {**old.get("sets", {}), **results["sets"]}
     results["command"] = "python benchmarks/real_zero_shot.py " + " ".join(sys.argv[1:])
-    results["machine"] = "2-core x86_64 shared with other jobs, 1 torch thread"
+    results["machine"] = host_line(1, "shared with other jobs")
+    results["host"] = host(1)
     write_json_atomic(args.out, results)
     text = markdown(results)
     print(text)
     if args.markdown:
-        write_doc(text)
+        write_doc("real_zero_shot", text)
 
 
 if __name__ == "__main__":

@@ -18,17 +18,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import platform
-import re
 from pathlib import Path
 
 import torch
+from common import host, host_line, write_named
 
 from rtdepth.route import load_router
 from rtdepth.route.config import SourceConfig
 from rtdepth.route.experts import asset_path
 from rtdepth.route.evaluate import MEAN, NO_SCALE, ORACLE, ROUTED, compare
-from rtdepth.utils import write_bytes_atomic, write_json_atomic
+from rtdepth.utils import write_json_atomic
 
 TUM = "/work/shared/data/real/tum_fr3_cabinet_keyframes"
 TEST = [
@@ -111,17 +110,15 @@ def main() -> None:
     sources = [s for s in TEST if Path(s.data.split(":", 1)[1]).exists()]
     router = load_router(args.router)
     result = compare(router, sources, progress=True)
-    result["machine"] = f"{platform.machine()} CPU shared with other jobs"
+    result["machine"] = host_line(1, "shared with other jobs")
+    result["host"] = host(1)
     result["router"] = str(args.router)
     result["command"] = f"python benchmarks/route_benchmark.py --router {args.router}"
     write_json_atomic(args.json, result)
     md = tables(result)
     print(md)
     if args.docs.is_file():
-        text = args.docs.read_text()
-        pat = rf"(<!-- {re.escape(args.marker)}:begin -->\n).*?(<!-- {re.escape(args.marker)}:end -->)"
-        new = re.sub(pat, lambda m: m.group(1) + md + "\n" + m.group(2), text, flags=re.S)
-        write_bytes_atomic(args.docs, new.encode())
+        write_named(args.docs, args.marker, md)
     log = args.log or Path(args.router) / "log.csv"
     if not log.is_file() and asset_path(args.router) is not None:
         log = asset_path(args.router) / "log.csv"  # type: ignore[operator]

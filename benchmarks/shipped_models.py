@@ -20,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 import torch
+from common import DOCS, write_named
 
 from rtdepth.data import load_dataset
 from rtdepth.data.synthetic import render_dataset
@@ -27,7 +28,7 @@ from rtdepth.engine import evaluate, load_any
 from rtdepth.engine.baseline import ConstantDepth
 
 RESULTS = Path(__file__).resolve().parent / "results"
-DOC = Path(__file__).resolve().parents[1] / "docs" / "REAL.md"
+DOC = DOCS / "REAL.md"
 ASSETS_PREFIX = "src/rtdepth/assets/models/"
 DOC_COLUMNS = ("abs_rel", "rmse", "d1", "silog", "fg_d1")
 COLUMNS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "silog", "d1", "d2", "d3", "fg_d1", "grad_mae", "edge_mae")
@@ -51,10 +52,9 @@ def doc_tables() -> str:
     return "\n".join(parts).rstrip()
 
 
-def write_doc(text: str, begin: str = "<!-- synthetic_tables:begin -->", end: str = "<!-- synthetic_tables:end -->") -> None:
-    doc = DOC.read_text()
-    a, b = doc.index(begin) + len(begin), doc.index(end)
-    DOC.write_text(doc[:a] + "\n" + text + "\n" + doc[b:])
+def write_doc(text: str) -> None:
+    """``text`` between the ``synthetic_tables`` markers of docs/REAL.md (atomically, :mod:`doc_sections`)."""
+    write_named(DOC, "synthetic_tables", text)
 
 
 def main() -> None:

@@ -14,13 +14,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-import train_evidence as te  # noqa: E402
+import train_plan as te
+from common import REPO as ROOT
+from common import write_section
 
 DOC = ROOT / "docs" / "BENCHMARKS.md"
 BEGIN, END = "<!-- train:begin -->", "<!-- train:end -->"
@@ -312,14 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.print:
         print(text)
         return 0
-    doc = DOC.read_text()
-    if BEGIN in doc and END in doc:
-        doc = doc[: doc.index(BEGIN)] + text + doc[doc.index(END) + len(END):]
-    else:
-        doc = doc.rstrip() + "\n\n## Training: every model, the output map, the papers' claims\n\n" + text + "\n"
-    from rtdepth.utils import write_bytes_atomic
-
-    write_bytes_atomic(DOC, doc.encode())
+    write_section(DOC, text, BEGIN, END)
     print(f"wrote {DOC}")
     return 0
 
