@@ -24,13 +24,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import platform
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from common import host
 
 from rtdepth.agents.run import perceive
 from rtdepth.perception import degrade
@@ -169,8 +170,7 @@ def main() -> None:
     args.work.mkdir(parents=True, exist_ok=True)
     path = args.out / "agents.json"
     results = json.loads(path.read_text()) if path.is_file() else {}
-    results["machine"] = {"cpu": platform.processor() or platform.machine(), "torch_threads": 1,
-                          "note": "shared 2-core machine; timings are medians of one run each"}
+    results["machine"] = {**host(1), "note": "shared machine; timings are medians of one run each"}
     for name in args.runs.split(","):
         if name == "real" and not REAL.is_dir():
             print(f"skipping real: {REAL} not found")

@@ -29,11 +29,12 @@ import argparse
 import datetime as dt
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from common import host_line
 
 BEGIN, END = "<!-- compress:begin -->", "<!-- compress:end -->"
 # label -> (scheme, compress options, fine-tune?)
@@ -269,7 +270,7 @@ def _mb(n: int | None) -> str:
 
 
 def render_table(results: dict, threads: list[int], args: argparse.Namespace) -> str:
-    host = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+    host = host_line(None)
     lines = [BEGIN, "", "## Compression", "",
              f"Measured {dt.datetime.now(dt.timezone.utc):%Y-%m-%d} with `python benchmarks/compress_table.py` "
              f"on {host} (shared by other jobs: latencies are medians of {args.rounds} interleaved rounds × "

@@ -15,11 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import time
 
 import torch
+
+from common import host
 
 from rtdepth.losses import create_loss
 from rtdepth.models import create_model
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     size = (192, 256)
     result = {"model": "speed", "input": "192x256", "batch": args.batch, "steps": args.steps,
               "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
-              "machine": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+              "machine": host()["cpu"], "cores": host()["cores"], "host": host(),
               "load_before": os.getloadavg()[0], "threads": {}}
     for t in (int(s) for s in args.threads.split(",")):
         result["threads"][str(t)] = measure(t, args.batch, args.steps, args.warmup, size)

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -29,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+from common import host, utc_now
 
 from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degrade, load_assessor, load_restorer
 from rtdepth.perception.degradations import degrade_sample
@@ -387,8 +388,7 @@ def main() -> None:
     torch.set_num_threads(1)
     path = a.out / "perception.json"
     res = json.loads(path.read_text()) if path.is_file() else {}
-    res["meta"] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor() or
-                   platform.machine(), "cores": __import__("os").cpu_count(), "threads": 1,
+    res["meta"] = {"date": utc_now(), "machine": host(1)["cpu"], "cores": host(1)["cores"], "threads": 1, "host": host(1),
                    "command": "python benchmarks/perception.py --sections " + a.sections}
     full = set(a.sections.split(",")) >= {"assess", "clean", "restore", "depth", "sequence", "speed"}
     if full and a.kinds == ",".join(DEGRADATIONS):

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -36,6 +35,8 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+
+from common import host
 
 from rtdepth.data.io import read_rgb
 from rtdepth.engine import infer_images, load_any, predict_paths
@@ -157,8 +158,7 @@ def main() -> int:
         "model": str(args.model.relative_to(REPO) if args.model.is_relative_to(REPO) else args.model),
         "model_input_size": list(size), "frames": n, "frame_size": [640, 480], "batch_size": bs,
         "threads": args.threads, "repeats": args.repeats, "outputs": ["color", "png16"],
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "torch": torch.__version__, "load_average_1_5_15": list(os.getloadavg())},
+        "machine": {**host(args.threads), "cpu_count": os.cpu_count(), "load_average_1_5_15": list(os.getloadavg())},
         "median_ms_per_frame": {k: round(v, 2) for k, v in med.items()},
         "median_main_thread_cpu_ms_per_frame": {k: round(v, 2) for k, v in med_main.items()},
         "median_other_threads_cpu_ms_per_frame": {k: round(v, 2) for k, v in med_other.items()},

@@ -32,6 +32,8 @@ import torch
 import yaml
 from real_data import real_sets, set_metrics, write_doc
 
+from common import host, host_line
+
 from rtdepth.engine.inference import load_any
 from rtdepth.utils import write_json_atomic
 
@@ -172,7 +174,7 @@ def main() -> None:
         pairs.append((name, Path(folder)))
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}
     group = {"command": "python benchmarks/real_runs.py " + " ".join(sys.argv[1:]),
-             "machine": "2-core x86_64 (AVX2) shared with other jobs, 1 torch thread",
+             "machine": host_line(1, "shared with other jobs"), "host": host(1),
              "runs": {}}
     for name, run in pairs:
         group["runs"][name] = measure(name, run, sets, final=args.final)

@@ -15,10 +15,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ.setdefault(_var, "1")  # single thread, set before NumPy loads its BLAS
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+from common import host_line  # noqa: E402
 
 from rtdepth.data.synthetic import SCENES, SequenceRenderer  # noqa: E402
 from rtdepth.utils import parse_size  # noqa: E402
@@ -47,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     size = parse_size(args.size)
     print(f"synthetic renderer, {args.size}, {args.frames} frames x {args.seeds} scenes each, "
-          f"threads={os.environ['OMP_NUM_THREADS']}, numpy {np.__version__}, {platform.processor() or platform.machine()}, "
+          f"threads={os.environ['OMP_NUM_THREADS']}, numpy {np.__version__}, {host_line(None)}, "
           f"load average {os.getloadavg()[0]:.2f}")
     for scene in args.scenes.split(","):
         wall, cpu = bench(scene, size, args.frames, args.seeds)

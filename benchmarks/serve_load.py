@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import threading
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from common import host, host_line
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
@@ -127,8 +127,8 @@ def main() -> int:
               f"p99 {r['p99_ms']:.0f} ms, {r['throughput_rps']:.2f} req/s", file=sys.stderr)
     out = {"command": "python benchmarks/serve_load.py " + " ".join(sys.argv[1:]),
            "model": "speed_synth_indoor (shipped), input 256x192 PNG, format=png16",
-           "machine": f"{platform.machine()}, {os.cpu_count()} logical CPUs shared with other jobs; "
-                      f"server torch threads 1 per worker (OMP_NUM_THREADS=1); clients in another process",
+           "machine": host_line(1, "shared with other jobs; server torch threads 1 per worker (OMP_NUM_THREADS=1); "
+                                   "clients in another process"), "host": host(1),
            "upload_bytes": len(body), "runs": runs}
     write_json_atomic(args.json, out)
     print("| workers | requests × clients | errors | p50 (ms) | p90 (ms) | p99 (ms) | throughput (req/s) | "

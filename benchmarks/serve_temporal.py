@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from common import host, host_line
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
@@ -87,7 +87,7 @@ def main() -> int:
     out = {"command": "python benchmarks/serve_temporal.py " + " ".join(sys.argv[1:]),
            "model": "speed_synth_indoor (shipped)", "scene": "indoor", "sequences": args.sequences,
            "frames": args.frames, "size": args.size, "seed": args.seed, "protocol": "none, 0.1-10 m",
-           "machine": f"{platform.machine()} {platform.system()}, torch threads 1, shared CPU",
+           "machine": host_line(1, "shared CPU"), "host": host(1),
            "results": table, "gt_flicker": gt_ref}
     write_json_atomic(args.json, out)
     print("| filter | flicker ↓ | abs_rel ↓ | RMSE (m) ↓ | δ1 ↑ | pixels reset | filter cost (ms/frame) |")
