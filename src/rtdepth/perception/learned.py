@@ -52,7 +52,20 @@ def report_from_outputs(logits: np.ndarray, sev_hat: float, source: str, ms: flo
                          details={"severity_regressed": round(float(sev_hat), 4)})
 
 
-class LearnedAssessor:
+class _LearnedNet:
+    """A saved perception network (``config.json`` + weights + ``model.onnx``) on ONNX Runtime or PyTorch;
+    ``labels`` are the ones its ``config.json`` names."""
+
+    def __init__(self, path: str | os.PathLike, backend: str = "onnxruntime", threads: int = 1) -> None:
+        self.path = Path(path)
+        self.backend = _check_backend(backend)
+        self.net, self.config = load_net(self.path)
+        self.session = OnnxSession(self.path / "model.onnx", threads) if backend == "onnxruntime" else None
+        self.name = f"learned/{backend}"
+        self.labels: list[str] = self.config["labels"]
+
+
+class LearnedAssessor(_LearnedNet):
     """The shipped CNN assessor (``assets/models/perception_assessor``).
 
     ``config.json`` may hold ``clean_logit_bias`` *b*: the clean logit is raised by *b* before the softmax,
@@ -61,13 +74,8 @@ class LearnedAssessor:
 
     def __init__(self, path: str | os.PathLike = DEFAULT_ASSESSOR, backend: str = "onnxruntime",
                  threads: int = 1) -> None:
-        self.path = Path(path)
-        self.backend = _check_backend(backend)
-        self.net, self.config = load_net(self.path)
-        self.session = OnnxSession(self.path / "model.onnx", threads) if backend == "onnxruntime" else None
-        self.name = f"learned/{backend}"
+        super().__init__(path, backend, threads)
         self.clean_bias = float(self.config.get("clean_logit_bias", 0.0))
-        self.labels: list[str] = self.config["labels"]
 
     def raw(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The network's logits ``[C]`` (before ``clean_logit_bias``) and the regressed severity for one float
@@ -99,25 +107,21 @@ def condition_vector(report: QualityReport, labels: Sequence[str]) -> np.ndarray
     return c
 
 
-class LearnedRestorer:
+class LearnedRestorer(_LearnedNet):
     """The shipped all-in-one restorer (``assets/models/perception_restorer``), conditioned on a report.
 
     Inputs of any size are reflect-padded to a multiple of 4 and cropped back."""
 
     def __init__(self, path: str | os.PathLike = DEFAULT_RESTORER, backend: str = "onnxruntime",
                  threads: int = 1) -> None:
-        self.path = Path(path)
-        self.backend = _check_backend(backend)
-        self.net, self.config = load_net(self.path)
-        self.session = OnnxSession(self.path / "model.onnx", threads) if backend == "onnxruntime" else None
-        self.name = f"learned/{backend}"
+        super().__init__(path, backend, threads)
 
     def __call__(self, image: np.ndarray, report: QualityReport) -> np.ndarray:
         h, w = image.shape[:2]
         ph, pw = (-h) % 4, (-w) % 4
         x = np.pad(image, ((0, ph), (0, pw), (0, 0)), mode="reflect") if (ph or pw) else image
         x = np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
-        c = condition_vector(report, self.config["labels"])[None]
+        c = condition_vector(report, self.labels)[None]
         if self.session is not None:
             y = self.session.run(x, c)[0]
         else:
