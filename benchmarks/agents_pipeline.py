@@ -31,12 +31,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from common import host
+from common import DOCS, host, write_named
 
 from rtdepth.agents.run import perceive
 from rtdepth.perception import degrade
 from rtdepth.perception.degradations import to_uint8
-from rtdepth.utils import write_json_atomic
+from rtdepth.utils import write_bytes_atomic, write_json_atomic
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real" / "7scenes_400" / "data"
 SEVERITY = 3
@@ -127,7 +127,7 @@ def tables(results: dict) -> str:
         if not res:
             continue
         segs = list(res["runs"][0]["segments"])
-        lines += [f"### {name}: {res['sequence']} ({res['frames']} frames, {res['size'][1]}x{res['size'][0]}, "
+        lines += [f"#### {name}: {res['sequence']} ({res['frames']} frames, {res['size'][1]}x{res['size'][0]}, "
                   f"severity {res['severity']})", "",
                   "Decisions of the agents' run (frame: reason → plan):", ""]
         lines += [f"- {d['frame']}: {d['reason']} → {d['plan']}" for d in res["runs"][0]["decisions"]]
@@ -160,12 +160,13 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results")
     ap.add_argument("--fixed", default="indoor,robust", help="experts of the fixed-plan baselines")
     ap.add_argument("--real-frames", type=int, default=100, help="7-Scenes frames from 300 on")
-    ap.add_argument("--tables-only", action="store_true", help="only rewrite agents_tables.md from agents.json")
+    ap.add_argument("--tables-only", action="store_true",
+                    help="only rewrite agents_tables.md and docs/AGENTS.md's tables from agents.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
     path = args.out / "agents.json"
     if args.tables_only:
-        (args.out / "agents_tables.md").write_text(tables(json.loads(path.read_text())) + "\n")
+        write_tables(args.out, json.loads(path.read_text()))
         return
     args.work.mkdir(parents=True, exist_ok=True)
     path = args.out / "agents.json"
@@ -185,8 +186,15 @@ def main() -> None:
             res["runs"].append(r)
         results[name] = res
         write_json_atomic(path, results)
-    (args.out / "agents_tables.md").write_text(tables(results) + "\n")
-    print(f"wrote {path} and agents_tables.md")
+    write_tables(args.out, results)
+    print(f"wrote {path}, agents_tables.md and docs/AGENTS.md")
+
+
+def write_tables(out: Path, results: dict) -> None:
+    """``agents_tables.md`` in ``out`` and the ``agents`` section of docs/AGENTS.md."""
+    text = tables(results)
+    write_bytes_atomic(out / "agents_tables.md", (text + "\n").encode())
+    write_named(DOCS / "AGENTS.md", "agents", text.rstrip("\n"))
 
 
 if __name__ == "__main__":

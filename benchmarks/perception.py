@@ -29,14 +29,14 @@ import numpy as np
 import torch
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
-from common import host, utc_now
+from common import DOCS, host, utc_now, write_named
 
 from rtdepth.perception import DEGRADATIONS, LABELS, QualityReport, assess, degrade, load_assessor, load_restorer
 from rtdepth.perception.degradations import degrade_sample
 from rtdepth.perception.frames import FrameSet, load_7scenes_frames, load_folder_frames
 from rtdepth.perception.report import one_hot
 from rtdepth.perception.restoration import AUTO_FILE, AUTO_OVERRIDES, choose_auto_methods, restore
-from rtdepth.utils import write_json_atomic
+from rtdepth.utils import write_bytes_atomic, write_json_atomic
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 REAL = SHARED / "data" / "real" / "7scenes_400" / "data"
@@ -298,7 +298,7 @@ def eval_sequence() -> dict:
 def tables(res: dict) -> str:
     lines = []
     if "assess" in res:
-        lines.append("### Assessment accuracy (primary label)\n")
+        lines.append("#### Assessment accuracy (primary label)\n")
         lines.append("| frames | assessor | all severities | severity ≥ 3 (+ clean) | s1 | s2 | s3 | s4 | s5 | clean | severity MAE |")
         lines.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for set_name, d in res["assess"].items():
@@ -316,7 +316,7 @@ def tables(res: dict) -> str:
                 for lab, row in zip(LABELS, v["confusion_sev3plus"]):
                     lines.append(f"| {lab} | " + " | ".join(str(c) for c in row) + " |")
     if "clean" in res:
-        lines.append("\n### Clean real frames: what each assessor flags (false alarms)\n")
+        lines.append("\n#### Clean real frames: what each assessor flags (false alarms)\n")
         names = list(next(iter(res["clean"].values()))["flagged"])
         lines.append("| frames | assessor | false-alarm rate | " + " | ".join(LABELS) + " |")
         lines.append("|---" * (len(LABELS) + 3) + "|")
@@ -326,7 +326,7 @@ def tables(res: dict) -> str:
                 lines.append(f"| {set_name} ({d['frames']}) | {n} | **{d['false_alarm_rate'][n]:.2f}** | "
                              + " | ".join(str(c[k]) for k in LABELS) + " |")
     if "auto" in res:
-        lines.append("\n### `auto` restoration: the per-kind choice (mean PSNR dB / SSIM, oracle report, severities 1-5, "
+        lines.append("\n#### `auto` restoration: the per-kind choice (mean PSNR dB / SSIM, oracle report, severities 1-5, "
                      "both held-out sets; `assets/perception_auto.json`)\n")
         lines.append("| kind | classical | learned | auto uses |")
         lines.append("|---|---|---|---|")
@@ -336,7 +336,7 @@ def tables(res: dict) -> str:
             lines.append(f"| {k} | {p['classical']:.2f} / {q['classical']:.3f} | {p['learned']:.2f} / {q['learned']:.3f} | "
                          f"{au['methods'][k]} |")
     if "speed" in res:
-        lines.append("\n### Speed at 256×192, 1 thread (median ms)\n")
+        lines.append("\n#### Speed at 256×192, 1 thread (median ms)\n")
         lines.append(f"Load average during the run: {res['speed'].get('load_average')}\n")
         lines.append("| path | CPU ms (median) | CPU ms (min) | wall ms (median) |")
         lines.append("|---|---|---|---|")
@@ -345,7 +345,7 @@ def tables(res: dict) -> str:
                 lines.append(f"| {k} | {v['cpu_ms']:.2f} | {v.get('cpu_ms_min', float('nan')):.2f} | {v['wall_ms']:.2f} |")
     if "restore" in res:
         for set_name, d in res["restore"].items():
-            lines.append(f"\n### Restoration, {set_name} ({d['frames']} frames): PSNR dB / SSIM\n")
+            lines.append(f"\n#### Restoration, {set_name} ({d['frames']} frames): PSNR dB / SSIM\n")
             lines.append("| kind | severity | degraded | classical (oracle report) | learned (oracle report) | auto (assessed) |")
             lines.append("|---|---|---|---|---|---|")
             for key, v in d["psnr_ssim"].items():
@@ -354,7 +354,7 @@ def tables(res: dict) -> str:
                 lines.append(f"| {k} | {s} | " + " | ".join(cells) + " |")
     if "depth" in res:
         d = res["depth"]
-        lines.append(f"\n### Depth of `{d['model']}` on {d['frames']} synthetic indoor test frames, severity "
+        lines.append(f"\n#### Depth of `{d['model']}` on {d['frames']} synthetic indoor test frames, severity "
                      f"{d['severity']} (abs_rel ↓ / δ1 ↑, protocol {d['protocol']})\n")
         lines.append("| input | degraded | restored (auto: assessed + restored) | restored (classical, oracle report) |")
         lines.append("|---|---|---|---|")
@@ -367,7 +367,7 @@ def tables(res: dict) -> str:
                                                   ("degraded", "restored_auto", "restored_classical_oracle")) + " |")
     if "sequence" in res:
         d = res["sequence"]
-        lines.append(f"\n### Flagged frames on a degraded sequence ({d['source']}, {d['frames']} frames)\n")
+        lines.append(f"\n#### Flagged frames on a degraded sequence ({d['source']}, {d['frames']} frames)\n")
         lines.append("| category | injected | flagged (learned) | flagged (classical) |")
         lines.append("|---|---|---|---|")
         for k in LABELS:
@@ -382,14 +382,19 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--kinds", default=",".join(DEGRADATIONS),
                     help="restore/depth sections: recompute only these kinds, merging into the existing JSON")
+    ap.add_argument("--from-json", action="store_true",
+                    help="measure nothing: rewrite the tables and docs/PERCEPTION.md from OUT/perception.json")
     ap.add_argument("--before-assessor", type=Path, default=None,
                     help="clean section: also count a previous assessor model folder ('learned (before)')")
     a = ap.parse_args()
     torch.set_num_threads(1)
     path = a.out / "perception.json"
     res = json.loads(path.read_text()) if path.is_file() else {}
-    res["meta"] = {"date": utc_now(), "machine": host(1)["cpu"], "cores": host(1)["cores"], "threads": 1, "host": host(1),
-                   "command": "python benchmarks/perception.py --sections " + a.sections}
+    if a.from_json:  # measure nothing: the tables (and docs/PERCEPTION.md's section) from the stored results
+        write_tables(a.out, json.loads(path.read_text()))
+        return
+    res["meta"] = {"date": utc_now(), "machine": host(1)["cpu"], "cores": host(1)["cores"], "threads": 1,
+                   "host": host(1), "command": "python benchmarks/perception.py --sections " + a.sections}
     full = set(a.sections.split(",")) >= {"assess", "clean", "restore", "depth", "sequence", "speed"}
     if full and a.kinds == ",".join(DEGRADATIONS):
         res["commands"] = []  # every table is regenerated: earlier partial runs no longer stand behind any number
@@ -424,8 +429,15 @@ def main() -> None:
             raise SystemExit(f"unknown section {sec!r}")
         res.setdefault("section_wall_s", {})[sec] = round(time.time() - t0, 1)
         write_json_atomic(path, res)
-    (a.out / "perception_tables.md").write_text(tables(res))
-    print(tables(res))
+    write_tables(a.out, res)
+
+
+def write_tables(out: Path, res: dict) -> None:
+    """``perception_tables.md`` in ``out`` and the ``perception`` section of docs/PERCEPTION.md."""
+    text = tables(res)
+    write_bytes_atomic(out / "perception_tables.md", text.encode())
+    write_named(DOCS / "PERCEPTION.md", "perception", text.rstrip("\n"))
+    print(text)
 
 
 if __name__ == "__main__":
