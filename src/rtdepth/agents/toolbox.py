@@ -69,13 +69,12 @@ def register_tool(tool: AgentTool) -> AgentTool:
     if tool.name in _TOOLS and _TOOLS[tool.name] is not tool:
         raise ValueError(f"agent tool {tool.name!r} registered twice")
     _TOOLS[tool.name] = tool
-    sdk_tools.cache_clear()
     return tool
 
 
 def unregister_tool(name: str) -> None:
+    """Remove a registered tool (tests and plug-ins that register temporarily)."""
     _TOOLS.pop(name, None)
-    sdk_tools.cache_clear()
 
 
 @contextlib.contextmanager
@@ -94,6 +93,7 @@ def agent_tools() -> tuple[AgentTool, ...]:
 
 
 def tool_names() -> tuple[str, ...]:
+    """The registered tools' names, in order."""
     return tuple(_TOOLS)
 
 
@@ -135,9 +135,6 @@ class _Cached:
         if key != self._key:
             self._value, self._key = _sdk_tools(), key
         return self._value
-
-    def cache_clear(self) -> None:
-        self._key = None
 
 
 sdk_tools = _Cached()
