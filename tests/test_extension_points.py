@@ -151,3 +151,14 @@ def test_a_registered_tool_is_offered_called_by_the_policy_and_invoked():
         assert json.loads(out) == {"frame": 4, "mean": 0.25, "channel": "g"} and calls == [(4, "g")]
         assert "error" in json.loads(asyncio.run(sdk_tools()["brightness"].on_invoke_tool(Ctx(), "[1]")))
     assert "brightness" not in sdk_tools()
+
+
+def test_a_name_is_registered_once_and_an_unknown_one_is_named():
+    other = DegradationKind("noise", "a second noise", FADE.severities, apply=_fade, restore=_unfade)
+    with pytest.raises(ValueError, match="degradation 'noise' registered twice"):
+        P.register_kind(other)
+    assert P.kind_names()[0] == "noise" and P.registry.get_kind("noise") is not other
+    with pytest.raises(ValueError, match=r"unknown degradation 'fog'; choose one of \['noise', "):
+        P.registry.get_kind("fog")
+    with pytest.raises(ValueError, match="needs 5 severity rows"):
+        DegradationKind("short", "too few rows", FADE.severities[:3], apply=_fade, restore=_unfade)

@@ -8,9 +8,11 @@ import random
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Generic, Iterator, TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
 
 
 @contextmanager
@@ -84,3 +86,45 @@ def parse_size(text: str) -> tuple[int, int]:
     if w <= 0 or h <= 0:
         raise ValueError(f"size {text!r} must have positive width and height")
     return h, w
+
+
+class Registry(Generic[T]):
+    """An ordered table ``name → record``: a layer's extension point (degradation kinds, agent tools).
+
+    ``add`` appends (a name registered twice with another record is refused), ``remove`` drops,
+    ``registered(record)`` is a ``with`` block that registers only inside it; ``get`` names the valid
+    choices when a name is unknown. Records carry their own ``name``."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self._items: dict[str, T] = {}
+
+    def add(self, record: T) -> T:
+        name = record.name  # type: ignore[attr-defined]
+        if name in self._items and self._items[name] is not record:
+            raise ValueError(f"{self.what} {name!r} registered twice")
+        self._items[name] = record
+        return record
+
+    def remove(self, name: str) -> None:
+        self._items.pop(name, None)
+
+    @contextmanager
+    def registered(self, record: T) -> Iterator[T]:
+        self.add(record)
+        try:
+            yield record
+        finally:
+            self.remove(record.name)  # type: ignore[attr-defined]
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(self._items)
+
+    def records(self) -> tuple[T, ...]:
+        return tuple(self._items.values())
+
+    def get(self, name: str) -> T:
+        try:
+            return self._items[name]
+        except (KeyError, TypeError):
+            raise ValueError(f"unknown {self.what} {name!r}; choose one of {list(self._items)}") from None

@@ -13,12 +13,12 @@ due tool or hands back.
 
 from __future__ import annotations
 
-import contextlib
 import json
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Mapping
 
 from ..perception import METHODS, kind_names
+from ..utils import Registry
 from . import tools as T
 from .history import History
 
@@ -61,45 +61,20 @@ class AgentTool:
                 "title": f"{self.name}_args", "type": "object"}
 
 
-_TOOLS: dict[str, AgentTool] = {}
-
-
-def register_tool(tool: AgentTool) -> AgentTool:
-    """Add ``tool`` after the registered ones (the Orchestrator's order)."""
-    if tool.name in _TOOLS and _TOOLS[tool.name] is not tool:
-        raise ValueError(f"agent tool {tool.name!r} registered twice")
-    _TOOLS[tool.name] = tool
-    return tool
-
-
-def unregister_tool(name: str) -> None:
-    """Remove a registered tool (tests and plug-ins that register temporarily)."""
-    _TOOLS.pop(name, None)
-
-
-@contextlib.contextmanager
-def registered(tool: AgentTool) -> Iterator[AgentTool]:
-    """``with registered(tool):`` — the tool is registered inside the block only."""
-    register_tool(tool)
-    try:
-        yield tool
-    finally:
-        unregister_tool(tool.name)
-
-
-def agent_tools() -> tuple[AgentTool, ...]:
-    """The registered tools, in order."""
-    return tuple(_TOOLS.values())
-
-
-def tool_names() -> tuple[str, ...]:
-    """The registered tools' names, in order."""
-    return tuple(_TOOLS)
+#: the tools, in the Orchestrator's order
+_TOOLS: Registry[AgentTool] = Registry("agent tool")
+#: ``register_tool(tool)`` appends a tool; ``unregister_tool(name)`` drops one; ``with registered(tool):``
+#: registers inside the block only; ``agent_tools()`` the records in order, ``tool_names()`` their names
+register_tool = _TOOLS.add
+unregister_tool = _TOOLS.remove
+registered = _TOOLS.registered
+agent_tools = _TOOLS.records
+tool_names = _TOOLS.names
 
 
 def held_by(role: str, slam: bool, mapping: bool) -> list[AgentTool]:
     """The tools ``role`` holds in a run with ``slam`` / ``mapping``."""
-    return [t for t in _TOOLS.values() if t.holder == role and t.offered(slam, mapping)]
+    return [t for t in _TOOLS.records() if t.holder == role and t.offered(slam, mapping)]
 
 
 def _invoker(tool: AgentTool) -> Callable[[Any, str], Any]:
@@ -119,7 +94,7 @@ def _sdk_tools() -> dict[str, Any]:
     from agents import FunctionTool
 
     return {t.name: FunctionTool(name=t.name, description=t.description, params_json_schema=t.schema(),
-                                 on_invoke_tool=_invoker(t), strict_json_schema=True) for t in _TOOLS.values()}
+                                 on_invoke_tool=_invoker(t), strict_json_schema=True) for t in _TOOLS.records()}
 
 
 class _Cached:
@@ -131,7 +106,7 @@ class _Cached:
         self._value: dict[str, Any] = {}
 
     def __call__(self) -> dict[str, Any]:
-        key = (tuple(_TOOLS.items()), kind_names())
+        key = (_TOOLS.records(), kind_names())
         if key != self._key:
             self._value, self._key = _sdk_tools(), key
         return self._value

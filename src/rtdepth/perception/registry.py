@@ -12,11 +12,12 @@ a kind registered with :func:`register_kind` is seen by all of them. The shipped
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
+
+from ..utils import Registry
 
 if TYPE_CHECKING:
     from .report import QualityReport
@@ -85,48 +86,21 @@ class DegradationKind:
             raise ValueError(f"degradation {self.name!r}: a classical 'detect' rule needs a 'severity' rule")
 
 
-_KINDS: dict[str, DegradationKind] = {}
-
-
-def register_kind(kind: DegradationKind) -> DegradationKind:
-    """Add ``kind`` to the registry (after the kinds already there: the assessor's class order)."""
-    if kind.name in _KINDS and _KINDS[kind.name] is not kind:
-        raise ValueError(f"degradation {kind.name!r} registered twice")
-    _KINDS[kind.name] = kind
-    return kind
-
-
-def unregister_kind(name: str) -> None:
-    """Remove a registered kind (tests and plug-ins that register temporarily)."""
-    _KINDS.pop(name, None)
-
-
-@contextlib.contextmanager
-def registered(kind: DegradationKind) -> Iterator[DegradationKind]:
-    """``with registered(kind):`` — the kind is registered inside the block only."""
-    register_kind(kind)
-    try:
-        yield kind
-    finally:
-        unregister_kind(kind.name)
-
-
-def kind_names() -> tuple[str, ...]:
-    """The registered kinds, in registration order (the shipped assessor's class order after ``clean``)."""
-    return tuple(_KINDS)
+#: the kinds, in registration order (the shipped assessor's class order after ``clean``)
+_KINDS: Registry[DegradationKind] = Registry("degradation")
+#: ``register_kind(kind)`` appends a kind; ``unregister_kind(name)`` drops one; ``with registered(kind):``
+#: registers inside the block only; ``kind_names()`` the names in order; ``get_kind(name)`` the record (an
+#: unknown name is a ``ValueError`` naming the valid ones)
+register_kind = _KINDS.add
+unregister_kind = _KINDS.remove
+registered = _KINDS.registered
+kind_names = _KINDS.names
+get_kind = _KINDS.get
 
 
 def labels() -> tuple[str, ...]:
     """Every label a quality report may carry: ``clean`` then the kinds."""
-    return (CLEAN, *_KINDS)
-
-
-def get_kind(name: str) -> DegradationKind:
-    """The record of ``name``; an unknown name is a ``ValueError`` naming the valid ones."""
-    try:
-        return _KINDS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown degradation {name!r}; choose one of {list(_KINDS)}") from None
+    return (CLEAN, *_KINDS.names())
 
 
 def severity_params(name: str, severity: int) -> dict[str, float]:
@@ -139,4 +113,4 @@ def severity_params(name: str, severity: int) -> dict[str, float]:
 
 def severity_table() -> dict[str, list[dict[str, float]]]:
     """``{kind: [params at severity 1..5]}`` (a copy)."""
-    return {k: [dict(r) for r in v.severities] for k, v in _KINDS.items()}
+    return {k.name: [dict(r) for r in k.severities] for k in _KINDS.records()}
