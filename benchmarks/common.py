@@ -1,9 +1,10 @@
 """What every benchmark script shares: the repository's paths, the host description quoted beside every
 number, and the one doc writer (:mod:`doc_sections`, re-exported here).
 
-``host()`` is read from the machine, not assumed: the CPU model from ``lscpu`` (``/proc/cpuinfo`` without it),
-physical cores and logical CPUs, the visible CPUs, torch's intra-op threads, and the library versions; a
-script stores it in its result JSON and quotes :func:`host_line` under its tables.
+``host()`` is read from the machine, not assumed: the package's ``rtdepth.deploy.bench.host_info`` (the CPU
+model, its vector extensions, the library versions; what ``rtdepth bench`` records) with the physical cores
+from ``lscpu``, the logical and visible CPUs and torch's intra-op threads; a script stores it in its result
+JSON and quotes :func:`host_line` under its tables.
 
 Scripts run as ``python benchmarks/NAME.py`` (the script's folder is then first on ``sys.path``), so
 ``from common import ...`` needs no ``sys.path`` edit; the package itself comes from the environment
@@ -15,7 +16,6 @@ from __future__ import annotations
 import functools
 import os
 import platform
-import re
 import subprocess
 import time
 from pathlib import Path
@@ -28,87 +28,54 @@ DOCS = REPO / "docs"
 RESULTS = REPO / "benchmarks" / "results"
 MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 
-__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "cpu_info", "host", "host_line", "markers", "utc_now",
+__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "host", "host_line", "markers", "physical_cores", "utc_now",
            "write_block", "write_named", "write_section"]
 
 
-def _lscpu() -> dict[str, str]:
+def physical_cores() -> int | None:
+    """Sockets × cores per socket from ``lscpu`` (``None`` without it); ``os.cpu_count()`` counts logical CPUs."""
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10, check=True,
                              env={**os.environ, "LC_ALL": "C"}).stdout
     except (OSError, subprocess.SubprocessError):
-        return {}
-    return {k.strip(): v.strip() for k, v in (line.split(":", 1) for line in out.splitlines() if ":" in line)}
-
-
-def _proc_cpuinfo() -> dict[str, str]:
+        return None
+    f = {k.strip(): v.strip() for k, v in (line.split(":", 1) for line in out.splitlines() if ":" in line)}
     try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return {}
-    out: dict[str, str] = {}
-    for line in text.splitlines():
-        if ":" in line:
-            k, v = (s.strip() for s in line.split(":", 1))
-            out.setdefault(k, v)
-    out["processors"] = str(len(re.findall(r"^processor\s*:", text, flags=re.M)))
-    return out
+        return int(f["Socket(s)"]) * int(f["Core(s) per socket"])
+    except (KeyError, ValueError):
+        return None
 
 
 @functools.lru_cache(maxsize=1)
-def cpu_info() -> dict[str, Any]:
-    """``{"model", "cores", "logical", "flags"}``: the CPU model name, physical cores (sockets × cores per
-    socket), logical CPUs and whether AVX2 / AVX-512 are there — from ``lscpu``, else ``/proc/cpuinfo``, else
-    ``platform``."""
-    ls = _lscpu()
-    if ls.get("Model name"):
-        sockets = int(ls.get("Socket(s)", "1") or 1)
-        per = int(ls.get("Core(s) per socket", "0") or 0)
-        logical = int(ls.get("CPU(s)", str(os.cpu_count() or 0)))
-        model, flags = ls["Model name"], ls.get("Flags", "")
-        cores = sockets * per or logical
-    else:
-        ci = _proc_cpuinfo()
-        model = ci.get("model name") or platform.processor() or platform.machine()
-        flags = ci.get("flags", "")
-        logical = int(ci.get("processors") or os.cpu_count() or 0)
-        cores = int(ci.get("cpu cores") or logical)
-    names = set(flags.split())
-    return {"model": model, "cores": cores, "logical": logical,
-            "isa": "avx512" if "avx512f" in names else "avx2" if "avx2" in names else platform.machine()}
+def _machine() -> dict[str, Any]:
+    from rtdepth.deploy.bench import host_info  # the package's own: CPU model, ISA extensions, versions
 
-
-def host(threads: int | None = None) -> dict[str, Any]:
-    """The machine a number was measured on: CPU (:func:`cpu_info`), the CPUs this process may use, the torch
-    threads (``threads``, or torch's current setting), versions of Python, torch, numpy, and the UTC time."""
-    info: dict[str, Any] = {"cpu": cpu_info()["model"], "cores": cpu_info()["cores"],
-                            "logical_cpus": cpu_info()["logical"], "isa": cpu_info()["isa"],
-                            "cpus_visible": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                            else os.cpu_count(),
-                            "platform": platform.platform(), "python": platform.python_version()}
-    try:
-        import torch
-
-        info["torch"] = torch.__version__
-        info["threads"] = int(threads if threads is not None else torch.get_num_threads())
-    except ImportError:  # pragma: no cover - every benchmark environment has torch
-        info["threads"] = threads
-    try:
-        import numpy
-
-        info["numpy"] = numpy.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    info["time_utc"] = utc_now()
+    info = host_info()
+    info["logical_cpus"] = info.pop("cores")
+    info["cores"] = physical_cores() or info["logical_cpus"]
+    info["cpus_visible"] = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    info["platform"] = platform.platform()
     return info
 
 
+def host(threads: int | None = None) -> dict[str, Any]:
+    """The machine a number was measured on: :func:`rtdepth.deploy.bench.host_info` (CPU model from
+    ``/proc/cpuinfo``, ISA extensions, Python / torch / ONNX Runtime / OpenVINO versions) with the physical
+    cores (``lscpu``), logical and visible CPUs, the torch threads (``threads``, or torch's current setting)
+    and the UTC time."""
+    import torch
+
+    return {**_machine(), "threads": int(threads if threads is not None else torch.get_num_threads()),
+            "time_utc": utc_now()}
+
+
 def host_line(threads: int | None = None, note: str = "") -> str:
-    """One line for under a table: ``AMD EPYC (2 cores, 2 logical CPUs, AVX2), 1 torch thread, torch 2.x``."""
+    """One line for under a table: ``AMD EPYC (2 cores, 2 logical CPUs, avx2), 1 torch thread, torch 2.x``."""
     h = host(threads)
-    t = h.get("threads")
-    line = (f"{h['cpu']} ({h['cores']} cores, {h['logical_cpus']} logical CPUs, {str(h['isa']).upper()}), "
-            f"{t} torch thread{'s' if t != 1 else ''}, torch {h.get('torch', '?')}")
+    t = h["threads"]
+    isa = ", ".join(h["isa"]) or "no AVX2"
+    line = (f"{h['cpu']} ({h['cores']} cores, {h['logical_cpus']} logical CPUs, {isa}), "
+            f"{t} torch thread{'s' if t != 1 else ''}, torch {h['torch']}")
     return f"{line}; {note}" if note else line
 
 
