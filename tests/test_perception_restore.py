@@ -8,13 +8,7 @@ import pytest
 from skimage.metrics import peak_signal_noise_ratio as psnr
 
 from rtdepth.data.synthetic import render_sequence
-from rtdepth.perception import (
-    DEGRADATIONS,
-    QualityReport,
-    degrade,
-    load_restorer,
-    restore,
-)
+from rtdepth.perception import DEGRADATIONS, QualityReport, degrade, load_restorer, restore
 from rtdepth.perception import classical_restore as C
 from rtdepth.perception.degradations import convolve, disk_kernel, line_kernel
 from rtdepth.perception.report import one_hot

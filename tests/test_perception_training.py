@@ -15,16 +15,8 @@ from rtdepth.perception.frames import FrameSet
 from rtdepth.perception.modelio import load_net, save_net
 from rtdepth.perception.nets import ASSESSOR_VARIANTS, AssessorNet
 from rtdepth.perception.registry import get_kind
-from rtdepth.perception.training import (
-    SampleBuffer,
-    build_net,
-    distillation_loss,
-    draw,
-    init_from,
-    parse_base_jpeg,
-    parse_label_weights,
-    train,
-)
+from rtdepth.perception.training import (SampleBuffer, build_net, distillation_loss, draw, init_from,
+                                         parse_base_jpeg, parse_label_weights, train)
 
 
 def _pool(n: int = 3, h: int = 48, w: int = 64) -> FrameSet:

@@ -11,9 +11,10 @@
 ``DEGRADATIONS``, ``LABELS`` and ``SEVERITY_TABLE`` are read from the registry when accessed (a kind registered
 later shows in them from then on).
 
-Modules: ``registry`` + ``kinds`` (the kinds), ``degradations`` (synthesis), ``estimators`` + ``classical`` (classical assessor), ``nets`` (the two
-CNNs), ``learned`` (their runtimes), ``vlm``, ``assessment``, ``classical_restore``, ``restoration``, ``report``,
-``frames`` (training/evaluation frames), ``training``, ``modelio``.
+Modules: ``registry`` + ``kinds`` (the kinds), ``degradations`` (synthesis), ``estimators`` + ``classical``
+(classical assessor), ``nets`` (the two CNNs), ``learned`` (their runtimes), ``vlm``, ``assessment``,
+``classical_restore``, ``restoration``, ``report``, ``frames`` (training/evaluation frames), ``training``,
+``modelio``.
 """
 
 from typing import Any
@@ -21,15 +22,7 @@ from typing import Any
 from .assessment import ASSESSORS, assess, load_assessor
 from .degradations import degrade, degrade_sample
 from .kinds import KINDS
-from .registry import (
-    CLEAN,
-    DegradationKind,
-    SeverityRule,
-    kind_names,
-    labels,
-    register_kind,
-    severity_table,
-)
+from .registry import CLEAN, DegradationKind, SeverityRule, kind_names, labels, register_kind, severity_table
 from .report import QualityReport
 from .restoration import METHODS, load_restorer, restore
 

@@ -14,14 +14,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from ..utils import atomic_path, write_json_atomic
-from .nets import (
-    LEGACY_LABELS,
-    AssessorConfig,
-    AssessorNet,
-    RestorerConfig,
-    RestorerNet,
-    net_config_json,
-)
+from .nets import LEGACY_LABELS, AssessorConfig, AssessorNet, RestorerConfig, RestorerNet, net_config_json
 from .registry import labels
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "models"
