@@ -30,15 +30,14 @@ from typing import Any
 
 import torch
 import yaml
+from real_data import real_sets, set_metrics, write_doc
+
+from common import host, host_line
+
+from rtdepth.engine.inference import load_any
+from rtdepth.utils import write_json_atomic
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from real_zero_shot import DOC, real_sets, set_metrics, write_doc  # noqa: E402
-
-from rtdepth.engine.inference import load_any  # noqa: E402
-from rtdepth.utils import write_json_atomic  # noqa: E402
-
 OUT = HERE / "results" / "real_runs.json"
 
 
@@ -158,7 +157,7 @@ def main() -> None:
         text = markdown(stored[args.group])
         print(text)
         if args.markdown:
-            write_doc(text, f"<!-- real_runs:{args.group}:begin -->", f"<!-- real_runs:{args.group}:end -->")
+            write_doc(f"real_runs:{args.group}", text)
         return
     if not args.runs:
         sys.exit("error: give NAME=RUN folders to measure (or --from-json)")
@@ -175,7 +174,7 @@ def main() -> None:
         pairs.append((name, Path(folder)))
     sets = {k: v for k, v in real_sets().items() if not args.sets or k in args.sets}
     group = {"command": "python benchmarks/real_runs.py " + " ".join(sys.argv[1:]),
-             "machine": "2-core x86_64 (AVX2) shared with other jobs, 1 torch thread",
+             "machine": host_line(1, "shared with other jobs"), "host": host(1),
              "runs": {}}
     for name, run in pairs:
         group["runs"][name] = measure(name, run, sets, final=args.final)
@@ -191,7 +190,7 @@ def main() -> None:
     text = markdown(group)
     print(text)
     if args.markdown:
-        write_doc(text, f"<!-- real_runs:{args.group}:begin -->", f"<!-- real_runs:{args.group}:end -->")
+        write_doc(f"real_runs:{args.group}", text)
 
 
 if __name__ == "__main__":

@@ -289,7 +289,7 @@ def test_check_response_rejects_refusals_and_schema_violations():
 
     from rtdepth.agents.backends import MalformedCall
     from rtdepth.agents.policy import response
-    from rtdepth.agents.tools import sdk_tools
+    from rtdepth.agents.toolbox import sdk_tools
 
     restore_image_tool = sdk_tools()["restore_image"]
 

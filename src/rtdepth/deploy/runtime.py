@@ -40,6 +40,7 @@ from ..models import load_model
 from ..models.canonical import from_canonical
 from ..models.predict import predict_batch
 from .artifact import ArtifactInfo, read_artifact
+from .errors import RuntimeConfigError
 
 # names that moved into the backend modules, still importable from here
 _MOVED = {"TorchRuntime": "pytorch", "TORCH_MODES": "pytorch", "OnnxRuntime": "onnxruntime",
@@ -53,10 +54,6 @@ def __getattr__(name: str) -> Any:
 
         return getattr(importlib.import_module(f"{__package__}.backends.{_MOVED[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-class RuntimeConfigError(ValueError):
-    """An option of :func:`load_runtime` cannot be honoured here (unknown mode, unavailable provider…)."""
 
 
 class Runtime(ABC):
