@@ -25,7 +25,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "data" / "real"
-BEGIN, END = "<!-- predict-contract:start -->", "<!-- predict-contract:end -->"
+BEGIN, END = "<!-- predict-contract:begin -->", "<!-- predict-contract:end -->"
 
 
 def _png(rgb: np.ndarray) -> bytes:
@@ -97,8 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.section is not None:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from doc_sections import write_section
+        from doc_sections import write_section  # beside this script (benchmarks/ is on sys.path)
 
         write_section(args.section, text, BEGIN, END)
     return 0

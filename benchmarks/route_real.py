@@ -9,7 +9,7 @@ reported, marked).
     OMP_NUM_THREADS=1 python benchmarks/route_real.py ROUTER [ROUTER ...] [--section docs/ROUTING.md]
 
 Writes ``benchmarks/results/route_real.json`` and, with ``--section``, a table between the
-``route-real:start`` / ``route-real:end`` markers.
+``route-real:begin`` / ``route-real:end`` markers.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "data" / "real"
 FIX = ROOT.parent / "shared" / "fixtures" / "real"
-BEGIN, END = "<!-- route-real:start -->", "<!-- route-real:end -->"
+BEGIN, END = "<!-- route-real:begin -->", "<!-- route-real:end -->"
 
 
 def sources() -> list:
@@ -77,8 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines)
     print(text)
     if args.section is not None:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from doc_sections import write_section
+        from doc_sections import write_section  # beside this script (benchmarks/ is on sys.path)
 
         write_section(args.section, text, BEGIN, END)
     return 0

@@ -73,6 +73,7 @@ def test_shipped_folder_is_the_pruned_folded_network_with_its_licence(shipped):
 
 
 def test_metric_folder_is_the_same_weights_with_nyus_camera_at_the_input(shipped):
+    from rtdepth.data.camera import focal_from_fov
     from rtdepth.models.fastdepth import nyu_input_focal
 
     metric = load_model(ASSET.with_name("fastdepth_nyu_metric"))
@@ -83,7 +84,9 @@ def test_metric_folder_is_the_same_weights_with_nyus_camera_at_the_input(shipped
     assert list(a) == list(b) and all(torch.equal(a[k], b[k]) for k in a)
     frame = torch.rand(1, 3, 480, 640)
     plain = shipped.predict(frame)
-    assert torch.equal(metric.predict(frame), plain)  # no fx: the canonical camera, i.e. the original model
+    # the canonical camera itself gives the original model's depth; no camera: the contract's assumed 60° camera
+    torch.testing.assert_close(metric.predict(frame, fx=199.12 * 640 / 224), plain)
+    torch.testing.assert_close(metric.predict(frame), metric.predict(frame, fx=focal_from_fov(60.0, 640)))
     for fx in (518.8579, 585.0):  # NYU's Kinect seen uncropped (×0.912), 7-Scenes' Kinect
         torch.testing.assert_close(metric.predict(frame, fx=fx), plain * (fx * 224 / 640) / 199.12)
     assert (ASSET.with_name("fastdepth_nyu_metric") / "LICENSE").read_text() == (ASSET / "LICENSE").read_text()
