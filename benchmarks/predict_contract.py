@@ -16,16 +16,16 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import platform
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "data" / "real"
-BEGIN, END = "<!-- predict-contract:begin -->", "<!-- predict-contract:end -->"
+from common import REPO, RESULTS, host, host_line, write_named
+
+REAL = REPO.parent / "shared" / "data" / "real"
+SECTION = "predict-contract"
 
 
 def _png(rgb: np.ndarray) -> bytes:
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default="speed_real_indoor")
     p.add_argument("--frames", type=int, default=None, help="first N frames only")
     p.add_argument("--section", type=Path, default=None, help="write the table into this doc")
-    p.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "predict_contract.json")
+    p.add_argument("--json", type=Path, default=RESULTS / "predict_contract.json")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
 
@@ -83,23 +83,20 @@ def main(argv: list[str] | None = None) -> int:
             for key, d in (("predict --fx", d_pred), ("service ?fx=", d_serve), ("no camera (assumed 60°)", d_none)):
                 rows[key].append(depth_metrics(d, gt))
     table = {k: {m: float(np.mean([r[m] for r in v])) for m in ("abs_rel", "d1", "rmse")} for k, v in rows.items()}
-    cpu = platform.processor() or platform.machine()
     result = {"model": args.model, "set": "tum_fr3_cabinet_keyframes", "frames": n, "fx": 535.4, "table": table,
-              "max_rel_diff_service_vs_predict": worst, "cpu": cpu, "torch_threads": 1}
+              "max_rel_diff_service_vs_predict": worst, "host": host(1)}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1) + "\n")
-    lines = [BEGIN, f"`{args.model}` on TUM fr3/cabinet ({n} key frames, fx 535.4, every valid pixel, no scaling); "
+    lines = [f"`{args.model}` on TUM fr3/cabinet ({n} key frames, fx 535.4, every valid pixel, no scaling); "
              f"`python benchmarks/predict_contract.py` (the service is a real uvicorn server on 127.0.0.1):", "",
              "| path | abs_rel | δ1 | rmse (m) |", "|---|---|---|---|"]
     lines += [f"| {k} | {v['abs_rel']:.3f} | {v['d1']:.3f} | {v['rmse']:.3f} |" for k, v in table.items()]
     lines += ["", f"Largest per-pixel relative difference between the service's and predict's depth for the same "
-                  f"8-bit image and camera: {worst:.1e}.", END]
+                  f"8-bit image and camera: {worst:.1e}. {host_line(1)}."]
     text = "\n".join(lines)
     print(text)
     if args.section is not None:
-        from doc_sections import write_section  # beside this script (benchmarks/ is on sys.path)
-
-        write_section(args.section, text, BEGIN, END)
+        write_named(args.section, SECTION, text)
     return 0
 
 

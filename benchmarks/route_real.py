@@ -16,16 +16,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-REAL = ROOT.parent / "shared" / "data" / "real"
-FIX = ROOT.parent / "shared" / "fixtures" / "real"
-BEGIN, END = "<!-- route-real:begin -->", "<!-- route-real:end -->"
+from common import REPO, RESULTS, host, host_line, write_named
+
+REAL = REPO.parent / "shared" / "data" / "real"
+FIX = REPO.parent / "shared" / "fixtures" / "real"
+SECTION = "route-real"
 
 
 def sources() -> list:
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("routers", nargs="+", help="router folders or shipped names")
     p.add_argument("--section", type=Path, default=None)
-    p.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "route_real.json")
+    p.add_argument("--json", type=Path, default=RESULTS / "route_real.json")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     from rtdepth.route import load_router
@@ -56,10 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         r = compare(router, sources(), progress=False)
         results[name] = {"experts": router.experts, "domains": r["domains"], "table": r["table"],
                          "choices": r.get("choices")}
-    cpu = platform.processor() or platform.machine()
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"cpu": cpu, "results": results}, indent=1, default=str) + "\n")
-    lines = [BEGIN, "Real indoor frames no policy or table trained on (abs_rel per image, then the mean over "
+    args.json.write_text(json.dumps({"host": host(1), "results": results}, indent=1, default=str) + "\n")
+    lines = ["Real indoor frames no policy or table trained on (abs_rel per image, then the mean over "
                     "images, no scaling; `python benchmarks/route_real.py "
              + " ".join(args.routers) + "`):", ""]
     for name, res in results.items():
@@ -73,13 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         best = min(res["experts"], key=lambda e: t[e]["all"]["abs_rel"])
         lines += ["", f"Best single expert overall: `{best}` ({t[best]['all']['abs_rel']:.3f}); routed "
                       f"{t[ROUTED]['all']['abs_rel']:.3f}. Choices: {res['choices']}", ""]
-    lines.append(END)
+    lines.append(host_line(1))
     text = "\n".join(lines)
     print(text)
     if args.section is not None:
-        from doc_sections import write_section  # beside this script (benchmarks/ is on sys.path)
-
-        write_section(args.section, text, BEGIN, END)
+        write_named(args.section, SECTION, text)
     return 0
 
 
