@@ -1,8 +1,8 @@
-# A router over real-trained and synthetic experts (issue: routers with real experts; docs/ROUTING.md):
-# as configs/route_indoor_outdoor_fast.yaml (cost-aware ranking) with the two real-trained experts added:
-# speed_real_indoor (SPEED fine-tuned on 7-Scenes, canonical camera) and fastdepth_nyu_metric (the NYU-trained
-# FastDepth, canonical camera). Every expert gets each frame's focal length (the predict contract).
-# Data: `python benchmarks/route_data.py`. Train: `rtdepth route train configs/route_real_indoor_outdoor_fast.yaml`.
+# A router over the NYU-trained FastDepth (canonical camera) and the synthetic experts (docs/ROUTING.md, "Routers
+# with real-trained experts"): as configs/route_real_indoor_outdoor_fast.yaml without speed_real_indoor, whose
+# training scene (7-Scenes) is the policy's only real training data. Measured with grpo.rank_by=raw
+# grpo.cost_weight=0. Data: `python benchmarks/route_data.py`.
+# Train: `rtdepth route train configs/route_nyu_indoor_outdoor_fast.yaml grpo.rank_by=raw grpo.cost_weight=0`.
 experts:
   - {ref: speed_synth_indoor, name: indoor}
   - {ref: speed_050_synth_outdoor, name: outdoor}
