@@ -238,13 +238,10 @@ def test_oversize_streamed_without_length_is_413(server):
     ({"fx": -3}, 422, "fx must be a positive number"),
     ({"fx": "nan"}, 422, "fx must be a finite number"),
     ({"cx": "inf", "fx": 500}, 422, "cx must be a finite number"),
-    ({"restore": "true"}, 400, "restoration is not available"),
     ({"max_points": 0}, 422, "max_points"),
 ])
 def test_bad_parameters_are_4xx(server, png, params, status, words):
     _, c = server
-    if "restore" in params and c.get("/v1/models").json()["capabilities"]["perception"]["restore"]:
-        pytest.skip("rtdepth.perception offers restore() in this install")
     path = "/v1/pointcloud" if "max_points" in params else "/v1/depth"
     r = c.post(path, params=params, content=png)
     assert r.status_code == status, r.text
@@ -431,11 +428,12 @@ def test_cli_refuses_a_missing_model():
     assert res.exit_code == 2 and "no such model folder" in res.output and "Traceback" not in res.output
 
 
-def test_optional_perception_and_router_panels(monkeypatch, png, image):
-    """With a perception layer and a router present (stand-ins with their documented signatures), the
-    quality report, the restoration and the chosen expert come back; without them, asking is a 400."""
+def test_optional_perception_and_router_panels(png, image):
+    """With panels given (stand-ins with the perception layer's documented signatures) and a router, the
+    quality report, the restoration and the chosen expert come back; a service without them says so (400)."""
     import dataclasses
-    import types
+
+    from rtdepth.serve.extras import Extras
 
     @dataclasses.dataclass
     class Report:
@@ -446,10 +444,14 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
             return {"score": self.score, "primary": self.primary}
 
     calls = []
-    fake = types.ModuleType("rtdepth.perception")
-    fake.assess = lambda img: calls.append(("assess", img.dtype, img.shape)) or Report(0.25, "dark")
-    fake.restore = lambda img, report=None: calls.append(("restore", report and report.primary)) or (255 - img)
-    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
+
+    def assess(img):
+        calls.append(("assess", img.dtype, img.shape))
+        return Report(0.25, "dark")
+
+    def restore(img, report=None):
+        calls.append(("restore", report and report.primary))
+        return 255 - img
 
     @dataclasses.dataclass
     class Decision:
@@ -471,7 +473,7 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
             assert x.ndim == 4 and x.shape[1] == 3 and float(x.max()) <= 1.0
             return [Decision("speed", 0, 1.0)]
 
-    app = create_app([("router", Router())], LIMITS)
+    app = create_app([("router", Router())], LIMITS, Extras(assess=assess, restore=restore))
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
         caps = c.get("/v1/models").json()
         assert caps["capabilities"]["perception"] == {"assess": True, "restore": True, "reason": None}
@@ -489,6 +491,25 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
         model = load_any(MODEL)
         x = torch.from_numpy(255 - image).permute(2, 0, 1).float() / 255.0
         np.testing.assert_allclose(restored_depth, infer_images(model, [x])[0][0].numpy(), rtol=1e-5, atol=1e-5)
+
+    off = create_app([f"speed={MODEL}"], LIMITS, Extras(assess=None, restore=None))
+    with ServerThread(off) as url, httpx.Client(base_url=url, timeout=60) as c:
+        perception = c.get("/v1/models").json()["capabilities"]["perception"]
+        assert perception["assess"] is False and perception["restore"] is False and perception["reason"]
+        for param, words in (("restore", "restoration is not available"), ("assess", "assessment is not available")):
+            r = c.post("/v1/depth", params={param: "true"}, content=png)
+            assert r.status_code == 400 and words in r.json()["detail"], r.text
+        assert c.post("/v1/depth", params={"format": "json"}, content=png).status_code == 200
+
+
+def test_default_panels_are_the_perception_layer():
+    """Without arguments the panels are rtdepth.perception's own functions (imported directly, always there)."""
+    import rtdepth.perception as perception
+    from rtdepth.serve.extras import Extras
+
+    extras = Extras()
+    assert extras._assess is perception.assess and extras._restore is perception.restore
+    assert extras.capabilities()["perception"] == {"assess": True, "restore": True, "reason": None}
 
 
 def test_config_and_model_arguments(tmp_path):

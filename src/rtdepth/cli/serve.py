@@ -1,8 +1,9 @@
-"""``rtdepth serve MODEL_OR_ROUTER... [--host 127.0.0.1 --port 8000]``: the depth service and the web page."""
+"""``rtdepth serve MODEL_OR_ROUTER... [--host 127.0.0.1 --port 8000 --backend auto]``: the depth service and the
+web page."""
 
 from __future__ import annotations
 
-from typing import List
+from typing import List, Optional
 
 import typer
 
@@ -21,6 +22,16 @@ def serve_command(
     max_upload_mb: float = typer.Option(20.0, "--max-upload-mb", min=0.001, help="largest upload, MiB"),
     max_pixels: int = typer.Option(4096 * 4096, "--max-pixels", min=1, help="largest image, pixels"),
     upload_timeout: float = typer.Option(30.0, "--upload-timeout", min=0.1, help="seconds to receive a body (408)"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino: the "
+                                          "runtime the models run on (auto: the fastest installed within 1 % of "
+                                          "fp32, as in predict; default: each model's own)"),
+    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with a named "
+                                                                      "--backend)"),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="intra-op threads per model (with "
+                                                                         "--backend; default: the runtime's)"),
+    allow_origin: List[str] = typer.Option([], "--allow-origin", help="also let pages from this origin "
+                                           "(scheme://host[:port]) open the WebSocket; repeatable (default: "
+                                           "the service's own origin only)"),
     log_level: str = typer.Option("info", "--log-level", help="uvicorn log level"),
 ) -> None:
     """Serve REST (/v1/depth, /v1/pointcloud, /v1/models, /healthz), a WebSocket (/v1/stream) and the page (/)."""
@@ -29,12 +40,19 @@ def serve_command(
     except ImportError as err:
         fail(f"the service needs the 'serve' extra (pip install 'rtdepth[serve]'): {err}")
     try:
+        if threads is not None and backend is None:
+            raise ValueError("--threads goes with --backend (auto, torch, onnxruntime or openvino)")
         config = ServeConfig(max_upload_bytes=int(max_upload_mb * 1024 * 1024), max_pixels=max_pixels,
-                             workers=workers, queue=queue, upload_timeout=upload_timeout)
-        loaded = ModelSet(models)
+                             workers=workers, queue=queue, upload_timeout=upload_timeout, backend=backend,
+                             precision=precision, threads=threads, allow_origins=tuple(allow_origin))
+        loaded = ModelSet(models, config.backend, config.precision, config.threads)
         application = create_app(loaded, config)
     except (ValueError, FileNotFoundError) as err:
         fail(err)
+    for name in loaded.names():
+        runtime = loaded.get(name).runtime
+        if runtime:
+            info(f"{name}: {runtime}")
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     info(f"serving {', '.join(loaded.names())} on http://{shown}:{port}  (page: /, API docs: /docs; Ctrl-C stops)")
     try:

@@ -32,12 +32,16 @@ def _check_jpeg_complete(path: Path) -> None:
     """OpenCV decodes a truncated JPEG without failing (grey rows, a libjpeg warning): refuse a JPEG whose
     last KiB holds no end-of-image marker ``FF D9`` (the marker cannot occur inside entropy-coded data)."""
     with open(path, "rb") as f:
-        if f.read(2) != b"\xff\xd8":
-            return
+        head = f.read(2)
         f.seek(0, os.SEEK_END)
         f.seek(max(0, f.tell() - 1024))
-        if b"\xff\xd9" not in f.read():
-            raise DataError(f"{path}: truncated JPEG (no end-of-image marker)")
+        _check_jpeg_ends(head, f.read(), path)
+
+
+def _check_jpeg_ends(head: bytes, tail: bytes, name: PathLike) -> None:
+    """The check of :func:`_check_jpeg_complete` on a file's first 2 bytes and last KiB."""
+    if head == b"\xff\xd8" and b"\xff\xd9" not in tail:
+        raise DataError(f"{name}: truncated JPEG (no end-of-image marker)")
 
 
 #: what :func:`to_rgb8` did to an image that was not 8-bit RGB, by kind (the notice said once per run)
@@ -110,6 +114,18 @@ def read_rgb(path: PathLike) -> np.ndarray:
     _check_jpeg_complete(path)
     rgb, conversions = to_rgb8(img, path)
     say_conversions(path, conversions)
+    return rgb
+
+
+def decode_rgb(data: bytes, name: str = "image") -> np.ndarray:
+    """:func:`read_rgb` for an encoded image in memory (an upload): the same decoder, checks and conversions,
+    messages naming ``name``."""
+    _check_jpeg_ends(data[:2], data[-1024:], name)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    if img is None:
+        raise DataError(f"{name}: cannot decode image (truncated or not an image)")
+    rgb, conversions = to_rgb8(img, name)
+    say_conversions(name, conversions)
     return rgb
 
 

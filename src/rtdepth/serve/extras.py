@@ -4,27 +4,26 @@ The calls follow those layers' documented signatures: ``rtdepth.perception.asses
 QualityReport`` (with ``to_dict``), ``rtdepth.perception.restore(rgb, report=None) -> rgb``, and
 ``router.decide(image [B,3,H,W] in [0,1]) -> [RouteDecision]`` on a model ``load_any`` returned.
 
-``rtdepth.perception`` and ``rtdepth.route`` are lower layers that may be absent from an install; they are
-imported lazily, once, and their functions are called defensively (a failure becomes a message in the
-response, never a failed depth request). Results are converted to JSON-safe values.
+``rtdepth.perception`` and ``rtdepth.route`` ship in the same package, so they are imported directly; their
+functions are called defensively (a failure becomes a message in the response, never a failed depth request).
+An :class:`Extras` may be built with other ``assess``/``restore`` callables (or ``None``: not offered), which
+is how a deployment turns a panel off and how tests put stand-ins in. Results are converted to JSON-safe values.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from .. import perception
+from ..route import Router
 
-def _import(name: str) -> tuple[Any, str | None]:
-    try:
-        return importlib.import_module(name), None
-    except ImportError as err:
-        return None, f"{name} is not installed ({err})"
+#: ``Extras(assess=DEFAULT, ...)``: the perception layer's own function
+DEFAULT: Any = object()
 
 
 def jsonable(value: Any, depth: int = 0) -> Any:
@@ -71,16 +70,20 @@ def _to_rgb(img: Any, like: np.ndarray) -> np.ndarray:
     return img
 
 
+def is_router(model: Any) -> bool:
+    """A :class:`rtdepth.route.Router`, or any model that offers ``decide`` (the router's documented call)."""
+    return isinstance(model, Router) or callable(getattr(model, "decide", None))
+
+
 class Extras:
     """What the optional layers offer, and safe calls into them."""
 
-    def __init__(self) -> None:
-        self.perception, self.perception_reason = _import("rtdepth.perception")
-        self.route, self.route_reason = _import("rtdepth.route")
-        self._assess = getattr(self.perception, "assess", None) if self.perception else None
-        self._restore = getattr(self.perception, "restore", None) if self.perception else None
-        if self.perception and not (callable(self._assess) or callable(self._restore)):
-            self.perception_reason = "rtdepth.perception has no assess()/restore()"
+    def __init__(self, assess: Callable[..., Any] | None = DEFAULT, restore: Callable[..., Any] | None = DEFAULT
+                 ) -> None:
+        self._assess = perception.assess if assess is DEFAULT else assess
+        self._restore = perception.restore if restore is DEFAULT else restore
+        self.perception_reason = (None if callable(self._assess) or callable(self._restore) else
+                                  "quality assessment and restoration are turned off in this service")
 
     @property
     def can_assess(self) -> bool:
@@ -92,8 +95,8 @@ class Extras:
 
     def capabilities(self) -> dict[str, Any]:
         return {"perception": {"assess": self.can_assess, "restore": self.can_restore,
-                               "reason": None if self.can_assess or self.can_restore else self.perception_reason},
-                "route": {"available": self.route is not None, "reason": self.route_reason}}
+                               "reason": self.perception_reason},
+                "route": {"available": True, "reason": None}}
 
     def assess(self, rgb: np.ndarray) -> tuple[Any, dict[str, Any] | None]:
         """``(report object, its JSON)`` for a frame (``rtdepth.perception.assess(uint8 [H,W,3])``);
@@ -110,7 +113,7 @@ class Extras:
     def restore(self, rgb: np.ndarray, report: Any = None) -> tuple[np.ndarray, str | None]:
         """``(restored or original image, error or None)``; the report, when given, spares a second assessment."""
         if not self.can_restore:
-            return rgb, "restoration is not available (rtdepth.perception is not installed)"
+            return rgb, "restoration is turned off in this service"
         try:
             out = self._restore(rgb, report) if report is not None else self._restore(rgb)
             return _to_rgb(out, rgb), None
@@ -121,12 +124,11 @@ class Extras:
     def decide(model: Any, rgb: np.ndarray) -> dict[str, Any] | None:
         """A router's decision for the frame (``router.decide(image [1,3,H,W] in [0,1])``: the chosen expert,
         its scale and probabilities), or ``None`` for a plain model."""
-        decide = getattr(model, "decide", None)
-        if not callable(decide):
+        if not is_router(model):
             return None
         x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div(255.0)[None]
         try:
-            decision = decide(x)
+            decision = model.decide(x)
         except Exception as err:  # noqa: BLE001
             return {"error": f"router.decide failed: {type(err).__name__}: {err}"}
         if isinstance(decision, (list, tuple)) and len(decision) == 1:

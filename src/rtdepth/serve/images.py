@@ -1,22 +1,20 @@
 """Uploaded bytes → RGB: header check (format, size limits) first, then the one image reader of rtdepth.
 
 The header is read with Pillow without decoding pixels, so a file that would expand to more than
-``max_pixels`` is refused before any allocation; the pixels are then decoded by
-:func:`rtdepth.data.io.read_rgb` (the reader every command uses) from a temporary file, and its error
-messages are rewritten to name the upload instead of the temporary path.
+``max_pixels`` is refused before any allocation; the pixels are then decoded in memory by
+:func:`rtdepth.data.io.decode_rgb` (:func:`~rtdepth.data.io.read_rgb`'s decoder, checks and conversions, for
+bytes: no temporary file), its messages naming the upload.
 """
 
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 import warnings
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from ..data.io import DataError, read_rgb
+from ..data.io import DataError, decode_rgb
 from .config import ServeConfig
 from .errors import bad_request, too_large, unsupported_type
 
@@ -25,7 +23,6 @@ IMAGE_TYPES = ("image/png", "image/jpeg", "image/jpg", "image/bmp", "image/x-ms-
                "image/x-portable-pixmap", "application/octet-stream")
 #: formats whose headers Pillow reads and whose pixels OpenCV decodes
 FORMATS = ("PNG", "JPEG", "BMP", "TIFF", "WEBP", "PPM")
-_TMP_DIR = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
 
 
 def check_content_type(content_type: str | None, what: str) -> None:
@@ -66,18 +63,11 @@ def probe(data: bytes, name: str, config: ServeConfig) -> tuple[str, int, int]:
 
 def decode_image(data: bytes, name: str, config: ServeConfig) -> np.ndarray:
     """uint8 RGB ``[H,W,3]`` of an uploaded image, or a 4xx :class:`ServeError` naming ``name``."""
-    fmt, w, h = probe(data, name, config)
-    suffix = {"JPEG": ".jpg", "TIFF": ".tif"}.get(fmt, "." + fmt.lower())
-    fd, tmp = tempfile.mkstemp(prefix="rtdepth-upload-", suffix=suffix, dir=_TMP_DIR)
+    _, w, h = probe(data, name, config)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        try:
-            rgb = read_rgb(tmp)
-        except DataError as err:
-            raise bad_request(str(err).replace(tmp, name)) from None
-    finally:
-        os.unlink(tmp)
+        rgb = decode_rgb(data, name)
+    except DataError as err:
+        raise bad_request(str(err)) from None
     if rgb.shape[:2] != (h, w):
         raise bad_request(f"{name}: decoded size {rgb.shape[1]}x{rgb.shape[0]} differs from the header's {w}x{h}")
     return rgb

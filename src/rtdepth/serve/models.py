@@ -1,7 +1,13 @@
-"""The models a service holds: loaded once with :func:`rtdepth.engine.inference.load_any`, named, described.
+"""The models a service holds: loaded once, named, described.
 
 ``MODEL`` arguments are paths (model folder, run folder, ONNX file or artifact, router folder), shipped model
-names, or ``NAME=PATH``; the name defaults to the folder or file stem.
+names, or ``NAME=PATH``; the name defaults to the folder or file stem. Without a backend a model is loaded with
+:func:`rtdepth.engine.inference.load_any` (a PyTorch folder runs eager, an ONNX file on ONNX Runtime); with one
+(``torch``, ``onnxruntime``, ``openvino`` or ``auto``) through :func:`rtdepth.deploy.auto.open_model`, the
+runtime ``rtdepth predict --backend`` uses, and the sentence naming the runtime is kept for ``/v1/models``.
+
+What ``/v1/models`` publishes about a model's origin is :func:`public_source`: the shipped model's name or the
+file/folder name only — never a path of the server's file system.
 """
 
 from __future__ import annotations
@@ -11,17 +17,41 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from ..deploy.auto import open_model
 from ..engine.inference import load_any, native_size
+from ..models.assets import ASSETS, resolve_model_path
 from .errors import ServeError
+from .extras import is_router
+
+
+def public_source(source: Any) -> str:
+    """What a client may learn of where a model came from: ``shipped:NAME`` for a shipped model, the last
+    path component (``speed.onnx``, ``run_3/model`` for a run folder's ``model/``) for a file or folder, the
+    class name for an in-memory object."""
+    if not isinstance(source, (str, os.PathLike)):
+        return type(source).__name__
+    p = Path(os.fspath(source))
+    try:
+        resolved = p.resolve()
+        if resolved.parent == ASSETS.resolve():
+            return f"shipped:{resolved.name}"
+    except OSError:
+        pass
+    if not p.exists() and len(p.parts) == 1:  # a bare name (a shipped model or a registry name)
+        return f"shipped:{p.name}" if (ASSETS / p.name).is_dir() else p.name
+    if p.name == "model" and p.parent.name:
+        return f"{p.parent.name}/model"
+    return p.name or str(p)
 
 
 @dataclass
 class ServedModel:
-    """One loaded model, its name and where it came from."""
+    """One loaded model, its name, where it came from (:func:`public_source`) and what runs it."""
 
     name: str
     model: Any
     source: str
+    runtime: str | None = None  # the sentence open_model returned (None: loaded as is)
 
     def describe(self) -> dict[str, Any]:
         m = self.model
@@ -29,7 +59,10 @@ class ServedModel:
         info: dict[str, Any] = {"name": self.name, "source": self.source,
                                 "kind": getattr(m, "model_name", None) or type(m).__name__,
                                 "input_size": {"height": H, "width": W},
-                                "router": callable(getattr(m, "decide", None))}
+                                "router": is_router(m),
+                                "backend": getattr(m, "backend", None) or "torch",
+                                "precision": getattr(m, "precision", None) or "fp32",
+                                "runtime": self.runtime}
         for key in ("min_depth", "max_depth"):
             value = getattr(m, key, None)
             if value is None:
@@ -55,16 +88,41 @@ def _default_name(path: str) -> str:
     return p.stem if p.suffix else p.name
 
 
-class ModelSet:
-    """Named models; the first is the default."""
+def load_model(obj: Any, backend: str | None = None, precision: str | None = None,
+               threads: int | None = None) -> tuple[Any, str | None]:
+    """``(model or runtime, sentence naming the runtime or None)`` — ``load_any`` without a backend."""
+    if backend is None:
+        if precision is not None:
+            raise ValueError("precision needs a backend (torch, onnxruntime, openvino or auto)")
+        return load_any(obj), None
+    if _is_router(obj):
+        return load_any(obj), f"router: its experts run as the router configures them (backend {backend} not applied)"
+    return open_model(obj, backend, precision, threads)
 
-    def __init__(self, models: Mapping[str, Any] | Iterable[str | tuple[str, Any]]):
+
+def _is_router(obj: Any) -> bool:
+    if is_router(obj):
+        return True
+    if not isinstance(obj, (str, os.PathLike)):
+        return False
+    try:
+        path = resolve_model_path(obj)
+    except FileNotFoundError:
+        return False
+    return any((folder / "router.json").is_file() for folder in (path, path / "model"))
+
+
+class ModelSet:
+    """Named models; the first is the default. ``backend``/``precision``/``threads``: see :func:`load_model`."""
+
+    def __init__(self, models: Mapping[str, Any] | Iterable[str | tuple[str, Any]], backend: str | None = None,
+                 precision: str | None = None, threads: int | None = None):
         self._models: dict[str, ServedModel] = {}
         items = models.items() if isinstance(models, Mapping) else models
         for item in items:
             if isinstance(item, tuple):
                 name, obj = item
-                source = obj if isinstance(obj, (str, os.PathLike)) else type(obj).__name__
+                source = obj
             else:
                 name, obj = parse_model_arg(str(item))
                 source = obj
@@ -72,12 +130,11 @@ class ModelSet:
             if name in self._models:
                 raise ValueError(f"two models are named {name!r}; name them with NAME=PATH")
             try:
-                model = load_any(obj)
+                model, runtime = load_model(obj, backend, precision, threads)
                 native_size(model)
-            except (FileNotFoundError, ValueError, OSError, KeyError) as err:
+            except (FileNotFoundError, ValueError, OSError, KeyError, ImportError) as err:
                 raise ValueError(f"model {name!r}: {err}") from None
-            self._models[name] = ServedModel(name, model, os.fspath(source) if isinstance(
-                source, (str, os.PathLike)) else str(source))
+            self._models[name] = ServedModel(name, model, public_source(source), runtime)
         if not self._models:
             raise ValueError("give at least one model")
 

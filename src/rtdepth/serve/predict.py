@@ -1,16 +1,25 @@
-"""One prediction in a worker thread (decode → assess/restore → route → infer) and its response headers."""
+"""One prediction in a worker thread (decode → assess/restore → route → infer → statistics) and its headers.
+
+Everything a request computes runs in one hop to the pool's thread (:func:`run_prediction`), so the event loop
+only parses, admits and writes; the depth statistics (headers, JSON) are computed there once per request.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+import torch
+from fastapi import Request
 
 import numpy as np
 
 from ..data.camera import Camera, make_camera
 from ..engine.temporal import StreamPredictor
+from ..models.predict import predict_depth
 from ..utils import OptionError
 from .config import ServeConfig
 from .encode import depth_stats
@@ -18,6 +27,8 @@ from .errors import ServeError, bad_request
 from .extras import Extras
 from .images import decode_image
 from .models import ServedModel
+from .pool import InferencePool
+from .upload import read_upload
 
 
 @dataclass
@@ -31,6 +42,7 @@ class Prediction:
     quality: dict[str, Any] | None = None
     route: dict[str, Any] | None = None
     restored: str | None = None  # None: not asked; "yes"; or the error message
+    stats: dict[str, Any] = field(default_factory=dict)  # depth_stats(depth), computed once in the worker
 
 
 def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
@@ -57,23 +69,37 @@ def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeCon
         restored = error or "yes"
     route = extras.decide(served.model, rgb)
     t2 = time.perf_counter()
-    predictor = stream or StreamPredictor(served.model, "off", camera)
-    raw = predictor.raw(rgb)
-    depth = predictor.filter(raw, rgb) if stream is not None else raw
+    if stream is not None:
+        depth = stream(rgb)
+    else:
+        image = torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
+        depth = predict_depth(served.model, [image], camera)[0][0].numpy()
     t3 = time.perf_counter()
-    return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored)
+    return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored, depth_stats(depth))
+
+
+async def predict_request(request: Request, served: ServedModel, config: ServeConfig, pool: InferencePool,
+                          extras: Extras, assess: bool, restore: bool, camera: Camera) -> Prediction:
+    """Admit (503 when full), read the body (408 when too slow), run :func:`run_prediction` on the pool."""
+    check_extras(extras, assess, restore)
+    async with pool.admit():
+        try:
+            data, name = await asyncio.wait_for(read_upload(request, config), config.upload_timeout)
+        except asyncio.TimeoutError:
+            raise ServeError(408, f"body: upload not received within {config.upload_timeout:g} s") from None
+        return await pool.run(run_prediction, served, data, name, config, extras, assess, restore, None, camera)
 
 
 def check_extras(extras: Extras, assess: bool, restore: bool) -> None:
-    """400 when a request asks for an optional layer that is not installed."""
+    """400 when a request asks for a panel this service does not offer."""
     if assess and not extras.can_assess:
-        raise bad_request("assess: quality assessment is not available (rtdepth.perception is not installed)")
+        raise bad_request("assess: quality assessment is not available in this service")
     if restore and not extras.can_restore:
-        raise bad_request("restore: restoration is not available (rtdepth.perception is not installed)")
+        raise bad_request("restore: restoration is not available in this service")
 
 
 def response_headers(served: ServedModel, pred: Prediction, t_start: float, camera: Camera | None = None) -> dict[str, str]:
-    stats = depth_stats(pred.depth)
+    stats = pred.stats or depth_stats(pred.depth)
     h = {"X-Model": served.name, "X-Latency-Ms": f"{(time.perf_counter() - t_start) * 1e3:.2f}",
          "X-Inference-Ms": f"{pred.inference_ms:.2f}", "X-Decode-Ms": f"{pred.decode_ms:.2f}",
          "X-Image-Size": f"{stats['width']}x{stats['height']}"}

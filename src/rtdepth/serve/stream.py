@@ -15,7 +15,7 @@ from fastapi import WebSocket, WebSocketDisconnect
 
 from ..engine.temporal import StreamPredictor, TemporalFilter
 from .config import ServeConfig
-from .encode import depth_stats, npy_bytes, png16_bytes
+from .encode import npy_bytes, png16_bytes
 from .errors import ServeError, bad_request, too_large
 from .extras import Extras
 from .models import ModelSet, ServedModel
@@ -119,7 +119,7 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
             await ws.send_json({"type": "depth", "frame": frame, "model": served.name,
                                 "latency_ms": (time.perf_counter() - t_start) * 1e3,
                                 "inference_ms": pred.inference_ms, "decode_ms": pred.decode_ms,
-                                "depth": depth_stats(pred.depth), "temporal": {
+                                "depth": pred.stats, "temporal": {
                                     "mode": settings["temporal"], **predictor.filter.last},
                                 "quality": pred.quality, "route": pred.route, "restored": pred.restored,
                                 "bytes": 0 if payload is None else len(payload)})

@@ -1,0 +1,19 @@
+"""``GET /healthz``: liveness, the version and the pool's load."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from ... import __version__
+from ..deps import Models, Pool
+
+router = APIRouter(tags=["service"])
+
+
+@router.get("/healthz")
+async def healthz(models: Models, pool: Pool) -> dict[str, Any]:
+    """Liveness and the pool's load (requests in flight, running, waiting, served, rejected)."""
+    return {"status": "shutting down" if pool.closed else "ok", "version": __version__, "models": models.names(),
+            "pool": pool.stats()}
