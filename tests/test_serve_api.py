@@ -597,3 +597,90 @@ def test_rgba_and_gray_uploads_go_through_the_one_reader(server, image, tmp_path
         x = torch.from_numpy(read_rgb(path)).permute(2, 0, 1).float() / 255.0
         want = infer_images(model, [x])[0][0].numpy()
         np.testing.assert_allclose(np.load(io.BytesIO(r.content)), want, rtol=1e-5, atol=1e-5)
+
+
+def test_version_and_no_server_paths_in_models(server, tmp_path):
+    """The version is the package's; ``source`` is a shipped name or a file/folder name, never a server path."""
+    import rtdepth
+
+    _, c = server
+    assert c.get("/openapi.json").json()["info"]["version"] == rtdepth.__version__
+    assert c.get("/healthz").json()["version"] == rtdepth.__version__
+    m = c.get("/v1/models").json()
+    assert m["version"] == rtdepth.__version__
+    text = json.dumps(m)
+    assert str(REPO) not in text and "/work" not in text and "/src/" not in text
+    assert [x["source"] for x in m["models"]] == ["shipped:speed_synth_indoor"] * 2
+    from rtdepth.serve.models import public_source
+
+    run = tmp_path / "run_7" / "model"
+    run.mkdir(parents=True)
+    assert public_source(run) == "run_7/model"
+    assert public_source(tmp_path / "speed.onnx") == "speed.onnx"
+    assert public_source("speed_synth_indoor") == "shipped:speed_synth_indoor"
+    assert public_source(torch.nn.Identity()) == "Identity"
+
+
+def _ws_url(url: str) -> str:
+    return url.replace("http", "ws") + "/v1/stream?temporal=off&output=none"
+
+
+def test_websocket_origin_check():
+    """Same origin and no Origin (not a browser) are let in; a foreign page is refused with 403 before the
+    handshake completes, unless it is on the allow-list."""
+    from websockets.exceptions import InvalidStatus
+
+    from rtdepth.serve.origin import origin_allowed
+
+    app = create_app([f"speed={MODEL}"], ServeConfig(allow_origins=("http://localhost:3000/",)))
+    with ServerThread(app) as url:
+        host = url.removeprefix("http://")
+        for origin in (None, url, f"https://{host}", "http://localhost:3000", "HTTP://LOCALHOST:3000"):
+            headers = {"Origin": origin} if origin else None
+            with ws_client.connect(_ws_url(url), additional_headers=headers) as ws:
+                assert json.loads(ws.recv())["type"] == "ready", origin
+        for origin in ("http://evil.example", "http://localhost:3001", f"http://{host}.evil.example", "null"):
+            with pytest.raises(InvalidStatus) as refused:
+                ws_client.connect(_ws_url(url), additional_headers={"Origin": origin})
+            assert refused.value.response.status_code == 403, origin
+    assert origin_allowed(None, None) and not origin_allowed("http://a:1", None)
+    assert origin_allowed("http://a:1", "A:1") and not origin_allowed("ftp://a:1", "a:1")
+    with pytest.raises(ValueError, match="not an origin"):
+        ServeConfig(allow_origins=("localhost:3000",))
+
+
+def test_cli_backend_and_origin_options_are_checked():
+    from typer.testing import CliRunner
+
+    from rtdepth.cli import app
+
+    runner = CliRunner()
+    for args, words in ((["--backend", "tensorflow"], "backend must be one of"),
+                        (["--allow-origin", "evil.example"], "not an origin"),
+                        (["--threads", "2"], "--threads goes with --backend"),
+                        (["--precision", "int8"], "precision goes with a backend")):
+        res = runner.invoke(app, ["serve", str(MODEL), *args])
+        assert res.exit_code == 2 and words in res.output and "Traceback" not in res.output, res.output
+
+
+def test_served_on_onnxruntime_matches_torch(png, reference):
+    """``backend="onnxruntime"``: the PyTorch folder is exported and run by ONNX Runtime; its depth through
+    the service equals PyTorch's within 1 % (mean relative deviation), and /v1/models names the runtime."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
+    app = create_app([f"speed={MODEL}"], ServeConfig(backend="onnxruntime", threads=1))
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        info = c.get("/v1/models").json()["models"][0]
+        assert info["backend"] == "onnxruntime" and info["precision"] == "fp32"
+        assert "onnxruntime" in info["runtime"] and info["source"] == "shipped:speed_synth_indoor"
+        assert (info["min_depth"], info["max_depth"]) == (0.1, 10.0)
+        r = c.post("/v1/depth", params={"format": "npy"}, content=png)
+        assert r.status_code == 200, r.text
+        depth = np.load(io.BytesIO(r.content))
+        assert depth.shape == reference.shape
+        assert float(np.mean(np.abs(depth - reference) / reference)) < 0.01
+        with ws_client.connect(url.replace("http", "ws") + "/v1/stream?temporal=off") as ws:
+            json.loads(ws.recv())
+            ws.send(png)
+            json.loads(ws.recv())
+            streamed = np.load(io.BytesIO(ws.recv()))
+        np.testing.assert_allclose(streamed, depth, rtol=1e-6)
