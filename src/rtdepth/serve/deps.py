@@ -3,7 +3,9 @@
 Each is an ``Annotated[..., Depends(...)]`` alias, so a route declares what it uses in its signature
 (``models: Models, camera: CameraParams``) and FastAPI resolves it per request from ``app.state`` (set once by
 :func:`rtdepth.serve.app.create_app`) or from the query string. The aliases work for HTTP routes and the
-WebSocket alike (they take the :class:`~starlette.requests.HTTPConnection` both share).
+WebSocket alike (they take the :class:`~starlette.requests.HTTPConnection` both share). They are ``async``
+on purpose: FastAPI runs a plain ``def`` dependency in a worker thread, one thread hop per dependency per
+request (``benchmarks/serve_overhead.py`` measured it), while these only read attributes.
 """
 
 from __future__ import annotations
@@ -21,23 +23,23 @@ from .pool import InferencePool
 from .predict import parse_camera
 
 
-def get_models(conn: HTTPConnection) -> ModelSet:
+async def get_models(conn: HTTPConnection) -> ModelSet:
     return conn.app.state.models
 
 
-def get_pool(conn: HTTPConnection) -> InferencePool:
+async def get_pool(conn: HTTPConnection) -> InferencePool:
     return conn.app.state.pool
 
 
-def get_config(conn: HTTPConnection) -> ServeConfig:
+async def get_config(conn: HTTPConnection) -> ServeConfig:
     return conn.app.state.config
 
 
-def get_extras(conn: HTTPConnection) -> Extras:
+async def get_extras(conn: HTTPConnection) -> Extras:
     return conn.app.state.extras
 
 
-def camera_params(fx: Optional[float] = Query(None, description="focal length x in pixels of the input"),
+async def camera_params(fx: Optional[float] = Query(None, description="focal length x in pixels of the input"),
                   fy: Optional[float] = Query(None, description="focal length y in pixels (default fx)"),
                   cx: Optional[float] = Query(None, description="principal point x in pixels (default the centre)"),
                   cy: Optional[float] = Query(None, description="principal point y in pixels (default the centre)"),

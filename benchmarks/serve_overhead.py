@@ -1,0 +1,195 @@
+"""The service's added latency per request against ``rtdepth bench`` of the same model on the same backend.
+
+For each backend (``--backends``, default ``torch,onnxruntime``), side by side in one run:
+
+- **bench**: what ``rtdepth bench MODEL --backend B --threads T`` times — ``runtime.forward`` of the runtime
+  :func:`rtdepth.deploy.bench.build_runtime` builds, on a 256×192 input;
+- **service**: ``rtdepth serve MODEL --backend B --threads T`` in a subprocess (a real uvicorn server on
+  127.0.0.1, its own interpreter), one httpx client posting a 256×192 PNG (the model's native size, so no
+  resize is involved) to ``/v1/depth?format=F`` sequentially, for each format in ``--formats``; the client's
+  wall time from send to the last byte received.
+
+The two are measured in pairs (one ``forward`` of the bench runtime, built in this process as ``rtdepth bench
+--in-process`` builds it, then one request), so a change in the machine's load (other jobs on a shared CPU)
+falls on both. Reported: the medians, the overhead (median of the per-pair ``service − bench``) and the ratio
+(median of ``service / bench − 1``; the goal: ≤ 15 %), plus the server's own split of a request (``X-Decode-Ms``,
+``X-Inference-Ms``, ``X-Latency-Ms``). The table goes into docs/SERVE.md between its markers.
+
+    python benchmarks/serve_overhead.py [--backends torch,onnxruntime --threads 1 --formats png16,npy]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+MODEL = "speed_synth_indoor"
+BEGIN, END = "<!-- serve_overhead:start -->", "<!-- serve_overhead:end -->"
+
+
+def _cpu() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        name = next(ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name"))
+    except (OSError, StopIteration, subprocess.SubprocessError):
+        name = platform.processor() or platform.machine()
+    return f"{name}, {os.cpu_count()} cores (shared with other jobs)"
+
+
+def _start_server(backend: str, threads: int) -> tuple[subprocess.Popen, str]:
+    import httpx
+
+    from rtdepth.serve.server import bind_socket
+
+    sock = bind_socket("127.0.0.1", 0)
+    port = sock.getsockname()[1]
+    sock.close()
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
+           "OMP_NUM_THREADS": str(threads)}
+    cmd = [sys.executable, "-m", "rtdepth.cli", "serve", MODEL, "--port", str(port), "--backend", backend,
+           "--threads", str(threads), "--log-level", "warning"]
+    proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 300
+    while True:
+        try:
+            if httpx.get(url + "/healthz", timeout=1).status_code == 200:
+                return proc, url
+        except httpx.TransportError:
+            pass
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError(f"rtdepth serve did not start: {proc.stderr.read().decode()[-2000:]}")
+        time.sleep(0.2)
+
+
+def _requests(client, body: bytes, fmt: str, n: int) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = {"client": [], "server": [], "inference": [], "decode": []}
+    for _ in range(n):
+        t = time.perf_counter()
+        r = client.post("/v1/depth", params={"format": fmt}, content=body, headers={"content-type": "image/png"})
+        _ = r.content
+        dt = (time.perf_counter() - t) * 1e3
+        if r.status_code != 200:
+            raise RuntimeError(f"/v1/depth?format={fmt}: {r.status_code} {r.text[:200]}")
+        out["client"].append(dt)
+        out["server"].append(float(r.headers["x-latency-ms"]))
+        out["inference"].append(float(r.headers["x-inference-ms"]))
+        out["decode"].append(float(r.headers["x-decode-ms"]))
+    return out
+
+
+def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: int) -> dict:
+    """Paired samples: each request is preceded by one timed ``forward`` of the bench runtime, so both see
+    the same machine load; the overhead is the median of the per-pair differences."""
+    import httpx
+    import torch
+
+    from rtdepth.deploy.bench import build_runtime
+    from rtdepth.models.assets import resolve_model_path
+
+    rt = build_runtime(resolve_model_path(MODEL), threads=threads, backend=backend)
+    x = torch.rand(1, 3, *rt.input_size, generator=torch.Generator().manual_seed(0))  # as time_runtime
+    proc, url = _start_server(backend, threads)
+    bench = {f: [] for f in formats}
+    service = {f: {"client": [], "server": [], "inference": [], "decode": []} for f in formats}
+    try:
+        with httpx.Client(base_url=url, timeout=120) as c:
+            runtime = c.get("/v1/models").json()["models"][0]["runtime"]
+            for _ in range(10):  # warm-up
+                rt.forward(x)
+            for f in formats:
+                _requests(c, body, f, 5)
+            for _ in range(runs):
+                for f in formats:
+                    t = time.perf_counter()
+                    rt.forward(x)
+                    bench[f].append((time.perf_counter() - t) * 1e3)
+                    for k, v in _requests(c, body, f, 1).items():
+                        service[f][k].extend(v)
+    finally:
+        proc.terminate()
+        proc.wait(30)
+        rt.close()
+    rows = []
+    for f in formats:
+        b, s_ = np.asarray(bench[f]), np.asarray(service[f]["client"])
+        rows.append({"format": f, "bench_p50_ms": float(np.median(b)), "service_p50_ms": float(np.median(s_)),
+                     "overhead_ms": float(np.median(s_ - b)), "ratio": float(np.median(s_ / b - 1.0)),
+                     "server_p50_ms": float(np.median(service[f]["server"])),
+                     "server_inference_p50_ms": float(np.median(service[f]["inference"])),
+                     "server_decode_p50_ms": float(np.median(service[f]["decode"])), "pairs": len(b)})
+    return {"backend": backend, "threads": threads, "runtime": runtime, "bench_runtime": rt.name, "rows": rows,
+            "load_average_1min": os.getloadavg()[0]}
+
+
+def section(results: list[dict], command: str, cpu: str) -> str:
+    lines = [BEGIN, "",
+             f"Measured by `{command}` on {cpu}; server and `bench` with {results[0]['threads']} intra-op "
+             f"thread(s), model `{MODEL}` at its native 256×192 (a 256×192 PNG upload), one client posting "
+             f"sequentially over HTTP on 127.0.0.1; medians of {results[0]['rows'][0]['pairs']} pairs "
+             f"(load average {max(r['load_average_1min'] for r in results):.1f} at the end). *bench*: "
+             f"`rtdepth bench {MODEL} --backend B --threads T` (runtime.forward alone), one call before each "
+             f"request; *added*: the median of the per-pair differences; *service*: the client's send-to-last-byte time of "
+             f"`POST /v1/depth` (upload, decode, inference, statistics, encoding, HTTP).", "",
+             "| backend | format | bench p50 (ms) | service p50 (ms) | added (ms) | added / bench | "
+             "in the server: decode / inference / total (ms) |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    for r in results:
+        for row in r["rows"]:
+            lines.append(f"| {r['backend']} | {row['format']} | {row['bench_p50_ms']:.1f} | {row['service_p50_ms']:.1f} "
+                         f"| {row['overhead_ms']:.1f} | {row['ratio']:+.0%} | {row['server_decode_p50_ms']:.1f} / "
+                         f"{row['server_inference_p50_ms']:.1f} / {row['server_p50_ms']:.1f} |")
+    lines += ["", END]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backends", default="torch,onnxruntime")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--formats", default="png16,npy")
+    ap.add_argument("--runs", type=int, default=100, help="pairs (bench call + request) per format")
+    ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "serve_overhead.json")
+    ap.add_argument("--doc", type=Path, default=REPO / "docs" / "SERVE.md")
+    ap.add_argument("--no-doc", action="store_true", help="print the table only")
+    args = ap.parse_args()
+    from doc_sections import write_section
+
+    from rtdepth.data.synthetic import SequenceRenderer
+    from rtdepth.utils import write_json_atomic
+
+    frame = SequenceRenderer("indoor", 4, (192, 256), seed=5).frame(1)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    body = buf.tobytes()
+    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
+    results = []
+    for backend in (b.strip() for b in args.backends.split(",") if b.strip()):
+        r = measure(backend, args.threads, formats, body, args.runs)
+        results.append(r)
+        for row in r["rows"]:
+            print(f"{backend} {row['format']}: bench {row['bench_p50_ms']:.1f} ms, service {row['service_p50_ms']:.1f} ms "
+                  f"(+{row['overhead_ms']:.1f} ms, {row['ratio']:+.0%})", file=sys.stderr)
+    command = "python benchmarks/serve_overhead.py" + ("".join(f" {a}" for a in sys.argv[1:]))
+    cpu = _cpu()
+    write_json_atomic(args.json, {"command": command, "cpu": cpu, "model": MODEL, "upload_bytes": len(body),
+                                  "results": results})
+    text = section(results, command, cpu)
+    print(text)
+    if not args.no_doc:
+        write_section(args.doc, text, BEGIN, END, before="## Python")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
