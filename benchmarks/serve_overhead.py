@@ -73,6 +73,12 @@ def _start_server(backend: str, threads: int) -> tuple[subprocess.Popen, str]:
         time.sleep(0.2)
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (all its threads) from ``/proc/PID/stat``."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _requests(client, body: bytes, fmt: str, n: int) -> dict[str, list[float]]:
     out: dict[str, list[float]] = {"client": [], "server": [], "inference": [], "decode": []}
     for _ in range(n):
@@ -102,6 +108,8 @@ def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: i
     x = torch.rand(1, 3, *rt.input_size, generator=torch.Generator().manual_seed(0))  # as time_runtime
     proc, url = _start_server(backend, threads)
     bench = {f: [] for f in formats}
+    bench_cpu = {f: 0.0 for f in formats}
+    server_cpu = {f: 0.0 for f in formats}
     service = {f: {"client": [], "server": [], "inference": [], "decode": []} for f in formats}
     try:
         with httpx.Client(base_url=url, timeout=120) as c:
@@ -110,13 +118,16 @@ def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: i
                 rt.forward(x)
             for f in formats:
                 _requests(c, body, f, 5)
-            for _ in range(runs):
-                for f in formats:
-                    t = time.perf_counter()
+            for f in formats:
+                for _ in range(runs):
+                    c0, t = time.process_time(), time.perf_counter()
                     rt.forward(x)
                     bench[f].append((time.perf_counter() - t) * 1e3)
+                    bench_cpu[f] += time.process_time() - c0
+                    s0 = _cpu_s(proc.pid)
                     for k, v in _requests(c, body, f, 1).items():
                         service[f][k].extend(v)
+                    server_cpu[f] += _cpu_s(proc.pid) - s0
     finally:
         proc.terminate()
         proc.wait(30)
@@ -128,28 +139,68 @@ def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: i
                      "overhead_ms": float(np.median(s_ - b)), "ratio": float(np.median(s_ / b - 1.0)),
                      "server_p50_ms": float(np.median(service[f]["server"])),
                      "server_inference_p50_ms": float(np.median(service[f]["inference"])),
-                     "server_decode_p50_ms": float(np.median(service[f]["decode"])), "pairs": len(b)})
+                     "server_decode_p50_ms": float(np.median(service[f]["decode"])), "pairs": len(b),
+                     "bench_cpu_ms": bench_cpu[f] / len(b) * 1e3, "server_cpu_ms": server_cpu[f] / len(b) * 1e3})
     return {"backend": backend, "threads": threads, "runtime": runtime, "bench_runtime": rt.name, "rows": rows,
             "load_average_1min": os.getloadavg()[0]}
 
 
-def section(results: list[dict], command: str, cpu: str) -> str:
+def spin_check(threads: int = 2, calls: int = 40, gap_s: float = 0.005) -> dict:
+    """ONNX Runtime with and without intra-op spin-waiting (the service's ``NO_SPIN``), ``threads`` threads,
+    ``gap_s`` idle between calls as between a service's requests: wall p50 per call and CPU per call."""
+    import torch
+
+    from rtdepth.deploy.runtime import load_runtime
+    from rtdepth.serve.models import NO_SPIN, load_model
+
+    base, _ = load_model(MODEL, "onnxruntime", threads=threads)
+    x = torch.rand(1, 3, *base.input_size, generator=torch.Generator().manual_seed(0))
+    out: dict[str, dict[str, list[float]]] = {"spin": {"wall": [], "cpu": []}, "no spin": {"wall": [], "cpu": []}}
+    for _ in range(2):  # alternate, so a change of load falls on both
+        for name, cfg in (("spin", None), ("no spin", NO_SPIN)):
+            rt = load_runtime(base.path, threads=threads, **({"session_config": cfg} if cfg else {}))
+            for _ in range(5):
+                rt.forward(x)
+            c0 = time.process_time()
+            for _ in range(calls):
+                t = time.perf_counter()
+                rt.forward(x)
+                out[name]["wall"].append((time.perf_counter() - t) * 1e3)
+                time.sleep(gap_s)
+            out[name]["cpu"].append((time.process_time() - c0) / calls * 1e3)
+            rt.close()
+    base.close()
+    return {"threads": threads, "gap_ms": gap_s * 1e3, "calls": 2 * calls,
+            **{name: {"wall_p50_ms": float(np.median(v["wall"])), "cpu_ms_per_call": float(np.mean(v["cpu"]))}
+               for name, v in out.items()}}
+
+
+def section(results: list[dict], command: str, cpu: str, spin: dict | None = None) -> str:
     lines = [BEGIN, "",
              f"Measured by `{command}` on {cpu}; server and `bench` with {results[0]['threads']} intra-op "
              f"thread(s), model `{MODEL}` at its native 256×192 (a 256×192 PNG upload), one client posting "
              f"sequentially over HTTP on 127.0.0.1; medians of {results[0]['rows'][0]['pairs']} pairs "
              f"(load average {max(r['load_average_1min'] for r in results):.1f} at the end). *bench*: "
              f"`rtdepth bench {MODEL} --backend B --threads T` (runtime.forward alone), one call before each "
-             f"request; *added*: the median of the per-pair differences; *service*: the client's send-to-last-byte time of "
+             f"request; *added*: the median of the per-pair differences; CPU per call: the bench process's CPU time per "
+             f"`forward` and the server process's (all threads, `/proc/PID/stat`, 10 ms ticks summed over "
+             f"the requests) per request — what the machine's load does not change; *service*: the client's send-to-last-byte time of "
              f"`POST /v1/depth` (upload, decode, inference, statistics, encoding, HTTP).", "",
              "| backend | format | bench p50 (ms) | service p50 (ms) | added (ms) | added / bench | "
-             "in the server: decode / inference / total (ms) |",
-             "|---|---|---:|---:|---:|---:|---|"]
+             "in the server: decode / inference / total (ms) | CPU per call: bench / server process (ms) |",
+             "|---|---|---:|---:|---:|---:|---|---|"]
     for r in results:
         for row in r["rows"]:
             lines.append(f"| {r['backend']} | {row['format']} | {row['bench_p50_ms']:.1f} | {row['service_p50_ms']:.1f} "
                          f"| {row['overhead_ms']:.1f} | {row['ratio']:+.0%} | {row['server_decode_p50_ms']:.1f} / "
-                         f"{row['server_inference_p50_ms']:.1f} / {row['server_p50_ms']:.1f} |")
+                         f"{row['server_inference_p50_ms']:.1f} / {row['server_p50_ms']:.1f} | {row['bench_cpu_ms']:.1f} / "
+                         f"{row['server_cpu_ms']:.1f} |")
+    if spin is not None:
+        lines += ["", f"ONNX Runtime's intra-op spin-waiting ({spin['threads']} threads, {spin['gap_ms']:.0f} ms "
+                      f"idle between {spin['calls']} calls, in one process): spinning "
+                      f"{spin['spin']['wall_p50_ms']:.1f} ms wall p50 and {spin['spin']['cpu_ms_per_call']:.1f} ms "
+                      f"CPU per call; without (`session.intra_op.allow_spinning=0`, what the service sets) "
+                      f"{spin['no spin']['wall_p50_ms']:.1f} ms and {spin['no spin']['cpu_ms_per_call']:.1f} ms."]
     lines += ["", END]
     return "\n".join(lines) + "\n"
 
@@ -163,6 +214,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "serve_overhead.json")
     ap.add_argument("--doc", type=Path, default=REPO / "docs" / "SERVE.md")
     ap.add_argument("--no-doc", action="store_true", help="print the table only")
+    ap.add_argument("--no-spin-check", action="store_true", help="skip the ONNX Runtime spin-wait comparison")
     args = ap.parse_args()
     from doc_sections import write_section
 
@@ -180,11 +232,12 @@ def main() -> int:
         for row in r["rows"]:
             print(f"{backend} {row['format']}: bench {row['bench_p50_ms']:.1f} ms, service {row['service_p50_ms']:.1f} ms "
                   f"(+{row['overhead_ms']:.1f} ms, {row['ratio']:+.0%})", file=sys.stderr)
+    spin = None if args.no_spin_check else spin_check()
     command = "python benchmarks/serve_overhead.py" + ("".join(f" {a}" for a in sys.argv[1:]))
     cpu = _cpu()
     write_json_atomic(args.json, {"command": command, "cpu": cpu, "model": MODEL, "upload_bytes": len(body),
-                                  "results": results})
-    text = section(results, command, cpu)
+                                  "results": results, "spin_check": spin})
+    text = section(results, command, cpu, spin)
     print(text)
     if not args.no_doc:
         write_section(args.doc, text, BEGIN, END, before="## Python")

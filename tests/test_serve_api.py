@@ -668,6 +668,8 @@ def test_served_on_onnxruntime_matches_torch(png, reference):
     the service equals PyTorch's within 1 % (mean relative deviation), and /v1/models names the runtime."""
     pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
     app = create_app([f"speed={MODEL}"], ServeConfig(backend="onnxruntime", threads=1))
+    session = app.state.models.get("speed").model.session  # intra-op threads do not spin between requests
+    assert session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning") == "0"
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
         info = c.get("/v1/models").json()["models"][0]
         assert info["backend"] == "onnxruntime" and info["precision"] == "fp32"

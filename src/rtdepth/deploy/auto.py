@@ -77,16 +77,22 @@ def _time(rt: Any, x: torch.Tensor, runs: int) -> float:
 
 def select_runtime(path_or_model: Any, *, backend: str = "auto", precision: str | None = None,
                    threads: int | None = None, device: str | None = None,
-                   tolerance: float = DEFAULT_TOLERANCE, runs: int = 5) -> tuple[Any, str]:
+                   tolerance: float = DEFAULT_TOLERANCE, runs: int = 5,
+                   session_config: dict[str, str] | None = None) -> tuple[Any, str]:
     """``(runtime, what was chosen and why)`` for ``backend`` ``"auto"`` (see the module docstring) or a named
-    backend (then simply :func:`rtdepth.deploy.load_runtime` with ``precision``/``threads``/``device``)."""
+    backend (then simply :func:`rtdepth.deploy.load_runtime` with ``precision``/``threads``/``device``).
+    ``session_config``: ONNX Runtime session entries for an ONNX Runtime candidate (e.g. no spin-waiting)."""
     from .artifact import ArtifactInfo, read_artifact
     from .runtime import Runtime, load_runtime
 
     if isinstance(path_or_model, Runtime):
         return path_or_model, f"runtime {path_or_model.name} ({path_or_model.precision})"
+    def ort(name: str) -> dict[str, Any]:
+        return {"session_config": session_config} if session_config and name == "onnxruntime" else {}
+
     if backend != "auto":
-        rt = load_runtime(path_or_model, threads=threads, provider=device, backend=backend, precision=precision)
+        rt = load_runtime(path_or_model, threads=threads, provider=device, backend=backend, precision=precision,
+                          **ort(backend))
         notes = "; ".join(getattr(rt, "notes", []))
         return rt, f"runtime {rt.name} ({rt.precision})" + (f": {notes}" if notes else "")
     if precision is not None:
@@ -120,7 +126,7 @@ def select_runtime(path_or_model: Any, *, backend: str = "auto", precision: str 
                     c.runtime = reference
                 else:
                     c.runtime = load_runtime(exported or source, threads=threads, provider=device, backend=name,
-                                             precision=prec)
+                                             precision=prec, **ort(name))
                 out = c.runtime.forward(x)
                 if reference is None and c.runtime.precision in ("fp32", stored):
                     reference = c.runtime
@@ -154,7 +160,8 @@ def select_runtime(path_or_model: Any, *, backend: str = "auto", precision: str 
 
 
 def open_model(model: Any, backend: str | None = None, precision: str | None = None,
-               threads: int | None = None, device: str | None = None) -> tuple[Any, str | None]:
+               threads: int | None = None, device: str | None = None,
+               session_config: dict[str, str] | None = None) -> tuple[Any, str | None]:
     """What ``predict``/``eval`` run: ``(model or runtime, a sentence naming the runtime or None)``.
 
     ``backend`` ``None`` keeps :func:`rtdepth.engine.load_any` (a PyTorch folder runs eager, an ONNX file on ONNX
@@ -178,7 +185,8 @@ def open_model(model: Any, backend: str | None = None, precision: str | None = N
             source = None  # a run folder and the like: load_any knows them
     if source is None:
         source = load_any(model)
-    return select_runtime(source, backend=backend, precision=precision, threads=threads, device=device)
+    return select_runtime(source, backend=backend, precision=precision, threads=threads, device=device,
+                          session_config=session_config)
 
 
 def _input_size(info: Any) -> tuple[int, int]:

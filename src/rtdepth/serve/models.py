@@ -88,6 +88,12 @@ def _default_name(path: str) -> str:
     return p.stem if p.suffix else p.name
 
 
+#: ONNX Runtime's intra-op threads spin-wait after each run by default; between a service's requests that burns
+#: the cores the event loop, decoding and encoding need (2 threads, 5 ms between calls, on 2 shared EPYC cores:
+#: 31 ms of CPU per call spinning against 15 ms without; ``benchmarks/serve_overhead.py`` measures it)
+NO_SPIN = {"session.intra_op.allow_spinning": "0"}
+
+
 def load_model(obj: Any, backend: str | None = None, precision: str | None = None,
                threads: int | None = None) -> tuple[Any, str | None]:
     """``(model or runtime, sentence naming the runtime or None)`` — ``load_any`` without a backend."""
@@ -97,7 +103,7 @@ def load_model(obj: Any, backend: str | None = None, precision: str | None = Non
         return load_any(obj), None
     if _is_router(obj):
         return load_any(obj), f"router: its experts run as the router configures them (backend {backend} not applied)"
-    return open_model(obj, backend, precision, threads)
+    return open_model(obj, backend, precision, threads, session_config=NO_SPIN)
 
 
 def _is_router(obj: Any) -> bool:
