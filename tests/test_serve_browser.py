@@ -175,20 +175,16 @@ def test_video_file_streams_with_temporal_filter(page, tmp_path):
     page.click("#webcam")
 
 
-def test_optional_panels_show_quality_and_expert(browser, image_file, monkeypatch):
-    """With a perception layer and a router (stand-ins with their documented signatures) the page shows the
-    quality report, the restore switch and the chosen expert; without them (the other tests) it hides them."""
-    import sys
-    import types
-
+def test_optional_panels_show_quality_and_expert(browser, image_file):
+    """With panels (stand-ins with the perception layer's documented signatures) and a router the page shows
+    the quality report, the restore switch and the chosen expert."""
     import torch
 
     from rtdepth.engine.inference import load_any
+    from rtdepth.serve.extras import Extras
 
-    fake = types.ModuleType("rtdepth.perception")
-    fake.assess = lambda img: {"score": 0.4, "primary": "noise", "severity": 3}
-    fake.restore = lambda img, report=None: img
-    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
+    extras = Extras(assess=lambda img: {"score": 0.4, "primary": "noise", "severity": 3},
+                    restore=lambda img, report=None: img)
 
     class Router(torch.nn.Module):
         input_size = (192, 256)
@@ -203,7 +199,7 @@ def test_optional_panels_show_quality_and_expert(browser, image_file, monkeypatc
         def decide(self, x):
             return [{"expert": "speed_indoor", "index": 0, "scale": 1.0}]
 
-    app = create_app([("router", Router())], ServeConfig())
+    app = create_app([("router", Router())], ServeConfig(), extras)
     with ServerThread(app) as url:
         pg = browser.new_page(viewport={"width": 1100, "height": 900})
         pg.goto(url)
