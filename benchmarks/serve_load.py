@@ -7,7 +7,7 @@ the time in the server (``X-Latency-Ms``: queueing, decoding, inference, encodin
 (median of ``X-Inference-Ms``) and errors (any non-200 or a body that is not a PNG), for each
 ``--runs`` entry (server workers × concurrent clients) side by side in one run.
 
-    python benchmarks/serve_load.py [--requests 200 --runs 1x1,1x8,2x8]   (WORKERSxCLIENTS)
+    python benchmarks/serve_load.py [--requests 200 --runs 1x1,1x8,2x8 --backend onnxruntime]   (WORKERSxCLIENTS)
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
 
 
-def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> dict:
+def _run(body: bytes, workers: int, requests: int, clients: int, queue: int, backend: str | None = None) -> dict:
     import httpx
 
     from rtdepth.serve.server import bind_socket
@@ -39,7 +39,8 @@ def _run(body: bytes, workers: int, requests: int, clients: int, queue: int) -> 
     env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
            "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "rtdepth.cli", "serve", str(MODEL), "--port", str(port),
-                             "--workers", str(workers), "--queue", str(queue), "--log-level", "warning"],
+                             "--workers", str(workers), "--queue", str(queue), "--log-level", "warning",
+                             *(["--backend", backend] if backend else [])],
                             env=env, stderr=subprocess.PIPE)
     url = f"http://127.0.0.1:{port}"
     try:
@@ -110,6 +111,7 @@ def main() -> int:
     ap.add_argument("--requests", type=int, default=200)
     ap.add_argument("--runs", default="1x1,1x8,2x8", help="comma list of WORKERSxCLIENTS")
     ap.add_argument("--queue", type=int, default=32)
+    ap.add_argument("--backend", default=None, help="rtdepth serve --backend (default: the model's own, PyTorch)")
     ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "serve_load.json")
     args = ap.parse_args()
     from rtdepth.data.synthetic import SequenceRenderer
@@ -121,12 +123,13 @@ def main() -> int:
     runs = []
     for spec in args.runs.split(","):
         w, n = (int(x) for x in spec.split("x"))
-        r = _run(body, w, args.requests, n, args.queue)
+        r = _run(body, w, args.requests, n, args.queue, args.backend)
         runs.append(r)
         print(f"workers={w} clients={n}: {r['ok']}/{args.requests} ok, {r['errors']} errors, p50 {r['p50_ms']:.0f} ms, "
               f"p99 {r['p99_ms']:.0f} ms, {r['throughput_rps']:.2f} req/s", file=sys.stderr)
     out = {"command": "python benchmarks/serve_load.py " + " ".join(sys.argv[1:]),
            "model": "speed_synth_indoor (shipped), input 256x192 PNG, format=png16",
+           "backend": args.backend or "the model's own (PyTorch eager)",
            "machine": f"{platform.machine()}, {os.cpu_count()} logical CPUs shared with other jobs; "
                       f"server torch threads 1 per worker (OMP_NUM_THREADS=1); clients in another process",
            "upload_bytes": len(body), "runs": runs}

@@ -504,7 +504,7 @@ def test_optional_perception_and_router_panels(png, image):
 
 def test_default_panels_are_the_perception_layer():
     """Without arguments the panels are rtdepth.perception's own functions (imported directly, always there)."""
-    import rtdepth.perception as perception
+    from rtdepth import perception
     from rtdepth.serve.extras import Extras
 
     extras = Extras()

@@ -12,10 +12,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 from fastapi import Request
-
-import numpy as np
 
 from ..data.camera import Camera, make_camera
 from ..engine.temporal import StreamPredictor
