@@ -72,7 +72,8 @@ class ServeConfig:
             raise ValueError("precision goes with a backend (torch, onnxruntime, openvino)")
         if self.threads is not None and (not isinstance(self.threads, int) or self.threads < 1):
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
-        object.__setattr__(self, "allow_origins", tuple(normalise_origin(o) for o in self.allow_origins))
+        origins = (self.allow_origins,) if isinstance(self.allow_origins, str) else self.allow_origins
+        object.__setattr__(self, "allow_origins", tuple(normalise_origin(o) for o in origins))
 
     @property
     def capacity(self) -> int:
