@@ -535,15 +535,18 @@ def test_config_and_model_arguments(tmp_path):
 
 @pytest.mark.slow
 def test_serves_an_onnx_export(tmp_path, png, reference):
-    """An ONNX file is served through the deploy layer's runtime (registered with load_any on demand)."""
+    """An ONNX file is served on ONNX Runtime (its own runtime) without spin-waiting, named by its file only."""
     pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
     from rtdepth.deploy.export import export_onnx
 
     onnx_path = tmp_path / "speed.onnx"
     export_onnx(load_any(MODEL), onnx_path, verify=False)
     app = create_app([str(onnx_path)], LIMITS)
+    session = app.state.models.get("speed").model.session
+    assert session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning") == "0"
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
-        assert c.get("/v1/models").json()["models"][0]["name"] == "speed"
+        info = c.get("/v1/models").json()["models"][0]
+        assert info["name"] == "speed" and info["source"] == "speed.onnx" and info["backend"] == "onnxruntime"
         r = c.post("/v1/depth", params={"format": "npy"}, content=png)
         assert r.status_code == 200
         np.testing.assert_allclose(np.load(io.BytesIO(r.content)), reference, rtol=1e-3, atol=1e-3)

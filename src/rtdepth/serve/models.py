@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from ..deploy.artifact import read_artifact
 from ..deploy.auto import open_model
 from ..engine.inference import load_any, native_size
 from ..models.assets import ASSETS, resolve_model_path
@@ -100,10 +101,22 @@ def load_model(obj: Any, backend: str | None = None, precision: str | None = Non
     if backend is None:
         if precision is not None:
             raise ValueError("precision needs a backend (torch, onnxruntime, openvino or auto)")
+        if _is_onnx(obj):  # its own runtime, ONNX Runtime, but without spin-waiting
+            return open_model(obj, "onnxruntime", threads=threads, session_config=NO_SPIN)
         return load_any(obj), None
     if _is_router(obj):
         return load_any(obj), f"router: its experts run as the router configures them (backend {backend} not applied)"
     return open_model(obj, backend, precision, threads, session_config=NO_SPIN)
+
+
+def _is_onnx(obj: Any) -> bool:
+    """Whether ``obj`` is a path to an ONNX file or artifact (what ``load_any`` would run on ONNX Runtime)."""
+    if not isinstance(obj, (str, os.PathLike)):
+        return False
+    try:
+        return read_artifact(resolve_model_path(obj)).format == "onnx"
+    except (FileNotFoundError, ValueError):
+        return False
 
 
 def _is_router(obj: Any) -> bool:
