@@ -238,13 +238,10 @@ def test_oversize_streamed_without_length_is_413(server):
     ({"fx": -3}, 422, "fx must be a positive number"),
     ({"fx": "nan"}, 422, "fx must be a finite number"),
     ({"cx": "inf", "fx": 500}, 422, "cx must be a finite number"),
-    ({"restore": "true"}, 400, "restoration is not available"),
     ({"max_points": 0}, 422, "max_points"),
 ])
 def test_bad_parameters_are_4xx(server, png, params, status, words):
     _, c = server
-    if "restore" in params and c.get("/v1/models").json()["capabilities"]["perception"]["restore"]:
-        pytest.skip("rtdepth.perception offers restore() in this install")
     path = "/v1/pointcloud" if "max_points" in params else "/v1/depth"
     r = c.post(path, params=params, content=png)
     assert r.status_code == status, r.text
@@ -431,11 +428,12 @@ def test_cli_refuses_a_missing_model():
     assert res.exit_code == 2 and "no such model folder" in res.output and "Traceback" not in res.output
 
 
-def test_optional_perception_and_router_panels(monkeypatch, png, image):
-    """With a perception layer and a router present (stand-ins with their documented signatures), the
-    quality report, the restoration and the chosen expert come back; without them, asking is a 400."""
+def test_optional_perception_and_router_panels(png, image):
+    """With panels given (stand-ins with the perception layer's documented signatures) and a router, the
+    quality report, the restoration and the chosen expert come back; a service without them says so (400)."""
     import dataclasses
-    import types
+
+    from rtdepth.serve.extras import Extras
 
     @dataclasses.dataclass
     class Report:
@@ -446,10 +444,14 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
             return {"score": self.score, "primary": self.primary}
 
     calls = []
-    fake = types.ModuleType("rtdepth.perception")
-    fake.assess = lambda img: calls.append(("assess", img.dtype, img.shape)) or Report(0.25, "dark")
-    fake.restore = lambda img, report=None: calls.append(("restore", report and report.primary)) or (255 - img)
-    monkeypatch.setitem(sys.modules, "rtdepth.perception", fake)
+
+    def assess(img):
+        calls.append(("assess", img.dtype, img.shape))
+        return Report(0.25, "dark")
+
+    def restore(img, report=None):
+        calls.append(("restore", report and report.primary))
+        return 255 - img
 
     @dataclasses.dataclass
     class Decision:
@@ -471,7 +473,7 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
             assert x.ndim == 4 and x.shape[1] == 3 and float(x.max()) <= 1.0
             return [Decision("speed", 0, 1.0)]
 
-    app = create_app([("router", Router())], LIMITS)
+    app = create_app([("router", Router())], LIMITS, Extras(assess=assess, restore=restore))
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
         caps = c.get("/v1/models").json()
         assert caps["capabilities"]["perception"] == {"assess": True, "restore": True, "reason": None}
@@ -489,6 +491,25 @@ def test_optional_perception_and_router_panels(monkeypatch, png, image):
         model = load_any(MODEL)
         x = torch.from_numpy(255 - image).permute(2, 0, 1).float() / 255.0
         np.testing.assert_allclose(restored_depth, infer_images(model, [x])[0][0].numpy(), rtol=1e-5, atol=1e-5)
+
+    off = create_app([f"speed={MODEL}"], LIMITS, Extras(assess=None, restore=None))
+    with ServerThread(off) as url, httpx.Client(base_url=url, timeout=60) as c:
+        perception = c.get("/v1/models").json()["capabilities"]["perception"]
+        assert perception["assess"] is False and perception["restore"] is False and perception["reason"]
+        for param, words in (("restore", "restoration is not available"), ("assess", "assessment is not available")):
+            r = c.post("/v1/depth", params={param: "true"}, content=png)
+            assert r.status_code == 400 and words in r.json()["detail"], r.text
+        assert c.post("/v1/depth", params={"format": "json"}, content=png).status_code == 200
+
+
+def test_default_panels_are_the_perception_layer():
+    """Without arguments the panels are rtdepth.perception's own functions (imported directly, always there)."""
+    from rtdepth import perception
+    from rtdepth.serve.extras import Extras
+
+    extras = Extras()
+    assert extras._assess is perception.assess and extras._restore is perception.restore
+    assert extras.capabilities()["perception"] == {"assess": True, "restore": True, "reason": None}
 
 
 def test_config_and_model_arguments(tmp_path):
@@ -514,15 +535,18 @@ def test_config_and_model_arguments(tmp_path):
 
 @pytest.mark.slow
 def test_serves_an_onnx_export(tmp_path, png, reference):
-    """An ONNX file is served through the deploy layer's runtime (registered with load_any on demand)."""
+    """An ONNX file is served on ONNX Runtime (its own runtime) without spin-waiting, named by its file only."""
     pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
     from rtdepth.deploy.export import export_onnx
 
     onnx_path = tmp_path / "speed.onnx"
     export_onnx(load_any(MODEL), onnx_path, verify=False)
     app = create_app([str(onnx_path)], LIMITS)
+    session = app.state.models.get("speed").model.session
+    assert session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning") == "0"
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
-        assert c.get("/v1/models").json()["models"][0]["name"] == "speed"
+        info = c.get("/v1/models").json()["models"][0]
+        assert info["name"] == "speed" and info["source"] == "speed.onnx" and info["backend"] == "onnxruntime"
         r = c.post("/v1/depth", params={"format": "npy"}, content=png)
         assert r.status_code == 200
         np.testing.assert_allclose(np.load(io.BytesIO(r.content)), reference, rtol=1e-3, atol=1e-3)
@@ -576,3 +600,92 @@ def test_rgba_and_gray_uploads_go_through_the_one_reader(server, image, tmp_path
         x = torch.from_numpy(read_rgb(path)).permute(2, 0, 1).float() / 255.0
         want = infer_images(model, [x])[0][0].numpy()
         np.testing.assert_allclose(np.load(io.BytesIO(r.content)), want, rtol=1e-5, atol=1e-5)
+
+
+def test_version_and_no_server_paths_in_models(server, tmp_path):
+    """The version is the package's; ``source`` is a shipped name or a file/folder name, never a server path."""
+    import rtdepth
+
+    _, c = server
+    assert c.get("/openapi.json").json()["info"]["version"] == rtdepth.__version__
+    assert c.get("/healthz").json()["version"] == rtdepth.__version__
+    m = c.get("/v1/models").json()
+    assert m["version"] == rtdepth.__version__
+    text = json.dumps(m)
+    assert str(REPO) not in text and "/work" not in text and "/src/" not in text
+    assert [x["source"] for x in m["models"]] == ["shipped:speed_synth_indoor"] * 2
+    from rtdepth.serve.models import public_source
+
+    run = tmp_path / "run_7" / "model"
+    run.mkdir(parents=True)
+    assert public_source(run) == "run_7/model"
+    assert public_source(tmp_path / "speed.onnx") == "speed.onnx"
+    assert public_source("speed_synth_indoor") == "shipped:speed_synth_indoor"
+    assert public_source(torch.nn.Identity()) == "Identity"
+
+
+def _ws_url(url: str) -> str:
+    return url.replace("http", "ws") + "/v1/stream?temporal=off&output=none"
+
+
+def test_websocket_origin_check():
+    """Same origin and no Origin (not a browser) are let in; a foreign page is refused with 403 before the
+    handshake completes, unless it is on the allow-list."""
+    from websockets.exceptions import InvalidStatus
+
+    from rtdepth.serve.origin import origin_allowed
+
+    app = create_app([f"speed={MODEL}"], ServeConfig(allow_origins=("http://localhost:3000/",)))
+    with ServerThread(app) as url:
+        host = url.removeprefix("http://")
+        for origin in (None, url, f"https://{host}", "http://localhost:3000", "HTTP://LOCALHOST:3000"):
+            headers = {"Origin": origin} if origin else None
+            with ws_client.connect(_ws_url(url), additional_headers=headers) as ws:
+                assert json.loads(ws.recv())["type"] == "ready", origin
+        for origin in ("http://evil.example", "http://localhost:3001", f"http://{host}.evil.example", "null"):
+            with pytest.raises(InvalidStatus) as refused:
+                ws_client.connect(_ws_url(url), additional_headers={"Origin": origin})
+            assert refused.value.response.status_code == 403, origin
+    assert origin_allowed(None, None) and not origin_allowed("http://a:1", None)
+    assert origin_allowed("http://a:1", "A:1") and not origin_allowed("ftp://a:1", "a:1")
+    with pytest.raises(ValueError, match="not an origin"):
+        ServeConfig(allow_origins=("localhost:3000",))
+
+
+def test_cli_backend_and_origin_options_are_checked():
+    from typer.testing import CliRunner
+
+    from rtdepth.cli import app
+
+    runner = CliRunner()
+    for args, words in ((["--backend", "tensorflow"], "backend must be one of"),
+                        (["--allow-origin", "evil.example"], "not an origin"),
+                        (["--threads", "2"], "--threads goes with --backend"),
+                        (["--precision", "int8"], "precision goes with a backend")):
+        res = runner.invoke(app, ["serve", str(MODEL), *args])
+        assert res.exit_code == 2 and words in res.output and "Traceback" not in res.output, res.output
+
+
+def test_served_on_onnxruntime_matches_torch(png, reference):
+    """``backend="onnxruntime"``: the PyTorch folder is exported and run by ONNX Runtime; its depth through
+    the service equals PyTorch's within 1 % (mean relative deviation), and /v1/models names the runtime."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
+    app = create_app([f"speed={MODEL}"], ServeConfig(backend="onnxruntime", threads=1))
+    session = app.state.models.get("speed").model.session  # intra-op threads do not spin between requests
+    assert session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning") == "0"
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        info = c.get("/v1/models").json()["models"][0]
+        assert info["backend"] == "onnxruntime" and info["precision"] == "fp32"
+        assert "onnxruntime" in info["runtime"] and info["source"] == "shipped:speed_synth_indoor"
+        assert (info["min_depth"], info["max_depth"]) == (0.1, 10.0)
+        r = c.post("/v1/depth", params={"format": "npy"}, content=png)
+        assert r.status_code == 200, r.text
+        depth = np.load(io.BytesIO(r.content))
+        assert depth.shape == reference.shape
+        assert float(np.mean(np.abs(depth - reference) / reference)) < 0.01
+        with ws_client.connect(url.replace("http", "ws") + "/v1/stream?temporal=off") as ws:
+            json.loads(ws.recv())
+            ws.send(png)
+            json.loads(ws.recv())
+            streamed = np.load(io.BytesIO(ws.recv()))
+        np.testing.assert_allclose(streamed, depth, rtol=1e-6)
