@@ -13,8 +13,6 @@ import itertools
 import json
 import math
 import re
-import sys
-import types
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
@@ -73,13 +71,11 @@ def server():
 
 @pytest.fixture(scope="module")
 def router_server():
-    """The shipped router (its own decide) with a perception stand-in of the documented signatures."""
-    fake = types.ModuleType("rtdepth.perception")
-    fake.assess = lambda img: dict(REPORT)
-    fake.restore = lambda img, report=None: img
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(sys.modules, "rtdepth.perception", fake)
-        app = create_app([f"router={MODELS / 'router_indoor_outdoor_fast'}"], ServeConfig())
+    """The shipped router (its own decide) with perception panels of the documented signatures."""
+    from rtdepth.serve.extras import Extras
+
+    extras = Extras(assess=lambda img: dict(REPORT), restore=lambda img, report=None: img)
+    app = create_app([f"router={MODELS / 'router_indoor_outdoor_fast'}"], ServeConfig(), extras)
     with ServerThread(app) as url:
         yield url
 

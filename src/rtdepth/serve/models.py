@@ -19,6 +19,7 @@ from typing import Any, Iterable, Mapping
 
 from ..deploy.artifact import read_artifact
 from ..deploy.auto import open_model
+from ..models.predict import uses_focal
 from ..engine.inference import load_any, native_size
 from ..models.assets import ASSETS, resolve_model_path
 from .errors import ServeError
@@ -63,7 +64,11 @@ class ServedModel:
                                 "router": is_router(m),
                                 "backend": getattr(m, "backend", None) or "torch",
                                 "precision": getattr(m, "precision", None) or "fp32",
-                                "runtime": self.runtime}
+                                "runtime": self.runtime,
+                                # how the camera is used: canonical (the focal sets the metric scale) or fixed
+                                "camera": "canonical" if uses_focal(m) else "fixed"}
+        if is_router(m) and isinstance(getattr(m, "experts", None), list):
+            info["experts"] = list(m.experts)  # in the order of the route panel's probabilities
         for key in ("min_depth", "max_depth"):
             value = getattr(m, key, None)
             if value is None:
