@@ -38,6 +38,9 @@ def slam(
                                           "overrides --runtime."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads for the depth model's runtime."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with fps."),
+    health: bool = typer.Option(True, "--health/--no-health", help="Check each tracked step (depth and "
+                                "photometric consistency, inlier ratio, fitness, motion for the frame rate); "
+                                "unreliable frames are not fused and the run is marked uncertain / failed."),
 ) -> None:
     """Track the camera with depth from the sensor or a model, fuse a TSDF map, and write trajectory.txt
     (TUM), metrics.json (ATE/RPE, ms per stage, map PSNR/SSIM/depth L1), map/*.ply, views/ and report.md."""
@@ -54,7 +57,9 @@ def slam(
              "in this build — use --map tsdf")
     try:
         hw = parse_size(size) if size else None
-        vo = VOConfig(refine=refine, n_features=features)
+        from ..slam.health import HealthConfig
+
+        vo = VOConfig(refine=refine, n_features=features, health=HealthConfig(enabled=health))
         cfg = SlamConfig(vo=vo, map=map_kind, voxel_size=voxel, depth_trunc=depth_trunc, fuse_every=fuse_every,
                          eval_every=eval_every, restore=restore)
         metrics = run_slam(input, depth, out_dir, cfg, size=hw, stride=stride, max_frames=max_frames,
@@ -63,7 +68,10 @@ def slam(
     except (ValueError, FileNotFoundError, ImportError, RuntimeError, TypeError) as err:
         fail(err)
     err = metrics.get("errors", {})
-    line = f"{metrics['frames']} frames, tracked {metrics['tracked']}, lost {metrics['lost']}, " \
+    verdict = metrics.get("health", {})
+    n_unreliable = len(metrics.get("unreliable_frames", []))
+    line = f"status {verdict.get('status', '?')}: {metrics['frames']} frames, tracked {metrics['tracked']}" \
+           f"{f' ({n_unreliable} unreliable)' if n_unreliable else ''}, lost {metrics['lost']}, " \
            f"keyframes {metrics['keyframes']}"
     if err and "error" not in err:
         line += (f"; ATE {err['ate_se3']['rmse']:.4f} m (SE(3)), {err['ate_sim3']['rmse']:.4f} m (Sim(3), scale "
@@ -81,6 +89,9 @@ def slam(
         warn(f"frame {b['index']}: {b['reason']}")
     if metrics.get("depth_runtime"):
         info(metrics["depth_runtime"])
+    if verdict.get("status") not in (None, "ok"):
+        warn(f"tracking {verdict['status'].upper()} (depth {metrics.get('depth_source')}): "
+             + "; ".join(verdict.get("reasons", [])) + " — the trajectory and map are not to be trusted")
     info(f"wrote {out_dir}/report.md, trajectory.txt, metrics.json")
-    if metrics["tracked"] == 0:
+    if metrics["tracked"] == 0 or verdict.get("status") == "failed":
         raise typer.Exit(EXIT_SOME_FAILED)

@@ -40,6 +40,8 @@ class Refiner:
         self.method = {"hybrid": self.ot.Method.Hybrid, "icp": self.ot.Method.PointToPlane,
                        "intensity": self.ot.Method.Intensity}[config.refine]
         self.criteria = [self.ot.OdometryConvergenceCriteria(int(n)) for n in config.refine_iterations]
+        #: Open3D's fitness (fraction of pixels with a correspondence) of the last :meth:`refine`
+        self.last_fitness: float | None = None
         self.params = self.ot.OdometryLossParams(config.refine_depth_diff, min(0.05, config.refine_depth_diff), 0.1)
 
     def rgbd(self, gray: np.ndarray, depth: np.ndarray) -> Any:
@@ -66,6 +68,7 @@ class Refiner:
         except RuntimeError:
             return None
         T = res.transformation.numpy()
+        self.last_fitness = float(res.fitness)
         if res.fitness < 0.1 or not np.isfinite(T).all():
             return None
         return T

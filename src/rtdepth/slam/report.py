@@ -83,6 +83,39 @@ def plot_trajectory(path: Path, est: Trajectory, ref: Trajectory | None, title: 
     plt.close(fig)
 
 
+def plot_confidence(path: Path, frames: list[dict[str, Any]], title: str = "") -> None:
+    """Per-frame tracking confidence (:mod:`rtdepth.slam.health`: the lowest check score, 0.5 = a check's
+    threshold), unreliable frames in orange, lost frames as red marks at 0, keyframes as ticks on top."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    idx = np.array([f["index"] for f in frames])
+    conf = np.array([f.get("confidence", 0.0) if f["ok"] else 0.0 for f in frames])
+    reliable = np.array([bool(f.get("reliable", f["ok"])) for f in frames])
+    ok = np.array([bool(f["ok"]) for f in frames])
+    kf = np.array([bool(f["keyframe"]) for f in frames])
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    ax.plot(idx, conf, "-", color="0.6", lw=0.8)
+    ax.plot(idx[reliable], conf[reliable], ".", color="tab:green", ms=4, label="reliable")
+    sel = ok & ~reliable
+    ax.plot(idx[sel], conf[sel], ".", color="tab:orange", ms=5, label="unreliable (not fused)")
+    ax.plot(idx[~ok], conf[~ok], "x", color="tab:red", ms=5, label="lost")
+    ax.plot(idx[kf], np.full(kf.sum(), 1.04), "|", color="tab:blue", ms=6, label="keyframe")
+    ax.axhline(0.5, color="k", lw=0.8, ls="--")
+    ax.set_ylim(-0.05, 1.1)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("tracking confidence")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=7, ncol=4)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
 def _fmt(v: Any, nd: int = 4) -> str:
     if v is None:
         return "—"
@@ -91,12 +124,19 @@ def _fmt(v: Any, nd: int = 4) -> str:
     return str(v)
 
 
-def write_report(out: Path, metrics: dict[str, Any], est: Trajectory, ref: Trajectory | None) -> Path:
-    """``out/report.md`` (and ``trajectory.png``) from the metrics of a run."""
+def write_report(out: Path, metrics: dict[str, Any], est: Trajectory, ref: Trajectory | None,
+                 frames: list[dict[str, Any]] | None = None) -> Path:
+    """``out/report.md`` (and ``trajectory.png``, ``confidence.png`` from the per-frame ``frames`` records)
+    from the metrics of a run."""
+    title = f"{Path(str(metrics.get('input', ''))).name} — depth: {metrics.get('depth_source')}"
     if len(est) >= 2:
-        plot_trajectory(out / "trajectory.png", est, ref, f"{Path(str(metrics.get('input', ''))).name} — "
-                                                           f"depth: {metrics.get('depth_source')}")
-    lines = [f"# SLAM run: {metrics.get('input', '')}", "",
+        plot_trajectory(out / "trajectory.png", est, ref, title)
+    if frames:
+        plot_confidence(out / "confidence.png", frames, title)
+    verdict = metrics.get("health") or {}
+    status = verdict.get("status", "?")
+    head = f"**Status: {status.upper()}**" + (f" — {'; '.join(verdict['reasons'])}" if verdict.get("reasons") else "")
+    lines = [f"# SLAM run: {metrics.get('input', '')}", "", head, "",
              f"Depth source: **{metrics.get('depth_source')}**; frames {metrics['frames']}, tracked "
              f"{metrics['tracked']}, lost {metrics['lost']}, keyframes {metrics['keyframes']}, "
              f"frame size {metrics['size'][0]}x{metrics['size'][1]}.", ""]
@@ -120,6 +160,13 @@ def write_report(out: Path, metrics: dict[str, Any], est: Trajectory, ref: Traje
         lines += [f"Map (TSDF, voxel {m['voxel_size']:.3f} m): {m['views']} held-out views rendered at their "
                   f"estimated poses — PSNR {_fmt(m['psnr'], 2)} dB, SSIM {_fmt(m['ssim'], 3)}, depth L1 "
                   f"{_fmt(m['depth_l1'])} m (vs {m['depth_reference']} depth), coverage {_fmt(m['coverage'], 3)}.", ""]
+    unreliable = metrics.get("unreliable_frames", [])
+    if unreliable:
+        lines += [f"Unreliable frames ({len(unreliable)}, tracked but not fused):", ""]
+        lines += [f"- {b['index']}: {b['reason']}" for b in unreliable[:50]] + [""]
+    if (out / "confidence.png").is_file():
+        lines += ["Per-frame tracking confidence (the lowest score of the step's checks; below 0.5 a check "
+                  "failed):", "", "![confidence](confidence.png)", ""]
     bad = metrics.get("bad_frames", [])
     if bad:
         lines += [f"Bad frames ({len(bad)}):", ""] + [f"- {b['index']} `{b['name']}`: {b['reason']}" for b in bad] + [""]

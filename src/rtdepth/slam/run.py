@@ -28,6 +28,7 @@ import numpy as np
 
 from ..utils import atomic_path, write_json_atomic
 from .errors import trajectory_errors
+from .health import BAD_INPUT, HealthConfig, Reason, run_status
 from .sequence import FrameSequence, SlamFrame, open_sequence
 from .sources import DepthSource, Restorer, load_depth_source
 from .trajectory import Trajectory, write_tum
@@ -109,6 +110,12 @@ class FrameLog:
     ms: dict[str, float]
     restored: str | None = None
     fusion_note: str | None = None
+    #: the :class:`~rtdepth.slam.health.Reason` values of a lost, re-initialised or unreliable frame
+    reasons: list[str] = field(default_factory=list)
+    #: tracked and every health check passed (an unreliable frame is not fused)
+    reliable: bool = False
+    confidence: float = 0.0
+    checks: dict[str, float] = field(default_factory=dict)
 
 
 class SlamRunner:
@@ -162,7 +169,8 @@ class SlamRunner:
             # keep the trajectory dense: the unreadable frame gets the predicted pose
             res = self.vo.skip(f"unreadable frame: {frame.error}", frame.timestamp) if self.vo is not None else None
             log = FrameLog(frame.index, frame.name, frame.timestamp, False, False, 0, 0,
-                           f"unreadable frame: {frame.error}", True, False, False, ms)
+                           f"unreadable frame: {frame.error}", True, False, False, ms,
+                           reasons=[Reason.UNREADABLE.value])
             self.logs.append(log)
             return res, log
         rgb = frame.rgb
@@ -189,17 +197,19 @@ class SlamRunner:
                 ref = frame.depth if frame.depth is not None else None
                 self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": ref,
                                       "depth_used": depth, "pose": res.pose.copy(), "ok": res.ok})
-            elif res.ok and frame.index % c.fuse_every == 0:
+            elif res.ok and res.reliable and frame.index % c.fuse_every == 0:
                 t = time.perf_counter()
                 note = self.fuse(rgb, depth, res.pose, prev)
                 if note is None:
                     ms["fusion"] = (time.perf_counter() - t) * 1e3
                     fused = True
-        bad = res.reason is not None and not res.ok and res.reason.split(" (")[0] in (
-            "blank image", "no valid depth", "too few features")
+        bad = not res.ok and any(r in BAD_INPUT for r in res.reasons)
+        if res.ok and not res.reliable and self.map is not None and not held:
+            note = "fusion skipped: unreliable step"
         log = FrameLog(frame.index, frame.name, frame.timestamp, res.ok, res.keyframe, res.n_matches,
                        res.n_inliers, res.reason, bad, held, fused, {k: round(v, 3) for k, v in ms.items()},
-                       restored, note)
+                       restored, note, [r.value for r in res.reasons], res.ok and res.reliable,
+                       round(res.confidence, 4), res.checks)
         self.logs.append(log)
         return res, log
 
@@ -252,7 +262,12 @@ class SlamRunner:
             "fused": sum(lg.fused for lg in logs),
             "matches_median": _median([lg.n_matches for lg in logs if lg.ok and lg.n_matches > 0]),
             "inliers_median": _median([lg.n_inliers for lg in logs if lg.ok and lg.n_inliers > 0]),
-            "fusion_skipped": [{"index": lg.index, "reason": lg.fusion_note} for lg in logs if lg.fusion_note],
+            "fusion_skipped": [{"index": lg.index, "reason": lg.fusion_note} for lg in logs
+                               if lg.fusion_note and lg.reliable],
+            "unreliable_frames": [{"index": lg.index, "reason": lg.reason} for lg in logs
+                                  if lg.ok and not lg.reliable],
+            "confidence_median": _median([lg.confidence for lg in logs if lg.ok]),
+            "health": run_status([asdict(lg) for lg in logs], self.config.vo.health),
             "ms_per_frame_total_median": round(statistics.median(per_frame), 3) if per_frame else None,
             "fps_median": round(1e3 / statistics.median(per_frame), 2) if per_frame and statistics.median(per_frame) > 0 else None,
             "depth_source": self.source.name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
@@ -321,7 +336,7 @@ class SlamRunner:
         write_json_atomic(out / "metrics.json", metrics)
         from .report import write_report
 
-        write_report(out, metrics, est, ref)
+        write_report(out, metrics, est, ref, [asdict(lg) for lg in self.logs])
         return metrics
 
 

@@ -116,7 +116,8 @@ class TSDFMap:
 
     def save(self, directory: str | os.PathLike) -> dict[str, Path]:
         """Write ``mesh.ply`` and ``cloud.ply`` (binary PLY, atomically) into ``directory``; an empty map
-        (no frame fused) writes nothing and returns ``{}``."""
+        (no frame fused) writes nothing and returns ``{}``, and a geometry without vertices (too few frames
+        fused for a surface above the weight threshold) is left out — Open3D refuses to write it."""
         o3d = self.o3d
         directory = Path(directory)
         if self.empty:
@@ -125,6 +126,9 @@ class TSDFMap:
         paths = {"mesh": directory / "mesh.ply", "cloud": directory / "cloud.ply"}
         for key, geometry, write in (("mesh", self.mesh(), o3d.io.write_triangle_mesh),
                                      ("cloud", self.point_cloud(), o3d.io.write_point_cloud)):
+            if len(geometry.vertices if key == "mesh" else geometry.points) == 0:
+                del paths[key]
+                continue
             with atomic_path(paths[key]) as tmp:  # tmp ends in .ply, so Open3D picks the PLY writer
                 if not write(str(tmp), geometry):
                     raise OSError(f"{paths[key]}: Open3D could not write the {key}")

@@ -33,7 +33,7 @@ matches in both images (depth of both frames, :mod:`rtdepth.slam.ba`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import cv2
@@ -41,6 +41,7 @@ import numpy as np
 
 from .geometry import (backproject, check_K, inverse, matrix_to_rodrigues, motion_size, orthonormalize,
                        rodrigues_to_matrix, sample_depth)
+from .health import HealthConfig, Reason, confidence, depth_consistency, describe, failed_reasons, step_checks
 from .trajectory import Trajectory
 
 REFINERS = ("hybrid", "icp", "intensity", "none")
@@ -81,8 +82,12 @@ class VOConfig:
     #: fraction of the largest (a texture-less wall) is reported as lost — the pose follows the dense
     #: solution only along the constrained directions (:mod:`rtdepth.slam.degeneracy`); 0 disables
     degenerate_ratio: float = 5e-3
+    #: per-step plausibility checks (:mod:`rtdepth.slam.health`); a dict is turned into a ``HealthConfig``
+    health: HealthConfig = field(default_factory=HealthConfig)
 
     def __post_init__(self) -> None:
+        if isinstance(self.health, dict):
+            self.health = HealthConfig(**self.health)
         if self.refine not in REFINERS:
             raise ValueError(f"VOConfig.refine must be one of {REFINERS}, got {self.refine!r}")
         if not 0 < self.ratio <= 1:
@@ -113,7 +118,10 @@ class VOConfig:
 @dataclass
 class TrackResult:
     """The outcome of one ``track`` call: camera-to-world ``pose``, whether tracking succeeded, whether the
-    frame became a keyframe, feature matches / PnP inliers, why it failed (``reason``) and the time taken."""
+    frame became a keyframe, feature matches / PnP inliers, why it failed (``reason``: a sentence;
+    ``reasons``: the :class:`~rtdepth.slam.health.Reason` kinds), the time taken, and the health of a tracked
+    step: ``reliable`` (every check passed), ``confidence`` (0..1, < 0.5 when a check failed) and the
+    measured ``checks`` (name → value)."""
 
     pose: np.ndarray
     ok: bool
@@ -126,10 +134,17 @@ class TrackResult:
     index: int = 0
     refined: bool = False
     method: str = "none"
+    reasons: list[Reason] = field(default_factory=list)
+    reliable: bool = True
+    confidence: float = 1.0
+    checks: dict[str, float] = field(default_factory=dict)
+    fitness: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "timestamp": self.timestamp, "ok": self.ok, "keyframe": self.keyframe,
                 "n_matches": self.n_matches, "n_inliers": self.n_inliers, "reason": self.reason,
+                "reasons": [r.value for r in self.reasons], "reliable": self.reliable,
+                "confidence": round(self.confidence, 4), "checks": self.checks,
                 "refined": self.refined, "method": self.method, "ms": round(self.ms, 3)}
 
 
@@ -192,6 +207,8 @@ class VisualOdometry:
         self._lost_run = 0
         self._size: tuple[int, int] | None = None
         self._o3d = None
+        self._cur: tuple[np.ndarray, np.ndarray] | None = None  # this frame's grey image and cleaned depth
+        self._pred_valid = False
 
     # -- public ------------------------------------------------------------------------------------
     @property
@@ -211,12 +228,22 @@ class VisualOdometry:
         self._size = rgb.shape[:2]
         index = len(self.results)
         ts = float(index if timestamp is None else timestamp)
+        kf = self.keyframe
+        # the step is checked against the keyframe it was tracked from (which _track may replace)
+        ref = (kf.pose.copy(), kf.gray, kf.depth) if kf is not None and kf.depth is not None else None
+        pred = self._predicted()
+        prev = (self._poses[-1].copy(), self._timestamps[-1]) if self._poses else None
+        # the constant-velocity prediction means something once the previous step was tracked from a keyframe
+        self._pred_valid = bool(self.results) and self.results[-1].ok and self.results[-1].method != "init"
+        self._cur = None
         try:
             res = self._track(rgb, depth, index)
         except cv2.error as err:  # an OpenCV failure on odd content is a tracking loss, not a crash
-            res = self._lost(f"opencv error: {str(err).strip().splitlines()[-1]}")
+            res = self._lost(f"opencv error: {str(err).strip().splitlines()[-1]}", kind=Reason.OPENCV_ERROR)
         res.index, res.timestamp = index, ts
         res.pose = orthonormalize(res.pose)
+        if res.ok and ref is not None and self._cur is not None and self.config.health.enabled:
+            self._assess(res, ref, pred, prev)
         if res.keyframe and self.keyframe is not None:
             self.keyframe.pose = orthonormalize(self.keyframe.pose)
         res.ms = (time.perf_counter() - t0) * 1e3
@@ -227,7 +254,7 @@ class VisualOdometry:
 
     def skip(self, reason: str, timestamp: float | None = None) -> TrackResult:
         """Record a frame that could not be read at all: lost, at the constant-velocity prediction."""
-        res = self._lost(reason)
+        res = self._lost(reason, kind=Reason.UNREADABLE)
         res.index = len(self.results)
         res.timestamp = float(res.index if timestamp is None else timestamp)
         self.results.append(res)
@@ -241,41 +268,70 @@ class VisualOdometry:
             return self.initial_pose.copy()
         return self._poses[-1] @ self._velocity
 
-    def _lost(self, reason: str, n_matches: int = 0, n_inliers: int = 0) -> TrackResult:
+    def _lost(self, reason: str, n_matches: int = 0, n_inliers: int = 0, *, kind: Reason) -> TrackResult:
         self._lost_run += 1
-        return TrackResult(self._predicted(), False, False, n_matches, n_inliers, reason)
+        return TrackResult(self._predicted(), False, False, n_matches, n_inliers, reason, reasons=[kind],
+                           reliable=False, confidence=0.0)
+
+    def _assess(self, res: TrackResult, ref: tuple, pred: np.ndarray, prev: tuple | None) -> None:
+        """Run the health checks (:mod:`rtdepth.slam.health`) on a tracked step; mark it unreliable (with its
+        reasons) when one fails."""
+        h = self.config.health
+        kf_pose, kf_gray, kf_depth = ref
+        gray, depth = self._cur
+        T_cur_kf = inverse(res.pose) @ kf_pose
+        cons = depth_consistency(kf_depth, depth, self.K, T_cur_kf, h.subsample, h.rel_tol, h.abs_tol,
+                                 kf_gray, gray)
+        step = dt = None
+        if prev is not None:
+            step, dt = inverse(prev[0]) @ res.pose, res.timestamp - prev[1]
+        n_m = res.n_matches if res.method.startswith("pnp") else 0
+        checks = step_checks(h, consistency=cons, n_matches=n_m, n_inliers=res.n_inliers, fitness=res.fitness,
+                             step=step, deviation=inverse(pred) @ res.pose if self._pred_valid else None, dt=dt)
+        res.checks = {k: round(float(c.value), 5) for k, c in checks.items()}
+        res.checks["overlap"] = round(cons["overlap"], 4)
+        res.confidence = confidence(checks)
+        failed = failed_reasons(checks)
+        if failed:
+            res.reliable = False
+            res.reasons = list(res.reasons) + failed
+            why = describe(checks)
+            res.reason = f"{res.reason}; {why}" if res.reason else f"unreliable: {why}"
 
     def _track(self, rgb: np.ndarray, depth: np.ndarray, index: int) -> TrackResult:
         c = self.config
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
         if float(gray.std()) < c.min_image_std:
-            return self._lost(f"blank image (intensity std {gray.std():.2f} < {c.min_image_std})")
+            return self._lost(f"blank image (intensity std {gray.std():.2f} < {c.min_image_std})",
+                              kind=Reason.BLANK_IMAGE)
         depth = clean_depth(depth, c.min_depth, c.max_depth)
         valid = float((depth > 0).mean())
         if valid < c.min_valid_depth:
-            return self._lost(f"no valid depth ({100 * valid:.1f} % of pixels valid)")
+            return self._lost(f"no valid depth ({100 * valid:.1f} % of pixels valid)", kind=Reason.NO_DEPTH)
+        self._cur = (gray, depth)
         kps, desc = self.orb.detectAndCompute(gray, None)
         if desc is None or len(kps) < c.min_matches:
             reason = f"too few features ({0 if desc is None else len(kps)})"
             if self.keyframe is None:
-                return self._lost(reason)
+                return self._lost(reason, kind=Reason.FEW_FEATURES)
             # texture-less view: dense odometry may still track it on geometry
             uv, desc = np.zeros((0, 2)), np.zeros((0, 32), np.uint8)
-            return self._lost_or_reinit(reason, index, gray, depth, uv, desc)
+            return self._lost_or_reinit(reason, Reason.FEW_FEATURES, index, gray, depth, uv, desc)
         uv = np.array([k.pt for k in kps], dtype=np.float64)
 
         if self.keyframe is None:
             pose = self._predicted()
             self._new_keyframe(index, pose, gray, depth, uv, desc)
             self._lost_run = 0
-            return TrackResult(pose, True, True, 0, 0, None if index == 0 else "initialised", method="init")
+            return TrackResult(pose, True, True, 0, 0, None if index == 0 else "initialised", method="init",
+                               reasons=[] if index == 0 else [Reason.INITIALISED])
 
         kf = self.keyframe
         matches = self._match(kf.descriptors, desc)
         sel = [m for m in matches if np.isfinite(kf.points[m.queryIdx, 0])]
         if len(sel) < c.min_matches:
-            return self._lost_or_reinit(f"too few matches with depth ({len(sel)} < {c.min_matches})", index, gray,
-                                        depth, uv, desc, len(matches))
+            return self._lost_or_reinit(f"too few matches with depth ({len(sel)} < {c.min_matches})",
+                                        Reason.FEW_MATCHES, index, gray, depth, uv, desc, len(matches))
         obj = kf.points[[m.queryIdx for m in sel]]
         img = uv[[m.trainIdx for m in sel]]
         T_cur_kf_pred = inverse(self._predicted()) @ kf.pose
@@ -286,31 +342,32 @@ class VisualOdometry:
             flags=cv2.SOLVEPNP_ITERATIVE)
         n_in = 0 if inliers is None else len(inliers)
         if not ok or n_in < c.min_inliers:
-            return self._lost_or_reinit(f"too few PnP inliers ({n_in} < {c.min_inliers})", index, gray, depth, uv,
-                                        desc, len(sel), n_in)
+            return self._lost_or_reinit(f"too few PnP inliers ({n_in} < {c.min_inliers})", Reason.FEW_INLIERS,
+                                        index, gray, depth, uv, desc, len(sel), n_in)
         idx = inliers.reshape(-1)
         rvec, tvec = cv2.solvePnPRefineLM(obj[idx], img[idx], self.K, None, rvec, tvec)
         T_cur_kf = rodrigues_to_matrix(rvec, tvec)
         if c.two_way:
             T_cur_kf = self._two_way(T_cur_kf, kf, sel, idx, uv, depth)
         T_kf_cur = inverse(T_cur_kf)
-        refined = False
+        refined, fitness = False, None
         if c.refine != "none":
             T_ref = self._refine(kf, gray, depth, T_kf_cur)
             if T_ref is not None:
                 dt, dr = motion_size(inverse(T_kf_cur) @ T_ref)
                 if dt <= c.refine_max_change[0] and dr <= c.refine_max_change[1]:
-                    T_kf_cur, refined = T_ref, True
+                    T_kf_cur, refined, fitness = T_ref, True, self._o3d.last_fitness
             if not refined:  # PnP and the dense term disagree: trust dense odometry from the prediction
                 dense = self._dense_fallback(index, gray, depth, uv, desc, len(sel), n_in)
                 if dense is not None:
                     return dense
         pose = kf.pose @ T_kf_cur
         if not np.isfinite(pose).all():
-            return self._lost_or_reinit("pose not finite", index, gray, depth, uv, desc, len(sel), n_in)
+            return self._lost_or_reinit("pose not finite", Reason.NOT_FINITE, index, gray, depth, uv, desc,
+                                        len(sel), n_in)
         jump = self._jump(pose)
         if jump is not None:
-            return self._lost_or_reinit(jump, index, gray, depth, uv, desc, len(sel), n_in)
+            return self._lost_or_reinit(jump, Reason.JUMP, index, gray, depth, uv, desc, len(sel), n_in)
         self._update_velocity(pose)
         self._lost_run = 0
         dt, dr = motion_size(T_kf_cur)
@@ -318,7 +375,7 @@ class VisualOdometry:
         if is_kf:
             self._new_keyframe(index, pose, gray, depth, uv, desc)
         return TrackResult(pose, True, is_kf, len(sel), n_in, None, refined=refined,
-                           method="pnp+" + c.refine if refined else "pnp")
+                           method="pnp+" + c.refine if refined else "pnp", fitness=fitness)
 
     def _dense_fallback(self, index: int, gray, depth, uv, desc, n_matches: int, n_inliers: int
                         ) -> TrackResult | None:
@@ -331,13 +388,14 @@ class VisualOdometry:
         T = self._refine(kf, gray, depth, inverse(kf.pose) @ pred)
         if T is None:
             return None
+        fitness = self._o3d.last_fitness
         pose = kf.pose @ T
         if not np.isfinite(pose).all():
             return None
         dt, dr = motion_size(inverse(pred) @ pose)
         if dt > c.dense_max_change[0] or dr > c.dense_max_change[1] or self._jump(pose) is not None:
             return None
-        reason, ok, method = None, True, "dense"
+        reason, ok, method, kinds = None, True, "dense", []
         if c.degenerate_ratio > 0:
             from .degeneracy import degenerate_directions, plane_information, remap
 
@@ -349,12 +407,13 @@ class VisualOdometry:
                 reason = (f"degenerate geometry ({6 - constrained.shape[1]} of 6 directions unconstrained, "
                           f"eigenvalue ratio {ratio:.1e} < {c.degenerate_ratio:g}: a texture-less plane?); "
                           "pose predicted along them")
-                ok, method = False, "dense-remapped"
+                ok, method, kinds = False, "dense-remapped", [Reason.DEGENERATE]
         self._update_velocity(pose)
         self._lost_run = 0
         # the keyframe's features no longer match: this frame becomes the keyframe
         self._new_keyframe(index, pose, gray, depth, uv, desc)
-        return TrackResult(pose, ok, True, n_matches, n_inliers, reason, refined=True, method=method)
+        return TrackResult(pose, ok, True, n_matches, n_inliers, reason, refined=True, method=method,
+                           reasons=kinds, reliable=ok, confidence=1.0 if ok else 0.0, fitness=fitness)
 
     def _jump(self, pose: np.ndarray) -> str | None:
         """Why ``pose`` is an implausible jump from the constant-velocity prediction (``None``: plausible)."""
@@ -369,17 +428,18 @@ class VisualOdometry:
                     f"keyframe's median depth {kf.median_depth:.2f} m)")
         return None
 
-    def _lost_or_reinit(self, reason: str, index: int, gray, depth, uv, desc, n_matches: int = 0,
+    def _lost_or_reinit(self, reason: str, kind: Reason, index: int, gray, depth, uv, desc, n_matches: int = 0,
                         n_inliers: int = 0) -> TrackResult:
         dense = self._dense_fallback(index, gray, depth, uv, desc, n_matches, n_inliers)
         if dense is not None:
             return dense
-        res = self._lost(reason, n_matches, n_inliers)
+        res = self._lost(reason, n_matches, n_inliers, kind=kind)
         if self._lost_run > self.config.max_lost:
             self._new_keyframe(index, res.pose, gray, depth, uv, desc)
             self._lost_run = 0
             res.keyframe = True
             res.reason = f"{reason}; reinitialised (new keyframe at the predicted pose)"
+            res.reasons.append(Reason.REINITIALISED)
         return res
 
     def _two_way(self, T_cur_kf: np.ndarray, kf: Keyframe, sel: list, idx: np.ndarray, uv: np.ndarray,
