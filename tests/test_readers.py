@@ -556,7 +556,7 @@ def rot_z(deg: float) -> np.ndarray:
 def test_tum_association_depth_intrinsics_and_poses(tmp_path):
     seq = tmp_path / "rgbd_dataset_freiburg2_xyz"
     written = make_tum(seq)
-    ds = load_dataset("tum", str(seq))
+    ds = load_dataset("tum", str(seq), undistort=False)  # the raw pixels (undistortion: tests/test_undistort.py)
     # greedy closest pairs < 0.02 s: 1.033-1.028 (0.005), 1.000-1.010 (0.010), then 1.033-1.045 (0.012) is
     # refused (1.033 is used), 1.066-1.079 (0.013); 1.100 (1.130 is 0.03 away) and 1.500 stay unpaired
     pairs = [(it.rgb_time, it.depth_time) for it in ds.items]

@@ -38,6 +38,8 @@ def slam(
                                           "overrides --runtime."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads for the depth model's runtime."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with fps."),
+    undistort: bool = typer.Option(True, "--undistort/--no-undistort", help="Remove the lens distortion the "
+                                   "reader knows (TUM fr1/fr2's published k1 k2 p1 p2 k3)."),
     health: bool = typer.Option(True, "--health/--no-health", help="Check each tracked step (depth and "
                                 "photometric consistency, inlier ratio, fitness, motion for the frame rate); "
                                 "unreliable frames are not fused and the run is marked uncertain / failed."),
@@ -64,7 +66,7 @@ def slam(
                          eval_every=eval_every, restore=restore)
         metrics = run_slam(input, depth, out_dir, cfg, size=hw, stride=stride, max_frames=max_frames,
                            sequence=sequence, intrinsics=intrinsics, runtime=runtime, threads=threads,
-                           progress=progress, backend=backend)
+                           progress=progress, backend=backend, undistort=undistort)
     except (ValueError, FileNotFoundError, ImportError, RuntimeError, TypeError) as err:
         fail(err)
     err = metrics.get("errors", {})

@@ -344,13 +344,15 @@ def run_slam(input: str | os.PathLike | FrameSequence, depth: Any = "sensor", ou
              config: SlamConfig | None = None, *, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              runtime: str = "auto", threads: int | None = None, progress: bool = False,
-             on_frame: Any = None, backend: str | None = None) -> dict[str, Any]:
+             on_frame: Any = None, backend: str | None = None, undistort: bool = True) -> dict[str, Any]:
     """Run SLAM over a whole sequence (a path for :func:`open_sequence`, or a ``FrameSequence``) with depth
     from ``depth`` (``"sensor"``, a model path, ``"route:PATH"`` or an object with ``predict``); write ``out``
     (when given) and return the metrics. ``on_frame(result, log)`` is called after each frame. ``backend``:
-    a deploy backend or ``"auto"`` for a model path (see :func:`~rtdepth.slam.sources.load_depth_source`)."""
+    a deploy backend or ``"auto"`` for a model path (see :func:`~rtdepth.slam.sources.load_depth_source`);
+    ``undistort``: remove the lens distortion the reader knows (TUM fr1/fr2)."""
     seq = input if isinstance(input, FrameSequence) else open_sequence(
-        input, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride, max_frames=max_frames)
+        input, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride, max_frames=max_frames,
+        undistort=undistort)
     config = config or SlamConfig()
     source = load_depth_source(depth, runtime=runtime, threads=threads,
                                cache_dir=(Path(out) / "cache") if out is not None else None, backend=backend)

@@ -85,7 +85,7 @@ class FrameSequence:
         self._loader = loader
         self.has_depth = has_depth
         self.depth_range = depth_range
-        self._maps: Any = None
+        self._undistort: Any = None
         self.distortion: list[float] | None = None
 
     def __len__(self) -> int:
@@ -93,21 +93,16 @@ class FrameSequence:
 
     def set_distortion(self, coeffs: list[float] | None, K_native: np.ndarray) -> None:
         """Undistort every frame (OpenCV model ``k1 k2 p1 p2 k3``) onto the pinhole ``K_native`` before any
-        resize: colour bilinearly, depth with the nearest neighbour (no mixed depths at edges)."""
-        if coeffs is None or not np.any(np.asarray(coeffs, dtype=np.float64)):
-            self._maps = None
-            return
-        H, W = self.native
-        self._maps = cv2.initUndistortRectifyMap(K_native, np.asarray(coeffs, dtype=np.float64), None, K_native,
-                                                 (W, H), cv2.CV_32FC1)
-        self.distortion = list(coeffs)
+        resize (:class:`~rtdepth.data.readers.undistort.Undistorter`: colour bilinearly, depth with the nearest
+        neighbour) — for inputs whose reader reports a distortion it has not removed."""
+        from ..data.readers.undistort import Undistorter, has_distortion
+
+        self._undistort = Undistorter(K_native, coeffs) if has_distortion(coeffs) else None
+        self.distortion = list(coeffs) if self._undistort is not None else None
 
     def _resize(self, rgb: np.ndarray, depth: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-        maps = self._maps
-        if maps is not None and rgb.shape[:2] == self.native:
-            rgb = cv2.remap(rgb, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            if depth is not None:
-                depth = cv2.remap(depth, maps[0], maps[1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
+        if self._undistort is not None and rgb.shape[:2] == self.native:
+            rgb, depth = self._undistort(rgb, depth)
         if rgb.shape[:2] == self.size:
             return rgb, depth
         H, W = self.size
@@ -151,7 +146,9 @@ def _dataset_frames(ds: Any, kind: str, name: str, indices: list[int], size, str
 
     rng = (float(first["meta"].get("min_depth", 0.1)), float(first["meta"].get("max_depth", 10.0)))
     seq = FrameSequence(kind, name, K, native, indices, load, True, size, rng)
-    if undistort:
+    if first["meta"].get("undistorted"):  # the reader removed the lens distortion
+        seq.distortion = list(first["meta"].get("distortion") or [])
+    elif undistort:
         seq.set_distortion(first["meta"].get("distortion"), K)
     return seq
 
@@ -175,7 +172,7 @@ def open_sequence(path: str | os.PathLike, *, kind: str | None = None, sequence:
     if kind == "video":
         return _video(path, intrinsics, size, stride, max_frames)
     if kind == "tum":
-        ds = load_dataset("tum", str(path), split=sequence)
+        ds = load_dataset("tum", str(path), split=sequence, undistort=undistort)
         indices = list(range(len(ds)))
     elif kind == "7scenes":
         ds = load_dataset("7scenes", str(path), split=sequence)

@@ -15,8 +15,10 @@ A frame with no ground truth close enough has no ``pose`` (``meta["has_pose"] = 
 ``require_pose=True`` to drop such frames.
 
 Intrinsics: TUM's published values, chosen by ``camera="fr1"|"fr2"|"fr3"`` or from the folder name
-(``freiburg1`` / ``fr1`` …); the distortion ``[k1, k2, p1, p2, k3]`` goes into ``meta["distortion"]`` (the
-images are not undistorted here). Unknown camera: no ``K``.
+(``freiburg1`` / ``fr1`` …); the lens distortion ``[k1, k2, p1, p2, k3]`` goes into ``meta["distortion"]``.
+Where it is not zero (fr1, fr2) the colour image and the depth registered to it are **undistorted** onto
+the pinhole ``K`` (:mod:`~rtdepth.data.readers.undistort`: colour bilinear, depth nearest) and
+``meta["undistorted"] = True``; ``undistort=False`` keeps the raw images. Unknown camera: no ``K``.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from .common import (
     resolve_option_path,
 )
 from .trajectory import PoseTable, associate
+from .undistort import Undistorter, has_distortion
 
 #: TUM's published colour-camera calibration: (fx, fy, cx, cy), distortion (k1, k2, p1, p2, k3).
 CAMERAS: dict[str, tuple[tuple[float, float, float, float], tuple[float, ...]]] = {
@@ -115,6 +118,7 @@ class TumDataset(RGBDDataset):
         require_pose: bool = False,
         associations: PathLike | None = None,
         depth_scale: float = 5000.0,
+        undistort: bool = True,
         min_depth: float = 1e-3,
         max_depth: float = 10.0,
         transform: Transform | None = None,
@@ -129,6 +133,8 @@ class TumDataset(RGBDDataset):
         self.tolerance = check_positive(tolerance, "tolerance")
         self.pose_tolerance = check_positive(tolerance if pose_tolerance is None else pose_tolerance, "pose_tolerance")
         self.pose_mode = pose
+        self.undistort = bool(undistort)
+        self._undistorters: dict[str, Any] = {}
         self.num_without_pose = 0
         self.items: list[TumFrame] = []
         for seq_dir in self._sequence_dirs(split):
@@ -198,6 +204,12 @@ class TumDataset(RGBDDataset):
             (fx, fy, cx, cy), dist = CAMERAS[item.camera]
             K = pinhole(fx, fy, cx, cy)
             meta["distortion"] = list(dist)
+            meta["undistorted"] = False
+            if self.undistort and has_distortion(dist):
+                if item.camera not in self._undistorters:
+                    self._undistorters[item.camera] = Undistorter(K, dist)
+                rgb, depth = self._undistorters[item.camera](rgb, depth)
+                meta["undistorted"] = True
         return self.make(rgb, depth, f"{item.sequence}/{item.rgb_time}", meta=meta, K=K, pose=item.pose)
 
     def sequence_key(self, index: int) -> tuple[str, int] | None:
