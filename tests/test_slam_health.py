@@ -111,8 +111,10 @@ def test_run_status_verdicts():
     assert v["status"] == "uncertain" and "20 %" in v["reasons"][0] and "acceleration" in v["reasons"][0]
     assert run_status([good] * 40 + [shaky] * 60)["status"] == "failed"
     v = run_status([good] * 40 + [lost] * 60)
-    assert v["status"] == "failed" and "40 % of the frames tracked" in v["reasons"][0]
+    assert v["status"] == "failed" and "60 % of the frames lost (>= 50 %): too few PnP inliers 60" in v["reasons"][0]
     assert v["counts"] == {"too few PnP inliers": 60}
+    v = run_status([good] * 85 + [lost] * 15)  # tracked, but 15 % lost
+    assert v["status"] == "uncertain" and "15 % of the frames lost (>= 10 %)" in v["reasons"][0]
     assert run_status([blank])["status"] == "failed"
 
 

@@ -24,9 +24,10 @@ it fails when ``m < 1``) and a score ``clip(m / 2, 0, 1)``; the frame's **confid
 ``confidence < 0.5`` exactly when a check fails. Such a frame is *unreliable*: reported with its reasons and
 not fused into the map.
 
-The run's **status** (:func:`run_status`): ``failed`` when fewer than ``min_tracked`` of the frames are
-tracked or at least ``max_unreliable_failed`` of the tracked ones are unreliable; ``uncertain`` when at least
-``max_unreliable`` are; else ``ok``; with the reasons counted by kind.
+The run's **status** (:func:`run_status`; frames with bad *input* — blank, no depth, unreadable — are not
+counted): ``failed`` when fewer than ``min_tracked`` of the frames are tracked or at least
+``max_unreliable_failed`` of the tracked ones are unreliable; ``uncertain`` when at least ``max_unreliable``
+of the frames are lost or of the tracked ones unreliable; else ``ok``; with the reasons counted by kind.
 """
 
 from __future__ import annotations
@@ -255,9 +256,14 @@ def run_status(frames: Iterable[dict[str, Any]], cfg: HealthConfig | None = None
     uf = len(unreliable) / max(len(tracked), 1)
     reasons: list[str] = []
     status = "ok"
-    if tf < cfg.min_tracked:
-        status = "failed"
-        reasons.append(f"only {100 * tf:.0f} % of the frames tracked (< {100 * cfg.min_tracked:.0f} %)")
+    lost = [f for f in frames if not f["ok"]]
+    if tf < cfg.min_tracked or 1 - tf >= cfg.max_unreliable:
+        status = "failed" if tf < cfg.min_tracked else "uncertain"
+        kinds = Counter(r for f in lost for r in (f.get("reasons") or [])[:1])
+        top = ", ".join(f"{Reason(r).value} {k}" for r, k in kinds.most_common(3))
+        reasons.append(f"{100 * (1 - tf):.0f} % of the frames lost"
+                       f" (>= {100 * (1 - cfg.min_tracked if status == 'failed' else cfg.max_unreliable):.0f} %)"
+                       + (f": {top}" if top else ""))
     if uf >= cfg.max_unreliable:
         if status != "failed":
             status = "failed" if uf >= cfg.max_unreliable_failed else "uncertain"

@@ -5,11 +5,17 @@ rendered views and a report.
 ``run_slam(input, depth, out)`` runs a whole sequence and writes ``OUT/``:
 
 - ``trajectory.txt`` (TUM format), ``groundtruth.txt`` (the reference, when the input has one);
-- ``frames.jsonl`` — one line per frame: ok, keyframe, matches, inliers, reason, per-stage ms;
-- ``metrics.json`` — ATE (SE(3), Sim(3)), RPE, tracked / lost / bad frames, per-stage ms/frame (median),
-  map quality at held-out views;
+- ``frames.jsonl`` — one line per frame: ok, keyframe, matches, inliers, reason, ``reasons``
+  (:class:`~rtdepth.slam.health.Reason` values), ``reliable``, ``confidence`` and the health ``checks``,
+  per-stage ms;
+- ``metrics.json`` — ATE (SE(3), Sim(3)), RPE, tracked / lost / bad / unreliable frames, ``health`` (the run's
+  ``status`` ok / uncertain / failed and its reasons, :func:`~rtdepth.slam.health.run_status`), per-stage
+  ms/frame (median), map quality at held-out views;
 - ``map/mesh.ply``, ``map/cloud.ply``; ``views/*.png`` (frame | render | rendered depth | reference depth);
-- ``trajectory.png`` and ``report.md``.
+- ``trajectory.png``, ``confidence.png`` (per-frame tracking confidence) and ``report.md``.
+
+A tracked frame that fails a health check (:mod:`rtdepth.slam.health`) is *unreliable*: reported, and not
+fused into the map.
 
 Every ``eval_every``-th frame is *held out* of the fusion and the map is rendered at its estimated pose.
 """

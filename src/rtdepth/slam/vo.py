@@ -66,8 +66,8 @@ class VOConfig:
     refine_depth_diff: float = 0.07
     dense_max_change: tuple[float, float] = (0.3, 15.0)
     kf_min_inliers: int = 100
-    kf_translation: float = 0.15
-    kf_rotation_deg: float = 10.0
+    kf_translation: float = 0.3
+    kf_rotation_deg: float = 20.0
     min_depth: float = 0.1
     max_depth: float = 100.0
     min_image_std: float = 2.0
