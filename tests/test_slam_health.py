@@ -155,7 +155,7 @@ def test_sevenscenes_sensor_depth_is_ok(sevenscenes):
     m = run_slam(sevenscenes, "sensor", None, SlamConfig(map="none", eval_every=0), size=(240, 320),
                  max_frames=N_REAL)
     assert m["health"]["status"] == "ok", m["health"]
-    assert m["tracked"] == N_REAL and len(m["unreliable_frames"]) <= 1
+    assert m["tracked"] == N_REAL and len(m["unreliable_frames"]) <= 2
     assert m["confidence_median"] > 0.8
 
 

@@ -40,7 +40,7 @@ from typing import Any, Iterable
 import cv2
 import numpy as np
 
-from .geometry import inverse, motion_size
+from .geometry import motion_size
 
 
 class Reason(str, Enum):
@@ -102,9 +102,8 @@ class HealthConfig:
     max_unreliable_failed: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("subsample",):
-            if getattr(self, name) < 1:
-                raise ValueError(f"HealthConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.subsample < 1:
+            raise ValueError(f"HealthConfig.subsample must be >= 1, got {self.subsample}")
         for name in ("rel_tol", "max_scale_change", "max_speed", "max_angular_speed", "max_acceleration"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"HealthConfig.{name} must be > 0, got {getattr(self, name)}")
@@ -222,6 +221,7 @@ def confidence(checks: dict[str, Check]) -> float:
 
 
 def failed_reasons(checks: dict[str, Check]) -> list[Reason]:
+    """The :class:`Reason` of each failed check, in check order."""
     return [ch.reason for ch in checks.values() if not ch.passed]
 
 
@@ -233,10 +233,6 @@ def describe(checks: dict[str, Check]) -> str:
             op = "<" if ch.at_least else ">"
             parts.append(f"{ch.reason.value} ({name} {ch.value:.3g} {op} {ch.threshold:.3g})")
     return "; ".join(parts)
-
-
-def relative_step(prev: np.ndarray | None, pose: np.ndarray) -> np.ndarray | None:
-    return None if prev is None else inverse(prev) @ pose
 
 
 def run_status(frames: Iterable[dict[str, Any]], cfg: HealthConfig | None = None) -> dict[str, Any]:
