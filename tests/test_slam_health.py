@@ -188,3 +188,8 @@ def test_sevenscenes_synthetic_model_is_flagged_by_the_cli(sevenscenes, tmp_path
 def test_tum_fixture_sensor_depth_is_ok(real_fixtures):
     m = run_slam(real_fixtures / "tum_fr1_desk", "sensor", None, SlamConfig(map="none", eval_every=0))
     assert m["health"]["status"] == "ok", m["health"]
+    from rtdepth.slam import VOConfig
+
+    off = run_slam(real_fixtures / "tum_fr1_desk", "sensor", None,
+                   SlamConfig(vo=VOConfig(health=HealthConfig(enabled=False)), map="none", eval_every=0))
+    assert off["health"]["checks_off"] and not off["unreliable_frames"]

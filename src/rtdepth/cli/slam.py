@@ -72,7 +72,8 @@ def slam(
     err = metrics.get("errors", {})
     verdict = metrics.get("health", {})
     n_unreliable = len(metrics.get("unreliable_frames", []))
-    line = f"status {verdict.get('status', '?')}: {metrics['frames']} frames, tracked {metrics['tracked']}" \
+    checks_off = " (per-step checks off)" if verdict.get("checks_off") else ""
+    line = f"status {verdict.get('status', '?')}{checks_off}: {metrics['frames']} frames, tracked {metrics['tracked']}" \
            f"{f' ({n_unreliable} unreliable)' if n_unreliable else ''}, lost {metrics['lost']}, " \
            f"keyframes {metrics['keyframes']}"
     if err and "error" not in err:

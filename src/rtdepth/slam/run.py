@@ -192,7 +192,7 @@ class SlamRunner:
             raise ValueError(f"depth source {self.source.name}: {err}") from None
         ms["depth"] = (time.perf_counter() - t) * 1e3
         vo = self._vo(frame)
-        prev = vo._poses[-1].copy() if vo._poses else None
+        prev = vo.last_pose
         self.prev_pose = prev
         res = vo.track(rgb, depth, frame.timestamp)
         ms["vo"] = res.ms
@@ -279,6 +279,8 @@ class SlamRunner:
             "depth_source": self.source.name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
             "vo_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.config.vo).items()},
         }
+        if not self.config.vo.health.enabled:  # the verdict then rests on lost frames alone
+            out["health"]["checks_off"] = True
         ref = self.reference
         est = self.trajectory
         if ref is not None and len(est) >= 3:

@@ -217,6 +217,11 @@ class VisualOdometry:
         return Trajectory(np.asarray(self._timestamps), np.asarray(self._poses).reshape(-1, 4, 4))
 
     @property
+    def last_pose(self) -> np.ndarray | None:
+        """The pose of the last frame tracked (or predicted), ``None`` before the first."""
+        return self._poses[-1].copy() if self._poses else None
+
+    @property
     def lost_frames(self) -> list[TrackResult]:
         return [r for r in self.results if not r.ok]
 
