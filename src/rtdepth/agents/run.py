@@ -227,7 +227,7 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
                    wall_seconds=round(wall, 2), wall_fps=round(len(seq) / max(wall, 1e-9), 2))
     if runner is not None:
         m, why = _finish_slam(runner, out / "slam", str(seq.name))
-        summary["slam"] = {k: m.get(k) for k in ("frames", "tracked", "lost", "keyframes")}
+        summary["slam"] = {k: m.get(k) for k in ("frames", "tracked", "lost", "keyframes", "health")}
         if why:
             summary["slam"]["error"] = why
         err = m.get("errors") or {}

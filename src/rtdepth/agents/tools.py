@@ -266,6 +266,8 @@ def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
                                 "depth_ref": ctx.frame.depth, "depth_used": ctx.depth,
                                 "pose": res.pose.copy(), "ok": res.ok})
         log.held_out = True
+    elif res.ok and not getattr(res, "reliable", True):  # tracked, but a health check failed: not fused
+        log.fusion_note = "fusion skipped: unreliable step"
     elif res.ok and log.index % c.fuse_every == 0:
         log.fusion_note = runner.fuse(ctx.rgb, ctx.depth, res.pose, runner.prev_pose)  # the runner's guard
         log.fused = ctx.fused = log.fusion_note is None

@@ -32,10 +32,10 @@ def slam(
     depth_trunc: Optional[float] = typer.Option(None, "--depth-trunc", help="Fuse depth up to this range (m)."),
     fuse_every: int = typer.Option(1, "--fuse-every", help="Fuse every N-th frame into the map."),
     eval_every: int = typer.Option(10, "--eval-every", help="Hold out every N-th frame for map views (0: none)."),
-    runtime: str = typer.Option("auto", "--runtime", help="Model runtime: auto (ONNX Runtime) | torch | onnx."),
-    backend: Optional[str] = typer.Option(None, "--backend", help="Depth runtime through rtdepth.deploy: auto (the "
-                                          "fastest within 1 % of the model) | onnxruntime | openvino | torch; "
-                                          "overrides --runtime."),
+    backend: str = typer.Option("auto", "--backend", help="Depth model's runtime: auto (the fastest installed "
+                                "within 1 % of the model, as in predict) | onnxruntime | openvino | torch."),
+    runtime: Optional[str] = typer.Option(None, "--runtime", hidden=True,
+                                          help="Former name of --backend (auto/onnx: onnxruntime, torch)."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Threads for the depth model's runtime."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with fps."),
     undistort: bool = typer.Option(True, "--undistort/--no-undistort", help="Remove the lens distortion the "
@@ -57,6 +57,9 @@ def slam(
     if map_kind == "gs":
         fail("--map gs needs gsplat and a CUDA GPU (gsplat's rasterizer has no CPU path); it is not implemented "
              "in this build — use --map tsdf")
+    if runtime is not None:
+        warn(f"--runtime is now --backend (--runtime {runtime} = --backend "
+             f"{ {'auto': 'onnxruntime', 'onnx': 'onnxruntime'}.get(runtime, runtime)})")
     try:
         hw = parse_size(size) if size else None
         from ..slam.health import HealthConfig

@@ -351,19 +351,20 @@ class SlamRunner:
 def run_slam(input: str | os.PathLike | FrameSequence, depth: Any = "sensor", out: str | os.PathLike | None = None,
              config: SlamConfig | None = None, *, size: tuple[int, int] | None = None, stride: int = 1,
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
-             runtime: str = "auto", threads: int | None = None, progress: bool = False,
-             on_frame: Any = None, backend: str | None = None, undistort: bool = True) -> dict[str, Any]:
+             backend: str = "auto", threads: int | None = None, progress: bool = False,
+             on_frame: Any = None, runtime: str | None = None, undistort: bool = True) -> dict[str, Any]:
     """Run SLAM over a whole sequence (a path for :func:`open_sequence`, or a ``FrameSequence``) with depth
     from ``depth`` (``"sensor"``, a model path, ``"route:PATH"`` or an object with ``predict``); write ``out``
     (when given) and return the metrics. ``on_frame(result, log)`` is called after each frame. ``backend``:
-    a deploy backend or ``"auto"`` for a model path (see :func:`~rtdepth.slam.sources.load_depth_source`);
+    a deploy backend or ``"auto"`` for a model (see :func:`~rtdepth.slam.sources.load_depth_source`;
+    ``runtime``: its former option);
     ``undistort``: remove the lens distortion the reader knows (TUM fr1/fr2)."""
     seq = input if isinstance(input, FrameSequence) else open_sequence(
         input, sequence=sequence, intrinsics=intrinsics, size=size, stride=stride, max_frames=max_frames,
         undistort=undistort)
     config = config or SlamConfig()
-    source = load_depth_source(depth, runtime=runtime, threads=threads,
-                               cache_dir=(Path(out) / "cache") if out is not None else None, backend=backend)
+    source = load_depth_source(depth, backend=backend, threads=threads,
+                               cache_dir=(Path(out) / "cache") if out is not None else None, runtime=runtime)
     if source.needs_sensor and not seq.has_depth:
         raise ValueError(f"{seq.name}: the input has no depth (a video); pass a model with --depth")
     if config.vo.max_depth > seq.depth_range[1] * 1.5:

@@ -3,9 +3,9 @@
 A source maps ``(rgb uint8 [H,W,3], frame)`` to depth ``[H,W]`` float32 metres (0 = invalid):
 
 - ``sensor`` (or ``gt``): the frame's own depth (sensor or ground truth);
-- a model: anything :func:`rtdepth.deploy.load_runtime` opens (model folder, ONNX file, artifact folder) or a
-  ``DepthModel``; ``runtime="onnx"`` exports a PyTorch model to ONNX once (cached beside the run) and runs
-  it with ONNX Runtime, the fastest CPU runtime measured in docs/BENCHMARKS.md;
+- a model: anything :func:`rtdepth.deploy.load_runtime` opens (model folder, ONNX file, artifact folder, a
+  shipped model's name) or a ``DepthModel``, on the deploy runtime ``backend`` names (``auto``: the fastest
+  within 1 % of the model, as ``rtdepth predict --backend auto``);
 - ``route:PATH``: a router from ``rtdepth.route`` (``load_router``), which honours the model contract.
 
 Models predict at their native size; the prediction is resized to the frame with
@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from ..data.camera import Camera, camera_from_K
+from ..deploy.backends.onnxruntime import NO_SPIN  # noqa: F401 - re-exported: the loop's no-spin option
 from ..models.predict import predict_depth
 
 SENSOR_NAMES = ("sensor", "gt")
@@ -85,19 +86,24 @@ class ModelDepth(DepthSource):
 
 
 BACKENDS = ("auto", "torch", "onnxruntime", "openvino")
-#: ONNX Runtime's intra-op threads spin-wait after each run by default; in the SLAM loop the odometry runs
-#: right after the depth model on the same cores, and the spinning threads take them from it
-#: (benchmarks/slam_speed.py measures both)
-NO_SPIN = {"session.intra_op.allow_spinning": "0"}
+#: the former ``runtime`` option's words, as deploy backends (its ``auto`` was ONNX Runtime)
+RUNTIME_ALIASES = {"auto": "onnxruntime", "onnx": "onnxruntime", "torch": "torch"}
 
 
-def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None = None,
-                      cache_dir: str | os.PathLike | None = None, backend: str | None = None) -> DepthSource:
-    """A :class:`DepthSource` from ``"sensor"``/``"gt"``, ``"route:PATH"``, a model path, or an object with
-    ``predict``. ``runtime``: ``auto`` (ONNX Runtime for PyTorch model folders, as given otherwise),
-    ``torch`` or ``onnx``. ``backend`` (overrides ``runtime``): a deploy backend (``torch``, ``onnxruntime``,
-    ``openvino``) or ``auto`` — :func:`rtdepth.deploy.auto.select_runtime`, the fastest installed runtime whose
-    depth stays within 1 % of the model's own."""
+def load_depth_source(spec: Any, *, backend: str = "auto", threads: int | None = None,
+                      cache_dir: str | os.PathLike | None = None, runtime: str | None = None) -> DepthSource:
+    """A :class:`DepthSource` from ``"sensor"``/``"gt"``, ``"route:PATH"``, a model path or shipped name, or a
+    model object. ``backend`` — the same word and meaning as ``rtdepth predict --backend``: a deploy backend
+    (``torch``, ``onnxruntime``, ``openvino``) or ``auto`` (:func:`rtdepth.deploy.auto.select_runtime`, the fastest
+    installed runtime whose depth stays within 1 % of the model's own); ONNX Runtime never spin-waits here
+    (:data:`NO_SPIN`). ``onnxruntime`` on a PyTorch model folder exports it to ONNX once (cached in
+    ``cache_dir``). ``runtime``: the former option (``auto``/``onnx`` → ``onnxruntime``, ``torch``)."""
+    if runtime is not None:
+        if runtime not in RUNTIME_ALIASES:
+            raise ValueError(f"runtime must be auto, torch or onnx, got {runtime!r}")
+        backend = RUNTIME_ALIASES[runtime]
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if isinstance(spec, DepthSource):
         return spec
     if not isinstance(spec, (str, os.PathLike)):
@@ -106,35 +112,23 @@ def load_depth_source(spec: Any, *, runtime: str = "auto", threads: int | None =
     if text in SENSOR_NAMES:
         return SensorDepth()
     if text.startswith("route:") or text == "route":
-        return _router(text.split(":", 1)[1] if ":" in text else "")
-    if backend is not None:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-        from ..deploy.auto import select_runtime
-
-        path = Path(text)
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: --depth is neither 'sensor' nor a model folder / ONNX file / artifact")
-        rt, why = select_runtime(path, backend=backend, threads=threads)
-        src = ModelDepth(rt, f"{path.name} ({rt.name} {rt.precision})")
-        src.chosen = why
-        return src
-    if runtime not in ("auto", "torch", "onnx"):
-        raise ValueError(f"runtime must be auto, torch or onnx, got {runtime!r}")
+        return _router(text.split(":", 1)[1] if ":" in text else "", backend, threads)
     from ..deploy import load_runtime
+    from ..deploy.auto import select_runtime
+    from ..models.assets import resolve_model_path
 
-    path = Path(text)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: --depth is neither 'sensor' nor a model folder / ONNX file / artifact")
-    if path.is_dir() and (path / "config.json").is_file() and runtime in ("auto", "onnx"):
-        onnx_path = _export_once(path, cache_dir)
-        return ModelDepth(load_runtime(onnx_path, threads=threads, session_config=NO_SPIN),
-                          f"{path.name} (onnxruntime)")
-    if path.suffix == ".onnx":
-        rt = load_runtime(path, threads=threads, session_config=NO_SPIN)
-        return ModelDepth(rt, f"{path.name} ({rt.backend})")
-    rt = load_runtime(path, threads=threads)
-    return ModelDepth(rt, f"{path.name} ({rt.backend})")
+    try:
+        path = resolve_model_path(text, "depth model")
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"--depth is neither 'sensor' nor a model: {err}") from None
+    if backend == "onnxruntime" and path.is_dir() and (path / "config.json").is_file():
+        rt = load_runtime(_export_once(path, cache_dir), threads=threads, session_config=NO_SPIN)
+        why = f"runtime {rt.name} ({rt.precision}), exported once to ONNX"
+    else:
+        rt, why = select_runtime(path, backend=backend, threads=threads, session_config=NO_SPIN)
+    src = ModelDepth(rt, f"{path.name} ({rt.name} {rt.precision})")
+    src.chosen = why
+    return src
 
 
 def _export_once(model_dir: Path, cache_dir: str | os.PathLike | None) -> Path:
@@ -152,15 +146,12 @@ def _export_once(model_dir: Path, cache_dir: str | os.PathLike | None) -> Path:
     return out
 
 
-def _router(path: str) -> DepthSource:
-    try:
-        from ..route import load_router  # type: ignore[attr-defined]
-    except ImportError as err:
-        raise ImportError("--depth route:PATH needs the rtdepth.route package (the expert router), which is not "
-                          f"installed in this checkout ({err})") from None
+def _router(path: str, backend: str | None = None, threads: int | None = None) -> DepthSource:
+    from ..route import load_router
+
     if not path:
         raise ValueError("--depth route:PATH: name the router folder")
-    return ModelDepth(load_router(path), f"router {Path(path).name}")
+    return ModelDepth(load_router(path, backend=backend, threads=threads), f"router {Path(path).name}")
 
 
 class Restorer:
