@@ -50,8 +50,41 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> None:
-    """Write ``obj`` as JSON to ``path`` atomically (keys kept in insertion order)."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=indent) + "\n").encode())
+    """Write ``obj`` as standard JSON to ``path`` atomically (keys kept in insertion order).
+
+    NaN and ±inf have no JSON spelling: a non-finite float raises ``ValueError`` naming where it is (callers
+    whose values may be undefined pass them through :func:`finite_or_none` first, which writes ``null``)."""
+    bad = _first_non_finite(obj, "")
+    if bad is not None:
+        raise ValueError(f"{path}: cannot write {bad[1]} at {bad[0] or 'the top level'} as JSON")
+    write_bytes_atomic(path, (json.dumps(obj, indent=indent, allow_nan=False) + "\n").encode())
+
+
+def _first_non_finite(obj: Any, where: str) -> tuple[str, float] | None:
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else (where, obj)
+    if isinstance(obj, dict):
+        items: Any = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        found = _first_non_finite(v, f"{where}.{k}" if where else str(k))
+        if found is not None:
+            return found
+    return None
+
+
+def finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (an undefined metric, say) replaced by ``None`` (JSON ``null``)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    return obj
 
 
 def read_json_object(path: str | os.PathLike, error: type[Exception] = ValueError) -> dict[str, Any]:

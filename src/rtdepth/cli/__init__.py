@@ -20,7 +20,23 @@ from . import perceive  # noqa: F401
 
 
 def main() -> None:
-    app()
+    """Run the command; an environment error that escaped every command's own checks (a disk that filled up,
+    memory that ran out) still ends in one line and exit 2, never a traceback."""
+    import errno
+
+    from .console import EXIT_USAGE, err
+    from rich.markup import escape
+
+    try:
+        app()
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        why = (e.strerror or str(e)).lower() if e.errno != errno.ENOSPC else "no space left on device"
+        err.print(f"[red]error:[/] {escape(where + why)}", soft_wrap=True, highlight=False)
+        raise SystemExit(EXIT_USAGE) from None
+    except MemoryError:
+        err.print("[red]error:[/] out of memory (the input is too large for this machine)", highlight=False)
+        raise SystemExit(EXIT_USAGE) from None
 
 
 __all__ = ["app", "main"]

@@ -27,7 +27,7 @@ def open_batch(assessor: str, inputs: List[Path], verb: str):
     for s in skipped:
         warn(f"skipped {s}")
     if not items:
-        fail(f"no images to {verb}", EXIT_SOME_FAILED)
+        fail(f"no images to {verb} (every input is missing, a video or not an image)")
     return fn, items, skipped
 
 
@@ -44,8 +44,9 @@ def assess_command(
     from ..engine.progress import make_progress
     from ..perception import LABELS, assess
     from ..perception.batch import BatchResult, run_batch
-    from ..utils import write_json_atomic
+    from .paths import check_output_file, write_json_output
 
+    check_output_file(json_path, "--json", "assess.json")
     fn, items, skipped = open_batch(assessor, inputs, "assess")
 
     def one(item, rgb, depth):
@@ -68,7 +69,7 @@ def assess_command(
     t.add_row("total", str(result.processed))
     out.print(t)
     if json_path is not None:
-        write_json_atomic(json_path, {"assessor": assessor, "summary": result.summary(), "counts": counts_all,
+        write_json_output(json_path, {"assessor": assessor, "summary": result.summary(), "counts": counts_all,
                                       "reports": result.records, "errors": result.errors, "skipped": result.skipped})
     for e in result.errors:
         warn(e)

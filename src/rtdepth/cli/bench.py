@@ -57,8 +57,8 @@ def bench_command(
     from ..deploy.backends.pytorch import TORCH_MODES
     from ..deploy.bench import BenchError, benchmark, benchmark_subprocess
     from ..models import list_models
-    from ..utils import parse_size, write_json_atomic
-    from .paths import check_output_file
+    from ..utils import parse_size
+    from .paths import check_output_file, write_json_output
 
     check_output_file(json_path, "--json", "bench.json")
     try:
@@ -120,7 +120,4 @@ def bench_command(
         console.info(f"RSS = peak resident memory ({results[0].rss_source}) of "
                      f"{'this process' if in_process else 'a fresh process per row'}")
     if json_path is not None:
-        try:
-            write_json_atomic(json_path, [r.to_dict() for r in results])
-        except OSError as err:
-            console.fail(f"--json {json_path}: cannot write ({err.strerror or err})", console.EXIT_SOME_FAILED)
+        write_json_output(json_path, [r.to_dict() for r in results])

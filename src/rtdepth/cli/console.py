@@ -32,6 +32,25 @@ def fail(message: object, code: int = EXIT_USAGE) -> NoReturn:
     raise typer.Exit(code)
 
 
+def flag(name: str) -> str:
+    """The command-line spelling of parameter ``name``: ``batch_size`` → ``--batch-size``."""
+    return "--" + name.replace("_", "-")
+
+
+def check_finite_options(**values: object) -> None:
+    """Exit with a usage error naming the flag when a numeric option (given, not ``None``) is NaN or ±inf:
+    typer's float options accept ``nan`` and ``inf``, which pass every ``> 0`` check."""
+    from ..utils import OptionError, check_finite
+
+    for name, value in values.items():
+        if value is None:
+            continue
+        try:
+            check_finite(name, value)
+        except OptionError as err:
+            fail(err.with_names(flag))
+
+
 def warn(message: object) -> None:
     """Print ``warning: message`` on stderr."""
     err.print(f"[yellow]warning:[/] {escape(str(message))}", soft_wrap=True, highlight=False)

@@ -9,6 +9,7 @@ import typer
 
 from .app import app
 from .console import EXIT_SOME_FAILED, fail, info, warn
+from .paths import finish_batch
 
 
 @app.command("degrade")
@@ -21,36 +22,36 @@ def degrade_command(
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Degrade images; haze uses the depth of a folder dataset (rtdepth synth layout), else a ground-plane prior."""
-    from ..data.io import write_rgb
     from ..engine.progress import make_progress
     from ..perception import DEGRADATIONS, degrade
-    from ..perception.batch import BatchResult, collect_images, run_batch
+    from ..perception.batch import BatchResult, collect_images, write_image
     from ..perception.degradations import degradation_params, to_uint8
-    from ..utils import write_json_atomic
+    from .paths import check_output_folder
 
     if kind not in DEGRADATIONS:
         fail(f"--kind must be one of {', '.join(DEGRADATIONS)}, got {kind!r}")
+    check_output_folder(out)
     items, skipped = collect_images(inputs)
     for s in skipped:
         warn(f"skipped {s}")
     if not items:
-        fail("no images to degrade", EXIT_SOME_FAILED)
+        fail("no images to degrade (every input is missing, a video or not an image)")
     index = {it.name: i for i, it in enumerate(items)}
 
     def one(item, rgb, depth):
         s = seed + index[item.name]
         y = degrade(rgb.astype("float32") / 255.0, kind, severity, s, depth=depth)
         dest = out / f"{item.name}.png"
-        write_rgb(dest, to_uint8(y))
+        write_image(dest, to_uint8(y))
         return {"output": str(dest), "kind": kind, "severity": severity, "seed": s,
                 "params": degradation_params(kind, severity, s, rgb.shape[:2], depth)}
 
     result = BatchResult(skipped=list(skipped))
     with make_progress(progress) as bar:
         task = bar.add_task(f"degrade {kind} s{severity}", total=len(items))
-        run_batch(items, one, result, bar, task)
-    write_json_atomic(out / "degradations.json", {"summary": result.summary(), "images": result.records,
-                                                 "errors": result.errors, "skipped": result.skipped})
+        finish_batch(items, one, result, bar, task, out / "degradations.json",
+                     lambda: {"summary": result.summary(), "images": result.records, "errors": result.errors,
+                              "skipped": result.skipped})
     for e in result.errors:
         warn(e)
     s = result.summary()

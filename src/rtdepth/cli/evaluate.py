@@ -65,9 +65,8 @@ def eval_command(
     from ..deploy.auto import open_model
     from ..engine import evaluate
     from ..engine.evaluate import ALIGNS, PROTOCOLS
-    from ..utils import write_json_atomic
-    from .console import fail, info, out, warn
-    from .paths import check_output_file
+    from .console import check_finite_options, fail, info, out, warn
+    from .paths import check_output_file, write_json_output
 
     if protocol not in PROTOCOLS:
         fail(f"--protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
@@ -75,6 +74,7 @@ def eval_command(
         fail(f"--align must be one of median, lstsq, scale_shift, got {align!r}")
     if tta not in ("none", "flip"):
         fail(f"--tta must be none or flip, got {tta!r}")
+    check_finite_options(min_depth=min_depth, max_depth=max_depth)
     check_output_file(json_path, "--json", "metrics.json")
     check_output_file(csv_path, "--csv", "per_image.csv")
     try:
@@ -110,6 +110,9 @@ def eval_command(
         warn(f"{n_empty} of {result['count']} images have no valid ground truth under protocol {protocol} "
              f"(depth range {result.get('min_depth')}–{result.get('max_depth')} m): left out of the means")
     if json_path is not None:
-        write_json_atomic(json_path, result)
+        write_json_output(json_path, result)
     if csv_path is not None and per_image is not None:
-        write_per_image_csv(csv_path, per_image)
+        try:
+            write_per_image_csv(csv_path, per_image)
+        except OSError as err:
+            fail(f"--csv {csv_path}: cannot write ({(err.strerror or str(err)).lower()})")

@@ -7,7 +7,6 @@ from typing import Optional
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 
 from .. import deploy  # noqa: F401  (importing it lets eval/predict open .onnx files and artifacts)
 from .app import app
@@ -48,23 +47,37 @@ def export_command(
     """Export MODEL to ONNX (input 'image' raw RGB [B,3,H,W] in [0,1], output 'depth'); exit 1 if the
     verification error exceeds --tol."""
     from ..deploy.artifact import write_sidecar
-    from ..deploy.export import ExportError, export_onnx
+    from ..deploy.export import EXPORTERS, ExportError, ExportInputError, check_opset, export_onnx
     from ..utils import parse_size
+    from .console import check_finite_options, fail
+    from .paths import check_output_file
 
+    # every check that needs no model first: bad usage is said before the model loads
     if fmt != "onnx":
-        _console.print(f"[red]error:[/] --format must be onnx, got {fmt!r}")
-        raise typer.Exit(2)
+        fail(f"--format must be onnx, got {fmt!r}")
+    if exporter not in EXPORTERS:
+        fail(f"--exporter must be one of {', '.join(EXPORTERS)}, got {exporter!r}")
+    check_finite_options(tol=tol)
+    if tol <= 0:
+        fail(f"--tol must be > 0, got {tol:g}")
+    if out.suffix.lower() != ".onnx":
+        fail(f"--out {out}: the output file must end in .onnx, e.g. {out.with_suffix('.onnx')}")
+    check_output_file(out, "--out", "model.onnx")
     try:
+        check_opset(opset, exporter)
         hw = parse_size(size) if size else None
+    except ValueError as err:
+        fail(f"--opset: {err}" if "opset" in str(err) else f"--size: {err}")
+    try:
         net, source = _load_torch_model(model)
         report = export_onnx(net, out, size=hw, opset=opset, verify=verify, samples=data, tol=tol, batch=batch,
                              exporter=exporter, source_model=source, num_samples=samples)
-    except ExportError as err:
-        _console.print(f"[red]error:[/] {escape(str(err))}", soft_wrap=True)
-        raise typer.Exit(1) from None
+    except ExportInputError as err:
+        fail(f"--size {size}: {err}" if size else err)
+    except ExportError as err:  # the export itself failed, or the graph disagrees with PyTorch beyond --tol
+        fail(err, 1)
     except (FileNotFoundError, ValueError, KeyError, TypeError) as err:
-        _console.print(f"[red]error:[/] {escape(str(err))}", soft_wrap=True)
-        raise typer.Exit(1) from None
+        fail(err)
     if sidecar:
         write_sidecar(out, scheme="export", precision="fp32", source_model=source, model=net,
                       input_size=report.input_size,

@@ -10,6 +10,7 @@ import typer
 
 from .app import app
 from .console import EXIT_SOME_FAILED, fail, info, warn
+from .paths import finish_batch
 
 
 @app.command("restore")
@@ -21,15 +22,15 @@ def restore_command(
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Restore images by their quality report; clean images are written unchanged."""
-    from ..data.io import write_rgb
     from ..engine.progress import make_progress
     from ..perception import METHODS, assess, restore
-    from ..perception.batch import BatchResult, run_batch
-    from ..utils import write_json_atomic
+    from ..perception.batch import BatchResult, write_image
     from .assess import open_batch
+    from .paths import check_output_folder
 
     if method not in METHODS:
         fail(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    check_output_folder(out)
     fn, items, skipped = open_batch(assessor, inputs, "restore")
     passed = 0
 
@@ -41,17 +42,16 @@ def restore_command(
         restore_ms = (time.perf_counter() - t0) * 1e3
         passed += int(report.clean)
         dest = out / f"{item.name}.png"
-        write_rgb(dest, y)
+        write_image(dest, y)
         return {"output": str(dest), "report": report.to_dict(), "restored": not report.clean,
                 "assess_ms": round(report.ms, 3), "restore_ms": round(restore_ms, 3)}
 
     result = BatchResult(skipped=list(skipped))
     with make_progress(progress) as bar:
         task = bar.add_task(f"restore ({method})", total=len(items))
-        run_batch(items, one, result, bar, task)
-    write_json_atomic(out / "restore.json", {"method": method, "assessor": assessor, "summary": result.summary(),
-                                             "images": result.records, "errors": result.errors,
-                                             "skipped": result.skipped})
+        finish_batch(items, one, result, bar, task, out / "restore.json",
+                     lambda: {"method": method, "assessor": assessor, "summary": result.summary(),
+                              "images": result.records, "errors": result.errors, "skipped": result.skipped})
     for e in result.errors:
         warn(e)
     s = result.summary()

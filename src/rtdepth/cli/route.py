@@ -34,10 +34,13 @@ def route_train(
     from ..route.config import load_route_config
     from ..route.train import train_router
 
+    from .paths import check_output_folder
+
     try:
         cfg = load_route_config(config, overrides or [])
     except ConfigError as e:
         fail(e)
+    check_output_folder(Path(cfg.out), "out=")
     try:
         summary = train_router(cfg, resume=resume, progress=progress, echo=info)
     except (FileNotFoundError, FileExistsError, ValueError, KeyError, ImportError) as e:
@@ -68,8 +71,9 @@ def route_eval(
     """Each expert, routed (with and without the scale), the oracle and the mean of all experts, per domain."""
     from ..route import load_router
     from ..route.evaluate import compare
-    from ..utils import write_json_atomic
+    from .paths import check_output_file, write_json_output
 
+    check_output_file(json_path, "--json", "route_eval.json")
     try:
         sources = [_parse_source(d, split) for d in data]
         r = load_router(router)
@@ -94,7 +98,7 @@ def route_eval(
         c.add_row(d, *[str(result["choices"][d].get(e, 0)) for e in result["experts"]])
     out.print(c)
     if json_path is not None:
-        write_json_atomic(json_path, result)
+        write_json_output(json_path, result)
         err.print(f"wrote {json_path}")
     if result["frames"] == 0:
         raise typer.Exit(EXIT_SOME_FAILED)

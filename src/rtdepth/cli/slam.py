@@ -48,6 +48,11 @@ def slam(
         ensure_writable_home()
     from ..slam import VOConfig
     from ..slam.run import SlamConfig, run_slam
+    from .console import check_finite_options
+    from .paths import check_output_folder
+
+    check_finite_options(voxel=voxel, depth_trunc=depth_trunc)
+    check_output_folder(out_dir)
 
     if map_kind == "gs":
         fail("--map gs needs gsplat and a CUDA GPU (gsplat's rasterizer has no CPU path); it is not implemented "

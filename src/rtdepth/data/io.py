@@ -2,18 +2,29 @@
 
 Errors name the file and what was wrong (missing, unreadable/truncated, wrong dtype or channel count).
 Colour images that are not 8-bit RGB (RGBA, gray, 16-bit) are converted, with a notice once per kind per run.
+
+**One pixel limit** for every reader (commands, datasets, the service): an image or video frame larger than
+:func:`pixel_limit` — 16,777,216 pixels and 8192 per side unless ``RTDEPTH_MAX_PIXELS`` / ``RTDEPTH_MAX_SIDE``
+say otherwise — is refused from its header, before any pixel is decoded (a 388 KB PNG can expand to 1.2 GB),
+and so is one under :data:`MIN_SIDE` pixels per side. Library chatter (libjpeg's "Premature end of JPEG file",
+FFmpeg's "moov atom not found") is kept off stderr: the reader's own error says it in one line.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # read when cv2 loads
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET; read when the first video opens
 
-from ..utils import atomic_path
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..utils import write_bytes_atomic  # noqa: E402
 
 PathLike = str | os.PathLike
 log = logging.getLogger(__name__)
@@ -26,6 +37,83 @@ class DataError(ValueError):
 def _check_exists(path: Path) -> None:
     if not path.is_file():
         raise DataError(f"{path}: file not found")
+
+
+#: the smallest side an image may have (the quality estimators and degradations work on 8×8 blocks)
+MIN_SIDE = 8
+DEFAULT_MAX_PIXELS = 4096 * 4096
+DEFAULT_MAX_SIDE = 8192
+
+
+class ImageTooLarge(DataError):
+    """An image above the pixel limit; the message names the file, its size and the configured limit."""
+
+
+@dataclass(frozen=True)
+class PixelLimit:
+    """The largest image any reader decodes: ``max_pixels`` in all and ``max_side`` per side."""
+
+    max_pixels: int = DEFAULT_MAX_PIXELS
+    max_side: int = DEFAULT_MAX_SIDE
+
+    def check(self, width: int, height: int, what: object = "image") -> None:
+        """:class:`ImageTooLarge` above the limit."""
+        if width > self.max_side or height > self.max_side or width * height > self.max_pixels:
+            raise ImageTooLarge(f"{what}: image is {width}x{height} = {width * height} pixels; the limit is "
+                                f"{self.max_pixels} pixels and {self.max_side} per side (RTDEPTH_MAX_PIXELS, "
+                                f"RTDEPTH_MAX_SIDE)")
+
+
+def check_min_side(width: int, height: int, what: object = "image") -> None:
+    """:class:`DataError` for an image under :data:`MIN_SIDE` pixels per side (the one rule of the quality
+    commands — ``degrade``, ``assess``, ``restore``, ``perceive`` — whose estimators work on 8×8 blocks)."""
+    if width < MIN_SIDE or height < MIN_SIDE:
+        raise DataError(f"{what}: image is {width}x{height}; images must be at least {MIN_SIDE}x{MIN_SIDE} pixels")
+
+
+def _env_int(name: str, default: int) -> int:
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        raise ValueError(f"{name} must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {text!r}")
+    return value
+
+
+def pixel_limit() -> PixelLimit:
+    """The configured limit: ``RTDEPTH_MAX_PIXELS`` and ``RTDEPTH_MAX_SIDE`` from the environment, else the
+    defaults (the service's :class:`~rtdepth.serve.config.ServeConfig` defaults are the same numbers)."""
+    return PixelLimit(_env_int("RTDEPTH_MAX_PIXELS", DEFAULT_MAX_PIXELS),
+                      _env_int("RTDEPTH_MAX_SIDE", DEFAULT_MAX_SIDE))
+
+
+def header_size(path: PathLike) -> tuple[int, int] | None:
+    """``(width, height)`` from the image file's header (Pillow, no pixels decoded), or ``None`` when Pillow
+    cannot read the header (OpenCV then decides whether it is an image at all)."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None  # the limit is ours, not Pillow's
+            try:
+                with Image.open(path) as im:
+                    return int(im.size[0]), int(im.size[1])
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
+    except Exception:  # noqa: BLE001 - any header Pillow cannot parse: leave the verdict to the decoder
+        return None
+
+
+def check_image_file(path: PathLike, limit: PixelLimit | None = None) -> None:
+    """Refuse ``path`` from its header when it is above ``limit`` (default :func:`pixel_limit`)."""
+    size = header_size(path)
+    if size is not None:
+        (limit or pixel_limit()).check(size[0], size[1], path)
 
 
 def _check_jpeg_complete(path: Path) -> None:
@@ -99,15 +187,18 @@ def reset_conversion_notices() -> None:
     _said.clear()
 
 
-def read_rgb(path: PathLike) -> np.ndarray:
+def read_rgb(path: PathLike, limit: PixelLimit | None = None) -> np.ndarray:
     """Read an image as uint8 ``[H,W,3]`` RGB. RGBA, grayscale and 16-bit images are converted by
-    :func:`to_rgb8` (a notice the first time each kind occurs); what cannot be a photograph is refused."""
+    :func:`to_rgb8` (a notice the first time each kind occurs); what cannot be a photograph is refused, and so
+    is an image outside ``limit`` (default :func:`pixel_limit`), from its header before decoding."""
     path = Path(path)
     _check_exists(path)
+    check_image_file(path, limit)
+    _check_jpeg_complete(path)  # before decoding: libjpeg would print its own warning on stderr
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise DataError(f"{path}: cannot decode image (truncated or not an image)")
-    _check_jpeg_complete(path)
+    (limit or pixel_limit()).check(img.shape[1], img.shape[0], path)  # formats Pillow could not read
     rgb, conversions = to_rgb8(img, path)
     say_conversions(path, conversions)
     return rgb
@@ -173,16 +264,21 @@ def write_uint16_png(path: PathLike, img: np.ndarray) -> None:
     """Write a uint16 ``[H,W]`` array as a PNG, atomically."""
     if img.dtype != np.uint16 or img.ndim != 2:
         raise ValueError(f"write_uint16_png expects uint16 [H,W], got {img.dtype} {img.shape}")
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), img):
-            raise DataError(f"{path}: cannot write PNG")
+    _imwrite(path, img)
+
+
+def _imwrite(path: PathLike, img: np.ndarray) -> None:
+    """Encode ``img`` by ``path``'s extension and write it atomically; a full disk is an ``OSError`` with
+    its errno (``ENOSPC``), not a silent ``False`` as from ``cv2.imwrite``."""
+    path = Path(path)
+    ok, buf = cv2.imencode(path.suffix or ".png", img)
+    if not ok:
+        raise DataError(f"{path}: cannot encode the image as {path.suffix or '.png'}")
+    write_bytes_atomic(path, buf.tobytes())
 
 
 def write_rgb(path: PathLike, rgb: np.ndarray) -> None:
     """Write uint8 ``[H,W,3]`` RGB to PNG/JPEG (by extension), atomically."""
     if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
         raise ValueError(f"write_rgb expects uint8 [H,W,3], got {rgb.dtype} {rgb.shape}")
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-            raise DataError(f"{path}: cannot write image")
+    _imwrite(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import math
 import os
 import time
 import warnings
@@ -40,7 +41,19 @@ DEFAULT_TOL = 1e-3
 DEFAULT_SAMPLES = 4
 LEGACY_OPSET = 17
 EXPORTERS = ("auto", "legacy", "dynamo")
+#: the ONNX opsets each exporter writes: torch.onnx's TorchScript exporter up to 20 (rtdepth's nets need
+#: ``Resize`` from opset 11), the dynamo exporter from 18; ``auto`` tries legacy first, so it takes legacy's
+OPSETS = {"legacy": (11, 20), "auto": (11, 20), "dynamo": (18, 23)}
 INPUT_NAME, OUTPUT_NAME = "image", "depth"
+
+
+def check_opset(opset: int | None, exporter: str = "auto") -> None:
+    """``ValueError`` unless ``opset`` (``None``: the exporter's default) is one ``exporter`` writes."""
+    if opset is None:
+        return
+    lo, hi = OPSETS.get(exporter, OPSETS["auto"])
+    if not lo <= int(opset) <= hi:
+        raise ValueError(f"opset {opset} is not supported by the {exporter} exporter; choose {lo} to {hi}")
 
 
 class ExportError(RuntimeError):
@@ -156,6 +169,10 @@ def _quiet_exporter() -> Iterator[None]:
             lg.setLevel(lvl)
 
 
+class ExportInputError(ExportError, ValueError):
+    """The model cannot run at the requested input size (bad usage, not a failed export)."""
+
+
 def _export_legacy(model: nn.Module, x: torch.Tensor, path: Path, opset: int | None) -> int:
     opset = opset or LEGACY_OPSET
     torch.onnx.export(model, (x,), str(path), dynamo=False, input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
@@ -218,8 +235,9 @@ def export_onnx(
         raise ValueError(f"exporter must be one of {list(EXPORTERS)}, got {exporter!r}")
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
-    if tol <= 0:
-        raise ValueError(f"tol must be > 0, got {tol}")
+    if not math.isfinite(tol) or tol <= 0:
+        raise ValueError(f"tol must be a finite number > 0, got {tol}")
+    check_opset(opset, exporter)
     if isinstance(model, (str, os.PathLike)):
         source_model = source_model if source_model is not None else str(model)
         model = load_model(model)
@@ -237,7 +255,7 @@ def export_onnx(
         with torch.no_grad():
             out_size = tuple(int(v) for v in model(x).shape[-2:])
     except Exception as err:  # the model's own input checks (e.g. sizes divisible by 32) or shape errors
-        raise ExportError(f"cannot export {getattr(model, 'model_name', type(model).__name__)} at "
+        raise ExportInputError(f"cannot export {getattr(model, 'model_name', type(model).__name__)} at "
                           f"{size[1]}x{size[0]}: the PyTorch forward fails ({type(err).__name__}: {err})") from err
     t0 = time.perf_counter()
     used, errors = None, []
@@ -254,8 +272,8 @@ def export_onnx(
             raise ExportError(f"cannot export {getattr(model, 'model_name', type(model).__name__)} at "
                               f"{size[1]}x{size[0]} to ONNX: " + "; ".join(errors))
         proto = onnx.load(str(tmp))
-        if got_opset < 0:
-            got_opset = next((o.version for o in proto.opset_import if o.domain in ("", "ai.onnx")), -1)
+        # the opset the file declares (an exporter may write another than the one asked for)
+        got_opset = next((o.version for o in proto.opset_import if o.domain in ("", "ai.onnx")), got_opset)
         # the model's own native size is what it was trained at; the artifact's input size is the export size
         meta = onnx_metadata(model, source_model=None if source_model is None else str(source_model))
         meta["rtdepth.input_size"] = f"[{size[0]}, {size[1]}]"

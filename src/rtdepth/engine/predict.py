@@ -24,6 +24,7 @@ Decoding runs ahead of inference in a prefetch thread and writing behind it in a
 
 from __future__ import annotations
 
+import errno
 import os
 import threading
 from dataclasses import dataclass
@@ -108,6 +109,35 @@ def output_options(save: Sequence[str], colormap: str, camera: Camera, ply_strid
     if "ply" in save:
         opts["ply_stride"] = int(ply_stride)
     return opts
+
+
+def _why(err: OSError) -> str:
+    """An ``OSError``'s reason in words; NumPy's short write (no errno) on a full disk included."""
+    if err.errno in (errno.ENOSPC, errno.EDQUOT) or "requested and" in str(err):
+        return "no space left on device"
+    return (err.strerror or str(err)).lower()
+
+
+def _drop_unlisted(paths: dict[str, Path], previous: dict[str, Any] | None, out: Path) -> None:
+    """Remove the files a frame's failed write already put in place, unless an earlier entry lists them:
+    the folder then holds no file the manifest does not list."""
+    listed = set((previous or {}).get("files", {}).values())
+    for path in paths.values():
+        if path.relative_to(out).as_posix() not in listed:
+            path.unlink(missing_ok=True)
+
+
+def _fold(ledger: PredictionLedger, header: dict[str, Any]) -> dict[str, Any]:
+    """Fold the journal into the manifest; when even that cannot be written (the disk is full), the journal
+    stays beside the old manifest and the next run reads both (nothing finished is lost)."""
+    try:
+        return ledger.fold(header)
+    except OSError as err:
+        try:
+            ledger.close()
+        except OSError:
+            pass
+        return {**header, "frames": None, "why": _why(err)}
 
 
 def _save_npy(path: Path, depth: np.ndarray) -> None:
@@ -243,7 +273,13 @@ def predict_paths(
                     pts, cols = depth_to_points(depth, camera.K(depth.shape[1], depth.shape[0]), item.rgb,
                                                 ply_stride)
                     write_ply(path, pts, cols)
-        except (OSError, DataError, ValueError) as err:
+        except OSError as err:  # the destination, not this frame: stop here (see OutputPathError below)
+            _drop_unlisted(job.paths, ledger.previous(item.name), out)
+            raise OutputPathError(f"{out}: cannot write {item.name}'s outputs ({_why(err)}); stopped after "
+                                  f"{counts['processed']} frame(s), all listed in {ledger.manifest_path.name}") \
+                from None
+        except (DataError, ValueError) as err:
+            _drop_unlisted(job.paths, ledger.previous(item.name), out)
             fail(f"{item.name}: cannot write outputs ({err})")
             return
         files = {k: p.relative_to(out).as_posix() for k, p in job.paths.items()}
@@ -251,13 +287,18 @@ def predict_paths(
         if old is not None:  # files of a replaced entry that this one does not rewrite are stale
             for rel in set((old.get("files") or {}).values()) - set(files.values()):
                 (out / rel).unlink(missing_ok=True)
-        ledger.record({
-            "name": item.name, "source": str(item.source.path), "frame": item.index,
-            "size": [int(depth.shape[1]), int(depth.shape[0])],
-            "depth_range_m": [float(depth.min()), float(depth.max())],
-            "files": files, "file_sizes": {rel: (out / rel).stat().st_size for rel in files.values()},
-            "key": job.key, "computed_because": job.because,
-        })
+        try:
+            ledger.record({
+                "name": item.name, "source": str(item.source.path), "frame": item.index,
+                "size": [int(depth.shape[1]), int(depth.shape[0])],
+                "depth_range_m": [float(depth.min()), float(depth.max())],
+                "files": files, "file_sizes": {rel: (out / rel).stat().st_size for rel in files.values()},
+                "key": job.key, "computed_because": job.because,
+            })
+        except OSError as err:
+            _drop_unlisted(job.paths, old, out)
+            raise OutputPathError(f"{out}: cannot record {item.name} in the journal ({_why(err)}); stopped "
+                                  f"after {counts['processed']} frame(s)") from None
         with lock:
             counts["processed"] += 1
             if job.because not in ("new", "overwrite"):
@@ -303,13 +344,16 @@ def predict_paths(
             writer.__exit__(BaseException, None, None)
         raise
     finally:
-        manifest = ledger.fold({
+        manifest = _fold(ledger, {
             "model": getattr(model, "model_name", None) or type(model).__name__,
             "model_identity": model_id,
             "outputs": list(save), "colormap": colormap, "depth_png_scale": DEPTH_PNG_SCALE,
             "intrinsics": camera.describe() if "ply" in save or uses_focal(model) else None,
             "counts": dict(counts), "errors": errors, "ignored": list(scan.ignored),
         })
+    if manifest["frames"] is None:
+        raise OutputPathError(f"{out}: cannot write {MANIFEST} ({manifest['why']}); the frames written are "
+                              f"listed in {JOURNAL}, which the next run into this folder reads")
     if saturated:
         console.print(f"[yellow]warning:[/] {len(saturated)} depth PNG(s) saturated at 65.535 m "
                       f"(millimetre uint16); save npy for far depths")

@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterator, Sequence
 import cv2
 import numpy as np
 
-from ..data.io import DataError, read_rgb
+from ..data.io import DataError, pixel_limit, read_rgb
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
@@ -213,7 +213,15 @@ def iter_frame_items(sources: Sequence[Source],
             continue
         cap = cv2.VideoCapture(str(src.path))
         if not cap.isOpened():
-            yield FrameItem(src, src.name, None, error=f"{src.path}: cannot open video")
+            yield FrameItem(src, src.name, None, error=f"{src.path}: cannot open video (not a video, or "
+                                                       f"truncated)")
+            continue
+        try:  # the one pixel limit, from the container's header before any frame is decoded
+            pixel_limit().check(int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+                                f"{src.path} (video)")
+        except DataError as err:
+            cap.release()
+            yield FrameItem(src, src.name, None, error=str(err))
             continue
         index = 0
         try:

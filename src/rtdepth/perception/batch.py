@@ -12,7 +12,20 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from ..data.io import DataError, read_depth_png, read_rgb
+from ..data.io import DataError, read_depth_png, read_rgb, write_rgb
+
+
+class OutputWriteError(Exception):
+    """An output could not be written: the destination is the problem, not the image, so the batch stops
+    (:func:`run_batch` lets it through) and the command reports it once; the message names the path."""
+
+
+def write_image(path: Path, rgb: np.ndarray) -> None:
+    """:func:`~rtdepth.data.io.write_rgb`, with a failed write raised as :class:`OutputWriteError`."""
+    try:
+        write_rgb(path, rgb)
+    except OSError as err:
+        raise OutputWriteError(f"{path}: cannot write ({(err.strerror or str(err)).lower()})") from None
 
 
 @dataclass(frozen=True)
