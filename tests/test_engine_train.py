@@ -171,7 +171,7 @@ def test_train_command_with_overrides_and_config_errors(tiny_root, tmp_path):
     res = runner.invoke(app, ["train", str(cfg_file), "optim.lr=fast"])
     assert res.exit_code == 2 and "optim.lr: input should be a valid number" in res.output
     res = runner.invoke(app, ["train", str(cfg_file), f"data.root={tiny_root}", f"out={out}", "--no-progress"])
-    assert res.exit_code == 1 and "already holds a run" in res.output
+    assert res.exit_code == 2 and "already holds a run" in res.output  # bad usage (issue 25)
 
 
 def test_synthetic_data_is_rendered_when_root_is_missing(tmp_path):

@@ -30,6 +30,22 @@ def _int_list(text: str, what: str) -> list[int]:
     return values
 
 
+def _check_size(target: str, hw: tuple[int, int]) -> None:
+    """``ValueError`` naming ``--size`` when the PyTorch model ``target`` cannot run at ``hw`` (its sides must be
+    multiples of its ``input_multiple``)."""
+    from ..engine import load_any
+    from ..models import create_model
+    from ..models.base import check_divisible
+
+    net = load_any(target) if Path(target).exists() else create_model(target)
+    multiple = int(getattr(net, "input_multiple", 1) or 1)
+    if multiple > 1:
+        try:
+            check_divisible(getattr(net, "model_name", type(net).__name__), "--size", hw, multiple)
+        except ValueError as err:
+            raise ValueError(f"--size {hw[1]}x{hw[0]}: {err}") from None
+
+
 @app.command("bench")
 def bench_command(
     target: str = typer.Argument(..., help="model folder, .onnx file, OpenVINO .xml, artifact folder, or "
@@ -57,6 +73,7 @@ def bench_command(
     from ..deploy.backends.pytorch import TORCH_MODES
     from ..deploy.bench import BenchError, benchmark, benchmark_subprocess
     from ..models import list_models
+    from ..models.assets import shipped_path
     from ..utils import parse_size
     from .paths import check_output_file, write_json_output
 
@@ -68,12 +85,16 @@ def bench_command(
         if bad or not modes:
             raise ValueError(f"--mode: unknown mode(s) {bad}; choose from {', '.join(TORCH_MODES)}")
         hw = parse_size(size) if size else None
+        if not Path(target).exists() and shipped_path(target) is not None:  # a shipped model, by name
+            target = str(shipped_path(target))
         if Path(target).exists():
             fmt = read_artifact(target).format  # resolved here once, so a bad file fails before any subprocess
         elif target in list_models():
             fmt = "torch"
         else:
             raise FileNotFoundError(f"{target}: neither a model/artifact path nor a registered model name")
+        if hw is not None and fmt == "torch":  # the model's own size rule, before any subprocess loads and warms it
+            _check_size(target, hw)
         backends = [b.strip() for b in backend.split(",") if b.strip()] if backend else [default_backend(fmt)]
         for b in backends:
             get_backend(b)  # unknown or not installed: say so now

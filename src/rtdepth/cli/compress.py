@@ -54,9 +54,24 @@ def compress_command(
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Compress MODEL by SCHEME into an artifact folder; prints REL before/after, size, parameters and MACs."""
-    from ..deploy.compress import Finetune, SchemeError, compress
-    from ..utils import write_json_atomic
+    from ..deploy.compress import Finetune, SchemeError, compress, parse_scheme
+    from .console import check_finite_options, fail
+    from .paths import check_data_option, check_output_file, check_output_folder, write_json_output
 
+    # every check that needs no model first (bad usage is said at once, exit 2)
+    check_finite_options(finetune_epochs=finetune_epochs, finetune_lr=finetune_lr)
+    if finetune_lr <= 0:
+        fail(f"--finetune-lr must be > 0, got {finetune_lr:g}")
+    try:
+        parse_scheme(scheme)
+    except (SchemeError, ValueError) as err:
+        fail(err)
+    check_output_folder(out, "--out", must_not_exist=not overwrite,
+                        hint="pass --overwrite to replace its artifact, or choose another folder")
+    check_output_file(json_path, "--json", "compress.json")
+    check_data_option(calib, calib_split, "--calib")
+    check_data_option(finetune_data, finetune_split, "--finetune-data")
+    check_data_option(eval_data, eval_split, "--eval")
     finetune = None
     if finetune_data is not None:
         finetune = Finetune(data=finetune_data, epochs=finetune_epochs, lr=finetune_lr, batch_size=finetune_batch,
@@ -69,12 +84,8 @@ def compress_command(
                           activation_type=activation_type, importance=importance, round_to=round_to or None,
                           overwrite=overwrite,
                           progress=progress)
-    except SchemeError as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True)
-        raise typer.Exit(2) from None
-    except (FileNotFoundError, FileExistsError, ValueError, KeyError, TypeError) as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True)
-        raise typer.Exit(1) from None
+    except (SchemeError, FileNotFoundError, FileExistsError, ValueError, KeyError, TypeError) as err:
+        fail(err)
     table = Table(title=f"{Path(model).name} → {report.scheme} ({report.format}, {report.precision}); "
                         f"REL on {report.eval_data}")
     table.add_column("")
@@ -102,4 +113,4 @@ def compress_command(
         _console.print(f"[yellow]note:[/] {note}", soft_wrap=True)
     _console.print(f"artifact → {out} ({report.seconds:.1f} s)")
     if json_path is not None:
-        write_json_atomic(json_path, report.to_dict())
+        write_json_output(json_path, report.to_dict())

@@ -117,3 +117,19 @@ def finish_batch(items: Any, fn: Any, result: Any, bar: Any, task: Any, manifest
     write_json_output(manifest, record(), "--out")
     if stopped is not None:
         fail(f"--out {stopped}; stopped after {result.processed} image(s), listed in {manifest}")
+
+
+def check_data_option(spec: str | None, split: str | None, option: str) -> None:
+    """Exit with a usage error unless the ``KIND:ROOT`` dataset ``spec`` of ``option`` opens (with ``split``;
+    ``None`` or ``''``: the whole dataset) and holds at least one frame — said before any model loads."""
+    if spec is None:
+        return
+    from ..data.readers import load_dataset, parse_data_spec
+
+    try:
+        kind, root = parse_data_spec(spec)
+        n = len(load_dataset(kind, root, split=split or None))
+    except (FileNotFoundError, ValueError, KeyError) as err:
+        fail(f"{option} {spec}: {err}")
+    if n == 0:
+        fail(f"{option} {spec}: the dataset{f' split {split!r}' if split else ''} has no frames")

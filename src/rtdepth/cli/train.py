@@ -24,21 +24,33 @@ def train_command(
 
     Multi-GPU / multi-node: torchrun --nproc_per_node N -m rtdepth.cli train CONFIG ...
     """
+    from ..config import read_yaml
     from ..engine import ConfigError, load_config
     from ..engine.distributed import cleanup
     from ..engine.trainer import Trainer
+    from .console import fail
+    from .paths import check_output_folder
 
     try:
+        if not read_yaml(config):
+            raise ConfigError(f"{config}: the config is empty; give at least the data and model sections "
+                              f"(see the shipped configs, e.g. rtdepth/configs/*.yaml)")
         cfg = load_config(config, overrides or [])
     except ConfigError as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
-        raise typer.Exit(2) from None
+        fail(err)
+    check_output_folder(Path(cfg.out), "out=")  # before any data is rendered or read
+    if cfg.model.init is None or "name" in cfg.model.model_fields_set:
+        from ..models.registry import check_model_name
+
+        try:
+            check_model_name(cfg.model.name)
+        except KeyError as err:
+            fail(f"model.name: {err.args[0]}")
     try:
         trainer = Trainer(cfg, resume=resume, progress=progress)
         summary = trainer.train()
-    except (FileNotFoundError, FileExistsError, ValueError, KeyError) as err:
-        _console.print(f"[red]error:[/] {err}", soft_wrap=True, markup=True)
-        raise typer.Exit(1) from None
+    except (FileNotFoundError, FileExistsError, ValueError, KeyError) as err:  # bad config, data or out=
+        fail(err.args[0] if isinstance(err, KeyError) and err.args else err)
     finally:
         cleanup()
     if trainer.dist.is_main:

@@ -207,8 +207,9 @@ class Trainer:
         if model is None:
             try:
                 self.model = create_model(cfg.model.name, **cfg.model.options).to(self.device)
-            except (KeyError, ValueError, TypeError) as err:
-                raise ValueError(f"model: {err}") from err
+            except (KeyError, ValueError, TypeError) as err:  # a KeyError's str() quotes its message
+                raise ValueError(f"model: {err.args[0] if isinstance(err, KeyError) and err.args else err}") \
+                    from err
         size = parse_size(cfg.data.size) if cfg.data.size else tuple(self.model.input_size)
         if train_set is None:
             self.train_set = build_train_dataset(cfg.data, size, seed=t.seed)

@@ -120,6 +120,11 @@ def _check_name(name: str) -> str:
     return name
 
 
+def check_model_name(name: str) -> str:
+    """``name`` when a model of that name is registered, else ``KeyError`` with close matches."""
+    return _check_name(name)
+
+
 def create_model(name: str, **config: Any) -> DepthModel:
     """Build the registered model ``name`` with configuration overrides ``config``.
 
