@@ -49,15 +49,25 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> None:
-    """Write ``obj`` as standard JSON to ``path`` atomically (keys kept in insertion order).
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2, *, strict: bool = False) -> None:
+    """Write ``obj`` as standard JSON to ``path`` atomically (keys kept in insertion order) — the one JSON
+    writer of rtdepth.
 
-    NaN and ±inf have no JSON spelling: a non-finite float raises ``ValueError`` naming where it is (callers
-    whose values may be undefined pass them through :func:`finite_or_none` first, which writes ``null``)."""
-    bad = _first_non_finite(obj, "")
-    if bad is not None:
-        raise ValueError(f"{path}: cannot write {bad[1]} at {bad[0] or 'the top level'} as JSON")
+    NaN and ±inf have no JSON spelling (``json.dumps`` would write a bare ``NaN`` that other parsers refuse):
+    they are written as ``null`` (an undefined metric), or, with ``strict``, refused with a ``ValueError``
+    naming where the value is (for files whose every number must be defined, such as configs)."""
+    if strict:
+        bad = _first_non_finite(obj, "")
+        if bad is not None:
+            raise ValueError(f"{path}: cannot write {bad[1]} at {bad[0] or 'the top level'} as JSON")
+    else:
+        obj = finite_or_none(obj)
     write_bytes_atomic(path, (json.dumps(obj, indent=indent, allow_nan=False) + "\n").encode())
+
+
+def json_line(obj: Any, default: Callable[[Any], Any] | None = None) -> str:
+    """One JSON Lines record (with its newline): standard JSON, non-finite floats as ``null``."""
+    return json.dumps(finite_or_none(obj), allow_nan=False, default=default) + "\n"
 
 
 def _first_non_finite(obj: Any, where: str) -> tuple[str, float] | None:
@@ -85,6 +95,33 @@ def finite_or_none(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [finite_or_none(v) for v in obj]
     return obj
+
+
+def load_torch_file(path: str | os.PathLike, what: str = "checkpoint") -> Any:
+    """``torch.load`` of an rtdepth file (checkpoint, cache) on the CPU; a truncated or foreign file is a
+    ``ValueError`` naming ``path`` and ``what`` it should be — the one rule of every reader of such files."""
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # noqa: BLE001 - zip, pickle, EOF and runtime errors all mean "unreadable"
+        raise ValueError(f"{path}: cannot read {what} (truncated or not a PyTorch file: "
+                         f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+
+
+def load_safetensors_file(path: str | os.PathLike, what: str = "weights") -> dict[str, Any]:
+    """``safetensors.torch.load_file``; a truncated or foreign file is a ``ValueError`` naming ``path``."""
+    from safetensors.torch import load_file
+
+    try:
+        return load_file(str(path))
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # noqa: BLE001 - SafetensorError, OSError, …: all mean "unreadable"
+        raise ValueError(f"{path}: cannot read {what} (truncated or not a safetensors file: "
+                         f"{str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
 
 
 def read_json_object(path: str | os.PathLike, error: type[Exception] = ValueError) -> dict[str, Any]:

@@ -23,7 +23,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ..data.camera import DEFAULT_FOV, camera_from_K, intrinsics_from_fov
-from ..utils import atomic_path, write_json_atomic
+from ..utils import atomic_path, json_line, write_json_atomic
 from .pipeline import Perceiver
 from .plan import SegmentRule
 from .team import Team
@@ -186,7 +186,7 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
                 if transform is not None and frame.rgb is not None:
                     frame = transform(frame)
                 rec = p.process(frame)
-                flog.write(json.dumps(asdict(rec)) + "\n")
+                flog.write(json_line(asdict(rec)))
                 if rec.error is None and save:
                     d = p.ctx.depth
                     name = rec.name.replace("/", "_")

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
+from ..utils import json_line
 from ._sdk import RunHooks
 from .backends import DecisionState
 
@@ -31,7 +32,7 @@ class TraceWriter:
         rec = {"event": event, "frame": self.frame, "t": round(time.perf_counter() - self.t0, 4), **fields}
         self.records.append(rec)
         if self._f is not None:
-            self._f.write(json.dumps(rec, default=str) + "\n")
+            self._f.write(json_line(rec, default=str))
             self._f.flush()
 
     def close(self) -> None:

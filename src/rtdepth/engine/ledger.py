@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from ..utils import write_json_atomic
+from ..utils import json_line, write_json_atomic
 
 MANIFEST = "predictions.json"
 JOURNAL = "predictions.journal.jsonl"
@@ -107,7 +107,7 @@ class PredictionLedger:
     # -- writing ----------------------------------------------------------------------------------
     def record(self, entry: dict[str, Any]) -> None:
         """Add or replace the entry of ``entry["name"]``; its files must already be in place."""
-        line = json.dumps(entry) + "\n"
+        line = json_line(entry)
         with self._lock:
             self.entries[str(entry["name"])] = entry
             self._journal.write(line)

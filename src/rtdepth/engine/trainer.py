@@ -41,7 +41,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler
 
 from ..metrics import DEPTH_KEYS, STRUCTURE_KEYS
-from ..utils import atomic_path, parse_size, seed_everything, write_json_atomic
+from ..utils import atomic_path, load_torch_file, parse_size, seed_everything, write_json_atomic
 from .config import RunConfig, config_to_dict, save_config
 from .data import build_train_dataset, collate_samples, fit_train_dataset, open_split, prepare_data, valid_mask
 from .distributed import DistInfo, all_reduce_mean, barrier, broadcast_object, init_distributed
@@ -460,10 +460,7 @@ class Trainer:
             torch.save(state, tmp)
 
     def load_checkpoint(self, path: Path) -> None:
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as err:
-            raise ValueError(f"{path}: cannot read checkpoint ({err})") from err
+        state = load_torch_file(path, "checkpoint")
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an rtdepth checkpoint (format {CHECKPOINT_FORMAT})")
         saved, now = state["config"], config_to_dict(self.cfg)

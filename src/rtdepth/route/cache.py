@@ -79,7 +79,9 @@ class FrameCache:
 
     @staticmethod
     def load(path: str | os.PathLike) -> "FrameCache":
-        d = torch.load(path, map_location="cpu", weights_only=False)
+        from ..utils import load_torch_file
+
+        d = load_torch_file(path, "route cache")
         if not isinstance(d, dict) or d.get("version") != CACHE_VERSION:
             raise ValueError(f"{path}: not a route cache of version {CACHE_VERSION}")
         return FrameCache(d["emb"], d["stats"], d["names"], d["domains"], d["experts"], d["key"], d.get("costs"))

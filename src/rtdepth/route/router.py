@@ -250,7 +250,7 @@ def read_router_config(folder: Path) -> dict[str, Any]:
 
 def load_router(path_or_name: str | os.PathLike) -> Router:
     """Open a router from its folder, a ``route train`` run folder, or the name of a shipped router."""
-    from safetensors.torch import load_file
+    from ..utils import load_safetensors_file
 
     folder = _router_folder(path_or_name)
     cfg = read_router_config(folder)
@@ -263,7 +263,7 @@ def load_router(path_or_name: str | os.PathLike) -> Router:
     if not weights.is_file():
         raise FileNotFoundError(f"{weights}: missing (a router folder holds {ROUTER_FILE} and {POLICY_FILE})")
     try:
-        policy.load_state_dict(load_file(str(weights)))
+        policy.load_state_dict(load_safetensors_file(weights, "router policy weights"))
     except RuntimeError as err:
         raise ValueError(f"{weights}: does not match the policy of {folder / ROUTER_FILE} ({err})") from None
     router = Router(experts, embedder, policy, input_size=cfg.get("input_size"), min_depth=cfg.get("min_depth"),

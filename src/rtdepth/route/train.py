@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import torch
 
-from ..utils import atomic_path, write_bytes_atomic, write_json_atomic
+from ..utils import atomic_path, load_torch_file, write_bytes_atomic, write_json_atomic
 from .cache import FrameCache, build_cache, load_or_build
 from .config import GRPOConfig, RouteConfig, route_config_dict, save_route_config
 from .embed import build_embedder
@@ -192,6 +192,7 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
         raise FileNotFoundError(f"{ckpt}: nothing to resume (no checkpoint in {out})")
     if not resume and ckpt.is_file():
         raise FileExistsError(f"{out}: holds a run already (checkpoint.pt); pass --resume, or choose another out")
+    resume_state = load_torch_file(ckpt, "route checkpoint") if resume else None  # before the slow cache
     out.mkdir(parents=True, exist_ok=True)
     save_route_config(cfg, out / "config.yaml")
     torch.manual_seed(cfg.seed)
@@ -216,7 +217,7 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
     val = cache_for(cfg.data.val, cfg.cache_path.with_name(cfg.cache_path.stem + "_val.pt")) if cfg.data.val else None
     cache_s = time.perf_counter() - t0
     policy = PolicyNet(int(train.emb.shape[1]), len(experts), cfg.policy.hidden, cfg.policy.dropout)
-    state = torch.load(ckpt, map_location="cpu", weights_only=False) if resume else None
+    state = resume_state
     if state is None:
         policy.set_normalization(train.emb.float())
 
