@@ -146,8 +146,13 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     ``tsdf`` or ``none`` (odometry only)."""
     from rich.progress import TextColumn
 
-    from ..data.io import write_depth_png, write_rgb
+    import dataclasses
+
+    from rich.markup import escape
+
+    from ..data.io import check_min_side, write_depth_png, write_rgb
     from ..engine.colormap import colorize
+    from ..engine.progress import console
     from ..engine.predict import DEPTH_PNG_SCALE, prepare_output_folder
     from ..route import load_router
 
@@ -173,37 +178,54 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     p = Perceiver(rt, team, trace, SegmentRule(every=every), assessor=assessor, slam=runner, fixed=fixed,
                   camera=camera_from_K(seq.K))
     depth_dir = out / "depth"
+    if (out / "summary.json").is_file() or (out / "frames.jsonl").is_file() or depth_dir.is_dir():
+        console.print(f"[yellow]warning:[/] {escape(str(out))} holds an earlier perceive run: its outputs are "
+                      f"replaced (perceive does not resume)", highlight=False, soft_wrap=True)
+        if depth_dir.is_dir():  # no stale depth file of another run beside this run's
+            for old in depth_dir.iterdir():
+                if old.is_file() and (old.suffix == ".npy" or old.name.endswith(("_color.png", "_depth.png"))):
+                    old.unlink()
     if save:
         depth_dir.mkdir(exist_ok=True)
     from ..engine.progress import make_progress
 
     t0 = time.perf_counter()
+    interrupted = False
     try:
         with atomic_path(out / "frames.jsonl") as tmp, open(tmp, "w", encoding="utf-8") as flog, \
                 make_progress(progress, TextColumn("{task.fields[status]}")) as bar:
             task = bar.add_task(f"perceive {Path(str(seq.name)).name}", total=len(seq), status="")
-            for k, frame in enumerate(seq):
-                if transform is not None and frame.rgb is not None:
-                    frame = transform(frame)
-                rec = p.process(frame)
-                flog.write(json_line(asdict(rec)))
-                if rec.error is None and save:
-                    d = p.ctx.depth
-                    name = rec.name.replace("/", "_")
-                    if "color" in save:
-                        write_rgb(depth_dir / f"{name}_color.png", colorize(d, "turbo"))
-                    if "png16" in save:
-                        write_depth_png(depth_dir / f"{name}_depth.png", d, DEPTH_PNG_SCALE)
-                    if "npy" in save:
-                        np.save(depth_dir / f"{name}.npy", d.astype(np.float32))
-                fps = (k + 1) / max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, advance=1, status=f"{fps:4.1f} fps  {p.plan.describe() if p.plan else ''}")
+            try:
+                for k, frame in enumerate(seq):
+                    if frame.rgb is not None:  # the one minimum size of the quality commands
+                        try:
+                            check_min_side(frame.rgb.shape[1], frame.rgb.shape[0], frame.name)
+                        except ValueError as err:
+                            frame = dataclasses.replace(frame, rgb=None, error=str(err))
+                    if transform is not None and frame.rgb is not None:
+                        frame = transform(frame)
+                    rec = p.process(frame)
+                    flog.write(json_line(asdict(rec)))
+                    if rec.error is None and save:
+                        d = p.ctx.depth
+                        name = rec.name.replace("/", "_")
+                        if "color" in save:
+                            write_rgb(depth_dir / f"{name}_color.png", colorize(d, "turbo"))
+                        if "png16" in save:
+                            write_depth_png(depth_dir / f"{name}_depth.png", d, DEPTH_PNG_SCALE)
+                        if "npy" in save:
+                            np.save(depth_dir / f"{name}.npy", d.astype(np.float32))
+                    fps = (k + 1) / max(time.perf_counter() - t0, 1e-9)
+                    bar.update(task, advance=1, status=f"{fps:4.1f} fps  {p.plan.describe() if p.plan else ''}")
+            except KeyboardInterrupt:  # Ctrl-C: keep frames.jsonl and write the summary of the frames done
+                interrupted = True
     finally:
         trace.close()
         if team is not None:
             team.close()
     wall = time.perf_counter() - t0
     summary = p.summary()
+    summary["interrupted"] = interrupted
     summary.update(input=str(seq.name), router=str(router), assessor=str(assessor),
                    wall_seconds=round(wall, 2), wall_fps=round(len(seq) / max(wall, 1e-9), 2))
     if runner is not None:

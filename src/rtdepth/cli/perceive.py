@@ -14,7 +14,8 @@ from typing import Optional
 import typer
 
 from .app import app
-from .console import EXIT_SOME_FAILED, fail, info, warn
+from .console import EXIT_SOME_FAILED, check_finite_options, fail, info, warn
+from .paths import check_output_folder
 
 
 def _size(text: Optional[str]) -> Optional[tuple[int, int]]:
@@ -62,6 +63,8 @@ def perceive_command(
     llm = (llm_base_url, llm_model) if llm_base_url is not None else None
     if slam_map not in ("tsdf", "none"):
         fail(f"--map must be tsdf or none, got {slam_map!r}")
+    check_finite_options(llm_timeout=llm_timeout)
+    check_output_folder(out)
     try:
         s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, router=router, assessor=assessor, fixed=fixed,
                      size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
@@ -75,8 +78,13 @@ def perceive_command(
          f"degradations {s['degradations_seen']}; restorations {s['restorations_applied']}; "
          f"experts {s['experts_chosen']}")
     if s.get("slam"):
-        info(f"slam: tracked {s['slam']['tracked']}/{s['slam']['frames']}, ATE (SE3) {s['slam']['ate_se3_rmse']}")
+        ate = s["slam"]["ate_se3_rmse"]
+        info(f"slam: tracked {s['slam']['tracked']}/{s['slam']['frames']}, ATE (SE3) "
+             f"{'n/a (no reference poses)' if ate is None else f'{ate:.4f} m'}")
     info(f"wrote {out}/summary.json, trace.jsonl, frames.jsonl")
+    if s.get("interrupted"):
+        warn(f"interrupted after {s['frames']} frames; summary.json and frames.jsonl list the frames done")
+        raise typer.Exit(EXIT_SOME_FAILED)
     if s["failed"]:
         warn(f"{s['failed']} frames could not be read (see summary.json)")
         raise typer.Exit(EXIT_SOME_FAILED)

@@ -20,6 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
+# OpenVINO (and NNCF, through openvino_telemetry) writes a telemetry client id under ~/intel/ on
+# every run unless opted out
+os.environ.setdefault("OPENVINO_TELEMETRY_OPTOUT", "1")
+
 import numpy as np
 
 HEAVY_OPS = ("Convolution", "GroupConvolution", "ConvolutionBackpropData", "GroupConvolutionBackpropData",

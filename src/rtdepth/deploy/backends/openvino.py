@@ -19,6 +19,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+# OpenVINO (and NNCF, through openvino_telemetry) writes a telemetry client id under ~/intel/ on
+# every run unless opted out
+os.environ.setdefault("OPENVINO_TELEMETRY_OPTOUT", "1")
+
 import numpy as np
 import torch
 
