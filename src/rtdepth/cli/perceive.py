@@ -72,7 +72,7 @@ def perceive_command(
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
     except (FileNotFoundError, ValueError, TypeError) as err:
         fail(err)
-    ms = s["ms_per_frame_median"]
+    ms = {k: "n/a" if v is None else v for k, v in s["ms_per_frame_median"].items()}
     info(f"{s['frames']} frames, {len(s['decisions'])} decisions, {s['fallbacks']} fallbacks; "
          f"median {ms['without_decision']} ms/frame ({ms['with_decision']} ms with a decision); "
          f"degradations {s['degradations_seen']}; restorations {s['restorations_applied']}; "
@@ -86,5 +86,7 @@ def perceive_command(
         warn(f"interrupted after {s['frames']} frames; summary.json and frames.jsonl list the frames done")
         raise typer.Exit(EXIT_SOME_FAILED)
     if s["failed"]:
-        warn(f"{s['failed']} frames could not be read (see summary.json)")
+        for f in s.get("failed_frames", [])[:3]:
+            warn(f"frame {f['index']} ({f['name']}): {f['reason']}")
+        warn(f"{s['failed']} frame(s) could not be read (all listed in summary.json)")
         raise typer.Exit(EXIT_SOME_FAILED)
