@@ -137,8 +137,10 @@ CASES = [
     C("train-out-file", "train", "train speed_synth_indoor_basic out=FILE --no-progress", 2, "out=FILE",
       "existing file"),
     C("train-out-under-file", "train", "train speed_synth_indoor_basic out=FILE/t --no-progress", 2, "out=FILE/t"),
+    C("train-lr-nan", "train", "train speed_synth_indoor_basic optim.lr=nan", 2, "optim.lr", "finite"),
     C("train-bad-override", "train", "train speed_synth_indoor_basic optim.lr=fast", 2, "optim.lr"),
     # -- route ------------------------------------------------------------------------------------------------
+    C("route-train-lr-inf", "route", "route train route_indoor_outdoor_fast grpo.lr=inf", 2, "grpo.lr", "finite"),
     C("route-train-out-file", "route", "route train route_indoor_outdoor_fast out=FILE --no-progress", 2,
       "out=FILE"),
     C("route-train-truncated-checkpoint", "route",

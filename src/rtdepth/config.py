@@ -48,9 +48,10 @@ class ConfigError(ValueError):
 
 
 class Section(BaseModel):
-    """A configuration section: unknown keys are errors (a typo names itself), assignments are validated."""
+    """A configuration section: unknown keys are errors (a typo names itself), assignments are validated, and
+    NaN or ±inf in a number field is refused (they pass every ``> 0`` check)."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class YamlLoader(yaml.SafeLoader):
