@@ -127,15 +127,25 @@ def test_malformed_answers_fall_back_and_are_logged(server, content, why, caplog
 
 def test_timeout_and_http_error_fall_back(server):
     fb = Fallback()
-    vlm = VLMAssessor(base_url=server.url, model="m", timeout=0.3, fallback=fb)
+    vlm = VLMAssessor(base_url=server.url, model="m", timeout=0.3, fallback=fb, retry_after=2)
     server.delay = 1.5
     t0 = time.perf_counter()
     r = vlm(_image())
     assert time.perf_counter() - t0 < 1.4  # the client gave up at the timeout, not after the answer
     assert fb.calls == 1 and "Timeout" in r.details["vlm_error"]
+    # the circuit breaker: the next 2 frames do not wait for the hanging server, then it is asked again
+    asked = len(server.requests)
+    for left in (1, 0):
+        t0 = time.perf_counter()
+        r = vlm(_image())
+        assert time.perf_counter() - t0 < 0.2 and len(server.requests) == asked
+        assert r.details["vlm_error"].startswith("skipped") and f"after {left} frame" in r.details["vlm_error"]
+    assert vlm.skipped == 2 and fb.calls == 3
     server.delay, server.status = 0.0, 503
     r = vlm(_image())
-    assert fb.calls == 2 and "503" in r.details["vlm_error"]
+    assert fb.calls == 4 and "503" in r.details["vlm_error"] and len(server.requests) == asked + 1
+    server.status, server.content = 200, '{"primary": "clean", "severity": 0, "score": 0.9}'
+    assert vlm(_image()).source == "vlm/m"
 
 
 def test_unreachable_server_falls_back():

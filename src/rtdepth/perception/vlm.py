@@ -9,6 +9,11 @@ kept in ``report.details["vlm_error"]``.
 Configuration, from the environment unless given: ``RTDEPTH_VLM_BASE_URL`` (e.g.
 ``http://127.0.0.1:8000/v1``), ``RTDEPTH_VLM_MODEL``, ``RTDEPTH_VLM_API_KEY`` (else ``OPENAI_API_KEY``,
 else a placeholder: local servers ignore it), ``RTDEPTH_VLM_TIMEOUT`` in seconds (default 10).
+
+A **circuit breaker** keeps a hanging server from costing the timeout on every frame: after a timeout or a
+connection error the server is not asked for the next ``retry_after`` frames (``RTDEPTH_VLM_RETRY_AFTER``,
+default 30), which the built-in assessor answers at once (said once in the log; each report's
+``details["vlm_error"]`` says the frame was skipped and why); then one frame tries the server again.
 """
 
 from __future__ import annotations
@@ -106,8 +111,8 @@ class VLMAssessor:
     """Assess through an OpenAI-compatible chat endpoint, falling back to ``fallback`` on any failure."""
 
     def __init__(self, base_url: str | None = None, model: str | None = None, api_key: str | None = None,
-                 timeout: float | None = None, fallback: Callable[[np.ndarray], QualityReport] | None = None
-                 ) -> None:
+                 timeout: float | None = None, fallback: Callable[[np.ndarray], QualityReport] | None = None,
+                 retry_after: int | None = None) -> None:
         from openai import OpenAI
 
         self.base_url = base_url or os.environ.get("RTDEPTH_VLM_BASE_URL")
@@ -121,6 +126,13 @@ class VLMAssessor:
         self._fallback = fallback
         self.name = f"vlm/{self.model}"
         self.failures = 0
+        self.retry_after = int(retry_after if retry_after is not None
+                               else os.environ.get("RTDEPTH_VLM_RETRY_AFTER", 30))
+        if self.retry_after < 0:
+            raise VLMConfigError(f"retry_after must be >= 0 frames, got {self.retry_after}")
+        self.skipped = 0  # frames answered by the fallback while the circuit was open
+        self._skip_left = 0
+        self._open_reason: str | None = None
 
     @property
     def fallback(self) -> Callable[[np.ndarray], QualityReport]:
@@ -143,14 +155,27 @@ class VLMAssessor:
         import openai
 
         t0 = time.perf_counter()
-        try:
-            report = parse_answer(self.ask(image), self.name)
-            report.ms = (time.perf_counter() - t0) * 1e3
-            return report
-        except (openai.APIError, VLMAnswerError) as err:  # APIError covers timeouts, connection and HTTP errors
-            reason = f"{type(err).__name__}: {err}"
-        self.failures += 1
-        log.warning("VLM assessor %s failed (%s); using the built-in assessor", self.name, reason)
+        if self._skip_left > 0:  # the circuit is open: do not wait for a server that just hung
+            self._skip_left -= 1
+            self.skipped += 1
+            reason = f"skipped: the server failed ({self._open_reason}); retrying after {self._skip_left} frame(s)"
+        else:
+            try:
+                report = parse_answer(self.ask(image), self.name)
+                report.ms = (time.perf_counter() - t0) * 1e3
+                self._open_reason = None
+                return report
+            except (openai.APIError, VLMAnswerError) as err:  # APIError: timeouts, connection and HTTP errors
+                reason = f"{type(err).__name__}: {err}"
+                if isinstance(err, openai.APIConnectionError) and self.retry_after:  # timeouts included
+                    if self._open_reason is None:
+                        log.warning("VLM assessor %s did not answer (%s): not asked for the next %d frames, "
+                                    "the built-in assessor answers them", self.name, reason, self.retry_after)
+                    self._open_reason, self._skip_left = reason, self.retry_after
+                    reason += f"; not asked for the next {self.retry_after} frame(s)"
+            self.failures += 1
+            if self._skip_left == 0:
+                log.warning("VLM assessor %s failed (%s); using the built-in assessor", self.name, reason)
         report = self.fallback(image)
         report.details = {**report.details, "vlm_error": reason}
         report.ms = (time.perf_counter() - t0) * 1e3
