@@ -13,7 +13,6 @@ folder dataset, video) or a plain folder of images. Writes:
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import asdict

@@ -27,7 +27,9 @@ def demo(
     """Render a fresh synthetic test set, predict with the shipped model, evaluate, and draw pictures."""
     from ..engine.demo import run_demo
     from ..utils import parse_size
+    from .paths import check_output_folder
 
+    check_output_folder(out)
     try:
         res = run_demo(out, model=model, scene=scene, sequences=sequences, frames=frames, size=parse_size(size),
                        seed=seed)

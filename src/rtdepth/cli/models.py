@@ -99,8 +99,9 @@ def models_command(
 ) -> None:
     """List the registered models: parameters, MACs at native size, native size, output stride, depth range."""
     from ..models import list_models
-    from ..utils import write_json_atomic
+    from .paths import check_output_file, write_json_output
 
+    check_output_file(json_path, "--json", "models.json")
     names = list_models(pattern, tag=tag)
     if not names:
         fail(f"no registered model matches {pattern!r}" + (f" with tag {tag!r}" if tag else "")
@@ -120,6 +121,6 @@ def models_command(
                       r["output_kind"] or "–", r["note"])
     out.print(table)
     if json_path is not None:
-        write_json_atomic(json_path, {"models": rows, "macs_note": "MACs of one forward pass at the native "
+        write_json_output(json_path, {"models": rows, "macs_note": "MACs of one forward pass at the native "
                                       "input size, batch 1 (torch.utils.flop_counter, MACs = FLOPs / 2)"})
         info(f"wrote {json_path}")

@@ -54,6 +54,9 @@ def rms_command(
         return
     if out is None:
         fail("--out DIR is required")
+    from .paths import check_output_folder
+
+    check_output_folder(out)
     config, overrides = _split_args(list(args or []))
     for flag, key, value in (("--executor", "executor.kind", executor), ("--address", "executor.address", address),
                              ("--workers", "executor.workers", workers), ("--threads", "executor.threads", threads)):

@@ -36,7 +36,9 @@ def synth(
 ) -> None:
     """Render S synthetic scenes of N frames each: RGB, exact z-depth, instances, intrinsics and poses."""
     from ..data.synthetic import render_dataset
+    from .paths import check_output_folder
 
+    check_output_folder(out, "OUT")
     try:
         hw = parse_size(size)
         t0 = time.perf_counter()
