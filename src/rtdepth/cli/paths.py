@@ -86,9 +86,8 @@ def write_json_output(path: Path, obj: Any, option: str = "--json") -> None:
 
     If the write fails at the end anyway (the disk filled up meanwhile), the result is kept in a temporary
     file that the one-line error names, and the command exits 2."""
-    from ..utils import finite_or_none, write_json_atomic
+    from ..utils import write_json_atomic
 
-    obj = finite_or_none(obj)
     try:
         write_json_atomic(path, obj)
     except OSError as err:
