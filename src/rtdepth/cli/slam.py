@@ -66,7 +66,7 @@ def slam(
                            sequence=sequence, intrinsics=intrinsics, runtime=runtime, threads=threads,
                            progress=progress, backend=backend)
     except (ValueError, FileNotFoundError, ImportError, RuntimeError, TypeError) as err:
-        fail(err)
+        fail(str(err).replace("(pass intrinsics)", "(pass --intrinsics fx,fy,cx,cy or a 3x3 file)"))
     err = metrics.get("errors", {})
     line = f"{metrics['frames']} frames, tracked {metrics['tracked']}, lost {metrics['lost']}, " \
            f"keyframes {metrics['keyframes']}"
