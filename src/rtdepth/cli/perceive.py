@@ -44,7 +44,13 @@ def perceive_command(
     slam_map: str = typer.Option("tsdf", "--map", help="with --slam: tsdf (fused map, views) | none (odometry only)"),
     every: int = typer.Option(30, "--every", min=0, help="also decide every N frames (0: only on start and "
                                                          "quality changes)"),
+    hold: int = typer.Option(3, "--hold", min=1, help="frames a new quality class must hold before a decision "
+                                                       "(hysteresis; 1: decide on the first frame of a change)"),
     router: str = typer.Option("router_indoor_outdoor", "--router", help="router folder or shipped name"),
+    backend: Optional[str] = typer.Option(None, "--backend", help="runtime of the depth experts: auto | torch | "
+                                          "onnxruntime | openvino (default: PyTorch eager; onnxruntime is the "
+                                          "fastest CPU path measured in docs/AGENTS.md)"),
+    threads: Optional[int] = typer.Option(None, "--threads", min=1, help="threads of the experts' runtime"),
     assessor: str = typer.Option("learned", "--assessor", help="learned | classical | model folder"),
     fixed: Optional[str] = typer.Option(None, "--fixed", help="baseline: this expert, no restoration, no agents"),
     size: Optional[str] = typer.Option(None, "--size", help="process at WIDTHxHEIGHT (default: native)"),
@@ -66,8 +72,8 @@ def perceive_command(
     check_finite_options(llm_timeout=llm_timeout)
     check_output_folder(out)
     try:
-        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, router=router, assessor=assessor, fixed=fixed,
-                     size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
+        s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, hold=hold, router=router,
+                     backend=backend, threads=threads, assessor=assessor, fixed=fixed, size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
                      intrinsics=intrinsics, timeout_s=llm_timeout,
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
     except (FileNotFoundError, ValueError, TypeError) as err:

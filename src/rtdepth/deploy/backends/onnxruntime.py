@@ -34,6 +34,11 @@ PROVIDER_ALIASES = {
     "dnnl": "DnnlExecutionProvider",
 }
 
+#: session options that stop ONNX Runtime's intra-op threads from spin-waiting after each run: in a loop where
+#: other work (odometry, the next frame's assessment) runs right after the depth model on the same cores, the
+#: spinning threads take the cores from it (benchmarks/slam_speed.py measures both)
+NO_SPIN = {"session.intra_op.allow_spinning": "0"}
+
 
 def is_available() -> bool:
     try:
@@ -67,7 +72,7 @@ def resolve_provider(provider: str | None) -> str:
 def build(source: Any, *, threads: int | None = None, device: str | None = None, precision: str | None = None,
           mode: str = "eager", **options: Any) -> "OnnxRuntime":
     """An :class:`OnnxRuntime` of an ONNX artifact, or of a PyTorch folder / ``DepthModel`` exported first."""
-    from . import keep_export_alive, onnx_source
+    from .convert import keep_export_alive, onnx_source
 
     if mode != "eager":
         where = getattr(source, "path", type(source).__name__)
