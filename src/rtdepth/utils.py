@@ -51,9 +51,79 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2) -> None:
-    """Write ``obj`` as JSON to ``path`` atomically (keys kept in insertion order)."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=indent) + "\n").encode())
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 2, *, strict: bool = False) -> None:
+    """Write ``obj`` as standard JSON to ``path`` atomically (keys kept in insertion order) — the one JSON
+    writer of rtdepth.
+
+    NaN and ±inf have no JSON spelling (``json.dumps`` would write a bare ``NaN`` that other parsers refuse):
+    they are written as ``null`` (an undefined metric), or, with ``strict``, refused with a ``ValueError``
+    naming where the value is (for files whose every number must be defined, such as configs)."""
+    if strict:
+        bad = _first_non_finite(obj, "")
+        if bad is not None:
+            raise ValueError(f"{path}: cannot write {bad[1]} at {bad[0] or 'the top level'} as JSON")
+    else:
+        obj = finite_or_none(obj)
+    write_bytes_atomic(path, (json.dumps(obj, indent=indent, allow_nan=False) + "\n").encode())
+
+
+def json_line(obj: Any, default: Callable[[Any], Any] | None = None) -> str:
+    """One JSON Lines record (with its newline): standard JSON, non-finite floats as ``null``."""
+    return json.dumps(finite_or_none(obj), allow_nan=False, default=default) + "\n"
+
+
+def _first_non_finite(obj: Any, where: str) -> tuple[str, float] | None:
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else (where, obj)
+    if isinstance(obj, dict):
+        items: Any = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        found = _first_non_finite(v, f"{where}.{k}" if where else str(k))
+        if found is not None:
+            return found
+    return None
+
+
+def finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float (an undefined metric, say) replaced by ``None`` (JSON ``null``)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    return obj
+
+
+def load_torch_file(path: str | os.PathLike, what: str = "checkpoint") -> Any:
+    """``torch.load`` of an rtdepth file (checkpoint, cache) on the CPU; a truncated or foreign file is a
+    ``ValueError`` naming ``path`` and ``what`` it should be — the one rule of every reader of such files."""
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # noqa: BLE001 - zip, pickle, EOF and runtime errors all mean "unreadable"
+        raise ValueError(f"{path}: cannot read {what} (truncated or not a PyTorch file: "
+                         f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+
+
+def load_safetensors_file(path: str | os.PathLike, what: str = "weights") -> dict[str, Any]:
+    """``safetensors.torch.load_file``; a truncated or foreign file is a ``ValueError`` naming ``path``."""
+    from safetensors.torch import load_file
+
+    try:
+        return load_file(str(path))
+    except FileNotFoundError:
+        raise
+    except Exception as err:  # noqa: BLE001 - SafetensorError, OSError, …: all mean "unreadable"
+        raise ValueError(f"{path}: cannot read {what} (truncated or not a safetensors file: "
+                         f"{str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
 
 
 def read_json_object(path: str | os.PathLike, error: type[Exception] = ValueError) -> dict[str, Any]:

@@ -13,7 +13,6 @@ folder dataset, video) or a plain folder of images. Writes:
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import asdict
@@ -23,7 +22,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from ..data.camera import DEFAULT_FOV, camera_from_K, intrinsics_from_fov
-from ..utils import atomic_path, write_json_atomic
+from ..utils import atomic_path, json_line, write_json_atomic
 from .pipeline import Perceiver
 from .plan import SegmentRule
 from .team import Team
@@ -137,11 +136,19 @@ def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str
 def _assessed(seq: Any, transform: Callable[[Any], Any] | None, p: Perceiver, overlap: bool) -> Any:
     """``(frame, quality report or None)`` for each frame: transformed, and assessed ahead in a prefetch thread
     when ``overlap`` (the assessment is a pure function of the frame; the agents' loop reuses it)."""
+    import dataclasses
+
+    from ..data.io import check_min_side
     from ..engine.pipeline import prefetch
     from ..perception import assess
 
     def items() -> Any:
         for frame in seq:
+            if frame.rgb is not None:  # the one minimum size of the quality commands
+                try:
+                    check_min_side(frame.rgb.shape[1], frame.rgb.shape[0], frame.name)
+                except ValueError as err:
+                    frame = dataclasses.replace(frame, rgb=None, error=str(err))
             if transform is not None and frame.rgb is not None:
                 frame = transform(frame)
             report = assess(frame.rgb, p.assessor) if overlap and frame.rgb is not None and p.fixed is None \
@@ -167,8 +174,11 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     prefetch thread while the current one goes through depth and odometry."""
     from rich.progress import TextColumn
 
+    from rich.markup import escape
+
     from ..data.io import write_depth_png, write_rgb
     from ..engine.colormap import colorize
+    from ..engine.progress import console
     from ..engine.predict import DEPTH_PNG_SCALE, prepare_output_folder
     from ..route import load_router
 
@@ -194,35 +204,47 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     p = Perceiver(rt, team, trace, SegmentRule(every=every, hold=hold), assessor=assessor, slam=runner, fixed=fixed,
                   camera=camera_from_K(seq.K))
     depth_dir = out / "depth"
+    if (out / "summary.json").is_file() or (out / "frames.jsonl").is_file() or depth_dir.is_dir():
+        console.print(f"[yellow]warning:[/] {escape(str(out))} holds an earlier perceive run: its outputs are "
+                      f"replaced (perceive does not resume)", highlight=False, soft_wrap=True)
+        if depth_dir.is_dir():  # no stale depth file of another run beside this run's
+            for old in depth_dir.iterdir():
+                if old.is_file() and (old.suffix == ".npy" or old.name.endswith(("_color.png", "_depth.png"))):
+                    old.unlink()
     if save:
         depth_dir.mkdir(exist_ok=True)
     from ..engine.progress import make_progress
 
     t0 = time.perf_counter()
+    interrupted = False
     try:
         with atomic_path(out / "frames.jsonl") as tmp, open(tmp, "w", encoding="utf-8") as flog, \
                 make_progress(progress, TextColumn("{task.fields[status]}")) as bar:
             task = bar.add_task(f"perceive {Path(str(seq.name)).name}", total=len(seq), status="")
-            for k, (frame, report) in enumerate(_assessed(seq, transform, p, overlap)):
-                rec = p.process(frame, report)
-                flog.write(json.dumps(asdict(rec)) + "\n")
-                if rec.error is None and save:
-                    d = p.ctx.depth
-                    name = rec.name.replace("/", "_")
-                    if "color" in save:
-                        write_rgb(depth_dir / f"{name}_color.png", colorize(d, "turbo"))
-                    if "png16" in save:
-                        write_depth_png(depth_dir / f"{name}_depth.png", d, DEPTH_PNG_SCALE)
-                    if "npy" in save:
-                        np.save(depth_dir / f"{name}.npy", d.astype(np.float32))
-                fps = (k + 1) / max(time.perf_counter() - t0, 1e-9)
-                bar.update(task, advance=1, status=f"{fps:4.1f} fps  {p.plan.describe() if p.plan else ''}")
+            try:
+                for k, (frame, report) in enumerate(_assessed(seq, transform, p, overlap)):
+                    rec = p.process(frame, report)
+                    flog.write(json_line(asdict(rec)))
+                    if rec.error is None and save:
+                        d = p.ctx.depth
+                        name = rec.name.replace("/", "_")
+                        if "color" in save:
+                            write_rgb(depth_dir / f"{name}_color.png", colorize(d, "turbo"))
+                        if "png16" in save:
+                            write_depth_png(depth_dir / f"{name}_depth.png", d, DEPTH_PNG_SCALE)
+                        if "npy" in save:
+                            np.save(depth_dir / f"{name}.npy", d.astype(np.float32))
+                    fps = (k + 1) / max(time.perf_counter() - t0, 1e-9)
+                    bar.update(task, advance=1, status=f"{fps:4.1f} fps  {p.plan.describe() if p.plan else ''}")
+            except KeyboardInterrupt:  # Ctrl-C: keep frames.jsonl and write the summary of the frames done
+                interrupted = True
     finally:
         trace.close()
         if team is not None:
             team.close()
     wall = time.perf_counter() - t0
     summary = p.summary()
+    summary["interrupted"] = interrupted
     summary.update(input=str(seq.name), router=str(router), assessor=str(assessor),
                    wall_seconds=round(wall, 2), wall_fps=round(len(seq) / max(wall, 1e-9), 2))
     if runner is not None:

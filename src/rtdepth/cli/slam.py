@@ -53,6 +53,11 @@ def slam(
         ensure_writable_home()
     from ..slam import VOConfig
     from ..slam.run import SlamConfig, run_slam
+    from .console import check_finite_options
+    from .paths import check_output_folder
+
+    check_finite_options(voxel=voxel, depth_trunc=depth_trunc)
+    check_output_folder(out_dir)
 
     if map_kind == "gs":
         fail("--map gs needs gsplat and a CUDA GPU (gsplat's rasterizer has no CPU path); it is not implemented "
@@ -71,7 +76,7 @@ def slam(
                            sequence=sequence, intrinsics=intrinsics, runtime=runtime, threads=threads,
                            progress=progress, backend=backend, undistort=undistort)
     except (ValueError, FileNotFoundError, ImportError, RuntimeError, TypeError) as err:
-        fail(err)
+        fail(str(err).replace("(pass intrinsics)", "(pass --intrinsics fx,fy,cx,cy or a 3x3 file)"))
     err = metrics.get("errors", {})
     verdict = metrics.get("health", {})
     n_unreliable = len(metrics.get("unreliable_frames", []))
