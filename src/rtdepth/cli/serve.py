@@ -7,6 +7,7 @@ from typing import List, Optional
 
 import typer
 
+from ..data.io import DEFAULT_MAX_PIXELS
 from .app import app
 from .console import fail, info
 
@@ -20,7 +21,8 @@ def serve_command(
     workers: int = typer.Option(1, "--workers", min=1, help="inference threads"),
     queue: int = typer.Option(32, "--queue", min=0, help="requests that may wait for a worker (then 503)"),
     max_upload_mb: float = typer.Option(20.0, "--max-upload-mb", min=0.001, help="largest upload, MiB"),
-    max_pixels: int = typer.Option(4096 * 4096, "--max-pixels", min=1, help="largest image, pixels"),
+    max_pixels: int = typer.Option(DEFAULT_MAX_PIXELS, "--max-pixels", min=1, help="largest image, pixels (the "
+                                   "one limit of every reader; 8192 per side)"),
     upload_timeout: float = typer.Option(30.0, "--upload-timeout", min=0.1, help="seconds to receive a body (408)"),
     backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino: the "
                                           "runtime the models run on (auto: the fastest installed within 1 % of "

@@ -62,5 +62,5 @@ def resolve_model_path(path_or_name: str | os.PathLike, what: str = "model") -> 
     if shipped is not None:
         return shipped
     names = shipped_models("depth") + shipped_models("router")
-    raise FileNotFoundError(f"{p}: no such {what} folder or file, and not a shipped model (shipped: "
-                            f"{', '.join(names) or 'none'})")
+    raise FileNotFoundError(f"{p}: no such {what} folder or file here (so not a model folder), and not a shipped "
+                            f"model (shipped: {', '.join(names) or 'none'})")

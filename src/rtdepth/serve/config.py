@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
+from ..data.io import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIDE
+
 #: the runtimes a service can run its models on (``auto``: as ``rtdepth predict --backend auto``)
 BACKENDS = ("auto", "torch", "onnxruntime", "openvino")
 
@@ -43,8 +45,8 @@ class ServeConfig:
     """
 
     max_upload_bytes: int = 20 * 1024 * 1024
-    max_pixels: int = 4096 * 4096
-    max_side: int = 8192
+    max_pixels: int = DEFAULT_MAX_PIXELS  # the one pixel limit of every reader (rtdepth.data.io.pixel_limit)
+    max_side: int = DEFAULT_MAX_SIDE
     workers: int = 1
     queue: int = 32
     max_points: int = 2_000_000

@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
-from ..data.io import DataError, decode_rgb
+from ..data.io import DataError, ImageTooLarge, PixelLimit, decode_rgb
 from .config import ServeConfig
 from .errors import bad_request, too_large, unsupported_type
 
@@ -44,8 +44,9 @@ def probe(data: bytes, name: str, config: ServeConfig) -> tuple[str, int, int]:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(io.BytesIO(data)) as im:
                 fmt, (w, h) = im.format or "?", im.size
-    except Image.DecompressionBombError as err:
-        raise too_large(f"{name}: image too large ({err})") from None
+    except Image.DecompressionBombError:  # Pillow's own guard (above 2 × 89 Mpx): say it with our limit
+        raise too_large(f"{name}: image is larger than {config.max_pixels} pixels (the limit; "
+                        f"{config.max_side} per side)") from None
     except UnidentifiedImageError:
         raise bad_request(f"{name}: not a decodable image (unknown format or corrupt header); "
                           f"send {', '.join(FORMATS)}") from None
@@ -55,9 +56,11 @@ def probe(data: bytes, name: str, config: ServeConfig) -> tuple[str, int, int]:
         raise unsupported_type(f"{name}: image format {fmt} is not supported; send {', '.join(FORMATS)}")
     if w < 1 or h < 1:
         raise bad_request(f"{name}: image has no pixels ({w}x{h})")
-    if w > config.max_side or h > config.max_side or w * h > config.max_pixels:
-        raise too_large(f"{name}: image is {w}x{h} = {w * h} pixels; the limit is {config.max_pixels} pixels "
-                        f"and {config.max_side} per side")
+    try:  # the one pixel limit of every reader, at the service's configured size
+        PixelLimit(config.max_pixels, config.max_side).check(w, h, name)
+    except ImageTooLarge as err:
+        raise too_large(str(err).replace(" (RTDEPTH_MAX_PIXELS, RTDEPTH_MAX_SIDE)", " (rtdepth serve --max-pixels)")
+                        ) from None
     return fmt, w, h
 
 

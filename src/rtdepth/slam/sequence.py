@@ -124,16 +124,18 @@ class FrameSequence:
 
 
 def _dataset_frames(ds: Any, kind: str, name: str, indices: list[int], size, stride: int,
-                    max_frames: int | None, undistort: bool = True) -> FrameSequence:
+                    max_frames: int | None, undistort: bool = True, K_given: np.ndarray | None = None
+                    ) -> FrameSequence:
     indices = indices[::stride]
     if max_frames is not None:
         indices = indices[:max_frames]
     if not indices:
         raise ValueError(f"{name}: no frames to process")
     first = ds[indices[0]]
-    if first.get("K") is None:
-        raise ValueError(f"{name}: the reader knows no intrinsics for this sequence (pass intrinsics)")
-    K = first["K"].numpy().astype(np.float64)
+    if first.get("K") is None and K_given is None:
+        raise ValueError(f"{name}: the reader knows no intrinsics for this sequence (pass --intrinsics "
+                         f"fx,fy,cx,cy)")
+    K = K_given if K_given is not None else first["K"].numpy().astype(np.float64)
     native = tuple(first["image"].shape[1:])
 
     def load(k: int, i: int) -> SlamFrame:
@@ -189,10 +191,12 @@ def open_sequence(path: str | os.PathLike, *, kind: str | None = None, sequence:
         path = path / str(chosen)
     else:
         raise ValueError(f"unknown sequence kind {kind!r}; choose tum, 7scenes, folder or video")
-    seq = _dataset_frames(ds, kind, str(path), indices, size, stride, max_frames, undistort)
-    if intrinsics is not None:
-        K = parse_intrinsics(intrinsics) if not isinstance(intrinsics, np.ndarray) else intrinsics
-        seq.K = scale_intrinsics(K, seq.native, seq.size)
+    K_given = None
+    if intrinsics is not None:  # given at the frames' native size; they replace (or supply) the reader's
+        K_given = parse_intrinsics(intrinsics) if not isinstance(intrinsics, np.ndarray) else intrinsics
+    seq = _dataset_frames(ds, kind, str(path), indices, size, stride, max_frames, undistort, K_given)
+    if K_given is not None:
+        seq.K = scale_intrinsics(K_given, seq.native, seq.size)
     return seq
 
 
