@@ -144,7 +144,7 @@ def test_model_depth_source_runs(indoor, tmp_path):
     seq = FrameSequence("synthetic", "indoor", frames[0].K, (192, 256), list(range(6)),
                         lambda k, i: SlamFrame(k, float(k), frames[i].rgb, frames[i].depth, frames[i].pose, str(i)),
                         True, depth_range=(0.1, 10.0))
-    metrics = run_slam(seq, str(model), tmp_path / "out", SlamConfig(eval_every=3))
+    metrics = run_slam(seq, str(model), tmp_path / "out", SlamConfig(eval_every=3), backend="onnxruntime")
     assert "onnxruntime" in metrics["depth_source"]
     assert metrics["frames"] == 6 and metrics["tracked"] >= 4
     assert np.isfinite(metrics["errors"]["ate_sim3"]["rmse"])
