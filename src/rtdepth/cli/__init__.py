@@ -16,6 +16,7 @@ from . import assess, degrade, restore  # noqa: F401
 from . import route  # noqa: F401
 from . import slam  # noqa: F401
 from . import perceive  # noqa: F401
+from . import adapt  # noqa: F401
 # -- end command modules --
 
 

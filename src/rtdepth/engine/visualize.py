@@ -8,7 +8,8 @@ import numpy as np
 from .colormap import apply_colormap, colorize
 
 
-def _label(img: np.ndarray, text: str) -> np.ndarray:
+def label_tile(img: np.ndarray, text: str) -> np.ndarray:
+    """``img`` (uint8 RGB) with ``text`` written white on black in its top-left corner."""
     out = img.copy()
     cv2.rectangle(out, (0, 0), (min(out.shape[1], 8 + 7 * len(text)), 16), (0, 0, 0), -1)
     cv2.putText(out, text, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
@@ -35,9 +36,9 @@ def comparison_panel(rgb: np.ndarray, gt: np.ndarray, pred: np.ndarray, colormap
     valid = gt > 0
     lo, hi = (np.percentile(gt[valid], [2, 98]) if valid.any() else (float(pred.min()), float(pred.max())))
     tiles = [
-        _label(rgb, title or "RGB"),
-        _label(colorize(gt, colormap, vmin=lo, vmax=hi), "ground truth"),
-        _label(colorize(pred, colormap, vmin=lo, vmax=hi), "prediction"),
-        _label(error_map(pred, gt), "|error|/gt (0-50%)"),
+        label_tile(rgb, title or "RGB"),
+        label_tile(colorize(gt, colormap, vmin=lo, vmax=hi), "ground truth"),
+        label_tile(colorize(pred, colormap, vmin=lo, vmax=hi), "prediction"),
+        label_tile(error_map(pred, gt), "|error|/gt (0-50%)"),
     ]
     return np.concatenate(tiles, axis=1)

@@ -1,0 +1,211 @@
+"""``rtdepth adapt``: the time split, the refusals, a short run to a model folder and report, resume, metric scale.
+
+The recordings are small synthetic rooms (``render_dataset``) written in the ``frames`` layout, with the depth
+PNGs at half the reader's scale, so the "sensor" says every depth is twice the rendered one: the shipped
+synthetic model starts off by ×0.5, and only the recording's own depth can make the adapted model metric.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rtdepth.cli import app
+from rtdepth.data.camera import make_camera
+from rtdepth.data.io import read_depth_png, write_depth_png
+from rtdepth.engine import adapt as A
+
+FRAMES = 24
+SENSOR_FACTOR = 2.0  # the recording's depth = this × the rendered depth
+#: the recipe with a small batch, so that a few steps take seconds on one core
+SMALL = {**A.RECIPE, "train.batch_size": 2, "train.log_every": 1}
+START = "speed_synth_indoor"
+
+
+def _write_frames(src: Path, dst: Path, n: int, factor: float = SENSOR_FACTOR, zero_depth: bool = False) -> Path:
+    info = json.loads((src / "dataset.json").read_text())
+    names = sorted(p.stem for p in (src / "rgb").glob("*.png"))[:n]
+    (dst / "color").mkdir(parents=True)
+    (dst / "depth").mkdir()
+    for k, name in enumerate(names):
+        shutil.copy(src / "rgb" / f"{name}.png", dst / "color" / f"{k}.png")
+        d = read_depth_png(src / "depth" / f"{name}.png", info["depth_scale"]) * factor
+        write_depth_png(dst / "depth" / f"{k}.png", np.zeros_like(d) if zero_depth else d, 1000.0)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory) -> tuple[Path, list[float]]:
+    from rtdepth.data.synthetic import render_dataset
+
+    root = render_dataset(tmp_path_factory.mktemp("synth") / "room", scene="indoor", sequences=1, frames=FRAMES,
+                          size=(96, 128), seed=3, split="train", progress=False)
+    meta = json.loads(next((root / "meta").glob("*.json")).read_text())
+    K = np.asarray(meta["K"], dtype=float)
+    return root, [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]
+
+
+@pytest.fixture(scope="module")
+def recording(rendered, tmp_path_factory) -> Path:
+    return _write_frames(rendered[0], tmp_path_factory.mktemp("rec") / "rec", FRAMES)
+
+
+def _camera(rendered):
+    fx, fy, cx, cy = rendered[1]
+    return make_camera(fx, fy, cx, cy)
+
+
+def _cli(*args: str):
+    return CliRunner().invoke(app, ["adapt", *map(str, args)])
+
+
+# --- the time split ---------------------------------------------------------------------------------------------
+def test_time_split_holds_out_the_last_frames_with_a_gap():
+    train, test = A.time_split(400, 0.25, 5)
+    assert test == list(range(300, 400))  # the last quarter, in time order
+    assert train == list(range(0, 295))  # the 5 frames before it dropped
+    assert not set(train) & set(test)
+    train, test = A.time_split(58, 0.25, 5)
+    assert (test[0], test[-1], len(test)) == (43, 57, 15) and train[-1] == 37
+
+
+@pytest.mark.parametrize("n, frac, gap", [(20, 0.5, 1), (30, 0.25, 15)])
+def test_time_split_refuses_too_little_training(n, frac, gap):
+    with pytest.raises(A.AdaptError, match="training frames"):
+        A.time_split(n, frac, gap)
+
+
+def test_plan_steps_fits_the_budget():
+    assert A.plan_steps(600, 60, 2.0, 40) == 250
+    assert A.plan_steps(60, 70, 2.0, 10) == 1  # over budget already: one step, not a negative count
+
+
+def test_calibration_multiplies_the_output_exactly():
+    import torch
+
+    from rtdepth.models import load_model
+    from rtdepth.models.predict import predict_depth
+
+    x = torch.rand(1, 3, 96, 128)
+    cam = make_camera(fx=100.0)
+    for name in ("fastdepth_nyu_metric", "speed_synth_indoor"):  # canonical, and fixed-camera made canonical
+        m = load_model(name)
+        before = predict_depth(m, x, cam)[0]
+        A.calibrate_scale(m, 1.7, A.input_focal_of(m, 100.0, 128))
+        after = predict_depth(m, x, cam)[0]
+        torch.testing.assert_close(after, 1.7 * before, rtol=1e-5, atol=1e-6)
+        assert m.model_config["canonical_focal"] == m.canonical_focal  # saved with the model
+
+
+# --- refusals through the CLI (exit 2, one line) ----------------------------------------------------------------
+def test_refuses_too_few_frames(rendered, tmp_path):
+    rec = _write_frames(rendered[0], tmp_path / "short", 12)
+    fx, fy, cx, cy = rendered[1]
+    r = _cli(rec, "--out", tmp_path / "m", "--fx", fx, "--fy", fy, "--cx", cx, "--cy", cy)
+    assert r.exit_code == 2, r.output
+    assert "12 frame(s); adapt needs at least 20" in r.output and "Traceback" not in r.output
+
+
+def test_refuses_a_recording_without_valid_depth(rendered, tmp_path):
+    rec = _write_frames(rendered[0], tmp_path / "nodepth", FRAMES, zero_depth=True)
+    r = _cli(rec, "--out", tmp_path / "m", "--fx", rendered[1][0])
+    assert r.exit_code == 2, r.output
+    assert "no valid depth" in r.output
+
+
+def test_refuses_unknown_intrinsics_without_fx(recording, tmp_path):
+    r = _cli(recording, "--out", tmp_path / "m")
+    assert r.exit_code == 2, r.output
+    assert "--fx" in r.output and "Traceback" not in r.output
+
+
+def test_refuses_a_folder_that_is_no_recording(tmp_path):
+    (tmp_path / "empty").mkdir()
+    r = _cli(tmp_path / "empty", "--out", tmp_path / "m")
+    assert r.exit_code == 2 and "pass --kind" in r.output
+
+
+# --- a run: model folder, report, metric scale --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def adapted(recording, rendered, tmp_path_factory):
+    out = tmp_path_factory.mktemp("adapted") / "model"
+    result = A.adapt(recording, out, camera=_camera(rendered), start=START, held_out=0.25, gap=2, max_steps=3,
+                     recipe=SMALL, progress=False, log=lambda s: None)
+    return result
+
+
+def test_run_writes_a_loadable_model_folder_and_report(adapted):
+    import torch
+
+    from rtdepth.models import load_model
+
+    out = adapted.out
+    m = load_model(out)
+    assert m.canonical_focal == pytest.approx(adapted.plan.canonical_focal)
+    assert tuple(m.predict(torch.rand(3, 96, 128), fx=100.0).shape) == (1, 1, 96, 128)
+    record = json.loads((out / "adapt.json").read_text())
+    assert record["start"] == START and record["steps"] == 3
+    assert record["held_out_frames"] == [18, 23] and record["train_frames"] == [0, 15]
+    assert set(record["held_out"]) == {"flat", "start", "calibrated", "adapted"}
+    report = (out / "report.md").read_text()
+    assert "| adapted |" in report and "report.png" in report
+    assert (out / "report.png").stat().st_size > 1000
+
+
+def test_held_out_frames_are_never_trained_on(adapted):
+    plan = json.loads((A.run_dir_of(adapted.out) / A.PLAN_NAME).read_text())
+    train, test = set(plan["train_frames"]), set(plan["held_out_frames"])
+    assert not train & test
+    assert max(train) + plan["gap"] < min(test) and max(test) == FRAMES - 1
+
+
+def test_adapted_model_is_metric_for_the_recordings_sensor(adapted):
+    """The start model sees the sensor's ×2 depth as ~×0.5; the adapted one's median ratio is within 5 % of 1."""
+    before = adapted.plan.before
+    assert before["start"]["median_ratio"] < 0.7  # the test would be empty if the start were already metric
+    assert adapted.plan.scale == pytest.approx(1 / before["start"]["median_ratio"], rel=0.15)
+    assert abs(adapted.after["median_ratio"] - 1.0) < 0.05
+    assert adapted.after["abs_rel"] < before["start"]["abs_rel"]
+
+
+def test_refuses_to_overwrite_without_resume(adapted, recording, rendered):
+    with pytest.raises(A.AdaptError, match="--resume"):
+        A.adapt(recording, adapted.out, camera=_camera(rendered), start=START, max_steps=1, log=lambda s: None)
+
+
+# --- interrupt and resume -------------------------------------------------------------------------------------------
+def _losses(run: Path) -> list[tuple[int, float]]:
+    with (run / "log.csv").open() as f:
+        return [(int(r["step"]), float(r["loss"])) for r in csv.DictReader(f) if r["phase"] == "train"]
+
+
+def test_resume_continues_the_interrupted_run(recording, rendered, tmp_path):
+    kw = dict(camera=_camera(rendered), start=START, gap=2, max_steps=4, recipe=SMALL, checkpoint_steps=2,
+              progress=False, log=lambda s: None)
+    out = tmp_path / "m"
+    assert A.adapt(recording, out, stop_after_epoch=1, **kw) is None  # interrupted after the first checkpoint
+    assert not (out / "adapt.json").exists()
+    with pytest.raises(A.AdaptError, match="--resume"):
+        A.adapt(recording, out, **kw)
+    r = _cli(recording, "--out", out, "--resume", "--no-progress")
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "adapt.json").read_text())["steps"] == 4
+    whole = tmp_path / "w"
+    A.adapt(recording, whole, **kw)  # the same run without the interruption
+    resumed, straight = _losses(A.run_dir_of(out)), _losses(A.run_dir_of(whole))
+    assert [s for s, _ in resumed] == [1, 2, 3, 4]
+    np.testing.assert_allclose([v for _, v in resumed], [v for _, v in straight], rtol=1e-5)
+
+
+def test_cli_max_steps_run(recording, rendered, tmp_path):
+    fx, fy, cx, cy = rendered[1]
+    r = _cli(recording, "--out", tmp_path / "m", "--fx", fx, "--fy", fy, "--cx", cx, "--cy", cy, "--start", START,
+             "--max-steps", 1, "--gap", 2, "--no-progress")
+    assert r.exit_code == 0, r.output
+    assert "held-out abs_rel" in r.output and (tmp_path / "m" / "model.safetensors").is_file()
