@@ -729,9 +729,9 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
         cfg = run_config(start_folder, run_dir, rec, 1, 1, the_recipe)
         sps = time_steps(cfg, model, train_set)
         elapsed = time.perf_counter() - t_start
-        # reserve: the held-out evaluation again (one model instead of two, so about half of what the first
-        # evaluation and the probe took together is a safe bound) and the outputs
-        reserve = 0.6 * t_eval + 10.0
+        # reserve: the held-out evaluation again (one model instead of two plus the probe: under half of what
+        # they took together; 7-Scenes: 74 s before training, 18 s after) and the outputs
+        reserve = 0.4 * t_eval + 10.0
         steps = int(max_steps) if max_steps is not None else plan_steps(60.0 * minutes, elapsed, sps, reserve)
         per_epoch = (int(checkpoint_steps) if checkpoint_steps is not None
                      else max(1, min(steps, int(SECONDS_PER_CHECKPOINT // sps) or 1)))
