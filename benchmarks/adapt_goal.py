@@ -56,25 +56,30 @@ def run_one(name: str, minutes: float, out_root: Path) -> dict[str, Any]:
         raise SystemExit(f"{name}: rtdepth adapt exited {proc.returncode}")
     record = json.loads((out / "adapt.json").read_text())
     return {"name": name, "what": what, "recording": str(rec), "minutes": minutes, "wall_s": wall,
-            "command": "rtdepth adapt " + " ".join(cmd[4:]).replace(str(REPO) + "/", ""),
+            "command": "rtdepth adapt " + " ".join(cmd[4:]),
             "load_avg_1min_after": os.getloadavg()[0], "adapt": record}
+
+
+def relative(command: str) -> str:
+    """The command as typed in the repository: paths relative to it (``../shared/...``, ``runs/...``)."""
+    return command.replace(str(REPO) + "/", "").replace(str(REPO.parent) + "/", "../")
 
 
 def table(results: list[dict[str, Any]]) -> str:
     rows = [BEGIN, "| recording | frames train / held out | start (probe) | steps | wall | flat | start | "
-            "start × scale | **adapted** | median ratio |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+            "start × calibration | **adapted** | median ratio pred/gt |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         a = r["adapt"]
         h = a["held_out"]
         tr, ho = a["train_frames"], a["held_out_frames"]
         rows.append(f"| {r['what']} | {tr[0]}–{tr[1]} / {ho[0]}–{ho[1]} | `{a['start']}` | {a['steps']} | "
                     f"{r['wall_s']:.0f} s | {h['flat']['abs_rel']:.3f} | {h['start']['abs_rel']:.3f} | "
-                    f"{h['calibrated']['abs_rel']:.3f} | **{h['adapted']['abs_rel']:.3f}** | "
+                    f"{h['calibrated']['abs_rel']:.3f} (×{a['scale']:.3f}) | **{h['adapted']['abs_rel']:.3f}** | "
                     f"{h['adapted']['median_ratio']:.3f} |")
     rows.append("")
     rows.append("Held-out abs_rel, unscaled (metres from each recording's own sensor); flat = every pixel at the "
                 "frame's own ground-truth median. " + "; ".join(
-                    f"{r['name']}: `{r['command']}`, budget {r['minutes']:g} min, load average "
+                    f"{r['name']}: `{relative(r['command'])}`, budget {r['minutes']:g} min, load average "
                     f"{r['load_avg_1min_after']:.1f} after the run" for r in results) + ".")
     rows.append(END)
     return "\n".join(rows)

@@ -209,3 +209,24 @@ def test_cli_max_steps_run(recording, rendered, tmp_path):
              "--max-steps", 1, "--gap", 2, "--no-progress")
     assert r.exit_code == 0, r.output
     assert "held-out abs_rel" in r.output and (tmp_path / "m" / "model.safetensors").is_file()
+
+
+def test_detect_kind_knows_the_reader_layouts(tmp_path, rendered):
+    tum = tmp_path / "tum"
+    tum.mkdir()
+    (tum / "rgb.txt").write_text("# t path\n")
+    (tum / "depth.txt").write_text("# t path\n")
+    seven = tmp_path / "7s" / "seq-01"
+    seven.mkdir(parents=True)
+    (seven / "frame-000000.color.png").write_bytes(b"")
+    frames = tmp_path / "fr"
+    (frames / "color").mkdir(parents=True)
+    (frames / "depth").mkdir()
+    assert [A.detect_kind(p) for p in (tum, seven.parent, seven, frames, rendered[0])] == [
+        "tum", "7scenes", "7scenes", "frames", "folder"]
+
+
+def test_a_folder_recording_uses_its_own_intrinsics(rendered):
+    rec = A.open_recording(rendered[0])  # the synthetic folder layout: K in every frame's meta
+    assert rec.kind == "folder" and rec.camera_source == "reader" and len(rec) == FRAMES
+    assert rec.fx == pytest.approx(rendered[1][0])
