@@ -93,6 +93,7 @@ def main() -> None:
     ap.add_argument("--markdown-only", action="store_true", help="rewrite the docs table from the JSON")
     args = ap.parse_args()
     from doc_sections import write_section
+
     from rtdepth.utils import write_json_atomic
 
     results: list[dict[str, Any]] = json.loads(OUT.read_text()) if OUT.is_file() else []

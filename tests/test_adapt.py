@@ -69,7 +69,7 @@ def _cli(*args: str):
 def test_time_split_holds_out_the_last_frames_with_a_gap():
     train, test = A.time_split(400, 0.25, 5)
     assert test == list(range(300, 400))  # the last quarter, in time order
-    assert train == list(range(0, 295))  # the 5 frames before it dropped
+    assert train == list(range(295))  # the 5 frames before it dropped
     assert not set(train) & set(test)
     train, test = A.time_split(58, 0.25, 5)
     assert (test[0], test[-1], len(test)) == (43, 57, 15) and train[-1] == 37

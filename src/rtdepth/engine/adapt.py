@@ -39,20 +39,36 @@ import copy
 import json
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset, Subset
 
 from ..data.camera import Camera, camera_from_K, make_camera
-from ..utils import atomic_path, write_bytes_atomic, write_json_atomic
+from ..utils import write_bytes_atomic, write_json_atomic
 
-__all__ = ["AdaptError", "AdaptPlan", "AdaptResult", "CANDIDATES", "MIN_FRAMES", "RECIPE", "Recording",
-           "adapt", "calibrate_scale", "check_depth", "detect_kind", "evaluate_frames", "open_recording",
-           "plan_steps", "probe_models", "time_split"]
+__all__ = [
+    "CANDIDATES",
+    "MIN_FRAMES",
+    "RECIPE",
+    "AdaptError",
+    "AdaptPlan",
+    "AdaptResult",
+    "Recording",
+    "adapt",
+    "calibrate_scale",
+    "check_depth",
+    "detect_kind",
+    "evaluate_frames",
+    "open_recording",
+    "plan_steps",
+    "probe_models",
+    "time_split",
+]
 
 #: start models probed when ``--start`` is not given (canonical-camera models first: the output must be metric)
 CANDIDATES = ("fastdepth_nyu_metric", "speed_real_indoor", "speed_synth_indoor")
@@ -540,7 +556,7 @@ class AdaptPlan:
         write_json_atomic(path, asdict(self))
 
     @classmethod
-    def load(cls, path: Path) -> "AdaptPlan":
+    def load(cls, path: Path) -> AdaptPlan:
         try:
             return cls(**json.loads(path.read_text()))
         except (OSError, TypeError, json.JSONDecodeError) as err:
