@@ -762,6 +762,7 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
             f"(checkpoint every {per_epoch}); run folder {run_dir}")
         t_before = elapsed
     train_set = Subset(rec.dataset, plan.train_frames)
+    resume = resume and (run_dir / "checkpoint.pt").is_file()  # interrupted before the first checkpoint: start it
     try:
         summary = train_recording(cfg, train_set, resume=resume, progress=progress, stop_after_epoch=stop_after_epoch)
     except KeyboardInterrupt:
