@@ -158,15 +158,23 @@ def test_model_source_gets_the_cameras_focal(frames):
 
     from rtdepth.slam.sources import ModelDepth, load_depth_source
 
-    class Canonical:  # depth = fx / 100 m everywhere: what a canonical-camera model does with the focal
-        def predict(self, x, fx=None):
-            return torch.full((1, 1, *x.shape[-2:]), -1.0 if fx is None else fx / 100.0)
-
-    class Plain:  # a router-like predict without fx
-        def predict(self, x):
-            return torch.full((1, 1, *x.shape[-2:]), 2.0)
-
     f = frames[0]
+
+    class Canonical:  # depth = f_in / 100 m everywhere: what a canonical-camera model does with the focal
+        input_size = f.rgb.shape[:2]  # the frame's own size: the focal at the input is the camera's fx
+        canonical_focal = 100.0
+
+        def __call__(self, x, focal=None):
+            f_in = torch.as_tensor(focal).reshape(-1, 1, 1, 1)
+            return torch.full((x.shape[0], 1, *x.shape[-2:]), -1.0) if focal is None else \
+                torch.ones(x.shape[0], 1, *x.shape[-2:]) * f_in / 100.0
+
+    class Plain:  # a fixed-camera model: called without the focal
+        input_size = (32, 48)
+
+        def __call__(self, x):
+            return torch.full((x.shape[0], 1, *x.shape[-2:]), 2.0)
+
     runner = SlamRunner(f.K, f.rgb.shape[:2], Canonical(), SlamConfig(map="none", eval_every=0))
     assert np.allclose(runner.source(f.rgb, f), f.K[0, 0] / 100.0)
     plain = ModelDepth(Plain(), "plain")

@@ -45,7 +45,7 @@ def probe(data: bytes, name: str, config: ServeConfig) -> tuple[str, int, int]:
             with Image.open(io.BytesIO(data)) as im:
                 fmt, (w, h) = im.format or "?", im.size
     except Image.DecompressionBombError:  # Pillow's own guard (above 2 × 89 Mpx): say it with our limit
-        raise too_large(f"{name}: image is larger than {config.max_pixels} pixels (the limit; "
+        raise too_large(f"{name}: image too large: more than {config.max_pixels} pixels (the limit; "
                         f"{config.max_side} per side)") from None
     except UnidentifiedImageError:
         raise bad_request(f"{name}: not a decodable image (unknown format or corrupt header); "
