@@ -10,6 +10,8 @@ import torch.nn.functional as F
 from rtdepth.models import count_macs, create_model, list_models
 from rtdepth.models.fastdepth import FastDepth
 
+from depth_output import check_depth_output
+
 
 @pytest.fixture(scope="module")
 def model() -> FastDepth:
@@ -37,12 +39,9 @@ def test_macs_at_224(model):
     assert abs(count_macs(model, (224, 224)) / 0.737e9 - 1) < 0.005
 
 
-def test_full_resolution_output_in_range(model):
-    with torch.no_grad():
-        y = model(torch.rand(2, 3, 224, 224))
-        y_small = model(torch.rand(1, 3, 64, 96))
-    assert y.shape == (2, 1, 224, 224) and y_small.shape == (1, 1, 64, 96)
-    assert torch.isfinite(y).all() and y.min() >= 0.1 and y.max() <= 10.0
+def test_full_resolution_output_by_value(model):
+    check_depth_output(model, torch.rand(2, 3, 224, 224), (2, 1, 224, 224))
+    check_depth_output(model, torch.rand(2, 3, 64, 96), (2, 1, 64, 96))
 
 
 def test_skip_wiring_against_independent_recomputation(model):

@@ -11,6 +11,8 @@ from rtdepth.models import count_parameters, create_model
 from rtdepth.models.monodepth import MonoDepth, MonoDepthDecoder, load_resnet_weights
 from rtdepth.models.resnet import BasicBlock, Bottleneck, ResNetEncoder
 
+from depth_output import check_depth_output
+
 SMALL = dict(input_size=(64, 96))
 
 
@@ -125,12 +127,10 @@ def test_load_resnet_weights_errors(md18):
 
 
 @pytest.mark.parametrize("name", ["monodepth", "monodepth_r50"])
-def test_full_resolution_output_in_range(name, md18):
+def test_full_resolution_output_by_value(name, md18):
     m = md18 if name == "monodepth" else create_model(name, **SMALL).eval()
-    with torch.no_grad():
-        d = m(torch.rand(2, 3, 64, 96))
-    assert d.shape == (2, 1, 64, 96) and m.output_stride == 1
-    assert torch.isfinite(d).all() and d.min() >= m.min_depth and d.max() <= m.max_depth
+    check_depth_output(m, torch.rand(2, 3, 64, 96), (2, 1, 64, 96))
+    assert m.output_stride == 1
 
 
 def test_native_config_and_bad_input(md18):

@@ -80,7 +80,7 @@ def test_learned_assessor_accuracy_regression_guard(fixed_set):
 
 def test_classical_assessor_accuracy_regression_guard(fixed_set):
     acc = _accuracy(fixed_set, load_assessor("classical"))
-    assert acc >= 0.55, acc
+    assert acc >= 30 / 32, acc  # measured 32/32 (deterministic estimators); two misses of margin
 
 
 def test_onnx_runtime_matches_pytorch(fixed_set):

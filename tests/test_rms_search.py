@@ -283,7 +283,11 @@ def test_a_relative_expert_is_evaluated_as_is_with_alignment(tmp_path):
     p = s.eval_trial(cfg.candidates[0])
     assert p.spec["kind"] == "eval" and p.spec["align"] == "scale_shift"
     rec = run_job(s._job(p))
-    assert rec["status"] == "ok" and rec["metrics"]["align"] == "scale_shift" and 0 < rec["rel"] < 10
+    assert rec["status"] == "ok" and rec["metrics"]["align"] == "scale_shift"
+    assert rec["metrics"]["align_space"] == "disparity" and rec["rel"] == rec["metrics"]["abs_rel"]
+    # a randomly initialised tiny net, aligned: AbsRel measured 0.65-0.68 over five runs (its init is not
+    # seeded); the band is that spread with a margin
+    assert 0.5 < rec["rel"] < 0.8, rec["rel"]
     model = load_any(s.store.dir(p.hash) / rec["model"])  # saved self-contained: rebuilt offline
     assert model.output_kind == "relative_inverse"
     no_align = RMSSearch(load_search_config(preset="micro", overrides=[

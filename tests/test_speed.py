@@ -14,6 +14,8 @@ from rtdepth.models.blocks import (ConvBNAct, DepthwiseSeparable, SeparableConv2
                                    same_padding)
 from rtdepth.models.speed import DSPP, MDSPP, SPEED, SameConvTranspose2d, pool_kernel, pyramid_pool
 
+from depth_output import check_depth_output
+
 
 @pytest.fixture(scope="module")
 def speed_model() -> SPEED:
@@ -166,13 +168,9 @@ def test_registered_variants():
     assert {"speed", "speed_spp", "speed_96x128", "speed_050"} <= set(list_models("speed*"))
 
 
-def test_output_shape_and_range(speed_model):
-    x = torch.rand(2, 3, 192, 256)
-    with torch.no_grad():
-        y = speed_model(x)
-    assert y.shape == (2, 1, 48, 64)
+def test_output_shape_and_value(speed_model):
+    check_depth_output(speed_model, torch.rand(2, 3, 192, 256), (2, 1, 48, 64))
     assert speed_model.output_stride == 4 and speed_model.input_size == (192, 256)
-    assert torch.isfinite(y).all() and y.min() >= 0.1 and y.max() <= 10.0
 
 
 def test_extreme_logits_stay_in_depth_range():

@@ -1,0 +1,243 @@
+"""Mutation testing of the core numeric modules with mutmut: which planted bugs the module's own tests miss.
+
+    pip install -e ".[mutation]"
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/mutation.py                 # every module in MODULES
+    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/mutation.py slam/errors.py  # only these (keys of MODULES)
+    python benchmarks/mutation.py --tables                                     # docs/TESTING.md from the JSON
+
+For each module: a scratch copy of the project (``src/``, ``tests/``, ``pyproject.toml`` plus a
+``[tool.mutmut]`` section naming the module and its test files) in ``--work`` (default
+``/tmp/rtdepth-mutation/<module>``), ``mutmut run --max-children N`` in it (mutmut rewrites each function of
+the module into a trampoline over its mutants and runs, for each mutant, only the tests that call that
+function), and the verdicts read back from mutmut's ``mutants/<file>.meta``. A mutant is *killed* when a test
+fails, *survived* when they all pass, *timeout* when they run past mutmut's limit (counted as caught: the
+planted bug made a test hang), *no tests* when no selected test calls the function.
+
+Results: ``benchmarks/results/mutation.json`` (per module: counts, the survivors with their diffs) and the
+generated section of ``docs/TESTING.md`` (the table and the command). Equivalent mutants (a change that cannot
+alter any result) are listed by name with the reason in ``EQUIVALENT`` below and in the doc; the score is
+``caught / (total - equivalent)``. Not run by CI (minutes per module).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results" / "mutation.json"
+DOC = REPO / "docs" / "TESTING.md"
+BEGIN, END = "<!-- mutation:start -->", "<!-- mutation:end -->"
+GOAL = 0.90
+
+# module (under src/rtdepth, a file or a package folder ending in "/") -> the test files that own it
+MODULES: dict[str, list[str]] = {
+    "slam/errors.py": ["tests/test_slam_errors.py", "tests/test_slam_geometry.py"],
+    "route/cache.py": ["tests/test_route_grpo.py", "tests/test_route_router.py"],
+    "slam/geometry.py": ["tests/test_slam_geometry.py", "tests/test_slam_degeneracy.py",
+                         "tests/test_slam_robust.py"],
+    "route/grpo.py": ["tests/test_route_grpo.py"],
+    "losses.py": ["tests/test_losses.py"],
+    "perception/degradations.py": ["tests/test_perception_degrade.py", "tests/test_perception_assess.py"],
+    "metrics/": ["tests/test_metrics.py", "tests/test_temporal.py", "tests/test_edge_acc.py",
+                 "tests/test_engine_eval.py"],
+    "models/canonical.py": ["tests/test_canonical.py"],
+    "engine/inference.py": ["tests/test_engine_predict.py", "tests/test_canonical.py",
+                            "tests/test_engine_eval.py", "tests/test_tta.py"],
+}
+
+# mutant name -> why no test can tell it from the original (filled in from the survivors, one by one)
+EQUIVALENT: dict[str, str] = {}
+
+CAUGHT = {"killed", "timeout", "caught by type check", "segfault"}
+
+
+def _slug(module: str) -> str:
+    return module.rstrip("/").replace("/", "_").removesuffix(".py")
+
+
+def _mutmut_config(module: str, tests: list[str]) -> str:
+    glob = f"src/rtdepth/{module}*" if module.endswith("/") else f"src/rtdepth/{module}"
+    return "\n".join([
+        "", "[tool.mutmut]",
+        'source_paths = ["src"]',
+        f"only_mutate = [{json.dumps(glob)}]",
+        f"pytest_add_cli_args_test_selection = {json.dumps(tests)}",
+        # no docstring examples (the module's own doctests are not in its test selection), quiet, no cache
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-o", "addopts=-q", "-m", "not slow"]',
+        # each mutant's pytest forks from the process that ran the stats (its imports are warm); torch runs
+        # one thread (OMP_NUM_THREADS=1), so the fork does not inherit a busy OpenMP pool
+        'process_isolation = "fork"',
+        "use_git_change_detection = false", ""])
+
+
+def prepare(module: str, work: Path) -> None:
+    """A scratch copy of the project whose pyproject tells mutmut what to mutate and which tests to run."""
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir(parents=True)
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(REPO / "src", work / "src", ignore=ignore)
+    shutil.copytree(REPO / "tests", work / "tests", ignore=ignore)
+    text = (REPO / "pyproject.toml").read_text(encoding="utf-8")
+    (work / "pyproject.toml").write_text(text + _mutmut_config(module, MODULES[module]), encoding="utf-8")
+
+
+def collect(work: Path) -> dict[str, str]:
+    """mutant name -> verdict, from the ``.meta`` files mutmut wrote next to the mutated sources."""
+    from mutmut.stats import status_by_exit_code
+
+    verdicts: dict[str, str] = {}
+    for meta in sorted((work / "mutants").rglob("*.py.meta")):
+        for name, code in json.loads(meta.read_text())["exit_code_by_key"].items():
+            verdicts[name] = status_by_exit_code[code]
+    return verdicts
+
+
+_DIFFS = """
+import json, sys
+from mutmut.mutation.diff_apply import find_mutant, get_diff_for_mutant
+out = {}
+for name in json.loads(sys.argv[1]):
+    d = get_diff_for_mutant(name, path=find_mutant(name).path)
+    out[name] = "\\n".join(ln for ln in d.splitlines() if ln[:1] in "+-" and ln[:3] not in ("+++", "---"))
+print(json.dumps(out))
+"""
+
+
+def diffs(work: Path, names: list[str]) -> dict[str, str]:
+    """Each mutant's changed lines (``-`` original, ``+`` mutant), from mutmut's own diff, in one process."""
+    if not names:
+        return {}
+    out = subprocess.run([sys.executable, "-c", _DIFFS, json.dumps(names)], cwd=work, capture_output=True,
+                         text=True, env=_env(work), check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _env(work: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # the copy, not the repository
+    env.update(OMP_NUM_THREADS=env.get("OMP_NUM_THREADS", "1"), HF_HUB_OFFLINE="1", TRANSFORMERS_OFFLINE="1",
+               HOME=str(work / "home"), MPLBACKEND="Agg")
+    return env
+
+
+def run_module(module: str, work: Path, children: int) -> dict:
+    prepare(module, work)
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(children)], cwd=work,
+                          capture_output=True, text=True, env=_env(work))
+    verdicts = collect(work)
+    if not verdicts:
+        tail = (proc.stdout + proc.stderr)[-3000:]
+        raise RuntimeError(f"mutmut produced no verdicts for {module} (exit {proc.returncode}):\n{tail}")
+    counts: dict[str, int] = {}
+    for v in verdicts.values():
+        counts[v] = counts.get(v, 0) + 1
+    survivors = diffs(work, sorted(n for n, v in verdicts.items() if v not in CAUGHT))
+    return {"module": module, "tests": MODULES[module], "seconds": round(time.time() - t0, 1),
+            "mutmut_exit": proc.returncode, "counts": counts, "total": len(verdicts),
+            "survivors": {n: {"status": verdicts[n], "diff": d} for n, d in survivors.items()}}
+
+
+def score(rec: dict) -> tuple[int, int, int, float]:
+    """(caught, equivalent, non-equivalent total, caught share of the non-equivalent)."""
+    caught = sum(c for v, c in rec["counts"].items() if v in CAUGHT)
+    equivalent = sum(1 for n in rec["survivors"] if n in EQUIVALENT)
+    live = rec["total"] - equivalent
+    return caught, equivalent, live, (caught / live if live else 1.0)
+
+
+def render(results: dict[str, dict], pending: list[str]) -> str:
+    lines = [BEGIN, "", "Generated by `OMP_NUM_THREADS=1 nice -n 10 python benchmarks/mutation.py` "
+             f"(mutmut {_mutmut_version()}, one worker; the machine: {_machine()}).", "",
+             "| module | test files | mutants | caught | equivalent | survived | score | goal ≥ 90 % | minutes |",
+             "|---|---|---:|---:|---:|---:|---:|:-:|---:|"]
+    for module, rec in results.items():
+        caught, eq, live, s = score(rec)
+        surv = rec["total"] - caught - eq
+        tests = ", ".join(Path(t).name for t in rec["tests"])
+        lines.append(f"| `{module}` | {tests} | {rec['total']} | {caught} | {eq} | {surv} | {100 * s:.1f} % | "
+                     f"{'yes' if s >= GOAL else 'no'} | {rec['seconds'] / 60:.1f} |")
+    for module in pending:
+        lines.append(f"| `{module}` | {', '.join(Path(t).name for t in MODULES[module])} | pending | | | | | | |")
+    lines += ["", "Survivors that are not equivalent (the gaps left), per module:", ""]
+    for module, rec in results.items():
+        live = [n for n in rec["survivors"] if n not in EQUIVALENT]
+        if live:
+            lines.append(f"- `{module}`: " + ", ".join(f"`{n}`" for n in live))
+    lines += ["", "Equivalent mutants (no input can tell them from the original), with the reason:", ""]
+    for module, rec in results.items():
+        for n in rec["survivors"]:
+            if n in EQUIVALENT:
+                lines.append(f"- `{n}`: {EQUIVALENT[n]}")
+    lines += ["", END]
+    return "\n".join(lines)
+
+
+def _mutmut_version() -> str:
+    from importlib.metadata import version
+
+    return version("mutmut")
+
+
+def _machine() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        model = next(ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name"))
+    except (OSError, StopIteration):
+        model = "unknown CPU"
+    return f"{model}, {os.cpu_count()} cores"
+
+
+def write_doc(results: dict[str, dict]) -> None:
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from doc_sections import write_section
+
+    pending = [m for m in MODULES if m not in results]
+    write_section(DOC, render(results, pending), BEGIN, END, title="# Testing\n")
+
+
+def _load() -> dict[str, dict]:
+    return json.loads(RESULTS.read_text()) if RESULTS.is_file() else {}
+
+
+def _ordered(results: dict[str, dict]) -> dict[str, dict]:
+    return dict(sorted(results.items(), key=lambda kv: list(MODULES).index(kv[0])))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("modules", nargs="*", help=f"keys of MODULES (default: all): {', '.join(MODULES)}")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/rtdepth-mutation"))
+    ap.add_argument("--children", type=int, default=1, help="mutmut workers (default 1)")
+    ap.add_argument("--tables", action="store_true", help="only rewrite docs/TESTING.md from the JSON")
+    args = ap.parse_args(argv)
+    bad = [m for m in args.modules if m not in MODULES]
+    if bad:
+        print(f"error: unknown module(s) {bad}; known: {list(MODULES)}", file=sys.stderr)
+        return 2
+    from rtdepth.utils import write_bytes_atomic
+
+    if not args.tables:
+        for module in args.modules or list(MODULES):
+            print(f"mutating {module} (tests: {' '.join(MODULES[module])}) ...", flush=True)
+            rec = run_module(module, args.work / _slug(module), args.children)
+            results[module] = rec
+            _, _, _, s = score(rec)
+            print(f"  {rec['total']} mutants, {rec['counts']}, score {100 * s:.1f} %, {rec['seconds']:.0f} s",
+                  flush=True)
+            results = {**_load(), module: rec}  # another run may have added modules meanwhile
+            write_bytes_atomic(RESULTS, (json.dumps(_ordered(results), indent=1) + "\n").encode())
+    results = _ordered(_load())
+    write_doc(results)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
