@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 
 import numpy as np
 import pytest
@@ -146,17 +147,44 @@ def test_model_depth_source_runs(indoor, tmp_path):
                         True, depth_range=(0.1, 10.0))
     metrics = run_slam(seq, str(model), tmp_path / "out", SlamConfig(eval_every=3))
     assert "onnxruntime" in metrics["depth_source"]
-    assert metrics["frames"] == 6 and metrics["tracked"] >= 4
-    assert np.isfinite(metrics["errors"]["ate_sim3"]["rmse"])
+    assert metrics["frames"] == 6 and metrics["tracked"] == 6
+    # measured (ORT, 1 thread): ATE Sim(3) 2.1 cm, SE(3) 3.2 cm, Sim(3) scale 0.66, RPE rotation 0.85°, against
+    # the ~3 cm per frame the camera moves; the bounds are about twice that
+    err = metrics["errors"]
+    assert err["ate_sim3"]["rmse"] < 0.04 and err["ate_se3"]["rmse"] < 0.065, err
+    assert 0.4 < err["ate_sim3"]["scale"] < 1.0 and err["rpe"]["rot_rmse"] < 2.0, err
 
 
-@pytest.mark.skipif(importlib.util.find_spec("rtdepth.perception") is not None,
-                    reason="rtdepth.perception is installed: --restore is available")
+HIDE_PERCEPTION = """
+import sys
+class _Hide:  # a checkout without the optional perception layer: importing it fails as it would there
+    def find_spec(self, name, path=None, target=None):
+        if name == "rtdepth.perception" or name.startswith("rtdepth.perception."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, _Hide())
+from rtdepth.slam import SlamRunner  # the SLAM layer itself imports without perception
+from rtdepth.slam.sources import Restorer
+try:
+    Restorer()
+except ImportError as err:
+    print("ImportError:", err)
+else:
+    print("no error")
+"""
+
+
 def test_restore_without_perception_is_a_clear_error():
-    from rtdepth.slam.sources import Restorer
+    """In a child process whose import system hides ``rtdepth.perception`` (it is always present here)."""
+    import subprocess
+    import sys
 
-    with pytest.raises(ImportError, match="rtdepth.perception"):
-        Restorer()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    out = subprocess.run([sys.executable, "-c", HIDE_PERCEPTION], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    line = out.stdout.strip().splitlines()[-1]
+    assert line.startswith("ImportError: --restore needs the rtdepth.perception package (assess/restore), "
+                           "which is not installed in this checkout (No module named 'rtdepth.perception"), line
 
 
 @pytest.mark.skipif(importlib.util.find_spec("rtdepth.perception") is None, reason="rtdepth.perception absent")
