@@ -46,6 +46,60 @@ def test_haze_severity_sets_optical_depth_at_median_depth():
         np.testing.assert_allclose(y, x * t + np.array(p["airlight"]) * (1 - t), atol=1e-6)
 
 
+def test_haze_beta_is_k_over_the_median_of_valid_depth():
+    """Skewed depth with invalid pixels: median, not mean, and the zeros neither count nor divide."""
+    depth = np.array([[0.0, 1.0, 2.0], [3.0, 10.0, 0.0]], np.float32)  # valid 1, 2, 3, 10: median 2.5, mean 4
+    assert D.haze_beta(depth, 1.0) == pytest.approx(1 / 2.5)
+    assert D.haze_beta(depth, 0.7) == pytest.approx(0.7 / 2.5)
+    with pytest.raises(ValueError, match=r"some valid \(> 0\) pixels"):
+        D.haze_beta(np.zeros((2, 3), np.float32), 1.0)
+    # invalid pixels count as the farthest valid depth (10): degrade's beta uses 1, 2, 3, 10, 10, 10 -> 6.5
+    filled = D._fill_invalid(depth)
+    np.testing.assert_array_equal(filled, [[10.0, 1.0, 2.0], [3.0, 10.0, 10.0]])
+    assert filled.dtype == np.float32 and depth[0, 0] == 0.0  # a copy: the input is untouched
+    np.testing.assert_array_equal(D._fill_invalid(np.zeros((2, 2), np.float32)), np.zeros((2, 2)))
+    big = np.tile(depth, (4, 3))  # 8×9 (degrade's minimum size), the same proportions: the same medians
+    assert D.haze_beta(big, 1.0) == pytest.approx(1 / 2.5)
+    x = textured(8, 9)
+    p = D.degradation_params("haze", 2, 5, (8, 9), big)
+    assert p["beta"] == pytest.approx(0.7 / 6.5) and p["depth_source"] == "sample"
+    t = np.exp(-p["beta"] * np.tile(filled, (4, 3)))[..., None]
+    np.testing.assert_allclose(degrade(x, "haze", 2, 5, depth=big), x * t + np.array(p["airlight"]) * (1 - t),
+                               atol=1e-6)
+
+
+def test_prior_depth_and_the_haze_it_sets_without_depth():
+    """The ground-plane prior, inverse depth linear in the row, by hand: rows 1/20, 0.2, 0.35, 0.5."""
+    prior = D.prior_depth(4, 3)
+    np.testing.assert_allclose(prior[:, 0], [20.0, 5.0, 1 / 0.35, 2.0], rtol=1e-6)
+    assert prior.shape == (4, 3) and prior.dtype == np.float32 and (prior == prior[:, :1]).all()
+    np.testing.assert_allclose(D.prior_depth(3, 1, near=1.0, far=4.0)[:, 0], [4.0, 1 / 0.625, 1.0], rtol=1e-6)
+    p = D.degradation_params("haze", 3, 1, (4, 3))  # median of the prior: (5 + 1/0.35) / 2
+    assert p["beta"] == pytest.approx(1.05 / ((5.0 + 1 / 0.35) / 2)) and p["depth_source"] == "prior"
+    x = textured(8, 8)
+    p = D.degradation_params("haze", 3, 1, (8, 8))
+    rows = 0.05 + 0.45 * np.arange(8) / 7  # inverse depth per row
+    assert p["beta"] == pytest.approx(1.05 / ((1 / rows[3] + 1 / rows[4]) / 2))
+    t = np.exp(-p["beta"] / rows)[:, None, None]
+    np.testing.assert_allclose(degrade(x, "haze", 3, 1), x * t + np.array(p["airlight"]) * (1 - t), atol=1e-5)
+
+
+def test_camera_motion_blur_fills_invalid_depth_with_the_farthest():
+    x = textured(24, 32)
+    K = np.array([[30.0, 0, 16], [0, 30.0, 12], [0, 0, 1]])
+    nxt = np.eye(4)
+    nxt[:3, 3] = [0.05, 0.0, 0.02]
+    depth = np.linspace(1.0, 4.0, 24 * 32, dtype=np.float32).reshape(24, 32)
+    holed = depth.copy()
+    holed[::3, ::5] = 0.0
+    filled = np.where(holed > 0, holed, holed.max())
+    blurred = D.camera_motion_blur(x, holed, K, np.eye(4), nxt)
+    np.testing.assert_array_equal(blurred, D.camera_motion_blur(x, filled, K, np.eye(4), nxt))
+    assert not np.array_equal(blurred, D.camera_motion_blur(x, depth, K, np.eye(4), nxt))
+    np.testing.assert_array_equal(D.camera_motion_blur(x, np.zeros((24, 32), np.float32), K, np.eye(4), nxt),
+                                  D.camera_motion_blur(x, np.ones((24, 32), np.float32), K, np.eye(4), nxt))
+
+
 def test_gaussian_noise_sigma_matches_wavelet_estimator_within_10_percent():
     x = textured(192, 256)
     assert noise_sigma(x) < 0.003  # the texture itself has almost no finest-scale energy
