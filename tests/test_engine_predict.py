@@ -361,13 +361,21 @@ def test_manifest_lists_every_frame_after_sigkill_mid_video_and_rerun(tmp_path, 
     done_before = journal.read_text().count("\n")
     assert 15 <= done_before < n and not (out / "predictions.json").exists()
     model = load_any(model_dir)
-    res = predict_paths(model, [video], out, save=("npy", "png16"), progress=False)
+    # the rerun batches as the killed run did (a batch of 4 rounds a conv differently in the last float bit)
+    res = predict_paths(model, [video], out, save=("npy", "png16"), batch_size=1, progress=False)
     assert res["skipped"] == done_before and res["processed"] == n - done_before and res["failed"] == 0
     manifest = json.loads((out / "predictions.json").read_text())
     assert [f["name"] for f in manifest["frames"]] == [f"clip_{i:06d}" for i in range(n)]
     assert not journal.exists()  # folded into the index
+    # every file of the killed-and-resumed run equals, byte for byte, an uninterrupted run's
+    full = tmp_path / "full"
+    predict_paths(model, [video], full, save=("npy", "png16"), batch_size=1, progress=False)
+    full_frames = json.loads((full / "predictions.json").read_text())["frames"]
+    assert [f["files"] for f in full_frames] == [f["files"] for f in manifest["frames"]]
     for f in manifest["frames"]:
         assert np.load(out / f["files"]["npy"]).shape == (24, 32)
+        for rel in f["files"].values():
+            assert (out / rel).read_bytes() == (full / rel).read_bytes(), rel
 
 
 def test_model_identity_and_a_torn_journal(tmp_path, model_dir):
