@@ -306,3 +306,111 @@ def test_ema_run_validates_and_saves_the_average_and_resumes_exactly(tiny_root, 
         Trainer(plain, progress=False).train(stop_after_epoch=1)
         Trainer(_cfg(tiny_root, tmp_path / "plain", "train.epochs=2", "train.ema=0.9"), resume=True,
                 progress=False)
+
+
+# --- resume after a SIGKILL: mid-epoch, and in the middle of writing the checkpoint ---------------------------
+_KILL_TRAIN = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import test_engine_support as s
+s.register_tiny()
+import torch
+from rtdepth.engine import Trainer, load_config
+from rtdepth.engine import trainer as T
+mode, marker, overrides = sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+if mode == "mid_epoch":  # slow steps, so that the kill lands inside an epoch
+    step = T.Trainer.train_step
+    def slow(self, batch):
+        out = step(self, batch)
+        time.sleep(0.2)
+        return out
+    T.Trainer.train_step = slow
+else:  # the second checkpoint write stops half way: a torn temporary file beside the last good checkpoint
+    save, calls = torch.save, []
+    def torn(obj, f, *a, **k):
+        if "checkpoint.pt" in str(f):
+            calls.append(f)
+            if len(calls) == 2:
+                with open(f, "wb") as fh:
+                    fh.write(b"\x80\x02half a checkpoint")
+                open(marker, "w").close()
+                time.sleep(600)
+        return save(obj, f, *a, **k)
+    torch.save = torn
+Trainer(load_config(None, overrides), progress=False).train()
+"""
+
+_RESUME_EXTRA = ["train.epochs=3", "model.options.dropout=0.2", "data.augment=ori+flip+brightness",
+                 "data.size=24x16", "data.fit=crop", "sched.name=onecycle", "optim.amsgrad=true", "train.seed=5"]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tiny_root, tmp_path_factory):
+    from test_engine_support import register_tiny
+
+    register_tiny()
+    out = tmp_path_factory.mktemp("full") / "run"
+    Trainer(_cfg(tiny_root, out, *_RESUME_EXTRA), progress=False).train()
+    return out
+
+
+def _kill_child(tiny_root: Path, out: Path, mode: str) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    marker = out.parent / f"{mode}.marker"
+    overrides = [*BASE, f"data.root={tiny_root}", f"out={out}", *_RESUME_EXTRA]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    proc = subprocess.Popen([sys.executable, "-c", _KILL_TRAIN, str(Path(__file__).parent), mode, str(marker),
+                             json.dumps(overrides)], env=env, stderr=subprocess.PIPE)
+    log = out / "log.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if mode == "mid_epoch" and log.is_file() and log.read_text().count(",train,") >= 6:
+            break  # 6 of the 12 steps: half way through epoch 2 (4 steps an epoch)
+        if mode == "checkpoint" and marker.exists():
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+
+
+def _assert_same_run(a: Path, b: Path) -> None:
+    ca = torch.load(a / "checkpoint.pt", weights_only=False)
+    cb = torch.load(b / "checkpoint.pt", weights_only=False)
+    assert (cb["epoch"], cb["step"]) == (ca["epoch"], ca["step"]) == (3, 12)
+    for part in ("model", "optimizer"):
+        fa, fb = ca[part], cb[part]
+        if part == "optimizer":
+            fa, fb = ({k: v for p in d["state"].values() for k, v in p.items()} for d in (fa, fb))
+        assert fa.keys() == fb.keys() and all(torch.equal(torch.as_tensor(fa[k]), torch.as_tensor(fb[k])) for k in fa)
+    for folder in ("model", "last"):
+        assert (a / folder / "model.safetensors").read_bytes() == (b / folder / "model.safetensors").read_bytes()
+    strip = lambda rows: [(r["step"], r["phase"], r["loss"], r["lr"], r["val_abs_rel"]) for r in rows]  # noqa: E731
+    assert strip(_rows(b / "log.csv")) == strip(_rows(a / "log.csv"))
+    ma, mb = (json.loads((p / "metrics.json").read_text()) for p in (a, b))
+    assert mb["best"] == ma["best"] and mb["final"]["metrics"] == ma["final"]["metrics"] and mb["steps"] == 12
+
+
+@pytest.mark.parametrize("mode", ["mid_epoch", "checkpoint"])
+def test_sigkill_then_resume_equals_an_uninterrupted_run(mode, tiny_root, tmp_path, uninterrupted):
+    """Checkpoints are written at epoch ends: a kill mid-epoch 2 or while epoch 2's checkpoint is being
+    written leaves epoch 1's checkpoint, and ``--resume`` from it ends bit-exact with the uninterrupted run."""
+    out = tmp_path / "run"
+    _kill_child(tiny_root, out, mode)
+    assert not (out / "metrics.json").exists()
+    kept = torch.load(out / "checkpoint.pt", weights_only=False)
+    assert (kept["epoch"], kept["step"]) == (1, 4)  # the last complete checkpoint, not the torn one
+    if mode == "checkpoint":
+        torn = [p for p in out.iterdir() if p.name.startswith(".checkpoint.pt.")]
+        assert len(torn) == 1 and torn[0].read_bytes().startswith(b"\x80\x02half")
+    else:
+        assert _rows(out / "log.csv")[-1]["step"] in {"6", "7"}  # killed with epoch 2 part done
+    resumed = Trainer(_cfg(tiny_root, out, *_RESUME_EXTRA), resume=True, progress=False)
+    assert (resumed.epoch, resumed.step) == (1, 4)
+    resumed.train()
+    _assert_same_run(uninterrupted, out)
