@@ -15,6 +15,7 @@ ranking of ``grpo.cost_weight``). The file (``torch.save``) records a key (exper
 from __future__ import annotations
 
 import os
+import pickle
 import statistics
 import time
 from dataclasses import dataclass, field
@@ -198,8 +199,8 @@ def load_or_build(path: Path, key: dict[str, Any], build: Any) -> tuple[FrameCac
             cache = FrameCache.load(path)
             if cache.key == key:
                 return cache, True
-        except (ValueError, RuntimeError, EOFError, KeyError):
-            pass
+        except (ValueError, RuntimeError, EOFError, KeyError, pickle.UnpicklingError):
+            pass  # unreadable (torn or not a torch file) or another layout: rebuilt below
     cache = build()
     path.parent.mkdir(parents=True, exist_ok=True)
     cache.save(path)
