@@ -133,3 +133,127 @@ def test_sevenscenes_reader(tmp_path):
     assert d[0, 0] == 0 and d[1, 1] == 0 and d[2, 2] == pytest.approx(1.5)
     np.testing.assert_allclose(s["pose"].numpy(), pose, atol=1e-6)
     assert s["K"][0, 0] == 585.0 and s["meta"]["timestamp"] == pytest.approx(1 / 30)
+
+
+# --- rtdepth.slam.geometry by value, function by function ------------------------------------------------------
+def test_check_K_and_check_pose_accept_and_refuse():
+    from rtdepth.slam.geometry import check_K, check_pose
+
+    K = check_K([[500, 0, 320], [0, 400, 240], [0, 0, 1]])
+    assert K.dtype == np.float64 and K[0, 0] == 500.0
+    with pytest.raises(ValueError, match=r"^K must be a finite 3x3 intrinsic matrix, got shape \(2, 3\)$"):
+        check_K(np.ones((2, 3)))
+    with pytest.raises(ValueError, match=r"finite 3x3 intrinsic matrix, got shape \(3, 3\)"):
+        check_K(np.full((3, 3), np.nan))
+    for fx, fy in ((0.0, 1.0), (1.0, 0.0), (-1.0, 1.0)):
+        with pytest.raises(ValueError, match=rf"^K must have positive focal lengths, got fx={fx}, fy={fy}$"):
+            check_K([[fx, 0, 1], [0, fy, 1], [0, 0, 1]])
+    T = np.eye(4)
+    T[3, 3] = 1 + 5e-7  # within the tolerance
+    assert check_pose(T).dtype == np.float64
+    with pytest.raises(ValueError, match=r"^cam must be a finite 4x4 matrix, got shape \(3, 4\)$"):
+        check_pose(np.eye(4)[:3], "cam")
+    with pytest.raises(ValueError, match=r"^pose must be a finite 4x4 matrix, got shape \(4, 4\)$"):
+        check_pose(np.full((4, 4), np.inf))
+    T[3] = [0, 0, 1e-3, 1]
+    with pytest.raises(ValueError, match=r"^cam: last row must be \[0, 0, 0, 1\], got \[0.0, 0.0, 0.001, 1.0\]$"):
+        check_pose(T, "cam")
+
+
+def test_backproject_project_and_sample_depth_by_hand():
+    from rtdepth.slam.geometry import sample_depth
+
+    K = np.array([[500.0, 0, 320], [0, 400.0, 240], [0, 0, 1]])  # fx ≠ fy, cx ≠ cy
+    P = backproject([[420.0, 140.0], [320.0, 240.0]], [2.0, 3.0], K)
+    np.testing.assert_allclose(P, [[100 * 2 / 500, -100 * 2 / 400, 2.0], [0.0, 0.0, 3.0]], atol=1e-15)
+    np.testing.assert_allclose(project([[0.4, -0.5, 2.0], [1.0, 1.0, 4.0]], K),
+                               [[420.0, 140.0], [500 / 4 + 320, 400 / 4 + 240]], atol=1e-12)
+    depth = np.arange(12, dtype=np.float32).reshape(3, 4)  # H=3, W=4
+    uv = np.array([[1.4, 0.6], [3.4, 2.4], [-0.6, 1.0], [3.6, 1.0], [1.0, -0.6], [1.0, 2.6], [0.0, 0.0]])
+    np.testing.assert_array_equal(sample_depth(depth, uv), [5.0, 11.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert sample_depth(depth, np.array([[2.0, 1.0]])).dtype == np.float64
+
+
+def test_transform_inverse_and_orthonormalize_by_hand():
+    from rtdepth.slam.geometry import orthonormalize, transform_points
+
+    T = np.eye(4)
+    T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # 90° about z
+    T[:3, 3] = [1.0, 2.0, 3.0]
+    np.testing.assert_allclose(transform_points(T, np.array([[1.0, 0, 0], [0, 1.0, 1.0]])),
+                               [[1.0, 3.0, 3.0], [0.0, 2.0, 4.0]])
+    Ti = inverse(T)
+    np.testing.assert_allclose(Ti[:3, :3], np.array(T[:3, :3]).T)
+    np.testing.assert_allclose(Ti[:3, 3], [-2.0, 1.0, -3.0])  # −Rᵀt
+    np.testing.assert_array_equal(Ti[3], [0, 0, 0, 1])
+    noisy = T.copy()
+    noisy[:3, :3] += 1e-3 * np.random.default_rng(0).normal(size=(3, 3))
+    noisy[3] = [0.1, 0, 0, 1.0]
+    before = noisy.copy()
+    o = orthonormalize(noisy)
+    np.testing.assert_array_equal(noisy, before)  # the input is not touched
+    np.testing.assert_allclose(o[:3, :3] @ o[:3, :3].T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(o[:3, :3]) == pytest.approx(1.0) and np.abs(o[:3, :3] - T[:3, :3]).max() < 3e-3
+    np.testing.assert_array_equal(o[3], [0, 0, 0, 1])
+    np.testing.assert_array_equal(o[:3, 3], T[:3, 3])
+    flip = np.diag([1.0, 1.0, -1.0, 1.0])  # a reflection: the nearest rotation, never a det −1 matrix
+    of = orthonormalize(flip)
+    assert np.linalg.det(of[:3, :3]) == pytest.approx(1.0)
+    np.testing.assert_allclose(of[:3, :3] @ of[:3, :3].T, np.eye(3), atol=1e-12)
+
+
+def test_rotation_angle_and_motion_size_by_hand():
+    from rtdepth.slam.geometry import motion_size, rotation_angle_deg
+
+    for deg in (0.0, 30.0, 90.0, 180.0):
+        R = Rotation.from_rotvec(np.radians(deg) * np.array([1.0, 2.0, 2.0]) / 3).as_matrix()
+        assert rotation_angle_deg(R) == pytest.approx(deg, abs=1e-6)
+    assert rotation_angle_deg(np.eye(3) * (1 + 1e-9)) == 0.0  # trace a hair above 3: clipped, not NaN
+    T = rodrigues_to_matrix([0.0, 0.0, np.radians(45.0)], [3.0, 4.0, 0.0])
+    assert motion_size(T) == pytest.approx((5.0, 45.0))
+
+
+def test_rodrigues_against_scipy_small_and_near_pi():
+    rng = np.random.default_rng(3)
+    for rv in [rng.normal(size=3) for _ in range(4)] + [np.array([0.0, 0.0, 2.5])]:
+        T = rodrigues_to_matrix(rv, [1.0, -2.0, 0.5])
+        np.testing.assert_allclose(T[:3, :3], Rotation.from_rotvec(rv).as_matrix(), atol=1e-12)
+        np.testing.assert_array_equal(T[:3, 3], [1.0, -2.0, 0.5])
+        np.testing.assert_array_equal(T[3], [0, 0, 0, 1])
+        r2, t2 = matrix_to_rodrigues(T)
+        np.testing.assert_allclose(rodrigues_to_matrix(r2, t2), T, atol=1e-10)
+        if np.linalg.norm(rv) < np.pi:
+            np.testing.assert_allclose(r2, rv, atol=1e-10)
+    np.testing.assert_array_equal(rodrigues_to_matrix([0.0, 0.0, 1e-13], [0, 0, 0]), np.eye(4))
+    r0, t0 = matrix_to_rodrigues(rodrigues_to_matrix([0, 0, 0], [1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(r0, np.zeros(3))
+    np.testing.assert_array_equal(t0, [1.0, 2.0, 3.0])
+    for axis in (np.array([1.0, 2.0, 2.0]) / 3, np.array([0.0, -0.6, 0.8]), np.array([1.0, 0.0, 0.0])):
+        for angle in (np.pi, np.pi - 1e-7):  # the symmetric-part branch
+            R = Rotation.from_rotvec(angle * axis).as_matrix()
+            T = np.eye(4)
+            T[:3, :3] = R
+            rv, _ = matrix_to_rodrigues(T)
+            assert np.linalg.norm(rv) == pytest.approx(angle, abs=1e-6)  # arccos near -1: ~1e-9
+            np.testing.assert_allclose(Rotation.from_rotvec(rv).as_matrix(), R, atol=1e-6)
+
+
+def test_umeyama_reflection_case_and_errors():
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(20, 3))
+    y = x * np.array([1.0, 1.0, -1.0])  # a mirror image: the best rotation, not the reflection
+    R, t, s = umeyama(x, y, with_scale=True)
+    assert np.linalg.det(R) == pytest.approx(1.0) and s < 1.0
+    x2 = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    R, t, s = umeyama(x2, 2.0 * x2 + [1.0, 2.0, 3.0], with_scale=True)
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(t, [1.0, 2.0, 3.0], atol=1e-12)
+    assert s == pytest.approx(2.0)
+    with pytest.raises(ValueError, match=r"two \[N,3\] point sets of the same shape, got \(4, 3\) and \(3, 3\)"):
+        umeyama(x2, x2[:3])
+    with pytest.raises(ValueError, match=r"same shape, got \(4, 2\) and \(4, 2\)"):
+        umeyama(x2[:, :2], x2[:, :2])
+    with pytest.raises(ValueError, match=r"^umeyama needs at least 3 points, got 2$"):
+        umeyama(x2[:2], x2[:2])
+    R, t, s = umeyama(x2[:3], x2[:3])  # three points are enough
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
