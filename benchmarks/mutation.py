@@ -54,7 +54,12 @@ MODULES: dict[str, list[str]] = {
 }
 
 # mutant name -> why no test can tell it from the original (filled in from the survivors, one by one)
-EQUIVALENT: dict[str, str] = {}
+_EVO_DEFAULT = "evo's RPE defaults are delta_unit=Unit.frames and all_pairs=False (and None is as falsy as False)"
+EQUIVALENT: dict[str, str] = {
+    "rtdepth.slam.errors.x_rpe__mutmut_47": _EVO_DEFAULT,  # all_pairs=None
+    "rtdepth.slam.errors.x_rpe__mutmut_50": _EVO_DEFAULT,  # delta_unit left out
+    "rtdepth.slam.errors.x_rpe__mutmut_51": _EVO_DEFAULT,  # all_pairs left out
+}
 
 CAUGHT = {"killed", "timeout", "caught by type check", "segfault"}
 
@@ -261,7 +266,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"mutating {module} (tests: {' '.join(MODULES[module])}) ...", flush=True)
             budget = args.budget_min * 60 if args.budget_min else None
             rec = run_module(module, args.work / _slug(module), args.children, budget, args.keep)
-            results[module] = rec
             _, _, _, s = score(rec)
             print(f"  {rec['total']} mutants, {rec['counts']}, score {100 * s:.1f} %, {rec['seconds']:.0f} s",
                   flush=True)
