@@ -149,8 +149,9 @@ def test_check_K_and_check_pose_accept_and_refuse():
         with pytest.raises(ValueError, match=rf"^K must have positive focal lengths, got fx={fx}, fy={fy}$"):
             check_K([[fx, 0, 1], [0, fy, 1], [0, 0, 1]])
     T = np.eye(4)
-    T[3, 3] = 1 + 5e-7  # within the tolerance
+    T[3] = [5e-7, 0, 0, 1 + 5e-7]  # within the tolerance of 1e-6
     assert check_pose(T).dtype == np.float64
+    assert check_pose(np.eye(4, dtype=np.int64)).dtype == np.float64
     with pytest.raises(ValueError, match=r"^cam must be a finite 4x4 matrix, got shape \(3, 4\)$"):
         check_pose(np.eye(4)[:3], "cam")
     with pytest.raises(ValueError, match=r"^pose must be a finite 4x4 matrix, got shape \(4, 4\)$"):
@@ -168,9 +169,10 @@ def test_backproject_project_and_sample_depth_by_hand():
     np.testing.assert_allclose(P, [[100 * 2 / 500, -100 * 2 / 400, 2.0], [0.0, 0.0, 3.0]], atol=1e-15)
     np.testing.assert_allclose(project([[0.4, -0.5, 2.0], [1.0, 1.0, 4.0]], K),
                                [[420.0, 140.0], [500 / 4 + 320, 400 / 4 + 240]], atol=1e-12)
-    depth = np.arange(12, dtype=np.float32).reshape(3, 4)  # H=3, W=4
-    uv = np.array([[1.4, 0.6], [3.4, 2.4], [-0.6, 1.0], [3.6, 1.0], [1.0, -0.6], [1.0, 2.6], [0.0, 0.0]])
-    np.testing.assert_array_equal(sample_depth(depth, uv), [5.0, 11.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    depth = np.arange(1, 13, dtype=np.float32).reshape(3, 4)  # H=3, W=4, no zero inside
+    uv = np.array([[1.4, 0.6], [3.4, 2.4], [-0.6, 1.0], [3.6, 1.0], [1.0, -0.6], [1.0, 2.6], [0.0, 0.0],
+                   [0.0, 2.0], [3.0, 0.0]])
+    np.testing.assert_array_equal(sample_depth(depth, uv), [6.0, 12.0, 0.0, 0.0, 0.0, 0.0, 1.0, 9.0, 4.0])
     assert sample_depth(depth, np.array([[2.0, 1.0]])).dtype == np.float64
 
 
@@ -225,6 +227,8 @@ def test_rodrigues_against_scipy_small_and_near_pi():
         if np.linalg.norm(rv) < np.pi:
             np.testing.assert_allclose(r2, rv, atol=1e-10)
     np.testing.assert_array_equal(rodrigues_to_matrix([0.0, 0.0, 1e-13], [0, 0, 0]), np.eye(4))
+    edge = rodrigues_to_matrix([0.0, 0.0, 1e-12], [0, 0, 0])  # θ = 1e-12 is not below the cut: the formula
+    assert edge[1, 0] == np.sin(1e-12) and edge[0, 1] == -np.sin(1e-12)
     r0, t0 = matrix_to_rodrigues(rodrigues_to_matrix([0, 0, 0], [1.0, 2.0, 3.0]))
     np.testing.assert_array_equal(r0, np.zeros(3))
     np.testing.assert_array_equal(t0, [1.0, 2.0, 3.0])
