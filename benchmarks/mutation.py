@@ -60,6 +60,36 @@ EQUIVALENT: dict[str, str] = {
     "rtdepth.slam.errors.x_rpe__mutmut_50": _EVO_DEFAULT,  # delta_unit left out
     "rtdepth.slam.errors.x_rpe__mutmut_51": _EVO_DEFAULT,  # all_pairs left out
 }
+_G = "rtdepth.slam.geometry.x_"
+_FLOAT = ("the float64 cast dropped: every later step divides by or multiplies with a float64 K/mean/norm, so "
+          "integer or float32 input gives the same float64 values (NumPy 2 promotion)")
+_RESHAPE = "NumPy takes any negative size in reshape as the one unknown dimension (-2 acts as -1)"
+_NEVER = "the two sides are never equal for this input: {}"
+EQUIVALENT.update({
+    **{f"{_G}{f}__mutmut_{n}": _FLOAT for f, ns in (("backproject", (7, 9, 16, 18)), ("project", (7, 9)),
+                                                     ("rodrigues_to_matrix", (4, 6, 53, 55)),
+                                                     ("umeyama", (4, 6, 9, 11))) for n in ns},
+    **{f"{_G}{f}__mutmut_{n}": _RESHAPE for f, n in (("backproject", 11), ("backproject", 20), ("project", 11))},
+    f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
+    f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
+    f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",
+    f"{_G}orthonormalize__mutmut_15": _NEVER.format("an SVD's U·Vᵀ is orthogonal, its determinant is ±1, never 0"),
+    f"{_G}orthonormalize__mutmut_18": "dividing a column by −1 is multiplying it by −1",
+    f"{_G}umeyama__mutmut_31": "Σ (x − μx) = 0, so adding μy instead of subtracting it leaves the covariance as is",
+    f"{_G}umeyama__mutmut_39": "det(U), det(V) are ±1: their product and quotient have the same sign",
+    f"{_G}umeyama__mutmut_42": _NEVER.format("det(U)·det(V) is ±1, never 0"),
+    f"{_G}rotation_angle_deg__mutmut_5": "the trace of a 4×3 or 3×4 slice is the same three diagonal entries",
+    f"{_G}rotation_angle_deg__mutmut_6": "the trace of a 4×3 or 3×4 slice is the same three diagonal entries",
+    f"{_G}matrix_to_rodrigues__mutmut_20": ("arccos of a float64 near 1 is 0 or ≥ 1.5e-8 (1 − c ≥ 1.1e-16): θ is never "
+                                           "exactly 1e-12, so < and <= agree"),
+    f"{_G}matrix_to_rodrigues__mutmut_44": ("θ comes from arccos of a float64: π − θ = 1e-6 exactly is not among its "
+                                           "values, so < and <= agree"),
+    f"{_G}matrix_to_rodrigues__mutmut_47": "k is normalised at the return: scaling M by any positive factor cancels",
+    f"{_G}matrix_to_rodrigues__mutmut_51": "k is normalised at the return: scaling M by any positive factor cancels",
+    f"{_G}matrix_to_rodrigues__mutmut_62": "sign() is ±1: dividing by it is multiplying by it",
+    f"{_G}matrix_to_rodrigues__mutmut_67": ("for a rotation near π, |k|² = Σ (R_ii + 1)/2 = 2 + cos θ = 1 ± 1e-12: "
+                                           "multiplying by |k| instead of dividing changes the last bits only"),
+})
 
 CAUGHT = {"killed", "timeout", "caught by type check", "segfault"}
 

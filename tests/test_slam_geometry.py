@@ -167,6 +167,8 @@ def test_backproject_project_and_sample_depth_by_hand():
     K = np.array([[500.0, 0, 320], [0, 400.0, 240], [0, 0, 1]])  # fx ≠ fy, cx ≠ cy
     P = backproject([[420.0, 140.0], [320.0, 240.0]], [2.0, 3.0], K)
     np.testing.assert_allclose(P, [[100 * 2 / 500, -100 * 2 / 400, 2.0], [0.0, 0.0, 3.0]], atol=1e-15)
+    grid = backproject(np.array([[[420.0, 140.0]], [[320.0, 240.0]]]), np.array([[2.0], [3.0]]), K)  # [2,1,·]
+    np.testing.assert_array_equal(grid, P)  # any layout of N pixels and N depths is flattened first
     np.testing.assert_allclose(project([[0.4, -0.5, 2.0], [1.0, 1.0, 4.0]], K),
                                [[420.0, 140.0], [500 / 4 + 320, 400 / 4 + 240]], atol=1e-12)
     depth = np.arange(1, 13, dtype=np.float32).reshape(3, 4)  # H=3, W=4, no zero inside
@@ -261,3 +263,33 @@ def test_umeyama_reflection_case_and_errors():
         umeyama(x2[:2], x2[:2])
     R, t, s = umeyama(x2[:3], x2[:3])  # three points are enough
     np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
+
+
+def test_geometry_at_the_edges_of_its_ranges():
+    """Rounding just past ±1 in the angle's cosine, a focal below one pixel, integer input, a reflection with
+    distinct singular values, and the near-π branch's sign convention and translation."""
+    from rtdepth.slam.geometry import check_K, orthonormalize, rotation_angle_deg
+
+    assert check_K([[0.5, 0, 1], [0, 0.5, 1], [0, 0, 1]])[0, 0] == 0.5  # a sub-pixel focal is still positive
+    half_turn = np.diag([-1.0, -1.0, 1.0]) * (1 + 1e-12)  # cos θ a hair below −1
+    assert rotation_angle_deg(half_turn) == 180.0
+    assert rotation_angle_deg(np.eye(3) * (1 + 1e-12)) == 0.0
+    T = np.eye(4)
+    T[:3, :3] = half_turn
+    T[:3, 3] = [1.0, 2.0, 3.0]
+    rv, tv = matrix_to_rodrigues(T)
+    np.testing.assert_allclose(rv, [0.0, 0.0, np.pi], atol=1e-9)  # w = 0: the axis is taken positive
+    assert tv.shape == (3,) and tv.tolist() == [1.0, 2.0, 3.0]
+    T[:3, :3] = np.eye(3) * (1 + 1e-12)
+    assert matrix_to_rodrigues(T)[0].tolist() == [0.0, 0.0, 0.0]
+    k = np.array([0.0, 0.6, 0.8])
+    R = 2 * np.outer(k, k) - np.eye(3)  # π about k; R[0, 0] = −1 nudged below: diag((R + I)/2)[0] < 0
+    R[0, 0] -= 4e-16
+    T[:3, :3] = R
+    rv, _ = matrix_to_rodrigues(T)
+    assert np.isfinite(rv).all() and np.linalg.norm(rv) == pytest.approx(np.pi)
+    np.testing.assert_allclose(Rotation.from_rotvec(rv).as_matrix(), 2 * np.outer(k, k) - np.eye(3), atol=1e-7)
+    o = orthonormalize(np.array([[1, -1, 0, 0], [1, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]))  # integers
+    np.testing.assert_allclose(o[:3, :3], Rotation.from_euler("z", 45, degrees=True).as_matrix(), atol=1e-12)
+    o = orthonormalize(np.diag([3.0, 2.0, -1.0, 1.0]))  # det < 0: flip the smallest singular direction
+    np.testing.assert_allclose(o[:3, :3], np.eye(3), atol=1e-12)
