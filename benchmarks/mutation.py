@@ -70,6 +70,12 @@ EQUIVALENT.update({
                                                      ("rodrigues_to_matrix", (4, 6, 53, 55)),
                                                      ("umeyama", (4, 6, 9, 11))) for n in ns},
     **{f"{_G}{f}__mutmut_{n}": _RESHAPE for f, n in (("backproject", 11), ("backproject", 20), ("project", 11))},
+    "rtdepth.route.cache.xǁFrameCacheǁsubset__mutmut_3": "torch.as_tensor of Python ints or a long tensor is long",
+    "rtdepth.route.cache.xǁFrameCacheǁsubset__mutmut_5": "torch.as_tensor of Python ints or a long tensor is long",
+    **{f"rtdepth.route.cache.x_valid_pixels__mutmut_{n}": "meta.get's default None is replaced by the `or` fallback,"
+       " the same value as the default it drops" for n in (9, 11, 21, 23)},
+    **{f"rtdepth.route.cache.x_valid_pixels__mutmut_{n}": 'float("INF") is float("inf") (case-insensitive)'
+       for n in (28, 31)},
     f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
     f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
     f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",

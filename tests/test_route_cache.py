@@ -77,7 +77,7 @@ def test_save_load_round_trip_and_refusals(tmp_path):
 
 
 def test_load_or_build_reuses_only_a_matching_key(tmp_path):
-    path = tmp_path / "sub" / "cache.pt"
+    path = tmp_path / "a" / "b" / "cache.pt"  # two new levels of folders
     built = []
 
     def build():
