@@ -169,15 +169,25 @@ def _env(work: Path) -> dict[str, str]:
     return env
 
 
-def run_module(module: str, work: Path, children: int, budget_s: float | None = None, keep: bool = False
-               ) -> dict:
+def run_module(module: str, work: Path, children: int, budget_s: float | None = None, keep: bool = False,
+               recheck: bool = False) -> dict:
     """mutmut over ``module`` in a fresh scratch copy (``keep``: continue the one in ``work``, whose verdicts
-    mutmut keeps); with ``budget_s``, stopped after that many seconds (the mutants not reached stay "not
-    checked" and are left out of the score, which the table says)."""
-    if not (keep and (work / "mutants").is_dir()):
+    mutmut keeps; ``recheck``: run only its uncaught mutants again, against the current tests); with
+    ``budget_s``, stopped after that many seconds (the mutants not reached stay "not checked" and are left
+    out of the score, which the table says)."""
+    names: list[str] = []
+    if recheck and (work / "mutants").is_dir():
+        # the repository's current tests into the copy, fresh test-to-function stats, and only the mutants
+        # that were not caught run again (explicitly named mutants are re-run; the others' verdicts stand)
+        shutil.rmtree(work / "tests")
+        shutil.copytree(REPO / "tests", work / "tests", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        (work / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
+        names = sorted(n for n, v in collect(work).items() if v not in CAUGHT)
+    elif not (keep and (work / "mutants").is_dir()):
         prepare(module, work)
     t0 = time.time()
-    proc = subprocess.Popen([sys.executable, "-m", "mutmut", "run", "--max-children", str(children)], cwd=work,
+    proc = subprocess.Popen([sys.executable, "-m", "mutmut", "run", "--max-children", str(children), *names],
+                            cwd=work,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=_env(work),
                             start_new_session=True)
     try:
@@ -289,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="stop each module after this many minutes (unreached mutants: 'not checked')")
     ap.add_argument("--keep", action="store_true",
                     help="continue an earlier run's scratch copy (its verdicts stand) instead of starting afresh")
+    ap.add_argument("--recheck", action="store_true",
+                    help="in an earlier run's scratch copy, re-run only the mutants not caught, with today's tests")
     ap.add_argument("--tables", action="store_true", help="only rewrite docs/TESTING.md from the JSON")
     args = ap.parse_args(argv)
     bad = [m for m in args.modules if m not in MODULES]
@@ -301,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         for module in args.modules or list(MODULES):
             print(f"mutating {module} (tests: {' '.join(MODULES[module])}) ...", flush=True)
             budget = args.budget_min * 60 if args.budget_min else None
-            rec = run_module(module, args.work / _slug(module), args.children, budget, args.keep)
+            rec = run_module(module, args.work / _slug(module), args.children, budget, args.keep, args.recheck)
             _, _, _, s = score(rec)
             print(f"  {rec['total']} mutants, {rec['counts']}, score {100 * s:.1f} %, {rec['seconds']:.0f} s",
                   flush=True)
