@@ -76,6 +76,12 @@ EQUIVALENT.update({
        " the same value as the default it drops" for n in (9, 11, 21, 23)},
     **{f"rtdepth.route.cache.x_valid_pixels__mutmut_{n}": 'float("INF") is float("inf") (case-insensitive)'
        for n in (28, 31)},
+    **{f"rtdepth.route.cache.xǁFrameCacheǁload__mutmut_{n}": (
+        "what save() writes (CPU tensors, lists, strings, numbers) loads the same on CPU and under the "
+        "weights-only unpickler") for n in (3, 4, 6, 7, 10)},
+    **{f"rtdepth.route.cache.x_frame_stats__mutmut_{n}": (
+        "the count as float32 is exact below 2^24 valid pixels (a 4096×4096 frame) and stack promotes it to "
+        "float64") for n in (4, 6)},
     f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
     f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
     f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",

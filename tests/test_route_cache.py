@@ -41,6 +41,9 @@ def test_frame_stats_and_rmse_at_any_scale_by_hand():
     assert float(cache.gt_scale) == pytest.approx(s_gt, rel=1e-9)
     assert float(cache.rmse_scaled) == pytest.approx(float(cache.rmse_at(s_gt)), rel=1e-12)
     assert float(cache.rmse_raw) == pytest.approx(float(cache.rmse_at(1.0)))
+    one = FrameCache(torch.zeros(1, 2), frame_stats(torch.tensor([3.0]), torch.tensor([2.0]),
+                                                 torch.tensor([True]))[None, None], ["a"], ["d"], ["e"])
+    assert float(one.rmse_raw) == pytest.approx(1.0) and float(one.rmse_at(0.5)) == pytest.approx(0.5)  # n = 1
     empty = FrameCache(torch.zeros(1, 2), torch.zeros(1, 1, 4, dtype=torch.float64), ["a"], ["d"], ["e"])
     assert float(empty.rmse_raw) == 0.0  # n = 0: no division by zero
 
@@ -108,5 +111,8 @@ def test_iter_sources_split_every_limit_and_count(tmp_path):
     assert names(both) == [("a", "f000"), ("a", "f002"), ("b", "f005")]
     assert count_frames(both) == 3 and count_frames([src("train", every=2)]) == 3
     assert count_frames([src("val")]) == 3 and count_frames([src("train", limit=9)]) == 5
+    tagged = src("val", limit=1)
+    tagged.options = {"transform": lambda smp: {**smp, "meta": {**smp["meta"], "name": "t-" + smp["meta"]["name"]}}}
+    assert names([tagged]) == [("x", "t-f005")]  # the source's reader options reach the reader
     with pytest.raises(ValueError, match=r"data source .* \(split 'nope'\)"):
         list(iter_sources([src("nope")]))
