@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -234,3 +236,34 @@ def test_camera_motion_blur_from_poses():
     np.testing.assert_allclose(y, expect, atol=1e-4)
     rec = degrade_sample(s, "motion_blur", 5, 0, next_pose=nxt)["meta"]["degradation"]
     assert rec["params"]["model"] == "camera_motion"
+
+
+def test_degrade_sample_camera_motion_exposure_and_refusals():
+    s = _sample()
+    x = s["image"].numpy().transpose(1, 2, 0)
+    nxt = np.eye(4)
+    nxt[0, 3] = 0.2
+    for sev in (2, 5):  # exposure = severity / 5 of the frame interval, recorded and used
+        out = degrade_sample(s, "motion_blur", sev, 0, next_pose=nxt)
+        assert out["meta"]["degradation"]["params"] == {"model": "camera_motion", "exposure": sev / 5}
+        ref = D.camera_motion_blur(x, s["depth"].numpy()[0], s["K"].numpy(), np.eye(4), nxt, exposure=sev / 5)
+        np.testing.assert_array_equal(out["image"].numpy().transpose(1, 2, 0), ref)
+    # without next_pose, motion blur is the random line kernel; a next_pose does not turn other kinds into it
+    line = degrade_sample(s, "motion_blur", 3, 4)["meta"]["degradation"]["params"]
+    assert line == D.degradation_params("motion_blur", 3, 4, (48, 64))
+    noisy = degrade_sample(s, "noise", 3, 4, next_pose=nxt)
+    np.testing.assert_array_equal(noisy["image"].numpy().transpose(1, 2, 0), degrade(x, "noise", 3, 4))
+    no_depth = {k: v for k, v in s.items() if k != "depth"}
+    with pytest.raises(ValueError, match=r"^camera-motion blur needs the sample's \['depth'\]$"):
+        degrade_sample(no_depth, "motion_blur", 3, 0, next_pose=nxt)
+    with pytest.raises(ValueError, match=r"needs the sample's \['K', 'pose'\]$"):
+        degrade_sample({**s, "K": None, "pose": None}, "motion_blur", 3, 0, next_pose=nxt)
+    hazed = degrade_sample(no_depth, "haze", 2, 1)  # no depth: the ground-plane prior
+    assert hazed["meta"]["degradation"]["params"]["depth_source"] == "prior"
+    for bad in ({"depth": s["depth"]}, [s["image"]]):
+        with pytest.raises(ValueError, match=r"^degrade_sample expects a sample dict with an 'image' \[3,H,W\]$"):
+            degrade_sample(bad, "noise", 1, 0)
+    for shape in ((48, 64, 3), (3, 48, 64, 1), (1, 48, 64)):
+        with pytest.raises(ValueError, match="^" + re.escape(f"sample['image'] must be [3,H,W], got {list(shape)}")):
+            degrade_sample({**s, "image": torch.zeros(shape)}, "noise", 1, 0)
+
