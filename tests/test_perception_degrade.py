@@ -100,6 +100,36 @@ def test_camera_motion_blur_fills_invalid_depth_with_the_farthest():
     assert not np.array_equal(blurred, D.camera_motion_blur(x, depth, K, np.eye(4), nxt))
     np.testing.assert_array_equal(D.camera_motion_blur(x, np.zeros((24, 32), np.float32), K, np.eye(4), nxt),
                                   D.camera_motion_blur(x, np.ones((24, 32), np.float32), K, np.eye(4), nxt))
+    near = D.camera_motion_blur(x, np.full((24, 32), 0.5, np.float32), K, np.eye(4), nxt)
+    assert np.abs(near - x).mean() > np.abs(D.camera_motion_blur(x, np.ones((24, 32), np.float32), K, np.eye(4),
+                                                                  nxt) - x).mean()  # 0.5 m is valid and nearer
+
+
+def test_camera_motion_blur_defaults_precision_and_refusals():
+    x = textured(24, 32)
+    K = np.array([[30.0, 0, 16], [0, 30.0, 12], [0, 0, 1]])
+    pose = np.eye(4)
+    turned = np.array([[0.99, -0.141, 0, 0.013], [0.141, 0.99, 0, 0.021], [0, 0, 1, 0.0], [0, 0, 0, 1]])
+    nxt = np.eye(4)
+    nxt[:3, 3] = [0.05, 0.01, 0.02]
+    depth = np.linspace(1.0, 4.0, 24 * 32, dtype=np.float32).reshape(24, 32)
+    y = D.camera_motion_blur(x, depth, K, turned, nxt)
+    np.testing.assert_array_equal(y, D.camera_motion_blur(x, depth, K, turned, nxt, exposure=0.5, steps=12))
+    assert not np.array_equal(y, D.camera_motion_blur(x, depth, K, turned, nxt, steps=13))
+    # float32 K and poses (as samples carry them) are computed in float64: the same result
+    y32 = D.camera_motion_blur(x, depth, K.astype(np.float32), turned.astype(np.float32),
+                               nxt.astype(np.float32))
+    y64 = D.camera_motion_blur(x, depth, K.astype(np.float32).astype(np.float64),
+                               turned.astype(np.float32).astype(np.float64),
+                               nxt.astype(np.float32).astype(np.float64))
+    np.testing.assert_array_equal(y32, y64)
+    for bad in (0.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match=r"^exposure \(fraction of the frame interval\) must be in \(0, 1\], "
+                                             rf"got {bad}$"):
+            D.camera_motion_blur(x, depth, K, pose, nxt, exposure=bad)
+    D.camera_motion_blur(x, depth, K, pose, nxt, exposure=1.0)  # 1 is allowed
+    with pytest.raises(ValueError, match=r"^depth must be \[H,W\] = \[24, 32\] like the image, got \[24, 31\]$"):
+        D.camera_motion_blur(x, depth[:, :31], K, pose, nxt)
 
 
 def test_gaussian_noise_sigma_matches_wavelet_estimator_within_10_percent():
