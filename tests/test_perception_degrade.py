@@ -194,6 +194,34 @@ def test_rain_without_drops_is_the_veil_and_streaks_brighten():
     assert (z >= x - 1e-6).all() and (z > x + 0.05).mean() > 0.02  # screen blend only brightens
 
 
+def test_rain_by_value_against_its_formula():
+    """Drops (a uniform draw below the density, times a brightness drawn in [0.5, 1)), blurred by a σ = 0.6
+    Gaussian, smeared by the line kernel into streaks of gain 0.9·length, screen-blended at 0.85, veiled."""
+    x = textured(48, 64)
+    density, length, angle, veil = 0.01, 9.0, 80.0, 0.07
+    rng = np.random.default_rng(5)
+    hit = rng.random((48, 64)) < density
+    drops = hit.astype(np.float32) * rng.uniform(0.5, 1.0, (48, 64)).astype(np.float32)
+    # a 7×7 Gaussian of σ = 0.6 (OpenCV's own size for float32: round(8σ + 1) | 1), then a true convolution
+    drops = cv2.GaussianBlur(drops, (7, 7), 0.6, borderType=cv2.BORDER_REFLECT_101)
+    line = cv2.flip(D.line_kernel(length, angle), -1)
+    streaks = cv2.filter2D(drops, -1, line, borderType=cv2.BORDER_REFLECT) * length * 0.9
+    s = np.clip(streaks * 0.85, 0, 1)[..., None]
+    expect = np.clip((1 - (1 - x) * (1 - s)) * (1 - veil) + veil * 0.8, 0, 1)
+    got = D.rain(x, density, length, angle, veil, np.random.default_rng(5))
+    np.testing.assert_allclose(got, expect, atol=2e-6)
+    assert hit.sum() > 10
+
+
+def test_jpeg_quality_range():
+    x = textured()
+    for q in (1, 100, 0.6, 100.4):  # rounded to 1..100
+        assert D.jpeg(x, q).shape == x.shape
+    for q in (0, 101, 0.4, 100.6):
+        with pytest.raises(ValueError, match=rf"^JPEG quality must be 1..100, got {q}$"):
+            D.jpeg(x, q)
+
+
 def test_jpeg_is_the_opencv_round_trip():
     x = textured()
     y = D.jpeg(x, 30)
