@@ -164,6 +164,40 @@ def test_line_kernel_horizontal_is_a_box_and_blur_respects_direction():
     assert np.abs(D.motion_blur(cols, 7, 0.0) - cols).mean() > 0.05
 
 
+def test_line_kernel_diagonal_by_hand_and_refusals():
+    """45°, length 3: 192 midpoint samples t ∈ [−1.5, 1.5]; |t·cos 45°| ≥ 0.5 for 51 samples at each end, the
+    90 in between stay in the centre pixel; counter-clockwise means up and to the right (row index falls)."""
+    k = D.line_kernel(3.0, 45.0)
+    np.testing.assert_array_equal(k, (np.array([[0, 0, 51], [0, 90, 0], [51, 0, 0]]) / 192).astype(np.float32))
+    assert k.dtype == np.float32
+    tiny = D.line_kernel(0.5, 30.0)  # sub-pixel: a 3×3 delta
+    assert tiny.shape == (3, 3) and tiny[1, 1] == 1.0 and tiny.sum() == 1.0
+    assert D.line_kernel(4.0, 0.0).shape == (5, 5) and D.line_kernel(5.0, 0.0).shape == (5, 5)
+    for bad in (0, -2.0):
+        with pytest.raises(ValueError, match=rf"^blur length must be > 0 px, got {bad}$"):
+            D.line_kernel(bad, 0.0)
+
+
+def test_disk_kernel_is_the_8x8_supersampled_coverage_and_refusals():
+    r = 1.3
+    k = D.disk_kernel(r)
+    size = 2 * int(np.ceil(r)) + 1
+    cover = np.zeros((size, size))
+    for i in range(size):
+        for j in range(size):
+            for a in range(8):
+                for b in range(8):
+                    y, x = i + (a + 0.5) / 8 - size / 2, j + (b + 0.5) / 8 - size / 2
+                    cover[i, j] += x * x + y * y <= r * r
+    np.testing.assert_allclose(k, cover / cover.sum(), rtol=1e-6)
+    assert k.dtype == np.float32 and k.shape == (5, 5)
+    half = D.disk_kernel(0.5)  # below one pixel: still a kernel
+    assert half.shape == (3, 3) and half[1, 1] == half.max() and half.sum() == pytest.approx(1.0)
+    for bad in (0, -1.0):
+        with pytest.raises(ValueError, match=rf"^defocus radius must be > 0 px, got {bad}$"):
+            D.disk_kernel(bad)
+
+
 def test_disk_kernel_is_normalised_symmetric_and_preserves_constants():
     k = D.disk_kernel(2.6)
     assert k.sum() == pytest.approx(1.0)
