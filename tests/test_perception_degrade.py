@@ -132,6 +132,57 @@ def test_camera_motion_blur_defaults_precision_and_refusals():
         D.camera_motion_blur(x, depth[:, :31], K, pose, nxt)
 
 
+def test_noise_and_low_light_by_value_with_the_same_random_stream():
+    """Each noise model recomputed from its formula with a generator of the same seed: the same draws in the
+    same order give the same image, so a sign, a scale or a clip that moves is seen pixel by pixel."""
+    x = textured(16, 24)
+    x[0, 0] = [-5e-5, 1 + 5e-5, 0.5]  # check_image lets ±1e-4 outside [0, 1] through: the models clip it
+    r = np.random.default_rng(8)
+    shot = r.poisson(np.clip(x.astype(np.float64), 0, 1) * 200.0) / 200.0
+    expect = np.clip(shot + r.normal(0.0, 0.03, x.shape), 0, 1).astype(np.float32)
+    np.testing.assert_array_equal(D.sensor_noise(x, 0.03, 200.0, np.random.default_rng(8)), expect)
+    r = np.random.default_rng(8)
+    gauss = np.clip(x.astype(np.float64) + r.normal(0.0, 0.02, x.shape), 0, 1).astype(np.float32)
+    np.testing.assert_array_equal(D.sensor_noise(x, 0.02, None, np.random.default_rng(8)), gauss)
+    e, g, peak, rs = 0.3, 1.6, 500.0, 0.006
+    r = np.random.default_rng(9)
+    y = e * np.clip(x.astype(np.float64), 0, 1) ** g
+    y = r.poisson(y / e * (peak * e)) / (peak * e) * e  # shot noise at e·peak photons
+    expect = np.clip(y + r.normal(0.0, rs, y.shape), 0, 1).astype(np.float32)
+    got = D.low_light(x, e, g, peak, rs, np.random.default_rng(9))
+    np.testing.assert_array_equal(got, expect)
+    assert np.isfinite(got).all()
+
+
+def test_haze_edges_copy_and_refusal():
+    x = textured()
+    same = D.haze(x, np.full(x.shape[:2], 3.0), 0.0, 0.9)
+    assert same.dtype == np.float32 and same is not x and np.array_equal(same, x)
+    same[0, 0] = 0.0
+    assert x[0, 0, 0] != 0.0  # a copy, not a view
+    one = D.haze(x, np.full(x.shape[:2], 3.0), 1.0, 0.9)  # β = 1 is a real haze
+    np.testing.assert_allclose(one, x * np.exp(-3.0) + 0.9 * (1 - np.exp(-3.0)), atol=1e-6)
+    with pytest.raises(ValueError, match=r"^haze beta must be >= 0, got -0.1$"):
+        D.haze(x, np.ones(x.shape[:2]), -0.1, 0.9)
+
+
+def test_convolve_is_a_true_convolution_with_reflected_borders():
+    img = np.zeros((6, 7, 3), np.float32)
+    img[0, 0] = 1.0  # an impulse in the corner
+    img[3, 4] = 2.0
+    k = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 3.0]], np.float32)  # no symmetry
+    out = D.convolve(img, k)
+    pad = np.pad(img, ((1, 1), (1, 1), (0, 0)), mode="symmetric")  # BORDER_REFLECT: edge pixel repeated
+    expect = np.zeros_like(img)
+    for i in range(6):
+        for j in range(7):
+            for a in range(3):
+                for b in range(3):  # (k * x)(i, j) = Σ k(a, b) x(i − a + 1, j − b + 1)
+                    expect[i, j] += k[a, b] * pad[i - a + 2, j - b + 2]
+    np.testing.assert_allclose(out, expect, atol=1e-6)
+    assert out.dtype == np.float32
+
+
 def test_gaussian_noise_sigma_matches_wavelet_estimator_within_10_percent():
     x = textured(192, 256)
     assert noise_sigma(x) < 0.003  # the texture itself has almost no finest-scale energy
