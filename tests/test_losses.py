@@ -290,3 +290,111 @@ def test_sobel_equals_conv2d_with_the_kernel():
     gx, gy = sobel(x)
     torch.testing.assert_close(gx, F.conv2d(x, kx))
     torch.testing.assert_close(gy, F.conv2d(x, kx.transpose(2, 3)))
+
+
+# --- what mutation testing found unguarded (benchmarks/mutation.py) ---------------------------------------------
+def _speed_by_loops(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> float:
+    """SPEED's loss for one image, pixel by pixel with the Sobel kernels written out (an independent reading)."""
+    p, t, m = pred[0, 0], torch.where(mask, target, torch.zeros_like(target))[0, 0], mask[0, 0]
+    kx = [[-1, 0, 1], [-2, 0, 2], [-1, 0, 1]]
+    total, n, depth = 0.0, 0, float((pred - target)[mask].abs().mean())
+    for i in range(1, p.shape[0] - 1):
+        for j in range(1, p.shape[1] - 1):
+            if not bool(m[i - 1:i + 2, j - 1:j + 2].all()):
+                continue
+            def g(d, along_x):  # the kernel kx for ∂x, its transpose for ∂y, correlated at (i, j)
+                return sum(kx[a][b] * float(d[i - 1 + (a if along_x else b), j - 1 + (b if along_x else a)])
+                           for a in range(3) for b in range(3))
+
+            pdx, pdy, tdx, tdy = g(p, True), g(p, False), g(t, True), g(t, False)
+            grad = abs(pdx - tdx) + abs(pdy - tdy)
+            cos = (pdx * tdx + pdy * tdy + 1) / math.sqrt((pdx ** 2 + pdy ** 2 + 1) * (tdx ** 2 + tdy ** 2 + 1))
+            total += grad + 1 - cos
+            n += 1
+    return depth + (total / n if n else 0.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_speed_against_a_pixel_by_pixel_reading(seed):
+    pred, target, mask = random_case(seed, b=1, h=6, w=7)
+    mask[..., 2, 3] = False  # several interior pixels drop out
+    assert float(speed_loss(pred, target, mask)) == pytest.approx(_speed_by_loops(pred, target, mask), rel=1e-10)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_error_names_its_loss(name):
+    fn = LOSS_FUNCTIONS[name]
+    pred, target, mask = random_case(5)
+    with pytest.raises(TypeError, match=rf"^{name}: pred must be a torch.Tensor, got list$"):
+        fn([1.0], target, mask)
+    with pytest.raises(TypeError, match=rf"^{name}: target must be a floating-point tensor, got torch.int64$"):
+        fn(pred, target.long(), mask)
+    with pytest.raises(ValueError, match=rf"^{name}: pred batch 1 differs from target batch 2$"):
+        fn(pred[:1], target, mask)
+    with pytest.raises(ValueError, match=rf"^{name}: pred 6x8 \(HxW\) is larger than target 6x7"):
+        fn(F.pad(pred, (0, 1)), target, mask)  # wider only
+    with pytest.raises(TypeError, match=rf"^{name}: valid_mask must be a bool tensor, got list$"):
+        fn(pred, target, [True])
+    if name in ("sig", "sig_rms", "si"):
+        with pytest.raises(ValueError, match=rf"^{name}: target \+ eps must be positive at valid pixels"):
+            fn(pred, target - 100.0, mask)
+
+
+def test_log_losses_positivity_is_pred_plus_eps():
+    pred, target, mask = random_case(6)
+    tiny = torch.full_like(pred, 5e-4)  # below eps = 1e-3, but pred + eps > 0: allowed
+    assert math.isfinite(float(sig_loss(tiny, target, mask, eps=1e-3)))
+    with pytest.raises(ValueError, match="sig: pred \\+ eps must be positive"):
+        sig_loss(torch.full_like(pred, -1e-3), target, mask, eps=1e-3)  # pred + eps = 0 exactly
+
+
+def test_interior_valid_of_a_thin_mask_is_empty_with_the_right_shape():
+    from rtdepth.losses import interior_valid
+
+    for shape, out in (((2, 1, 2, 5), (2, 1, 0, 3)), ((1, 1, 6, 1), (1, 1, 4, 0)), ((3, 1, 1, 1), (3, 1, 0, 0))):
+        got = interior_valid(torch.ones(shape, dtype=torch.bool))
+        assert tuple(got.shape) == out and got.dtype == torch.bool
+
+
+def test_modules_with_their_defaults_equal_the_functions():
+    pred, target, mask = random_case(7)
+    for name in ALL:
+        module = create_loss(name, **({"warm_up": False} if name == "sig" else {})).eval()
+        assert module.loss_weight == 1.0
+        assert float(module(pred, target, mask)) == pytest.approx(float(LOSS_FUNCTIONS[name](pred, target, mask)))
+    # options reach the functions
+    assert float(create_loss("sig", warm_up=False, eps=0.5, variance_focus=0.3)(pred, target, mask)) == \
+        pytest.approx(float(sig_loss(pred, target, mask, eps=0.5, variance_focus=0.3)))
+    assert float(create_loss("sig_rms", eps=0.5)(pred, target, mask)) == \
+        pytest.approx(float(sig_rms_loss(pred, target, mask, eps=0.5)))
+    assert float(create_loss("si", alpha=3.0, lam=0.4, eps=0.5)(pred, target, mask)) == \
+        pytest.approx(float(si_loss(pred, target, mask, alpha=3.0, lam=0.4, eps=0.5)))
+    assert float(create_loss("berhu", threshold=0.5)(pred, target, mask)) == \
+        pytest.approx(float(berhu_loss(pred, target, mask, threshold=0.5)))
+
+
+def test_sig_warm_up_lasts_100_training_calls_by_default():
+    pred, target, mask = random_case(8)
+    loss = SigLoss().train()
+    assert loss.warm_up_counter.dtype == torch.long and loss.warm_iter == 100
+    warm = float(sig_loss(pred, target, mask, warm_up=True))
+    full = float(sig_loss(pred, target, mask))
+    got = [float(loss(pred, target, mask)) for _ in range(101)]
+    assert got[:100] == pytest.approx([warm] * 100) and got[100] == pytest.approx(full)
+
+
+def test_option_ranges_and_their_messages():
+    for ok in (0.0, 1.0):
+        SigLoss(variance_focus=ok)
+        create_loss("si", lam=ok)
+    SigLoss(warm_iter=0)
+    for bad in (-0.1, 1.01):
+        with pytest.raises(ValueError, match=rf"^variance_focus must lie in \[0, 1\], got {bad}$"):
+            SigLoss(variance_focus=bad)
+        with pytest.raises(ValueError, match=rf"^lam must lie in \[0, 1\], got {bad}$"):
+            create_loss("si", lam=bad)
+    with pytest.raises(ValueError, match=r"^warm_iter must be >= 0, got -1$"):
+        SigLoss(warm_iter=-1)
+    for bad in (0, -0.2):
+        with pytest.raises(ValueError, match=rf"^threshold must be positive, got {bad}$"):
+            create_loss("berhu", threshold=bad)
