@@ -82,6 +82,12 @@ EQUIVALENT.update({
     **{f"rtdepth.route.cache.x_frame_stats__mutmut_{n}": (
         "the count as float32 is exact below 2^24 valid pixels (a 4096×4096 frame) and stack promotes it to "
         "float64") for n in (4, 6)},
+    **{f"rtdepth.losses.x_prepare_inputs__mutmut_{n}": "a [B,1,H,W] tensor's shape[2:] is its shape[-2:]"
+       for n in (27, 30)},
+    **{f"rtdepth.losses.x_prepare_inputs__mutmut_{n}": "F.interpolate's align_corners defaults to False (None)"
+       for n in (41, 45)},
+    "rtdepth.losses.x_interior_valid__mutmut_44": "−maxpool(−mask) of a 0/1 mask is 0 or 1: > 0.5 and >= 0.5 agree",
+    "rtdepth.losses.x_berhu_loss__mutmut_36": "at |e| = c the two branches are equal: (c² + c²)/(2c) = c",
     f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
     f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
     f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",

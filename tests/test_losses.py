@@ -329,8 +329,8 @@ def test_every_error_names_its_loss(name):
         fn([1.0], target, mask)
     with pytest.raises(TypeError, match=rf"^{name}: target must be a floating-point tensor, got torch.int64$"):
         fn(pred, target.long(), mask)
-    with pytest.raises(ValueError, match=rf"^{name}: pred batch 1 differs from target batch 2$"):
-        fn(pred[:1], target, mask)
+    with pytest.raises(ValueError, match=rf"^{name}: pred batch 2 differs from target batch 1$"):
+        fn(pred, target[:1], mask[:1])
     with pytest.raises(ValueError, match=rf"^{name}: pred 6x8 \(HxW\) is larger than target 6x7"):
         fn(F.pad(pred, (0, 1)), target, mask)  # wider only
     with pytest.raises(TypeError, match=rf"^{name}: valid_mask must be a bool tensor, got list$"):
@@ -338,6 +338,13 @@ def test_every_error_names_its_loss(name):
     if name in ("sig", "sig_rms", "si"):
         with pytest.raises(ValueError, match=rf"^{name}: target \+ eps must be positive at valid pixels"):
             fn(pred, target - 100.0, mask)
+
+
+def test_prepare_inputs_alone_says_loss():
+    from rtdepth.losses import prepare_inputs
+
+    with pytest.raises(TypeError, match=r"^loss: pred must be a torch.Tensor, got int$"):
+        prepare_inputs(1, torch.ones(1, 1, 2, 2), None)
 
 
 def test_log_losses_positivity_is_pred_plus_eps():
