@@ -410,3 +410,52 @@ def test_degrade_sample_camera_motion_exposure_and_refusals():
         with pytest.raises(ValueError, match="^" + re.escape(f"sample['image'] must be [3,H,W], got {list(shape)}")):
             degrade_sample({**s, "image": torch.zeros(shape)}, "noise", 1, 0)
 
+
+
+def test_the_random_streams_are_pinned():
+    """The documented draws, recomputed: a dataset degraded today is the same one tomorrow."""
+    for seed in (0, 17):
+        r = np.random.default_rng([seed, 7])
+        assert D.degradation_params("motion_blur", 2, seed, (8, 8))["angle"] == float(r.uniform(0, 180))
+        r = np.random.default_rng([seed, 7])
+        assert D.degradation_params("rain", 2, seed, (8, 8))["angle"] == float(90 + r.uniform(-20, 20))
+        r = np.random.default_rng([seed, 7])
+        air = np.clip(r.uniform(0.75, 0.95) + r.normal(0, 0.02, 3), 0, 1)
+        assert D.degradation_params("haze", 2, seed, (8, 8))["airlight"] == [float(v) for v in air]
+        x = textured(16, 16)
+        p = SEVERITY_TABLE["noise"][2]
+        np.testing.assert_array_equal(degrade(x, "noise", 3, seed),
+                                      D.sensor_noise(x, p["sigma"], p["peak"], np.random.default_rng([seed, 11])))
+
+
+def test_check_image_messages_and_to_uint8_rounding():
+    with pytest.raises(TypeError, match=r"^image must be a numpy array \[H,W,3\], got list$"):
+        degrade([[0.5]], "noise", 1, 0)
+    for shape in ((4, 64, 3), (64, 4, 3)):  # either side too short
+        with pytest.raises(ValueError, match=rf"^image must be at least 8x8 pixels, got {shape[1]}x{shape[0]}$"):
+            degrade(np.zeros(shape, np.float32), "noise", 1, 0)
+    with pytest.raises(ValueError, match=r"^severity must be an integer 1..5, got True$"):
+        degrade(textured(), "noise", True, 0)
+    np.testing.assert_array_equal(D.to_uint8(np.array([-0.5, 0.0, 0.6, 1.0, 1.5])), [0, 0, 153, 255, 255])
+    with pytest.raises(ValueError, match=r"^haze needs a depth map with some valid \(> 0\) pixels$"):
+        D.haze_beta(np.zeros((2, 2)), 1.0)
+
+
+def test_degrade_depth_layouts_and_message():
+    x = textured(16, 16)
+    d = np.linspace(1, 5, 256, dtype=np.float32).reshape(16, 16)
+    np.testing.assert_array_equal(degrade(x, "haze", 3, 2, depth=d[None]), degrade(x, "haze", 3, 2, depth=d))
+    with pytest.raises(ValueError, match=r"^depth must be \[H,W\] = \[16, 16\] like the image, got \[2, 16, 16\]$"):
+        degrade(x, "haze", 3, 2, depth=np.stack([d, d]))
+    with pytest.raises(ValueError, match=r"got \[1, 1, 16, 16\]$"):
+        degrade(x, "haze", 3, 2, depth=d[None, None])
+
+
+def test_degrade_sample_takes_grad_tensors_and_returns_float32():
+    s = _sample()
+    s["image"] = s["image"].clone().requires_grad_(True)  # straight from a training graph
+    out = degrade_sample(s, "noise", 2, 3)
+    assert out["image"].dtype == torch.float32 and not out["image"].requires_grad
+    arr = degrade_sample({**s, "image": s["image"].detach().numpy().astype(np.float64)}, "noise", 2, 3)["image"]
+    assert isinstance(arr, np.ndarray) and arr.dtype == np.float32
+    np.testing.assert_array_equal(arr, out["image"].numpy())
