@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -168,3 +169,76 @@ def test_cost_aware_ranking_by_hand():
     c.costs = None
     with pytest.raises(ValueError, match="expert times"):
         frame_rewards(c, GRPOConfig(rank_by="raw", cost_weight=1.0))
+
+
+# --- per image, options and refusals, by value (what mutation testing found unguarded) -------------------------
+def test_rmse_and_scale_per_image_with_masks_and_eps():
+    pred = torch.tensor([[1.0, 2.0, 3.0], [2.0, 2.0, 2.0]])
+    gt = torch.tensor([[2.0, 2.0, 0.0], [1.0, 3.0, 5.0]])
+    assert grpo.rmse(pred, gt).tolist() == pytest.approx([math.sqrt(0.5), math.sqrt(11 / 3)])
+    valid = torch.tensor([[True, False, False], [False, False, True]])
+    assert grpo.rmse(pred, gt, valid).tolist() == pytest.approx([1.0, 3.0])
+    assert grpo.lstsq_scale(pred, gt, valid).tolist() == pytest.approx([2 / (1 + 1e-8), 10 / (4 + 1e-8)])
+    assert grpo.lstsq_scale(pred, gt, valid, eps=1.0).tolist() == pytest.approx([1.0, 2.0])
+    assert math.isnan(float(grpo.rmse(pred[:1], gt[:1], torch.zeros(1, 3, dtype=torch.bool))))
+    img = torch.rand(2, 1, 4, 5, dtype=torch.float64) + 0.5  # any [B, ...] is one row per image
+    assert grpo.rmse(img, 2 * img).tolist() == pytest.approx(img.flatten(1).pow(2).mean(1).sqrt().tolist())
+    assert grpo.rmse(img, 2 * img).dtype == torch.float64
+
+
+def test_reward_table_edges():
+    assert grpo.rank_reward_table(3, (1.0,)).tolist() == pytest.approx([1.0, 0.5, 0.25])  # one entry: halve
+    assert grpo.rank_reward_table(3, (1.0, 0.6)).tolist() == pytest.approx([1.0, 0.6, 0.36])
+    assert grpo.rank_reward_table(1).tolist() == [1.0] and grpo.rank_reward_table(3).dtype == torch.float32
+    with pytest.raises(ValueError, match=r"^num_experts must be >= 1, got 0$"):
+        grpo.rank_reward_table(0)
+    for bad in ((), (1.0, 0.0), (1.0, -0.5), (0.5, 1.0)):
+        with pytest.raises(ValueError, match=rf"^rank rewards must be positive and strictly decreasing, got "
+                                             rf"{re.escape(str(list(bad)))}$"):
+            grpo.rank_reward_table(3, bad)
+    r = grpo.rank_rewards(torch.tensor([[0.2, 0.1]]), table=(2.0, 1.0))
+    assert r.tolist() == [[1.0, 2.0]]
+
+
+def test_refusals_name_their_arguments():
+    a, b = torch.zeros(1, 2), torch.zeros(1, 3)
+    with pytest.raises(TypeError, match=r"^pred and gt must be tensors, got list and Tensor$"):
+        grpo.rmse([0.0], a)
+    with pytest.raises(ValueError, match=r"^pred and gt must have the same shape, got \(1, 2\) and \(1, 3\)$"):
+        grpo.lstsq_scale(a, b)
+    with pytest.raises(ValueError, match=r"^pred must be \[B, \.\.\.\] \(one row per image\), got shape \(2,\)$"):
+        grpo.rmse(torch.zeros(2), torch.zeros(2))
+    with pytest.raises(ValueError, match=r"^valid must have the shape of gt \(1, 2\), got \(1, 3\)$"):
+        grpo.rmse(a, a, torch.ones(1, 3, dtype=torch.bool))
+    for bad in (torch.zeros(3), [[0.1]]):
+        with pytest.raises(ValueError, match=r"^errors must be a \[B, N\] tensor, got (\(3,\)|list)$"):
+            grpo.rank_rewards(bad)
+    for bad in (torch.zeros(0), [1.0]):
+        with pytest.raises(ValueError, match=r"^rewards must be a non-empty tensor$"):
+            grpo.normalize_rewards(bad)
+    with pytest.raises(ValueError, match=r"^logp_new and logp_old must have the same shape"):
+        grpo.probability_ratio(a, b)
+    with pytest.raises(ValueError, match=r"^ratio and advantage must have the same shape"):
+        grpo.policy_loss(a, b)
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match=rf"^clip_eps must lie in \[0, 1\), got {bad}$"):
+            grpo.policy_loss(a, a, bad)
+    with pytest.raises(ValueError, match=r"^s_current and s_new must have the same shape"):
+        grpo.scale_loss(a, b, b)
+    with pytest.raises(ValueError, match=r"^s_new and s_gt must have the same shape"):
+        grpo.scale_loss(a, a, b)
+    with pytest.raises(ValueError, match=r"^l_scale must be a non-empty \[N\] tensor of per-expert scale losses$"):
+        grpo.total_loss(torch.tensor(0.5), torch.zeros(0))
+    with pytest.raises(ValueError, match=r"^l_policy must be a scalar tensor$"):
+        grpo.total_loss(torch.tensor([0.5, 0.1]), torch.ones(2))
+    assert float(grpo.total_loss(torch.tensor([0.5]), torch.ones(2))) == 1.5  # a one-element policy loss is fine
+
+
+def test_clip_and_eps_options_by_value():
+    ratio, adv = torch.tensor([1.5, 0.5]), torch.tensor([1.0, -1.0])
+    assert float(grpo.policy_loss(ratio, adv)) == pytest.approx((-1.2 + 0.8) / 2)  # ε = 0.2 by default
+    assert float(grpo.policy_loss(ratio, adv, 0.0)) == pytest.approx((-1.0 + 1.0) / 2)  # no room: r = 1
+    assert float(grpo.policy_loss(ratio, adv, 0.6)) == pytest.approx((-1.5 + 0.5) / 2)
+    r = grpo.normalize_rewards(torch.tensor([1.0, 0.0]), eps=1.0)  # (R − 0.5) / (0.5 + 1)
+    assert r.tolist() == pytest.approx([1 / 3, -1 / 3])
+    assert grpo.grpo_advantage(torch.tensor([1.0, 0.0]), eps=1.0).tolist() == pytest.approx([1 / 3, -1 / 3])
