@@ -65,6 +65,7 @@ _FLOAT = ("the float64 cast dropped: every later step divides by or multiplies w
           "integer or float32 input gives the same float64 values (NumPy 2 promotion)")
 _RESHAPE = "NumPy takes any negative size in reshape as the one unknown dimension (-2 acts as -1)"
 _NEVER = "the two sides are never equal for this input: {}"
+_AS_NONE = "astype/asarray/zeros/linspace with dtype None give float64, the dtype it names"
 EQUIVALENT.update({
     **{f"{_G}{f}__mutmut_{n}": _FLOAT for f, ns in (("backproject", (7, 9, 16, 18)), ("project", (7, 9)),
                                                      ("rodrigues_to_matrix", (4, 6, 53, 55)),
@@ -88,6 +89,37 @@ EQUIVALENT.update({
        for n in (41, 45)},
     "rtdepth.losses.x_interior_valid__mutmut_44": "−maxpool(−mask) of a 0/1 mask is 0 or 1: > 0.5 and >= 0.5 agree",
     "rtdepth.losses.x_berhu_loss__mutmut_36": "at |e| = c the two branches are equal: (c² + c²)/(2c) = c",
+    **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": _AS_NONE for f, ns in (
+        ("prior_depth", (7, 11)), ("camera_motion_blur", (30,)), ("sensor_noise", (2,)), ("low_light", (13,)),
+        ("transmission", (5,)), ("line_kernel", (75, 77))) for n in ns},
+    "rtdepth.perception.degradations.x_disk_kernel__mutmut_32": (
+        "the coverage counts (integers ≤ 64) are exact in float32 and float64; the normalised kernel is rounded to "
+        "float32 at the end either way"),
+    **{f"rtdepth.perception.degradations.x_camera_motion_blur__mutmut_{n}": (
+        "the pixel grid as int64 instead of float64: inv(K) (float64) times it gives the same float64 rays")
+       for n in (45, 47, 49, 51)},
+    **{f"rtdepth.perception.degradations.x_line_kernel__mutmut_{n}": (
+        "the clip never binds: the samples lie within ±L/2 (strictly inside) of the centre of a kernel of odd size "
+        "≥ L, so every nearest pixel is in [0, size − 1]") for n in (41, 42, 54, 58, 59, 71)},
+    "rtdepth.perception.degradations.x_line_kernel__mutmut_23": (
+        "one sample instead of two only for L·samples_per_px < 1.5, where both samples (at ±L/4 < 0.375 px) fall "
+        "in the centre pixel anyway"),
+    "rtdepth.perception.degradations.x_line_kernel__mutmut_84": "the kernel is normalised: adding 2 per sample cancels",
+    "rtdepth.perception.degradations.x_disk_kernel__mutmut_28": "the pillbox is symmetric under transposition",
+    "rtdepth.perception.degradations.x_disk_kernel__mutmut_38": (
+        "a sample lies on the circle only if r²·256 is a sum of two odd squares (≡ 2 mod 8); none of the severity "
+        "table's radii (1.2, 1.8, 2.6, 3.6, 5.0) gives one, so < and <= agree"),
+    "rtdepth.perception.degradations.x_convolve__mutmut_16": "OpenCV flips both axes for any negative flip code",
+    **{f"rtdepth.perception.degradations.x__finish__mutmut_{n}": (
+        "np.clip already returned a new array: copying it again or not changes no value") for n in (2, 4, 13)},
+    "rtdepth.perception.degradations.x_haze__mutmut_9": "astype copies by default (copy=True)",
+    **{f"rtdepth.perception.degradations.x_haze__mutmut_{n}": (
+        "the airlight as given (a float or floats) instead of float64: the blend I·t + A·(1 − t) with float64 t "
+        "gives the same values") for n in (22, 24)},
+    **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": "unreachable: marked `pragma: no cover` (libjpeg "
+       "does not fail on a valid array; the kind is checked before)" for f, ns in (("jpeg", (26, 27, 28, 29)),
+                                                                                    ("_apply", (116,))) for n in ns},
+    "rtdepth.perception.degradations.x_jpeg__mutmut_20": "cv2.imencode takes the extension case-insensitively",
     f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
     f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
     f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",
