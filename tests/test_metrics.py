@@ -465,3 +465,43 @@ def test_canny_square_contour():
     assert e.any() and not e[:8].any() and not e[22:].any()   # edges only around the square
     assert not e[13:17, 13:17].any()                           # none inside the flat interior
     assert not canny(np.ones((30, 30))).any()
+
+
+# --- alignment and crops at their edges, by value (what mutation testing found unguarded) ----------------------
+def test_alignment_fits_and_their_degenerate_cases():
+    from rtdepth.metrics.align import align_prediction, fit_scale_lstsq, fit_scale_median, fit_scale_shift
+
+    assert fit_scale_median(np.array([0.0, 0.0, 1.0]), np.array([1.0, 2.0, 3.0])) == 1.0  # median(p) = 0
+    assert fit_scale_median(np.array([1.0, 2.0, 4.0]), np.array([3.0, 5.0, 9.0])) == 2.5
+    assert fit_scale_lstsq(np.zeros(3), np.ones(3)) == 1.0
+    assert fit_scale_lstsq(np.array([0.5]), np.array([2.0])) == 4.0  # Σp² = 0.25 is a fit, not degenerate
+    assert fit_scale_shift(np.full(3, 2.0), np.array([1.0, 2.0, 6.0])) == (0.0, 3.0)  # constant p: s = 0, t = ȳ
+    s, t = fit_scale_shift(np.array([0.0, 0.5]), np.array([1.0, 2.0]))  # Σ(p − p̄)² = 0.125 < 1
+    assert (s, t) == pytest.approx((2.0, 1.0))
+    pred = np.array([[1.0, 2.0], [3.0, 4.0]])
+    gt = 2.0 * pred
+    valid = np.ones((2, 2), bool)
+    out, s, t = align_prediction(pred, gt, valid, "median")  # depth space by default
+    assert (s, t) == (2.0, 0.0) and np.array_equal(out, gt)
+    for bad, match in ((dict(method="bogus"), r"^align must be None or one of \['median', 'lstsq', "
+                                                r"'scale_shift'\], got 'bogus'$"),
+                       (dict(method="lstsq", space="bogus"), r"^align_space must be one of \['depth', "
+                                                             r"'disparity'\], got 'bogus'$"),
+                       (dict(method="lstsq", space="disparity"),
+                        r"^align_space='disparity' needs a finite max_depth \(disparities are capped at "
+                        r"1/max_depth before inversion\); pass max_depth or use a protocol that sets one$")):
+        with pytest.raises(ValueError, match=match):
+            align_prediction(pred, gt, valid, **bad)
+    # disparity: aligned s·p + t below 1/max_depth is capped there, so the depth never exceeds max_depth
+    disp = np.array([[0.5, 0.25], [0.1, -0.2]])
+    out, s, t = align_prediction(disp, 1.0 / np.array([[0.5, 0.25], [0.1, 0.0]]).clip(1e-9), np.array(
+        [[True, True], [True, False]]), "lstsq", "disparity", max_depth=5.0)
+    assert s == pytest.approx(1.0) and out[0, 0] == pytest.approx(2.0) and out[1, 1] == 5.0
+
+
+def test_kb_crop_needs_both_sides():
+    assert kb_crop(375, 1242) == (23, 375, 13, 1229)
+    for h, w in ((351, 1242), (375, 1215)):
+        with pytest.raises(ValueError, match=rf"^protocol kitti_kb needs images of at least 1216x352 \(WxH\), "
+                                             rf"got {w}x{h}$"):
+            kb_crop(h, w)

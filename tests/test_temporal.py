@@ -189,3 +189,32 @@ def test_stream_predictor_and_video(tmp_path):
     assert np.abs(filtered[1][2] - out[1][2]).max() > 1e-3  # later frames are blended with the state
     with pytest.raises(ValueError, match="cannot open video"):
         list(iter_video_depth(model, tmp_path / "missing.avi"))
+
+
+def test_flicker_occlusion_tolerance_two_frames_and_messages():
+    """A still camera, a block that moved nearer between the frames: occluded at the default 3 % tolerance (no
+    error counted), counted when the tolerance is loosened; two frames are enough."""
+    from rtdepth.metrics.temporal import _bilinear
+
+    H, W = 12, 16
+    K = np.array([[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]])
+    T = np.eye(4)
+    gc = np.full((H, W), 2.0)
+    gp = gc.copy()
+    gp[4:8, 4:8] = 2.5  # 25 % off: not the same surface
+    pp, pc = gc.copy(), gc.copy()
+    pc[4:8, 4:8] = 3.0  # relative error 0.5 there, 0 elsewhere
+    n = flicker_sums(pp, pc, gc, gc, K, T, T)["count"]  # every pixel whose warp lands inside (edges may not)
+    tight = sequence_flicker([pp, pc], [gp, gc], [K, K], [T, T])
+    assert tight["flicker"] == 0.0 and tight["pixels"] == n - 16 and tight["pairs"] == 1.0
+    loose = sequence_flicker([pp, pc], [gp, gc], [K, K], [T, T], occlusion=0.3)
+    assert loose["flicker"] == pytest.approx(0.5 * 16 / n) and loose["pixels"] == n
+    with pytest.raises(ValueError, match=r"^preds, gts, Ks and poses must have the same length, got 2, 2, 1, 2$"):
+        sequence_flicker([pp, pc], [gp, gc], [K], [T, T])
+    with pytest.raises(ValueError, match=r"^gt_cur must be a depth map \[H,W\], got shape \(1, 12, 16\)$"):
+        flicker_sums(pp, pc, gp, gc[None], K, T, T)
+    with pytest.raises(ValueError, match=r"^pred_prev has shape \(12, 15\), expected \(12, 16\) like the other "
+                                         r"depth maps$"):
+        flicker_sums(pp[:, :15], pc, gp, gc, K, T, T)
+    img = np.arange(12.0).reshape(3, 4)
+    assert _bilinear(img, np.array([3.0, 0.0, 1.5]), np.array([2.0, 0.0, 0.5])).tolist() == [11.0, 0.0, 3.5]
