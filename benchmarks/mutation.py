@@ -120,6 +120,25 @@ EQUIVALENT.update({
        "does not fail on a valid array; the kind is checked before)" for f, ns in (("jpeg", (26, 27, 28, 29)),
                                                                                     ("_apply", (116,))) for n in ns},
     "rtdepth.perception.degradations.x_jpeg__mutmut_20": "cv2.imencode takes the extension case-insensitively",
+    **{f"rtdepth.perception.degradations.x_camera_motion_blur__mutmut_{n}": (
+        "a float32 pose product changes the flow below the float32 map coordinates cv2.remap is given (the "
+        "float32-pose test gives identical output)") for n in (22, 24, 26, 28)},
+    **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": (
+        "float32 instead of float64 intermediate: equal to float32 rounding, the output's own precision")
+       for f, ns in (("camera_motion_blur", (60, 62)), ("rain", (6, 9))) for n in ns},
+    "rtdepth.perception.degradations.x_camera_motion_blur__mutmut_82": "a 4×4 matrix's [:3, 3:5] is its [:3, 3:4]",
+    **{f"rtdepth.perception.degradations.x_check_image__mutmut_{n}": (
+        "the copy flag changes no value (the array is only read afterwards)") for n in (41, 43, 44)},
+    **{f"rtdepth.perception.degradations.x_check_image__mutmut_{n}": (
+        "the image's min/max are float32 values: none equals the double −1e-4 or 1 + 1e-4, so < and <= agree")
+       for n in (54, 57)},
+    "rtdepth.perception.degradations.x_convolve__mutmut_10": "OpenCV takes any negative ddepth as the source depth",
+    "rtdepth.perception.degradations.x_rain__mutmut_8": "uniform draws in [0, 1) equal the density with probability 0",
+    "rtdepth.perception.degradations.x_rain__mutmut_20": "cv2.GaussianBlur takes ksize None as (0, 0): from σ",
+    "rtdepth.perception.degradations.x_rain__mutmut_42": "the streaks are a non-negative kernel over non-negative drops: "
+                                                         "the lower clip never binds",
+    "rtdepth.perception.degradations.x_degradation_params__mutmut_61": (
+        "the airlight's lower clip binds only for a draw 37σ below its range: never"),
     f"{_G}sample_depth__mutmut_22": "np.zeros is float64 by default",
     f"{_G}sample_depth__mutmut_24": "np.zeros is float64 by default",
     f"{_G}orthonormalize__mutmut_7": "np.array copies by default (copy=True)",

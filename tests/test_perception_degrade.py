@@ -459,3 +459,64 @@ def test_degrade_sample_takes_grad_tensors_and_returns_float32():
     arr = degrade_sample({**s, "image": s["image"].detach().numpy().astype(np.float64)}, "noise", 2, 3)["image"]
     assert isinstance(arr, np.ndarray) and arr.dtype == np.float32
     np.testing.assert_array_equal(arr, out["image"].numpy())
+
+
+def test_camera_motion_blur_near_depth_and_fractional_flow():
+    """0.5 m away, the camera moves 5 cm: flow −fx·tx/z = −5 px at the end of the exposure, sampled at 5 steps
+    (0, −1.25, …, −5 px: fractional shifts, so the bilinear interpolation shows)."""
+    s = _sample()
+    x = s["image"].numpy().transpose(1, 2, 0)
+    nxt = np.eye(4)
+    nxt[0, 3] = 0.05
+    y = D.camera_motion_blur(x, np.full((48, 64), 0.5, np.float32), s["K"].numpy(), np.eye(4), nxt, exposure=1.0,
+                             steps=5)
+    u = np.arange(64, dtype=np.float32)
+    rows = np.tile(np.arange(48, dtype=np.float32)[:, None], (1, 64))
+    expect = np.mean([cv2.remap(x, np.tile(u + np.float32(d), (48, 1)), rows, cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REFLECT) for d in np.linspace(0, 1, 5) * -5.0], axis=0)
+    np.testing.assert_allclose(y, expect, atol=1e-4)
+
+
+def test_check_image_refusals_and_uint8_scaling():
+    x8 = (np.arange(8 * 8 * 3) % 256).astype(np.uint8).reshape(8, 8, 3)
+    out = D.check_image(x8)
+    assert out.dtype == np.float32 and np.array_equal(out, x8.astype(np.float32) / np.float32(255))
+    with pytest.raises(TypeError, match=r"^image must be uint8 or float in \[0,1\], got int16$"):
+        D.check_image(x8.astype(np.int16))
+    for bad in (np.inf, np.nan):
+        img = np.full((8, 8, 3), 0.5, np.float32)
+        img[0, 0, 0] = bad
+        with pytest.raises(ValueError, match=r"^image contains NaN or inf$"):
+            D.check_image(img)
+    with pytest.raises(ValueError, match=r"^image \(float\) must lie in \[0,1\], got range \[-0.5, 0.5\]$"):
+        D.check_image(np.full((8, 8, 3), 0.5, np.float32) - np.eye(8, dtype=np.float32)[..., None])
+
+
+def test_shot_noise_clips_inputs_just_above_one():
+    """With a huge photon count the shot noise is tiny, so a pixel at 1 + 5e-5 (let through by check_image) must
+    be clipped to 1 before the draw, or its mean shows."""
+    x = np.full((8, 8, 3), 1 + 5e-5, np.float32)
+    one = np.ones((8, 8, 3), np.float32)
+    np.testing.assert_array_equal(D.sensor_noise(x, 0.0, 1e12, np.random.default_rng(0)),
+                                  D.sensor_noise(one, 0.0, 1e12, np.random.default_rng(0)))
+    np.testing.assert_array_equal(D.low_light(x, 0.5, 1.5, 1e12, 0.0, np.random.default_rng(0)),
+                                  D.low_light(one, 0.5, 1.5, 1e12, 0.0, np.random.default_rng(0)))
+
+
+def test_haze_airlight_is_clipped_to_one():
+    p = D.degradation_params("haze", 1, 5940, (8, 8))  # a seed whose draw exceeds 1 (found by search)
+    r = np.random.default_rng([5940, 7])
+    raw = r.uniform(0.75, 0.95) + r.normal(0, 0.02, 3)
+    assert raw.max() > 1 and p["airlight"] == [float(v) for v in np.clip(raw, 0, 1)] and max(p["airlight"]) == 1.0
+
+
+def test_degrade_sample_meta_is_a_deep_copy_and_optional():
+    s = _sample()
+    s["meta"]["info"] = {"a": 1}
+    out = degrade_sample(s, "haze", 2, 9)
+    assert out["meta"]["name"] == "a" and out["meta"]["info"] == {"a": 1} and out["meta"]["info"] is not s["meta"]["info"]
+    assert out["meta"]["degradation"] == {"kind": "haze", "severity": 2, "seed": 9,
+                                          "params": D.degradation_params("haze", 2, 9, (48, 64), s["depth"][0].numpy())}
+    bare = {k: v for k, v in s.items() if k not in ("meta", "depth")}
+    rec = degrade_sample(bare, "haze", 3, 1)["meta"]
+    assert set(rec) == {"degradation"} and rec["degradation"]["params"] == D.degradation_params("haze", 3, 1, (48, 64))
