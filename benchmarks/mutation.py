@@ -87,6 +87,12 @@ EQUIVALENT.update({
        for n in (27, 30)},
     **{f"rtdepth.losses.x_prepare_inputs__mutmut_{n}": "F.interpolate's align_corners defaults to False (None)"
        for n in (41, 45)},
+    "rtdepth.route.grpo.x__valid__mutmut_27": ("a bool mask multiplies like its 0/1 floats and sums to the same "
+                                               "count"),
+    "rtdepth.route.grpo.x_rank_reward_table__mutmut_34": "one entry more is computed and sliced off by [:num_experts]",
+    **{f"rtdepth.route.grpo.x_rank_reward_table__mutmut_{n}": "torch.tensor of Python floats is float32 (the default "
+       "dtype) anyway" for n in (40, 42)},
+    "rtdepth.route.grpo.x_rank_rewards__mutmut_24": 'float("INF") is float("inf") (case-insensitive)',
     "rtdepth.losses.x_interior_valid__mutmut_44": "−maxpool(−mask) of a 0/1 mask is 0 or 1: > 0.5 and >= 0.5 agree",
     "rtdepth.losses.x_berhu_loss__mutmut_36": "at |e| = c the two branches are equal: (c² + c²)/(2c) = c",
     **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": _AS_NONE for f, ns in (

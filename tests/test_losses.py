@@ -405,3 +405,11 @@ def test_option_ranges_and_their_messages():
     for bad in (0, -0.2):
         with pytest.raises(ValueError, match=rf"^threshold must be positive, got {bad}$"):
             create_loss("berhu", threshold=bad)
+
+
+def test_interior_valid_stays_on_the_masks_device():
+    """An empty interior is made on the mask's device ("meta" stands in for an accelerator here)."""
+    from rtdepth.losses import interior_valid
+
+    got = interior_valid(torch.ones(1, 1, 2, 5, dtype=torch.bool, device="meta"))
+    assert got.device.type == "meta" and tuple(got.shape) == (1, 1, 0, 3)

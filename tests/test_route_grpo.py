@@ -242,3 +242,9 @@ def test_clip_and_eps_options_by_value():
     r = grpo.normalize_rewards(torch.tensor([1.0, 0.0]), eps=1.0)  # (R − 0.5) / (0.5 + 1)
     assert r.tolist() == pytest.approx([1 / 3, -1 / 3])
     assert grpo.grpo_advantage(torch.tensor([1.0, 0.0]), eps=1.0).tolist() == pytest.approx([1 / 3, -1 / 3])
+
+
+def test_rank_rewards_stay_on_the_errors_device():
+    """The reward table follows the errors' device (the "meta" device stands in for an accelerator here)."""
+    r = grpo.rank_rewards(torch.zeros(2, 3, device="meta"))
+    assert r.device.type == "meta" and tuple(r.shape) == (2, 3)
