@@ -505,3 +505,72 @@ def test_kb_crop_needs_both_sides():
         with pytest.raises(ValueError, match=rf"^protocol kitti_kb needs images of at least 1216x352 \(WxH\), "
                                              rf"got {w}x{h}$"):
             kb_crop(h, w)
+
+
+def _structured_batch(b: int = 3, h: int = 40, w: int = 48):
+    """Step-edged scenes (a near box on a far wall), blurred and scaled predictions, instance maps, edge maps."""
+    rng = np.random.default_rng(11)
+    gt = np.full((b, 1, h, w), 6.0)
+    inst = np.zeros((b, 1, h, w), np.int64)
+    for i in range(b):
+        r0, c0 = 8 + 3 * i, 10 + 4 * i
+        gt[i, 0, r0:r0 + 16, c0:c0 + 18] = 2.0 + i
+        inst[i, 0, r0:r0 + 16, c0:c0 + 18] = i + 1
+    pred = gt * (1 + 0.05 * rng.standard_normal(gt.shape))
+    pred[:, :, :, 1:] = 0.7 * pred[:, :, :, 1:] + 0.3 * pred[:, :, :, :-1]  # soften the edges a little
+    gt[0, 0, :3, :5] = 0.0  # a few invalid pixels
+    edges = np.abs(np.diff(gt, axis=-1, prepend=gt[..., :1])) > 0.5
+    return pred, gt, inst, edges
+
+
+@pytest.mark.parametrize("average", ["image", "dataset"])
+def test_accumulator_with_structure_composes_the_per_image_sums(average):
+    """A batch [B,1,H,W] with instances and edge maps gives what the per-image pieces give: each image's row is
+    finalize(sums(prepare(image))), 'image' averages the rows, 'dataset' pools the sums (DBE: always per image)."""
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, merge_depth_sums, prepare_pair
+    from rtdepth.metrics.structure import finalize_structure, merge_structure_sums, structure_sums
+
+    pred, gt, inst, edges = _structured_batch()
+    acc = MetricAccumulator(structure=True, average=average, align="median", max_depth=10.0)
+    acc.update(torch.from_numpy(pred), torch.from_numpy(gt), instances=inst, gt_edges=edges)
+    rows, d_tot, s_tot = [], None, None
+    for i in range(3):
+        prep = prepare_pair(pred[i, 0], gt[i, 0], max_depth=10.0, align="median")
+        d, s = depth_sums(prep), structure_sums(prep, inst[i, 0], edges[i, 0], StructureConfig())
+        rows.append({**finalize_depth(d), **finalize_structure(s), "scale": prep.scale, "shift": prep.shift})
+        d_tot = d if d_tot is None else merge_depth_sums(d_tot, d)
+        s_tot = s if s_tot is None else merge_structure_sums(s_tot, s)
+    assert [r["name"] for r in acc.per_image] == ["0", "1", "2"]
+    for got, want in zip(acc.per_image, rows):
+        for k in acc.keys:
+            assert got[k] == pytest.approx(want[k], nan_ok=True), k
+    out = acc.compute()
+    pooled = {**finalize_depth(d_tot), **finalize_structure(s_tot)}
+    for k in acc.keys:
+        mean = np.nanmean([r[k] for r in rows])
+        want = pooled[k] if average == "dataset" and k not in ("dbe_acc", "dbe_comp", "scale", "shift") else mean
+        assert out[k] == pytest.approx(want, nan_ok=True), k
+    assert out["count"] == 3 and out["n_empty"] == 0 and out["n_valid"] == sum(r["n_valid"] for r in rows)
+    assert any(out[k] != pytest.approx(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "rmse")) \
+        == (average == "dataset")  # pooling differs from averaging here
+    acc.update(pred[0], gt[0], instances=inst[0, 0], gt_edges=edges[0])  # names continue the count
+    assert acc.per_image[-1]["name"] == "3"
+
+
+def test_accumulator_counts_one_pixel_images_and_skips_empty_ones():
+    acc = MetricAccumulator()
+    gt1 = np.zeros((4, 4))
+    gt1[1, 2] = 2.0  # one valid pixel
+    acc.update(np.full((4, 4), 3.0), gt1, name="one")
+    acc.update(np.full((4, 4), 3.0), np.zeros((4, 4)), name="none")
+    out = acc.compute()
+    assert out["abs_rel"] == pytest.approx(0.5) and out["n_valid"] == 1 and out["n_empty"] == 1
+    assert out["count"] == 2
+    with pytest.raises(ValueError, match=r"^instances must be \[H,W\] or \[B,H,W\] \(or \[B,1,H,W\]\) for a batch "
+                                         r"of 2, got shape \(3, 4, 4\)$"):
+        acc.update(np.ones((2, 1, 4, 4)), np.ones((2, 1, 4, 4)), instances=np.zeros((3, 4, 4)))
+    with pytest.raises(ValueError, match=r"^gt_edges must be \[H,W\] or \[B,H,W\]"):
+        acc.update(np.ones((2, 1, 4, 4)), np.ones((2, 1, 4, 4)), gt_edges=np.zeros((2, 2, 4, 4)))
+    s = MetricAccumulator(structure=True)
+    with pytest.raises(ValueError, match=r"^instances shape \(4, 5\) differs from gt shape \(4, 4\)$"):
+        s.update(np.ones((4, 4)), np.ones((4, 4)), instances=np.zeros((4, 5)))
