@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -104,8 +106,8 @@ def _flicker_loop(pp, pc, gp, gc, K, T0, T1, occ=0.03):
     for v in range(H):
         for u in range(W):
             z = gc[v, u]
-            if z <= 0 or pc[v, u] <= 0:
-                continue
+            if not (np.isfinite(z) and z > 0 and np.isfinite(pc[v, u]) and pc[v, u] > 0):
+                continue  # invalid: not finite or not positive
             X = M[:3, :3] @ (Kinv @ np.array([u, v, 1.0]) * z) + M[:3, 3]
             if X[2] <= 1e-6:
                 continue
@@ -120,7 +122,7 @@ def _flicker_loop(pp, pc, gp, gc, K, T0, T1, occ=0.03):
             ax, ay = x - x0, y - y0
             d = ((1 - ay) * ((1 - ax) * pp[y0, x0] + ax * pp[y0, x0 + 1])
                  + ay * ((1 - ax) * pp[y0 + 1, x0] + ax * pp[y0 + 1, x0 + 1]))
-            if d <= 0:
+            if not (np.isfinite(d) and d > 0):
                 continue
             Y = Minv[:3, :3] @ (Kinv @ np.array([x, y, 1.0]) * d) + Minv[:3, 3]
             errs.append(abs(pc[v, u] - Y[2]) / z)
@@ -218,3 +220,42 @@ def test_flicker_occlusion_tolerance_two_frames_and_messages():
         flicker_sums(pp[:, :15], pc, gp, gc, K, T, T)
     img = np.arange(12.0).reshape(3, 4)
     assert _bilinear(img, np.array([3.0, 0.0, 1.5]), np.array([2.0, 0.0, 0.5])).tolist() == [11.0, 0.0, 3.5]
+
+
+@pytest.mark.parametrize("still", [False, True])
+def test_flicker_matches_the_loop_with_holes_near_depth_and_frame_edges(sequence, still):
+    """The per-pixel loop again, on inputs that reach every branch: invalid (0, NaN, negative) pixels in all
+    four maps, depths below 1 m, and (still camera) warps that land exactly on the first and last columns."""
+    a, b = sequence[0], sequence[1]
+    rng = np.random.default_rng(7)
+    gp, gc = 0.3 * a.depth.astype(np.float64), 0.3 * b.depth.astype(np.float64)  # 0.3 – 3 m
+    pp = gp * rng.uniform(0.9, 1.1, gp.shape)
+    pc = gc * rng.uniform(0.9, 1.1, gc.shape)
+    for m, bad in ((gc, 0.0), (pc, np.nan), (pc, -1.0), (pp, 0.0), (pp, np.nan), (gp, 0.0)):
+        m[rng.random(m.shape) < 0.04] = bad
+    T0 = a.pose if not still else b.pose
+    sums = flicker_sums(pp, pc, gp, gc, b.K, T0, b.pose)
+    ref, n = _flicker_loop(pp, pc, gp, gc, b.K, T0, b.pose)
+    assert sums["count"] == n and n > 0.5 * gc.size
+    assert finalize_flicker(sums)["flicker"] == pytest.approx(ref, rel=1e-9)
+
+
+def test_flicker_sums_refuses_each_bad_argument():
+    K, T = np.eye(3), np.eye(4)
+    d = np.ones((6, 8))
+    for i, name in enumerate(("pred_prev", "pred_cur", "gt_prev")):
+        args = [d, d, d, d]
+        args[i] = np.ones((6, 7))
+        with pytest.raises(ValueError, match=rf"^{name} has shape \(6, 7\), expected \(6, 8\) like the other"):
+            flicker_sums(*args, K, T, T)
+    for bad_k, bad_t0, bad_t1 in ((np.eye(4), T, T), (K, np.eye(3), T), (K, T, np.eye(3))):
+        with pytest.raises(ValueError, match=rf"^K must be 3x3 and poses 4x4, got {re.escape(str(bad_k.shape))}, "
+                                             rf"{re.escape(str(bad_t0.shape))}, {re.escape(str(bad_t1.shape))}$"):
+            flicker_sums(d, d, d, d, bad_k, bad_t0, bad_t1)
+    for occ in (0.0, -0.1):
+        with pytest.raises(ValueError, match=rf"^occlusion tolerance must be positive, got {occ}$"):
+            flicker_sums(d, d, d, d, K, T, T, occ)
+    assert finalize_flicker({"err_sum": 0.0, "count": 0.0, "pairs": 2.0})["flicker"] != \
+        finalize_flicker({"err_sum": 0.0, "count": 0.0, "pairs": 2.0})["flicker"]  # NaN when no pixel
+    assert finalize_flicker({"err_sum": 3.0, "count": 1.0, "pairs": 1.0}) == {"flicker": 3.0, "pixels": 1.0,
+                                                                               "pairs": 1.0}
