@@ -93,6 +93,16 @@ EQUIVALENT.update({
     **{f"rtdepth.route.grpo.x_rank_reward_table__mutmut_{n}": "torch.tensor of Python floats is float32 (the default "
        "dtype) anyway" for n in (40, 42)},
     "rtdepth.route.grpo.x_rank_rewards__mutmut_24": 'float("INF") is float("inf") (case-insensitive)',
+    **{f"rtdepth.metrics.temporal.x_{f}__mutmut_{n}": _FLOAT for f, ns in (
+        ("_check_pair", (3, 5)), ("flicker_sums", (82, 83))) for n in ns},
+    "rtdepth.metrics.temporal.x__bilinear__mutmut_4": "the samples are inside [0, W − 1]: the lower clip never binds",
+    "rtdepth.metrics.temporal.x_flicker_sums__mutmut_98": "a 4×4 matrix's [:3, 3:5] is its [:3, 3:4]",
+    **{f"rtdepth.metrics.temporal.x_flicker_sums__mutmut_{n}": "np.errstate only decides whether NumPy warns: "
+       "the values are the same" for n in (105, 106, 107, 108)},
+    "rtdepth.metrics.temporal.x_flicker_sums__mutmut_102": ("a warped depth of exactly 1e-6 m is not among the "
+                                                            "inputs' values: > and >= agree"),
+    **{f"rtdepth.metrics.temporal.x_finalize_flicker__mutmut_{n}": 'float("NAN") is float("nan")'
+       for n in (15, 16, 17, 18, 19)},
     "rtdepth.losses.x_interior_valid__mutmut_44": "−maxpool(−mask) of a 0/1 mask is 0 or 1: > 0.5 and >= 0.5 agree",
     "rtdepth.losses.x_berhu_loss__mutmut_36": "at |e| = c the two branches are equal: (c² + c²)/(2c) = c",
     **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": _AS_NONE for f, ns in (

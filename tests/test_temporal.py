@@ -259,3 +259,12 @@ def test_flicker_sums_refuses_each_bad_argument():
         finalize_flicker({"err_sum": 0.0, "count": 0.0, "pairs": 2.0})["flicker"]  # NaN when no pixel
     assert finalize_flicker({"err_sum": 3.0, "count": 1.0, "pairs": 1.0}) == {"flicker": 3.0, "pixels": 1.0,
                                                                                "pairs": 1.0}
+
+
+def test_flicker_computes_in_float64_whatever_the_input_precision(sequence):
+    """Samples carry float32 depth, K and poses: the warp is computed in float64 all the same."""
+    a, b = sequence[0], sequence[1]
+    f32 = [np.asarray(x, np.float32) for x in (a.depth * 1.05, b.depth, a.depth, b.depth, b.K, a.pose, b.pose)]
+    f64 = [x.astype(np.float64) for x in f32]
+    s32, s64 = flicker_sums(*f32), flicker_sums(*f64)
+    assert s32["count"] == s64["count"] and s32["err_sum"] == s64["err_sum"]
