@@ -102,7 +102,7 @@ EQUIVALENT.update({
     "rtdepth.metrics.temporal.x_flicker_sums__mutmut_102": ("a warped depth of exactly 1e-6 m is not among the "
                                                             "inputs' values: > and >= agree"),
     **{f"rtdepth.metrics.temporal.x_finalize_flicker__mutmut_{n}": 'float("NAN") is float("nan")'
-       for n in (15, 16, 17, 18, 19)},
+       for n in (17,)},
     "rtdepth.losses.x_interior_valid__mutmut_44": "−maxpool(−mask) of a 0/1 mask is 0 or 1: > 0.5 and >= 0.5 agree",
     "rtdepth.losses.x_berhu_loss__mutmut_36": "at |e| = c the two branches are equal: (c² + c²)/(2c) = c",
     **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": _AS_NONE for f, ns in (
