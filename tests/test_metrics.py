@@ -574,3 +574,25 @@ def test_accumulator_counts_one_pixel_images_and_skips_empty_ones():
     s = MetricAccumulator(structure=True)
     with pytest.raises(ValueError, match=r"^instances shape \(4, 5\) differs from gt shape \(4, 4\)$"):
         s.update(np.ones((4, 4)), np.ones((4, 4)), instances=np.zeros((4, 5)))
+
+
+def test_merging_sum_records_with_empty_ones_and_dropping_per_image_dbe():
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, merge_depth_sums, prepare_pair
+    from rtdepth.metrics.structure import crop_map, merge_structure_sums, structure_sums
+
+    one = depth_sums(prepare_pair(np.array([[3.0]]), np.array([[2.0]])))
+    empty = depth_sums(prepare_pair(np.array([[3.0]]), np.array([[0.0]])))
+    both_empty = merge_depth_sums(empty, empty)
+    assert both_empty["n"] == 0 and (both_empty["log_mean"], both_empty["log_m2"]) == (0.0, 0.0)
+    assert math.isnan(finalize_depth(both_empty)["abs_rel"])
+    for merged in (merge_depth_sums(empty, one), merge_depth_sums(one, empty)):
+        assert merged == pytest.approx(one)
+    pred, gt, inst, edges = _structured_batch(b=2)
+    s = [structure_sums(prepare_pair(pred[i, 0], gt[i, 0]), inst[i, 0], edges[i, 0]) for i in range(2)]
+    m = merge_structure_sums(s[0], s[1])
+    assert "dbe_acc" not in m and "dbe_comp" not in m and m["n"] == s[0]["n"] + s[1]["n"]
+    grid = np.arange(16).reshape(4, 4)
+    np.testing.assert_array_equal(crop_map(grid[None, None], (1, 3, 0, 2), (4, 4), "instances"), grid[1:3, 0:2])
+    np.testing.assert_array_equal(crop_map(grid, (0, 4, 1, 4), (4, 4), "gt_edges"), grid[:, 1:])
+    with pytest.raises(ValueError, match=r"^instances shape \(2, 4, 4\) differs from gt shape \(4, 4\)$"):
+        crop_map(np.stack([grid, grid]), (0, 4, 0, 4), (4, 4), "instances")
