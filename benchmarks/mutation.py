@@ -135,6 +135,9 @@ EQUIVALENT.update({
     **{f"rtdepth.perception.degradations.x_{f}__mutmut_{n}": "unreachable: marked `pragma: no cover` (libjpeg "
        "does not fail on a valid array; the kind is checked before)" for f, ns in (("jpeg", (26, 27, 28, 29)),
                                                                                     ("_apply", (116,))) for n in ns},
+    **{f"rtdepth.perception.degradations.x_check_image__mutmut_{n}": (
+        "uint8 divided by a float32 scalar is float32 under NumPy 2's promotion, with or without dtype=")
+       for n in (27, 30)},
     "rtdepth.perception.degradations.x_jpeg__mutmut_20": "cv2.imencode takes the extension case-insensitively",
     **{f"rtdepth.perception.degradations.x_camera_motion_blur__mutmut_{n}": (
         "a float32 pose product changes the flow below the float32 map coordinates cv2.remap is given (the "
