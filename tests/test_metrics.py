@@ -596,3 +596,65 @@ def test_merging_sum_records_with_empty_ones_and_dropping_per_image_dbe():
     np.testing.assert_array_equal(crop_map(grid, (0, 4, 1, 4), (4, 4), "gt_edges"), grid[:, 1:])
     with pytest.raises(ValueError, match=r"^instances shape \(2, 4, 4\) differs from gt shape \(4, 4\)$"):
         crop_map(np.stack([grid, grid]), (0, 4, 0, 4), (4, 4), "instances")
+
+
+def test_delta_thresholds_are_strict_at_their_exact_ratios():
+    """Ratios exactly 1.25, 1.25² = 1.5625 and 1.25³ = 1.953125 (exact in binary) do not count, 1.6 only for δ3."""
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, prepare_pair
+
+    gt = np.array([[4.0, 16.0, 64.0, 10.0]])
+    pred = np.array([[5.0, 25.0, 125.0, 16.0]])
+    m = finalize_depth(depth_sums(prepare_pair(pred, gt)))
+    assert (m["d1"], m["d2"], m["d3"]) == (0.0, 0.25, 0.75)
+
+
+def test_accumulator_options_reach_every_image():
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, prepare_pair
+    from rtdepth.metrics.structure import finalize_structure, structure_metrics, structure_sums
+
+    assert MetricAccumulator().keys == DEPTH_KEYS  # no structure metrics unless asked
+    with pytest.raises(ValueError, match=r"^align must be None or one of"):
+        MetricAccumulator(align="bogus")
+    with pytest.raises(ValueError, match=r"^align_space must be one of"):
+        MetricAccumulator(align_space="bogus")
+    for lo, hi in ((-1.0, None), (None, 1e-4)):  # each limit alone is checked at construction
+        with pytest.raises(ValueError, match=r"^need 0 < min_depth < max_depth"):
+            MetricAccumulator(min_depth=lo, max_depth=hi)
+    with pytest.raises(ValueError, match=r"^pred must be \[H,W\], \[1,H,W\] or a batch \[B,1,H,W\], got shape "
+                                         r"\(2, 3, 4, 4\)$"):
+        MetricAccumulator().update(np.ones((2, 3, 4, 4)), np.ones((2, 1, 4, 4)))
+    with pytest.raises(ValueError, match=r"^gt must be \[H,W\], \[1,H,W\] or a batch"):
+        MetricAccumulator().update(np.ones((4, 4)), np.ones((2, 4, 4)))
+    pred, gt, inst, edges = _structured_batch(b=1)
+    p, g = pred[0, 0], gt[0, 0]
+    half = inst[0, 0].copy()
+    half[:, :20] = 0  # instances that are not the depth's own near region
+    cfg = StructureConfig(dbe_theta=4.0)
+    acc = MetricAccumulator(protocol="nyu", align="lstsq", align_space="disparity", max_depth=8.0,
+                            structure=True, structure_config=cfg)
+    acc.update(1.0 / p, g, instances=half[None], gt_edges=edges[0])
+    prep = prepare_pair(1.0 / p, g, protocol="nyu", align="lstsq", align_space="disparity", max_depth=8.0)
+    box = prep.box
+    want = {**finalize_depth(depth_sums(prep)),
+            **finalize_structure(structure_sums(prep, half[box[0]:box[1], box[2]:box[3]],
+                                                edges[0, 0][box[0]:box[1], box[2]:box[3]].astype(bool), cfg))}
+    assert prep.n_valid < g.size  # the Eigen crop and the range took pixels away
+    for k in DEPTH_KEYS + STRUCTURE_KEYS:
+        assert acc.per_image[0][k] == pytest.approx(want[k], nan_ok=True), k
+    direct = structure_metrics(1.0 / p, g, instances=half, gt_edges=edges[0, 0], protocol="nyu", min_depth=0.5,
+                               max_depth=8.0, align="lstsq", align_space="disparity", config=cfg)
+    prep2 = prepare_pair(1.0 / p, g, protocol="nyu", min_depth=0.5, max_depth=8.0, align="lstsq",
+                         align_space="disparity")
+    want2 = finalize_structure(structure_sums(prep2, half[box[0]:box[1], box[2]:box[3]],
+                                              edges[0, 0][box[0]:box[1], box[2]:box[3]].astype(bool), cfg))
+    for k in STRUCTURE_KEYS:
+        assert direct[k] == pytest.approx(want2[k], nan_ok=True), k
+    for fn in (lambda e: acc.update(1.0 / p, g, gt_edges=e),
+               lambda e: structure_metrics(p, g, gt_edges=e)):
+        with pytest.raises(ValueError, match=r"^gt_edges shape \(40, 47\) differs from gt shape \(40, 48\)$"):
+            fn(edges[0, 0][:, :47])
+    with pytest.raises(ValueError, match=r"^instances shape \(40, 47\) differs"):
+        structure_metrics(p, g, instances=half[:, :47])
+    from rtdepth.metrics.structure import crop_map
+
+    np.testing.assert_array_equal(crop_map(half[None], (0, 40, 0, 48), (40, 48), "instances"), half)
