@@ -95,6 +95,20 @@ EQUIVALENT.update({
     "rtdepth.route.grpo.x_rank_rewards__mutmut_24": 'float("INF") is float("inf") (case-insensitive)',
     **{f"rtdepth.metrics.temporal.x_{f}__mutmut_{n}": _FLOAT for f, ns in (
         ("_check_pair", (3, 5)), ("flicker_sums", (82, 83))) for n in ns},
+    "rtdepth.metrics.depth.x_depth_sums__mutmut_30": ("an empty record's log mean is never read: merging weighs it "
+                                                      "by its count 0 and finalising an empty record gives NaN"),
+    **{f"rtdepth.metrics.depth.x_merge_depth_sums__mutmut_{n}": (
+        "log_mean/log_m2 are overwritten (Chan's formula, or 0 when empty) right after the plain sums")
+       for n in (11, 12, 13, 14)},
+    "rtdepth.metrics.accumulator.xǁMetricAccumulatorǁcompute__mutmut_4": (
+        "an empty image's row is all NaN (skipped by the NaN-mean) and adds 0 to n_valid"),
+    **{f"rtdepth.metrics.accumulator.xǁMetricAccumulatorǁcompute__mutmut_{n}": (
+        "n_valid is dropped by the key filter and recomputed below either way") for n in (15, 16)},
+    "rtdepth.metrics.accumulator.xǁMetricAccumulatorǁ_update_one__mutmut_22": (
+        "without structure metrics the structure total is never read"),
+    "rtdepth.metrics.structure.x__f1__mutmut_7": ("with no predicted edge no gt edge is matched either: recall 0 "
+                                                 "makes F1 0 whatever the precision"),
+    "rtdepth.metrics.structure.x_crop_map__mutmut_7": "a 2-D map has no leading axes: the reshape is to its own shape",
     "rtdepth.metrics.temporal.x__bilinear__mutmut_4": "the samples are inside [0, W − 1]: the lower clip never binds",
     "rtdepth.metrics.temporal.x_flicker_sums__mutmut_98": "a 4×4 matrix's [:3, 3:5] is its [:3, 3:4]",
     **{f"rtdepth.metrics.temporal.x_flicker_sums__mutmut_{n}": "np.errstate only decides whether NumPy warns: "
