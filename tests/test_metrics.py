@@ -658,3 +658,22 @@ def test_accumulator_options_reach_every_image():
     from rtdepth.metrics.structure import crop_map
 
     np.testing.assert_array_equal(crop_map(half[None], (0, 40, 0, 48), (40, 48), "instances"), half)
+
+
+def test_structure_values_by_hand():
+    """grad_mae of a linear error field a·x + b·y is |a| + |b| (Sobel/8 of a ramp is its slope); the foreground is
+    the valid pixels below g_min + ½(g_max − g_min), its δ1 strict at 1.25; high_err_rate counts |e|/g > 0.25."""
+    from rtdepth.metrics.structure import structure_metrics
+
+    h, w = 8, 12
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    gt = np.full((h, w), 5.0)
+    m = structure_metrics(gt + 0.01 * x + 0.02 * y, gt)
+    assert m["grad_mae"] == pytest.approx(0.03, rel=1e-9)
+    assert structure_metrics(gt + 0.02 * y, gt)["grad_mae"] == pytest.approx(0.02, rel=1e-9)
+    gt = np.repeat(np.array([1.0] * 4 + [6.0] * 4 + [10.0] * 4)[None], h, axis=0)  # threshold 5.5: only the 1 m
+    pred = gt.copy()
+    pred[: h // 2, :4] = 1.25  # ratio 1.25 exactly: not within δ1, and |e|/g = 0.25 is not a high error
+    pred[0, 8:] = 13.0  # |e|/g = 0.3 on four pixels
+    m = structure_metrics(pred, gt)
+    assert m["fg_d1"] == 0.5 and m["high_err_rate"] == pytest.approx(4 / (h * w))
