@@ -677,3 +677,25 @@ def test_structure_values_by_hand():
     pred[0, 8:] = 13.0  # |e|/g = 0.3 on four pixels
     m = structure_metrics(pred, gt)
     assert m["fg_d1"] == 0.5 and m["high_err_rate"] == pytest.approx(4 / (h * w))
+
+
+def test_structure_config_reaches_every_edge_detector():
+    """Thresholds that find no edge must change the results that depend on them (an independent effect, not a
+    comparison with the same code): no jump edge → edge_acc NaN, no Canny edge → edge_mae NaN and a different
+    DBE; and a foreground threshold hit exactly is excluded."""
+    from rtdepth.metrics.structure import structure_metrics
+
+    pred, gt, _, edges = _structured_batch(b=1)
+    p, g = pred[0, 0], gt[0, 0]
+    base = structure_metrics(p, g)
+    assert np.isfinite(base["edge_acc"]) and np.isfinite(base["edge_mae"])
+    assert math.isnan(structure_metrics(p, g, config=StructureConfig(edge_jump=50.0))["edge_acc"])
+    blind = StructureConfig(canny_low=50.0, canny_high=100.0)  # no Canny edge at all
+    assert math.isnan(structure_metrics(p, g, config=blind)["edge_mae"])
+    with_gt = structure_metrics(p, g, gt_edges=edges[0, 0])  # annotated gt edges; predicted ones found or not
+    blind_gt = structure_metrics(p, g, gt_edges=edges[0, 0], config=blind)
+    assert with_gt["dbe_comp"] < 5.0 and blind_gt["dbe_comp"] == 10.0  # no predicted edge: θ, the cap
+    gt2 = np.repeat(np.array([1.0] * 4 + [5.5] * 4 + [10.0] * 4)[None], 8, axis=0)  # 5.5 is the threshold itself
+    pred2 = gt2.copy()
+    pred2[:, 4:8] = 11.0
+    assert structure_metrics(pred2, gt2)["fg_d1"] == 1.0  # only the 1 m columns are foreground
