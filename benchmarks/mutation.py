@@ -106,6 +106,15 @@ EQUIVALENT.update({
         "n_valid is dropped by the key filter and recomputed below either way") for n in (15, 16)},
     "rtdepth.metrics.accumulator.xǁMetricAccumulatorǁ_update_one__mutmut_22": (
         "without structure metrics the structure total is never read"),
+    **{f"rtdepth.metrics.structure.x_structure_sums__mutmut_{n}": (
+        "an empty image's structure record is never pooled (the accumulator returns before merging it) and "
+        "finalising it gives NaN for every ratio (each has a zero count below it)")
+       for n in (15, 18, 21, 27, 33, 39, 42, 43, 44, 45, 46)},
+    "rtdepth.metrics.structure.x_structure_sums__mutmut_54": ("the safe denominator is only read outside the valid "
+                                                              "pixels, where nothing is counted"),
+    **{f"rtdepth.metrics.structure.x_structure_sums__mutmut_{n}": (
+        "the Sobel's ksize (3 is OpenCV's default) or border (only interior pixels are read) dropped: same values")
+       for n in (165, 167, 172, 174, 186, 191, 193)},
     "rtdepth.metrics.structure.x__f1__mutmut_7": ("with no predicted edge no gt edge is matched either: recall 0 "
                                                  "makes F1 0 whatever the precision"),
     "rtdepth.metrics.structure.x_crop_map__mutmut_7": "a 2-D map has no leading axes: the reshape is to its own shape",
