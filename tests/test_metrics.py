@@ -699,3 +699,21 @@ def test_structure_config_reaches_every_edge_detector():
     pred2 = gt2.copy()
     pred2[:, 4:8] = 11.0
     assert structure_metrics(pred2, gt2)["fg_d1"] == 1.0  # only the 1 m columns are foreground
+
+
+def test_canny_defaults_edges_of_its_ranges_and_messages():
+    img = np.zeros((12, 12))
+    img[:, 6:] = 1.0
+    np.testing.assert_array_equal(canny(img), canny(img, math.sqrt(2.0), 0.15, 0.3))  # iBims-1's defaults
+    assert canny(img).any()
+    canny(img, 1.0, 0.0, 0.3)  # low may be 0
+    canny(img, 1.0, 0.2, 0.2)  # low may equal high
+    three = canny(np.array([[0.0, 0.0, 1.0]] * 3), 0.5)  # 3 px is enough: the centre pixel is an edge
+    assert three.tolist() == [[False] * 3, [False, True, False], [False] * 3]
+    assert not canny(np.array([[0.0, 1.0]] * 2), 0.5).any()  # 2 px is not
+    with pytest.raises(ValueError, match=r"^canny expects a 2-D image, got shape \(2, 3, 3\)$"):
+        canny(np.zeros((2, 3, 3)))
+    with pytest.raises(ValueError, match=r"^need 0 <= low <= high, got low=0.4, high=0.3$"):
+        canny(img, 1.0, 0.4, 0.3)
+    with pytest.raises(ValueError, match=r"^canny mask shape \(12, 11\) differs from image shape \(12, 12\)$"):
+        canny(img, mask=np.ones((12, 11), bool))
