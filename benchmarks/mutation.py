@@ -115,6 +115,20 @@ EQUIVALENT.update({
     **{f"rtdepth.metrics.structure.x_structure_sums__mutmut_{n}": (
         "the Sobel's ksize (3 is OpenCV's default) or border (only interior pixels are read) dropped: same values")
        for n in (165, 167, 172, 174, 186, 191, 193)},
+    **{f"rtdepth.metrics.edges.x_{f}__mutmut_{n}": r for f, ns, r in (
+        ("gaussian_kernel1d", (10, 13), "integer offsets give the same float64 weights after exp(−x²/2σ²)"),
+        ("erode3", (3,), "OpenCV's default structuring element is the 3×3 rectangle"),
+        ("dilate3", (3,), "OpenCV's default structuring element is the 3×3 rectangle"),
+        ("erode3", (4, 8), "the default border type is BORDER_CONSTANT, with the borderValue 0 given"),
+        ("dilate3", (4, 8), "the default border type is BORDER_CONSTANT, with the borderValue 0 given"),
+        ("dilate3", (5, 9), "dilation's default border value is the minimum, 0 for a 0/1 mask, as given"),
+        ("erode3", (10,), "a float64 0/1 mask erodes to the same 0/1 values, cast to bool after"),
+        ("dilate3", (10,), "a float64 0/1 mask dilates to the same 0/1 values, cast to bool after"),
+        ("canny", (5, 7), "a float image is float64 already; the later np.where/Sobel compute in float64"),
+        ("canny", (25, 27), "the masks it is given are bool already"),
+        ("canny", (59, 65, 75, 81), "Sobel's default ksize is 3"),
+        ("canny", (105, 106, 107, 108), "np.errstate only decides whether NumPy warns: the values are the same"),
+    ) for n in ns},
     "rtdepth.metrics.structure.x__f1__mutmut_7": ("with no predicted edge no gt edge is matched either: recall 0 "
                                                  "makes F1 0 whatever the precision"),
     "rtdepth.metrics.structure.x_crop_map__mutmut_7": "a 2-D map has no leading axes: the reshape is to its own shape",
