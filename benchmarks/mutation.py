@@ -350,7 +350,7 @@ def render(results: dict[str, dict], pending: list[str]) -> str:
              "Score = caught / (checked − equivalent); caught = killed or timed out; *not checked*: not reached "
              "within the time budget (a partial run, left out of the score).", "",
              "| module | test files | mutants | caught | survived | no tests | equivalent | not checked | score "
-             "| ≥ 90 % | minutes |",
+             "| ≥ 90 % | minutes (last run) |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|:-:|---:|"]
     for module, rec in results.items():
         caught, eq, live, sc = score(rec)
@@ -369,11 +369,14 @@ def render(results: dict[str, dict], pending: list[str]) -> str:
         live = [n for n in rec["survivors"] if n not in EQUIVALENT]
         if live:
             lines.append(f"- `{module}` ({len(live)}): " + _by_function(live))
-    lines += ["", "Equivalent mutants (no input can tell them from the original), with the reason:", ""]
+    lines += ["", "Equivalent mutants (no input can tell them from the original), grouped by the reason:", ""]
     for module, rec in results.items():
+        by_reason: dict[str, list[str]] = {}
         for n in rec["survivors"]:
             if n in EQUIVALENT:
-                lines.append(f"- `{n}`: {EQUIVALENT[n]}")
+                by_reason.setdefault(EQUIVALENT[n], []).append(n)
+        for reason, names in by_reason.items():
+            lines.append(f"- `{module}` {_by_function(names)}: {reason}")
     lines += ["", END]
     return "\n".join(lines)
 
