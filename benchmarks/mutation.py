@@ -132,6 +132,8 @@ EQUIVALENT.update({
     "rtdepth.metrics.structure.x__f1__mutmut_7": ("with no predicted edge no gt edge is matched either: recall 0 "
                                                  "makes F1 0 whatever the precision"),
     "rtdepth.metrics.structure.x_crop_map__mutmut_7": "a 2-D map has no leading axes: the reshape is to its own shape",
+    "rtdepth.metrics.align.x_fit_scale_shift__mutmut_22": ("Σ (p − p̄) = 0, so Σ (p − p̄)(y + ȳ) = Σ (p − p̄)(y − ȳ): "
+                                                           "the same scale"),
     "rtdepth.metrics.temporal.x__bilinear__mutmut_4": "the samples are inside [0, W − 1]: the lower clip never binds",
     "rtdepth.metrics.temporal.x_flicker_sums__mutmut_98": "a 4×4 matrix's [:3, 3:5] is its [:3, 3:4]",
     **{f"rtdepth.metrics.temporal.x_flicker_sums__mutmut_{n}": "np.errstate only decides whether NumPy warns: "
