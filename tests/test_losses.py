@@ -302,7 +302,7 @@ def _speed_by_loops(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor
         for j in range(1, p.shape[1] - 1):
             if not bool(m[i - 1:i + 2, j - 1:j + 2].all()):
                 continue
-            def g(d, along_x):  # the kernel kx for ∂x, its transpose for ∂y, correlated at (i, j)
+            def g(d, along_x, i=i, j=j):  # the kernel kx for ∂x, its transpose for ∂y, correlated at (i, j)
                 return sum(kx[a][b] * float(d[i - 1 + (a if along_x else b), j - 1 + (b if along_x else a)])
                            for a in range(3) for b in range(3))
 

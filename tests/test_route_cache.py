@@ -93,7 +93,7 @@ def test_load_or_build_reuses_only_a_matching_key(tmp_path):
     assert not reused and path.is_file() and len(built) == 1
     c2, reused = load_or_build(path, {"v": 0}, build)
     assert reused and len(built) == 1 and c2.names == c.names
-    c3, reused = load_or_build(path, {"v": 1}, build)  # another key: rebuilt and saved over it
+    _, reused = load_or_build(path, {"v": 1}, build)  # another key: rebuilt and saved over it
     assert not reused and len(built) == 2 and FrameCache.load(path).key == {"v": 1}
     path.write_bytes(b"not a torch file")
     _, reused = load_or_build(path, {"v": 1}, build)

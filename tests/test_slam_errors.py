@@ -55,7 +55,7 @@ def test_ate_alignment_recovers_the_transform_and_scale():
     assert np.shape(se3["rotation"]) == (3, 3) and np.shape(se3["translation"]) == (3,)
     assert se3["scale"] == 1.0 and se3["rmse"] > 0.5  # a rigid fit cannot remove the factor 2
     assert se3["rmse"] == pytest.approx(ate_direct(est.positions, ref.positions), rel=1e-9)
-    assert ate_direct(est.positions, ref.positions) > 0.5 > 1e-9 > ate_direct(est.positions, ref.positions, True)
+    assert ate_direct(est.positions, ref.positions) > 0.5 and ate_direct(est.positions, ref.positions, True) < 1e-9
 
 
 def test_association_by_timestamp_and_minimum_poses():
