@@ -465,3 +465,255 @@ def test_canny_square_contour():
     assert e.any() and not e[:8].any() and not e[22:].any()   # edges only around the square
     assert not e[13:17, 13:17].any()                           # none inside the flat interior
     assert not canny(np.ones((30, 30))).any()
+
+
+# --- alignment and crops at their edges, by value (what mutation testing found unguarded) ----------------------
+def test_alignment_fits_and_their_degenerate_cases():
+    from rtdepth.metrics.align import align_prediction, fit_scale_lstsq, fit_scale_median, fit_scale_shift
+
+    assert fit_scale_median(np.array([0.0, 0.0, 1.0]), np.array([1.0, 2.0, 3.0])) == 1.0  # median(p) = 0
+    assert fit_scale_median(np.array([1.0, 2.0, 4.0]), np.array([3.0, 5.0, 9.0])) == 2.5
+    assert fit_scale_lstsq(np.zeros(3), np.ones(3)) == 1.0
+    assert fit_scale_lstsq(np.array([0.5]), np.array([2.0])) == 4.0  # Σp² = 0.25 is a fit, not degenerate
+    assert fit_scale_shift(np.full(3, 2.0), np.array([1.0, 2.0, 6.0])) == (0.0, 3.0)  # constant p: s = 0, t = ȳ
+    s, t = fit_scale_shift(np.array([0.0, 0.5]), np.array([1.0, 2.0]))  # Σ(p − p̄)² = 0.125 < 1
+    assert (s, t) == pytest.approx((2.0, 1.0))
+    pred = np.array([[1.0, 2.0], [3.0, 4.0]])
+    gt = 2.0 * pred
+    valid = np.ones((2, 2), bool)
+    out, s, t = align_prediction(pred, gt, valid, "median")  # depth space by default
+    assert (s, t) == (2.0, 0.0) and np.array_equal(out, gt)
+    for bad, match in ((dict(method="bogus"), r"^align must be None or one of \['median', 'lstsq', "
+                                                r"'scale_shift'\], got 'bogus'$"),
+                       (dict(method="lstsq", space="bogus"), r"^align_space must be one of \['depth', "
+                                                             r"'disparity'\], got 'bogus'$"),
+                       (dict(method="lstsq", space="disparity"),
+                        r"^align_space='disparity' needs a finite max_depth \(disparities are capped at "
+                        r"1/max_depth before inversion\); pass max_depth or use a protocol that sets one$")):
+        with pytest.raises(ValueError, match=match):
+            align_prediction(pred, gt, valid, **bad)
+    # disparity: aligned s·p + t below 1/max_depth is capped there, so the depth never exceeds max_depth
+    disp = np.array([[0.5, 0.25], [0.1, -0.2]])
+    out, s, t = align_prediction(disp, 1.0 / np.array([[0.5, 0.25], [0.1, 0.0]]).clip(1e-9), np.array(
+        [[True, True], [True, False]]), "lstsq", "disparity", max_depth=5.0)
+    assert s == pytest.approx(1.0) and out[0, 0] == pytest.approx(2.0) and out[1, 1] == 5.0
+
+
+def test_kb_crop_needs_both_sides():
+    assert kb_crop(375, 1242) == (23, 375, 13, 1229)
+    for h, w in ((351, 1242), (375, 1215)):
+        with pytest.raises(ValueError, match=rf"^protocol kitti_kb needs images of at least 1216x352 \(WxH\), "
+                                             rf"got {w}x{h}$"):
+            kb_crop(h, w)
+
+
+def _structured_batch(b: int = 3, h: int = 40, w: int = 48):
+    """Step-edged scenes (a near box on a far wall), blurred and scaled predictions, instance maps, edge maps."""
+    rng = np.random.default_rng(11)
+    gt = np.full((b, 1, h, w), 6.0)
+    inst = np.zeros((b, 1, h, w), np.int64)
+    for i in range(b):
+        r0, c0 = 8 + 3 * i, 10 + 4 * i
+        gt[i, 0, r0:r0 + 16, c0:c0 + 18] = 2.0 + i
+        inst[i, 0, r0:r0 + 16, c0:c0 + 18] = i + 1
+    pred = gt * (1 + 0.05 * rng.standard_normal(gt.shape))
+    pred[:, :, :, 1:] = 0.7 * pred[:, :, :, 1:] + 0.3 * pred[:, :, :, :-1]  # soften the edges a little
+    gt[0, 0, :3, :5] = 0.0  # a few invalid pixels
+    edges = np.abs(np.diff(gt, axis=-1, prepend=gt[..., :1])) > 0.5
+    return pred, gt, inst, edges
+
+
+@pytest.mark.parametrize("average", ["image", "dataset"])
+def test_accumulator_with_structure_composes_the_per_image_sums(average):
+    """A batch [B,1,H,W] with instances and edge maps gives what the per-image pieces give: each image's row is
+    finalize(sums(prepare(image))), 'image' averages the rows, 'dataset' pools the sums (DBE: always per image)."""
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, merge_depth_sums, prepare_pair
+    from rtdepth.metrics.structure import finalize_structure, merge_structure_sums, structure_sums
+
+    pred, gt, inst, edges = _structured_batch()
+    acc = MetricAccumulator(structure=True, average=average, align="median", max_depth=10.0)
+    acc.update(torch.from_numpy(pred), torch.from_numpy(gt), instances=inst, gt_edges=edges)
+    rows, d_tot, s_tot = [], None, None
+    for i in range(3):
+        prep = prepare_pair(pred[i, 0], gt[i, 0], max_depth=10.0, align="median")
+        d, s = depth_sums(prep), structure_sums(prep, inst[i, 0], edges[i, 0], StructureConfig())
+        rows.append({**finalize_depth(d), **finalize_structure(s), "scale": prep.scale, "shift": prep.shift})
+        d_tot = d if d_tot is None else merge_depth_sums(d_tot, d)
+        s_tot = s if s_tot is None else merge_structure_sums(s_tot, s)
+    assert [r["name"] for r in acc.per_image] == ["0", "1", "2"]
+    for got, want in zip(acc.per_image, rows):
+        for k in acc.keys:
+            assert got[k] == pytest.approx(want[k], nan_ok=True), k
+    out = acc.compute()
+    pooled = {**finalize_depth(d_tot), **finalize_structure(s_tot)}
+    for k in acc.keys:
+        mean = np.nanmean([r[k] for r in rows])
+        want = pooled[k] if average == "dataset" and k not in ("dbe_acc", "dbe_comp", "scale", "shift") else mean
+        assert out[k] == pytest.approx(want, nan_ok=True), k
+    assert out["count"] == 3 and out["n_empty"] == 0 and out["n_valid"] == sum(r["n_valid"] for r in rows)
+    assert any(out[k] != pytest.approx(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "rmse")) \
+        == (average == "dataset")  # pooling differs from averaging here
+    acc.update(pred[0], gt[0], instances=inst[0, 0], gt_edges=edges[0])  # names continue the count
+    assert acc.per_image[-1]["name"] == "3"
+
+
+def test_accumulator_counts_one_pixel_images_and_skips_empty_ones():
+    acc = MetricAccumulator()
+    gt1 = np.zeros((4, 4))
+    gt1[1, 2] = 2.0  # one valid pixel
+    acc.update(np.full((4, 4), 3.0), gt1, name="one")
+    acc.update(np.full((4, 4), 3.0), np.zeros((4, 4)), name="none")
+    out = acc.compute()
+    assert out["abs_rel"] == pytest.approx(0.5) and out["n_valid"] == 1 and out["n_empty"] == 1
+    assert out["count"] == 2
+    with pytest.raises(ValueError, match=r"^instances must be \[H,W\] or \[B,H,W\] \(or \[B,1,H,W\]\) for a batch "
+                                         r"of 2, got shape \(3, 4, 4\)$"):
+        acc.update(np.ones((2, 1, 4, 4)), np.ones((2, 1, 4, 4)), instances=np.zeros((3, 4, 4)))
+    with pytest.raises(ValueError, match=r"^gt_edges must be \[H,W\] or \[B,H,W\]"):
+        acc.update(np.ones((2, 1, 4, 4)), np.ones((2, 1, 4, 4)), gt_edges=np.zeros((2, 2, 4, 4)))
+    s = MetricAccumulator(structure=True)
+    with pytest.raises(ValueError, match=r"^instances shape \(4, 5\) differs from gt shape \(4, 4\)$"):
+        s.update(np.ones((4, 4)), np.ones((4, 4)), instances=np.zeros((4, 5)))
+
+
+def test_merging_sum_records_with_empty_ones_and_dropping_per_image_dbe():
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, merge_depth_sums, prepare_pair
+    from rtdepth.metrics.structure import crop_map, merge_structure_sums, structure_sums
+
+    one = depth_sums(prepare_pair(np.array([[3.0]]), np.array([[2.0]])))
+    empty = depth_sums(prepare_pair(np.array([[3.0]]), np.array([[0.0]])))
+    both_empty = merge_depth_sums(empty, empty)
+    assert both_empty["n"] == 0 and (both_empty["log_mean"], both_empty["log_m2"]) == (0.0, 0.0)
+    assert math.isnan(finalize_depth(both_empty)["abs_rel"])
+    for merged in (merge_depth_sums(empty, one), merge_depth_sums(one, empty)):
+        assert merged == pytest.approx(one)
+    pred, gt, inst, edges = _structured_batch(b=2)
+    s = [structure_sums(prepare_pair(pred[i, 0], gt[i, 0]), inst[i, 0], edges[i, 0]) for i in range(2)]
+    m = merge_structure_sums(s[0], s[1])
+    assert "dbe_acc" not in m and "dbe_comp" not in m and m["n"] == s[0]["n"] + s[1]["n"]
+    grid = np.arange(16).reshape(4, 4)
+    np.testing.assert_array_equal(crop_map(grid[None, None], (1, 3, 0, 2), (4, 4), "instances"), grid[1:3, 0:2])
+    np.testing.assert_array_equal(crop_map(grid, (0, 4, 1, 4), (4, 4), "gt_edges"), grid[:, 1:])
+    with pytest.raises(ValueError, match=r"^instances shape \(2, 4, 4\) differs from gt shape \(4, 4\)$"):
+        crop_map(np.stack([grid, grid]), (0, 4, 0, 4), (4, 4), "instances")
+
+
+def test_delta_thresholds_are_strict_at_their_exact_ratios():
+    """Ratios exactly 1.25, 1.25² = 1.5625 and 1.25³ = 1.953125 (exact in binary) do not count, 1.6 only for δ3."""
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, prepare_pair
+
+    gt = np.array([[4.0, 16.0, 64.0, 10.0]])
+    pred = np.array([[5.0, 25.0, 125.0, 16.0]])
+    m = finalize_depth(depth_sums(prepare_pair(pred, gt)))
+    assert (m["d1"], m["d2"], m["d3"]) == (0.0, 0.25, 0.75)
+
+
+def test_accumulator_options_reach_every_image():
+    from rtdepth.metrics.depth import depth_sums, finalize_depth, prepare_pair
+    from rtdepth.metrics.structure import finalize_structure, structure_metrics, structure_sums
+
+    assert MetricAccumulator().keys == DEPTH_KEYS  # no structure metrics unless asked
+    with pytest.raises(ValueError, match=r"^align must be None or one of"):
+        MetricAccumulator(align="bogus")
+    with pytest.raises(ValueError, match=r"^align_space must be one of"):
+        MetricAccumulator(align_space="bogus")
+    for lo, hi in ((-1.0, None), (None, 1e-4)):  # each limit alone is checked at construction
+        with pytest.raises(ValueError, match=r"^need 0 < min_depth < max_depth"):
+            MetricAccumulator(min_depth=lo, max_depth=hi)
+    with pytest.raises(ValueError, match=r"^pred must be \[H,W\], \[1,H,W\] or a batch \[B,1,H,W\], got shape "
+                                         r"\(2, 3, 4, 4\)$"):
+        MetricAccumulator().update(np.ones((2, 3, 4, 4)), np.ones((2, 1, 4, 4)))
+    with pytest.raises(ValueError, match=r"^gt must be \[H,W\], \[1,H,W\] or a batch"):
+        MetricAccumulator().update(np.ones((4, 4)), np.ones((2, 4, 4)))
+    pred, gt, inst, edges = _structured_batch(b=1)
+    p, g = pred[0, 0], gt[0, 0]
+    half = inst[0, 0].copy()
+    half[:, :20] = 0  # instances that are not the depth's own near region
+    cfg = StructureConfig(dbe_theta=4.0)
+    acc = MetricAccumulator(protocol="nyu", align="lstsq", align_space="disparity", max_depth=8.0,
+                            structure=True, structure_config=cfg)
+    acc.update(1.0 / p, g, instances=half[None], gt_edges=edges[0])
+    prep = prepare_pair(1.0 / p, g, protocol="nyu", align="lstsq", align_space="disparity", max_depth=8.0)
+    box = prep.box
+    want = {**finalize_depth(depth_sums(prep)),
+            **finalize_structure(structure_sums(prep, half[box[0]:box[1], box[2]:box[3]],
+                                                edges[0, 0][box[0]:box[1], box[2]:box[3]].astype(bool), cfg))}
+    assert prep.n_valid < g.size  # the Eigen crop and the range took pixels away
+    for k in DEPTH_KEYS + STRUCTURE_KEYS:
+        assert acc.per_image[0][k] == pytest.approx(want[k], nan_ok=True), k
+    direct = structure_metrics(1.0 / p, g, instances=half, gt_edges=edges[0, 0], protocol="nyu", min_depth=0.5,
+                               max_depth=8.0, align="lstsq", align_space="disparity", config=cfg)
+    prep2 = prepare_pair(1.0 / p, g, protocol="nyu", min_depth=0.5, max_depth=8.0, align="lstsq",
+                         align_space="disparity")
+    want2 = finalize_structure(structure_sums(prep2, half[box[0]:box[1], box[2]:box[3]],
+                                              edges[0, 0][box[0]:box[1], box[2]:box[3]].astype(bool), cfg))
+    for k in STRUCTURE_KEYS:
+        assert direct[k] == pytest.approx(want2[k], nan_ok=True), k
+    for fn in (lambda e: acc.update(1.0 / p, g, gt_edges=e),
+               lambda e: structure_metrics(p, g, gt_edges=e)):
+        with pytest.raises(ValueError, match=r"^gt_edges shape \(40, 47\) differs from gt shape \(40, 48\)$"):
+            fn(edges[0, 0][:, :47])
+    with pytest.raises(ValueError, match=r"^instances shape \(40, 47\) differs"):
+        structure_metrics(p, g, instances=half[:, :47])
+    from rtdepth.metrics.structure import crop_map
+
+    np.testing.assert_array_equal(crop_map(half[None], (0, 40, 0, 48), (40, 48), "instances"), half)
+
+
+def test_structure_values_by_hand():
+    """grad_mae of a linear error field a·x + b·y is |a| + |b| (Sobel/8 of a ramp is its slope); the foreground is
+    the valid pixels below g_min + ½(g_max − g_min), its δ1 strict at 1.25; high_err_rate counts |e|/g > 0.25."""
+    from rtdepth.metrics.structure import structure_metrics
+
+    h, w = 8, 12
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    gt = np.full((h, w), 5.0)
+    m = structure_metrics(gt + 0.01 * x + 0.02 * y, gt)
+    assert m["grad_mae"] == pytest.approx(0.03, rel=1e-9)
+    assert structure_metrics(gt + 0.02 * y, gt)["grad_mae"] == pytest.approx(0.02, rel=1e-9)
+    gt = np.repeat(np.array([1.0] * 4 + [6.0] * 4 + [10.0] * 4)[None], h, axis=0)  # threshold 5.5: only the 1 m
+    pred = gt.copy()
+    pred[: h // 2, :4] = 1.25  # ratio 1.25 exactly: not within δ1, and |e|/g = 0.25 is not a high error
+    pred[0, 8:] = 13.0  # |e|/g = 0.3 on four pixels
+    m = structure_metrics(pred, gt)
+    assert m["fg_d1"] == 0.5 and m["high_err_rate"] == pytest.approx(4 / (h * w))
+
+
+def test_structure_config_reaches_every_edge_detector():
+    """Thresholds that find no edge must change the results that depend on them (an independent effect, not a
+    comparison with the same code): no jump edge → edge_acc NaN, no Canny edge → edge_mae NaN and a different
+    DBE; and a foreground threshold hit exactly is excluded."""
+    from rtdepth.metrics.structure import structure_metrics
+
+    pred, gt, _, edges = _structured_batch(b=1)
+    p, g = pred[0, 0], gt[0, 0]
+    base = structure_metrics(p, g)
+    assert np.isfinite(base["edge_acc"]) and np.isfinite(base["edge_mae"])
+    assert math.isnan(structure_metrics(p, g, config=StructureConfig(edge_jump=50.0))["edge_acc"])
+    blind = StructureConfig(canny_low=50.0, canny_high=100.0)  # no Canny edge at all
+    assert math.isnan(structure_metrics(p, g, config=blind)["edge_mae"])
+    with_gt = structure_metrics(p, g, gt_edges=edges[0, 0])  # annotated gt edges; predicted ones found or not
+    blind_gt = structure_metrics(p, g, gt_edges=edges[0, 0], config=blind)
+    assert with_gt["dbe_comp"] < 5.0 and blind_gt["dbe_comp"] == 10.0  # no predicted edge: θ, the cap
+    gt2 = np.repeat(np.array([1.0] * 4 + [5.5] * 4 + [10.0] * 4)[None], 8, axis=0)  # 5.5 is the threshold itself
+    pred2 = gt2.copy()
+    pred2[:, 4:8] = 11.0
+    assert structure_metrics(pred2, gt2)["fg_d1"] == 1.0  # only the 1 m columns are foreground
+
+
+def test_canny_defaults_edges_of_its_ranges_and_messages():
+    img = np.zeros((12, 12))
+    img[:, 6:] = 1.0
+    np.testing.assert_array_equal(canny(img), canny(img, math.sqrt(2.0), 0.15, 0.3))  # iBims-1's defaults
+    assert canny(img).any()
+    canny(img, 1.0, 0.0, 0.3)  # low may be 0
+    canny(img, 1.0, 0.2, 0.2)  # low may equal high
+    three = canny(np.array([[0.0, 0.0, 1.0]] * 3), 0.5)  # 3 px is enough: the centre pixel is an edge
+    assert three.tolist() == [[False] * 3, [False, True, False], [False] * 3]
+    assert not canny(np.array([[0.0, 1.0]] * 2), 0.5).any()  # 2 px is not
+    with pytest.raises(ValueError, match=r"^canny expects a 2-D image, got shape \(2, 3, 3\)$"):
+        canny(np.zeros((2, 3, 3)))
+    with pytest.raises(ValueError, match=r"^need 0 <= low <= high, got low=0.4, high=0.3$"):
+        canny(img, 1.0, 0.4, 0.3)
+    with pytest.raises(ValueError, match=r"^canny mask shape \(12, 11\) differs from image shape \(12, 12\)$"):
+        canny(img, mask=np.ones((12, 11), bool))

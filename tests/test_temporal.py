@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
@@ -104,8 +106,8 @@ def _flicker_loop(pp, pc, gp, gc, K, T0, T1, occ=0.03):
     for v in range(H):
         for u in range(W):
             z = gc[v, u]
-            if z <= 0 or pc[v, u] <= 0:
-                continue
+            if not (np.isfinite(z) and z > 0 and np.isfinite(pc[v, u]) and pc[v, u] > 0):
+                continue  # invalid: not finite or not positive
             X = M[:3, :3] @ (Kinv @ np.array([u, v, 1.0]) * z) + M[:3, 3]
             if X[2] <= 1e-6:
                 continue
@@ -120,7 +122,7 @@ def _flicker_loop(pp, pc, gp, gc, K, T0, T1, occ=0.03):
             ax, ay = x - x0, y - y0
             d = ((1 - ay) * ((1 - ax) * pp[y0, x0] + ax * pp[y0, x0 + 1])
                  + ay * ((1 - ax) * pp[y0 + 1, x0] + ax * pp[y0 + 1, x0 + 1]))
-            if d <= 0:
+            if not (np.isfinite(d) and d > 0):
                 continue
             Y = Minv[:3, :3] @ (Kinv @ np.array([x, y, 1.0]) * d) + Minv[:3, 3]
             errs.append(abs(pc[v, u] - Y[2]) / z)
@@ -189,3 +191,80 @@ def test_stream_predictor_and_video(tmp_path):
     assert np.abs(filtered[1][2] - out[1][2]).max() > 1e-3  # later frames are blended with the state
     with pytest.raises(ValueError, match="cannot open video"):
         list(iter_video_depth(model, tmp_path / "missing.avi"))
+
+
+def test_flicker_occlusion_tolerance_two_frames_and_messages():
+    """A still camera, a block that moved nearer between the frames: occluded at the default 3 % tolerance (no
+    error counted), counted when the tolerance is loosened; two frames are enough."""
+    from rtdepth.metrics.temporal import _bilinear
+
+    H, W = 12, 16
+    K = np.array([[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]])
+    T = np.eye(4)
+    gc = np.full((H, W), 2.0)
+    gp = gc.copy()
+    gp[4:8, 4:8] = 2.5  # 25 % off: not the same surface
+    pp, pc = gc.copy(), gc.copy()
+    pc[4:8, 4:8] = 3.0  # relative error 0.5 there, 0 elsewhere
+    n = flicker_sums(pp, pc, gc, gc, K, T, T)["count"]  # every pixel whose warp lands inside (edges may not)
+    tight = sequence_flicker([pp, pc], [gp, gc], [K, K], [T, T])
+    assert tight["flicker"] == 0.0 and tight["pixels"] == n - 16 and tight["pairs"] == 1.0
+    loose = sequence_flicker([pp, pc], [gp, gc], [K, K], [T, T], occlusion=0.3)
+    assert loose["flicker"] == pytest.approx(0.5 * 16 / n) and loose["pixels"] == n
+    with pytest.raises(ValueError, match=r"^preds, gts, Ks and poses must have the same length, got 2, 2, 1, 2$"):
+        sequence_flicker([pp, pc], [gp, gc], [K], [T, T])
+    with pytest.raises(ValueError, match=r"^gt_cur must be a depth map \[H,W\], got shape \(1, 12, 16\)$"):
+        flicker_sums(pp, pc, gp, gc[None], K, T, T)
+    with pytest.raises(ValueError, match=r"^pred_prev has shape \(12, 15\), expected \(12, 16\) like the other "
+                                         r"depth maps$"):
+        flicker_sums(pp[:, :15], pc, gp, gc, K, T, T)
+    img = np.arange(12.0).reshape(3, 4)
+    assert _bilinear(img, np.array([3.0, 0.0, 1.5]), np.array([2.0, 0.0, 0.5])).tolist() == [11.0, 0.0, 3.5]
+
+
+@pytest.mark.parametrize("still", [False, True])
+def test_flicker_matches_the_loop_with_holes_near_depth_and_frame_edges(sequence, still):
+    """The per-pixel loop again, on inputs that reach every branch: invalid (0, NaN, negative) pixels in all
+    four maps, depths below 1 m, and (still camera) warps that land exactly on the first and last columns."""
+    a, b = sequence[0], sequence[1]
+    rng = np.random.default_rng(7)
+    gp, gc = 0.3 * a.depth.astype(np.float64), 0.3 * b.depth.astype(np.float64)  # 0.3 – 3 m
+    pp = gp * rng.uniform(0.9, 1.1, gp.shape)
+    pc = gc * rng.uniform(0.9, 1.1, gc.shape)
+    for m, bad in ((gc, 0.0), (pc, np.nan), (pc, -1.0), (pp, 0.0), (pp, np.nan), (gp, 0.0)):
+        m[rng.random(m.shape) < 0.04] = bad
+    T0 = a.pose if not still else b.pose
+    sums = flicker_sums(pp, pc, gp, gc, b.K, T0, b.pose)
+    ref, n = _flicker_loop(pp, pc, gp, gc, b.K, T0, b.pose)
+    assert sums["count"] == n and n > 0.5 * gc.size
+    assert finalize_flicker(sums)["flicker"] == pytest.approx(ref, rel=1e-9)
+
+
+def test_flicker_sums_refuses_each_bad_argument():
+    K, T = np.eye(3), np.eye(4)
+    d = np.ones((6, 8))
+    for i, name in enumerate(("pred_prev", "pred_cur", "gt_prev")):
+        args = [d, d, d, d]
+        args[i] = np.ones((6, 7))
+        with pytest.raises(ValueError, match=rf"^{name} has shape \(6, 7\), expected \(6, 8\) like the other"):
+            flicker_sums(*args, K, T, T)
+    for bad_k, bad_t0, bad_t1 in ((np.eye(4), T, T), (K, np.eye(3), T), (K, T, np.eye(3))):
+        with pytest.raises(ValueError, match=rf"^K must be 3x3 and poses 4x4, got {re.escape(str(bad_k.shape))}, "
+                                             rf"{re.escape(str(bad_t0.shape))}, {re.escape(str(bad_t1.shape))}$"):
+            flicker_sums(d, d, d, d, bad_k, bad_t0, bad_t1)
+    for occ in (0.0, -0.1):
+        with pytest.raises(ValueError, match=rf"^occlusion tolerance must be positive, got {occ}$"):
+            flicker_sums(d, d, d, d, K, T, T, occ)
+    assert finalize_flicker({"err_sum": 0.0, "count": 0.0, "pairs": 2.0})["flicker"] != \
+        finalize_flicker({"err_sum": 0.0, "count": 0.0, "pairs": 2.0})["flicker"]  # NaN when no pixel
+    assert finalize_flicker({"err_sum": 3.0, "count": 1.0, "pairs": 1.0}) == {"flicker": 3.0, "pixels": 1.0,
+                                                                               "pairs": 1.0}
+
+
+def test_flicker_computes_in_float64_whatever_the_input_precision(sequence):
+    """Samples carry float32 depth, K and poses: the warp is computed in float64 all the same."""
+    a, b = sequence[0], sequence[1]
+    f32 = [np.asarray(x, np.float32) for x in (a.depth * 1.05, b.depth, a.depth, b.depth, b.K, a.pose, b.pose)]
+    f64 = [x.astype(np.float64) for x in f32]
+    s32, s64 = flicker_sums(*f32), flicker_sums(*f64)
+    assert s32["count"] == s64["count"] and s32["err_sum"] == s64["err_sum"]
