@@ -28,8 +28,8 @@ DOCS = REPO / "docs"
 RESULTS = REPO / "benchmarks" / "results"
 MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 
-__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "host", "host_line", "markers", "physical_cores", "utc_now",
-           "write_block", "write_named", "write_section"]
+__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "host", "host_line", "markers", "physical_cores", "publish",
+           "utc_now", "write_block", "write_named", "write_section"]
 
 
 def physical_cores() -> int | None:
@@ -82,3 +82,10 @@ def host_line(threads: int | None = None, note: str = "") -> str:
 def utc_now() -> str:
     """``YYYY-MM-DD HH:MM UTC``: the time stamp the results carry."""
     return time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+
+
+def publish(text: str, doc: Path | None, name: str) -> None:
+    """Print a script's generated section and, when ``doc`` is given, write it between the markers of ``name``."""
+    print(text)
+    if doc is not None:
+        write_named(doc, name, text)

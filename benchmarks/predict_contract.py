@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from common import REPO, RESULTS, host, host_line, write_named
+from common import REPO, RESULTS, host, host_line, publish
 
 REAL = REPO.parent / "shared" / "data" / "real"
 SECTION = "predict-contract"
@@ -93,10 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     lines += [f"| {k} | {v['abs_rel']:.3f} | {v['d1']:.3f} | {v['rmse']:.3f} |" for k, v in table.items()]
     lines += ["", f"Largest per-pixel relative difference between the service's and predict's depth for the same "
                   f"8-bit image and camera: {worst:.1e}. {host_line(1)}."]
-    text = "\n".join(lines)
-    print(text)
-    if args.section is not None:
-        write_named(args.section, SECTION, text)
+    publish("\n".join(lines), args.section, SECTION)
     return 0
 
 

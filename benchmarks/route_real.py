@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from common import REPO, RESULTS, host, host_line, write_named
+from common import REPO, RESULTS, host, host_line, publish
 
 REAL = REPO.parent / "shared" / "data" / "real"
 FIX = REPO.parent / "shared" / "fixtures" / "real"
@@ -73,10 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["", f"Best single expert overall: `{best}` ({t[best]['all']['abs_rel']:.3f}); routed "
                       f"{t[ROUTED]['all']['abs_rel']:.3f}. Choices: {res['choices']}", ""]
     lines.append(host_line(1))
-    text = "\n".join(lines)
-    print(text)
-    if args.section is not None:
-        write_named(args.section, SECTION, text)
+    publish("\n".join(lines), args.section, SECTION)
     return 0
 
 
