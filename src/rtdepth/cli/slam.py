@@ -26,6 +26,8 @@ def slam(
     intrinsics: Optional[str] = typer.Option(None, "--intrinsics", help="fx,fy,cx,cy or a 3x3 file (videos)."),
     stride: int = typer.Option(1, "--stride", help="Use every N-th frame."),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="Stop after N frames."),
+    odometry: str = typer.Option("orb_icp", "--odometry", help="Odometry back-end by name (rtdepth.slam.odometry: "
+                                 "orb_icp, orb_pnp, orb_icp_fast, and any registered)."),
     refine: str = typer.Option("icp", "--refine", help="icp | hybrid | intensity | none (Open3D refinement)."),
     features: int = typer.Option(1000, "--features", help="ORB features per frame."),
     voxel: Optional[float] = typer.Option(None, "--voxel", help="TSDF voxel size in m (default from depth range)."),
@@ -70,7 +72,7 @@ def slam(
         from ..slam.health import HealthConfig
 
         vo = VOConfig(refine=refine, n_features=features, health=HealthConfig(enabled=health))
-        cfg = SlamConfig(vo=vo, map=map_kind, voxel_size=voxel, depth_trunc=depth_trunc, fuse_every=fuse_every,
+        cfg = SlamConfig(vo=vo, odometry=odometry, map=map_kind, voxel_size=voxel, depth_trunc=depth_trunc, fuse_every=fuse_every,
                          eval_every=eval_every, restore=restore)
         metrics = run_slam(input, depth, out_dir, cfg, size=hw, stride=stride, max_frames=max_frames,
                            sequence=sequence, intrinsics=intrinsics, runtime=runtime, threads=threads,

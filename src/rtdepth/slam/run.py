@@ -38,6 +38,7 @@ from .health import BAD_INPUT, HealthConfig, Reason, run_status
 from .sequence import FrameSequence, SlamFrame, open_sequence
 from .sources import DepthSource, Restorer, load_depth_source
 from .trajectory import Trajectory, write_tum
+from .odometry import DEFAULT_ODOMETRY, build_odometry, odometry_names
 from .vo import TrackResult, VisualOdometry, VOConfig
 
 MAPS = ("tsdf", "gs", "none")
@@ -49,6 +50,8 @@ class SlamConfig:
     (``depth_trunc = min(max_depth, 4 m indoor-scale, 30 m)``, ``voxel = depth_trunc / 200``)."""
 
     vo: VOConfig = field(default_factory=VOConfig)
+    #: the odometry back-end by name (:mod:`rtdepth.slam.odometry`; ``--odometry``)
+    odometry: str = DEFAULT_ODOMETRY
     map: str = "tsdf"
     voxel_size: float | None = None
     depth_trunc: float | None = None
@@ -64,6 +67,8 @@ class SlamConfig:
     def __post_init__(self) -> None:
         if self.map not in MAPS:
             raise ValueError(f"map must be one of {MAPS}, got {self.map!r}")
+        if self.odometry not in odometry_names():
+            raise ValueError(f"odometry must be one of {list(odometry_names())}, got {self.odometry!r}")
         if self.fuse_every < 1:
             raise ValueError(f"fuse_every must be >= 1, got {self.fuse_every}")
         if self.eval_every < 0 or self.eval_every == 1:
@@ -160,7 +165,7 @@ class SlamRunner:
     def _vo(self, frame: SlamFrame) -> VisualOdometry:
         if self.vo is None:
             init = self._initial_pose if self._initial_pose is not None else frame.pose
-            self.vo = VisualOdometry(self.K, self.config.vo, initial_pose=init)
+            self.vo = build_odometry(self.config.odometry, self.K, self.config.vo, init)
         return self.vo
 
     def step(self, frame: SlamFrame) -> tuple[TrackResult | None, FrameLog]:
