@@ -165,13 +165,14 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
              max_frames: int | None = None, sequence: str | None = None, intrinsics: Any = None,
              timeout_s: float = 20.0, save: Iterable[str] = ("color", "png16"), progress: bool = True,
              transform: Callable[[Any], Any] | None = None, frames: Any = None, backend: str | None = None,
-             threads: int | None = None, overlap: bool = True) -> dict[str, Any]:
+             threads: int | None = None, overlap: bool = True, odometry: str = "orb_icp") -> dict[str, Any]:
     """Run the pipeline on ``input`` (or on ``frames``, an already opened sequence) and write ``out``; return
     the summary. ``transform(frame) -> frame`` alters frames before the pipeline (benchmarks degrade with it).
     ``fixed`` names an expert for the baseline plan (no agents, no restoration); ``slam_map`` is
     ``tsdf`` or ``none`` (odometry only). ``backend``: the deploy runtime of the depth experts (``onnxruntime``,
     ``openvino``, ``torch`` or ``auto``; None: PyTorch eager). ``overlap``: read and assess the next frame in a
-    prefetch thread while the current one goes through depth and odometry."""
+    prefetch thread while the current one goes through depth and odometry. ``odometry``: the back-end by name
+    (:mod:`rtdepth.slam.odometry`)."""
     from rich.progress import TextColumn
 
     from rich.markup import escape
@@ -195,7 +196,7 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
         from ..slam.run import SlamConfig, SlamRunner
         from .tools import given_depth_source
 
-        cfg = SlamConfig(map=slam_map)
+        cfg = SlamConfig(map=slam_map, odometry=odometry)
         cfg.vo.max_depth = min(cfg.vo.max_depth, float(seq.depth_range[1]) * 1.5)
         runner = SlamRunner(seq.K, seq.size, given_depth_source(), cfg, depth_range=seq.depth_range)
     trace = TraceWriter(out / "trace.jsonl")

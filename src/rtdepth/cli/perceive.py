@@ -51,6 +51,8 @@ def perceive_command(
                                           "onnxruntime | openvino (default: PyTorch eager; onnxruntime is the "
                                           "fastest CPU path measured in docs/AGENTS.md)"),
     threads: Optional[int] = typer.Option(None, "--threads", min=1, help="threads of the experts' runtime"),
+    odometry: str = typer.Option("orb_icp", "--odometry", help="with --slam: the odometry back-end by name "
+                                 "(orb_icp, orb_pnp, orb_icp_fast: the real-time setting)"),
     assessor: str = typer.Option("learned", "--assessor", help="learned | classical | model folder"),
     fixed: Optional[str] = typer.Option(None, "--fixed", help="baseline: this expert, no restoration, no agents"),
     size: Optional[str] = typer.Option(None, "--size", help="process at WIDTHxHEIGHT (default: native)"),
@@ -73,7 +75,7 @@ def perceive_command(
     check_output_folder(out)
     try:
         s = perceive(input, out, llm=llm, slam=slam, slam_map=slam_map, every=every, hold=hold, router=router,
-                     backend=backend, threads=threads, assessor=assessor, fixed=fixed, size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
+                     backend=backend, threads=threads, odometry=odometry, assessor=assessor, fixed=fixed, size=_size(size), stride=stride, max_frames=max_frames, sequence=sequence,
                      intrinsics=intrinsics, timeout_s=llm_timeout,
                      save=[x.strip() for x in save.split(",") if x.strip()], progress=progress)
     except (FileNotFoundError, ValueError, TypeError) as err:
