@@ -34,7 +34,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "mutation.json"
 DOC = REPO / "docs" / "TESTING.md"
-BEGIN, END = "<!-- mutation:start -->", "<!-- mutation:end -->"
+BEGIN, END = "<!-- mutation:begin -->", "<!-- mutation:end -->"  # the one marker style (doc_sections)
 GOAL = 0.90
 
 # module (under src/rtdepth, a file or a package folder ending in "/") -> the test files that own it
@@ -48,8 +48,9 @@ MODULES: dict[str, list[str]] = {
     "perception/degradations.py": ["tests/test_perception_degrade.py", "tests/test_perception_assess.py"],
     "metrics/": ["tests/test_metrics.py", "tests/test_temporal.py", "tests/test_edge_acc.py",
                  "tests/test_engine_eval.py"],
-    "models/canonical.py": ["tests/test_canonical.py"],
-    "engine/inference.py": ["tests/test_engine_predict.py", "tests/test_canonical.py",
+    "models/canonical.py": ["tests/test_canonical.py", "tests/test_predict_contract.py"],
+    "models/predict.py": ["tests/test_predict_contract.py", "tests/test_canonical.py", "tests/test_tta.py"],
+    "engine/inference.py": ["tests/test_engine_predict.py", "tests/test_canonical.py", "tests/test_predict_contract.py",
                             "tests/test_engine_eval.py", "tests/test_tta.py"],
 }
 

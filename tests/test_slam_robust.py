@@ -182,3 +182,20 @@ def test_model_source_gets_the_cameras_focal(frames):
     assert np.allclose(plain(f.rgb, f), 2.0)
     with pytest.raises(ValueError, match="backend must be one of"):
         load_depth_source("src/rtdepth/assets/models/speed_synth_indoor", backend="tensorflow")
+
+
+def test_a_video_above_the_pixel_limit_is_refused_before_decoding(tmp_path, monkeypatch):
+    import cv2
+
+    from rtdepth.slam.sequence import open_sequence
+
+    path = tmp_path / "v.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 48))
+    for _ in range(2):
+        w.write(np.zeros((48, 64, 3), np.uint8))
+    w.release()
+    monkeypatch.setenv("RTDEPTH_MAX_PIXELS", "1000")  # the one limit of every reader, configured
+    with pytest.raises(ValueError, match=r"v\.mp4: image is 64x48 = 3072 pixels; the limit is 1000 pixels"):
+        open_sequence(path, intrinsics="50,50,32,24")
+    monkeypatch.delenv("RTDEPTH_MAX_PIXELS")
+    assert len(open_sequence(path, intrinsics="50,50,32,24")) == 2

@@ -19,6 +19,8 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
+from ..data.io import pixel_limit
+
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v")
 
 
@@ -225,6 +227,11 @@ def _video(path: Path, intrinsics, size, stride: int, max_frames: int | None) ->
         raise ValueError(f"{path}: OpenCV cannot open this video")
     n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    try:  # the one pixel limit of every reader, from the container's frame size before any frame is decoded
+        pixel_limit().check(int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), path)
+    except ValueError:
+        cap.release()
+        raise
     ok, first = cap.read()
     cap.release()
     if not ok:
