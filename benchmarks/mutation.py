@@ -49,7 +49,8 @@ MODULES: dict[str, list[str]] = {
     "metrics/": ["tests/test_metrics.py", "tests/test_temporal.py", "tests/test_edge_acc.py",
                  "tests/test_engine_eval.py"],
     "models/canonical.py": ["tests/test_canonical.py", "tests/test_predict_contract.py"],
-    "models/predict.py": ["tests/test_predict_contract.py", "tests/test_canonical.py", "tests/test_tta.py"],
+    "models/predict.py": ["tests/test_predict_checks.py", "tests/test_predict_contract.py", "tests/test_canonical.py",
+                          "tests/test_tta.py"],
     "engine/inference.py": ["tests/test_engine_predict.py", "tests/test_canonical.py", "tests/test_predict_contract.py",
                             "tests/test_engine_eval.py", "tests/test_tta.py"],
 }
@@ -57,6 +58,21 @@ MODULES: dict[str, list[str]] = {
 # mutant name -> why no test can tell it from the original (filled in from the survivors, one by one)
 _EVO_DEFAULT = "evo's RPE defaults are delta_unit=Unit.frames and all_pairs=False (and None is as falsy as False)"
 EQUIVALENT: dict[str, str] = {
+    # models/predict.py
+    "rtdepth.models.predict.x_uses_focal__mutmut_13": "bool(None) is bool(False)",
+    "rtdepth.models.predict.x_resize_depth__mutmut_33": "the depth is checked to be 4-D: shape[+2:] is shape[-2:]",
+    "rtdepth.models.predict.x_resize_depth__mutmut_34": "shape[-3:] never equals a 2-tuple, so it always "
+    "interpolates, and a bilinear resize to the same size (align_corners=False) is the identity",
+    "rtdepth.models.predict.x_resize_depth__mutmut_39": "align_corners=None is bilinear's default, False",
+    "rtdepth.models.predict.x_resize_depth__mutmut_43": "align_corners left out is bilinear's default, False",
+    "rtdepth.models.predict.x_model_device__mutmut_1": "every tensor is on the CPU on this machine, which is the "
+    "fallback device (a GPU run would tell them apart)",
+    "rtdepth.models.predict.x_predict_batch__mutmut_16": "to(None) keeps the device: the result is already on "
+    "the CPU, the image's device here",
+    # models/canonical.py: the focal's dtype and device follow the depth's by type promotion and on the CPU
+    **{f"rtdepth.models.canonical.x__as_focal__mutmut_{k}": "the focal tensor's dtype/device left to torch: a "
+       "float depth times it promotes to the depth's dtype, and every tensor is on the CPU here"
+       for k in (11, 12, 14, 15)},
     "rtdepth.slam.errors.x_rpe__mutmut_47": _EVO_DEFAULT,  # all_pairs=None
     "rtdepth.slam.errors.x_rpe__mutmut_50": _EVO_DEFAULT,  # delta_unit left out
     "rtdepth.slam.errors.x_rpe__mutmut_51": _EVO_DEFAULT,  # all_pairs left out

@@ -148,3 +148,19 @@ def test_the_trainer_hands_each_sample_focal_length_to_a_canonical_model(tmp_pat
 
 
 F_C_TRAIN = 250.0
+
+
+def test_focal_checks_name_the_value_and_accept_any_positive_focal():
+    from rtdepth.models.canonical import check_focal
+
+    assert check_focal(0.5) == 0.5  # a focal below one pixel is odd but valid
+    for bad in (0.0, -2.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=r"^focal length must be a positive number of pixels"):
+            check_focal(bad)
+    with pytest.raises(ValueError, match=r"^fx must be a positive number of pixels, got 0.0"):
+        input_focal(0.0, 640, 96)
+    d = torch.ones(3, 1, 2, 2)
+    assert torch.equal(to_canonical(d, 125.0, 250.0), 2 * d)  # one focal for a batch of three
+    assert torch.equal(from_canonical(d, [125.0, 250.0, 500.0], 250.0)[:, 0, 0, 0], torch.tensor([0.5, 1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"^focal: one value or one per image \(3\), got 2$"):
+        to_canonical(d, [1.0, 2.0], 250.0)

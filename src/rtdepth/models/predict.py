@@ -93,10 +93,11 @@ def uses_focal(model: Any) -> bool:
 
 def _images(images: torch.Tensor | Sequence[torch.Tensor]) -> list[torch.Tensor]:
     if isinstance(images, torch.Tensor):
+        shape = tuple(images.shape)
         if images.ndim == 3:
             images = images[None]
         if images.ndim != 4 or images.shape[1] != 3:
-            raise ValueError(f"image must be [B,3,H,W] or [3,H,W] RGB, got shape {tuple(images.shape)}")
+            raise ValueError(f"image must be [B,3,H,W] or [3,H,W] RGB, got shape {shape}")
         return list(images.unbind(0))
     out = list(images)
     for i, img in enumerate(out):
