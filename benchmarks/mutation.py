@@ -51,7 +51,8 @@ MODULES: dict[str, list[str]] = {
     "models/canonical.py": ["tests/test_canonical.py", "tests/test_predict_contract.py"],
     "models/predict.py": ["tests/test_predict_checks.py", "tests/test_predict_contract.py", "tests/test_canonical.py",
                           "tests/test_tta.py"],
-    "engine/inference.py": ["tests/test_engine_predict.py", "tests/test_canonical.py", "tests/test_predict_contract.py",
+    "engine/inference.py": ["tests/test_load_any.py", "tests/test_engine_predict.py", "tests/test_canonical.py",
+                            "tests/test_predict_contract.py",
                             "tests/test_engine_eval.py", "tests/test_tta.py"],
 }
 

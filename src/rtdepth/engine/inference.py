@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -81,6 +82,9 @@ def load_any(model_or_path: Any, device: str | torch.device | None = None) -> An
     elif callable(model_or_path) and hasattr(model_or_path, "input_size"):
         return model_or_path  # an already-built runtime (e.g. an ONNX session wrapper)
     else:
+        if not isinstance(model_or_path, (str, os.PathLike)):
+            raise TypeError(f"load_any: expected a model, a runtime (input_size and a call), or a path or shipped "
+                            f"model name, got {type(model_or_path).__name__}")
         path = resolve_model_path(model_or_path)  # a path, or a shipped model's name
         _read_plugins()
         if path.is_dir():
@@ -106,12 +110,6 @@ def load_any(model_or_path: Any, device: str | torch.device | None = None) -> An
         model = model.to(device)
     model.eval()
     return model
-
-
-def canonical_focal(model: Any) -> float | None:
-    """The model's canonical-camera focal length (:mod:`rtdepth.models.canonical`), or None."""
-    value = getattr(model, "canonical_focal", None)
-    return None if value is None else float(value)
 
 
 def infer_images(model: Any, images: Sequence[torch.Tensor], fx: Sequence[float | None] | None = None,
