@@ -59,6 +59,17 @@ MODULES: dict[str, list[str]] = {
 # mutant name -> why no test can tell it from the original (filled in from the survivors, one by one)
 _EVO_DEFAULT = "evo's RPE defaults are delta_unit=Unit.frames and all_pairs=False (and None is as falsy as False)"
 EQUIVALENT: dict[str, str] = {
+    # engine/inference.py
+    **{f"rtdepth.engine.inference.x__read_plugins__mutmut_{k}": "entry-point names are lower case already (the "
+       "suffixes and the marker files rtdepth declares), so lower() or not changes no key" for k in (14, 15, 18)},
+    **{f"rtdepth.engine.inference.x_load_any__mutmut_{k}": "'none registered' is unreachable: the package's own "
+       "entry points always declare formats" for k in (42, 43)},
+    **{f"rtdepth.engine.inference.x_load_any__mutmut_{k}": "model.to(None) / skipping .to(None) keep the device: "
+       "every tensor is on the CPU here" for k in (49, 51)},
+    **{f"rtdepth.engine.inference.x_model_identity__mutmut_{k}": "the files-digest includes each file's absolute "
+       "path, size and mtime, so it is only ever compared on the same machine within a version: renaming a key of "
+       "its head, or json.dumps' ordering and default, changes no equality" for k in
+       (107, 108, 109, 110, 111, 116, 119, 120, 125, 128, 129, 134, 135, 137, 138, 139)},
     # models/predict.py
     "rtdepth.models.predict.x_uses_focal__mutmut_13": "bool(None) is bool(False)",
     "rtdepth.models.predict.x_resize_depth__mutmut_33": "the depth is checked to be 4-D: shape[+2:] is shape[-2:]",

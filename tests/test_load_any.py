@@ -138,7 +138,7 @@ def test_registrations_check_their_names(tmp_path):
 def test_load_any_errors_and_objects(tmp_path):
     (tmp_path / "w.xyz").write_text("x")
     with pytest.raises(ValueError, match=r"w\.xyz: cannot load a model from a \.xyz file \(model folders are "
-                                         r"supported; file formats: .*\.onnx"):
+                                         r"supported; file formats: .*\.json, \.onnx, \.xml"):
         load_any(tmp_path / "w.xyz")
     (tmp_path / "noext").write_text("x")
     with pytest.raises(ValueError, match=r"cannot load a model from a suffix-less file"):
@@ -182,3 +182,22 @@ def test_formats_come_from_the_entry_points(tmp_path):
 
 
 GOLDEN_TORCH = "torch:e59e5c412b9af4f546d385b9fe4b4c03"  # model_identity(Tiny()), fixed
+
+
+def test_identity_of_a_config_with_values_json_does_not_know(tmp_path):
+    m = Tiny()
+    m.model_config = {"root": tmp_path, "size": (2, 3)}  # a Path: written through str()
+    n = Tiny()
+    n.model_config = {"root": str(tmp_path), "size": [2, 3]}
+    assert model_identity(m) == model_identity(n)
+
+
+def test_infer_images_takes_cameras_or_focal_lengths():
+    from rtdepth.data.camera import make_camera
+    from rtdepth.engine.inference import infer_images
+
+    img = torch.rand(3, 4, 6)
+    with pytest.raises(ValueError, match=r"^infer_images: give cameras or fx, not both$"):
+        infer_images(Tiny(), [img], fx=[5.0], cameras=[make_camera(fx=5.0)])
+    with pytest.raises(ValueError, match=r"^infer_images: 2 focal length\(s\) for 1 image\(s\)$"):
+        infer_images(Tiny(), [img], fx=[5.0, 6.0])
