@@ -151,7 +151,8 @@ def spin_check(threads: int = 2, calls: int = 40, gap_s: float = 0.005) -> dict:
     import torch
 
     from rtdepth.deploy.runtime import load_runtime
-    from rtdepth.serve.models import NO_SPIN, load_model
+    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
+    from rtdepth.serve.models import load_model
 
     base, _ = load_model(MODEL, "onnxruntime", threads=threads)
     x = torch.rand(1, 3, *base.input_size, generator=torch.Generator().manual_seed(0))

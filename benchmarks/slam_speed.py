@@ -239,7 +239,8 @@ def spin() -> None:
 
     from rtdepth.deploy import load_runtime
     from rtdepth.slam.sequence import open_sequence
-    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
+    from rtdepth.slam.sources import ModelDepth, _export_once
     from rtdepth.utils import write_json_atomic
 
     torch.set_num_threads(2)
@@ -282,7 +283,8 @@ def omp() -> None:
 
     from rtdepth.deploy import load_runtime
     from rtdepth.slam.sequence import open_sequence
-    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
+    from rtdepth.slam.sources import ModelDepth, _export_once
     from rtdepth.utils import write_json_atomic
 
     n = int(os.environ.get("OMP_NUM_THREADS", "1"))
@@ -321,7 +323,8 @@ def stages() -> None:
     from rtdepth.deploy import load_runtime
     from rtdepth.slam import Trajectory
     from rtdepth.slam.sequence import open_sequence
-    from rtdepth.slam.sources import NO_SPIN, ModelDepth, _export_once
+    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
+    from rtdepth.slam.sources import ModelDepth, _export_once
     from rtdepth.utils import write_json_atomic
 
     torch.set_num_threads(1)

@@ -20,6 +20,7 @@ from rtdepth.cli import app
 from rtdepth.data.camera import make_camera
 from rtdepth.data.io import read_depth_png, write_depth_png
 from rtdepth.engine import adapt as A
+from rtdepth.models.canonical import input_focal
 
 FRAMES = 24
 SENSOR_FACTOR = 2.0  # the recording's depth = this × the rendered depth
@@ -97,7 +98,7 @@ def test_calibration_multiplies_the_output_exactly():
     for name in ("fastdepth_nyu_metric", "speed_synth_indoor"):  # canonical, and fixed-camera made canonical
         m = load_model(name)
         before = predict_depth(m, x, cam)[0]
-        A.calibrate_scale(m, 1.7, A.input_focal_of(m, 100.0, 128))
+        A.calibrate_scale(m, 1.7, input_focal(100.0, 128, m.input_size[1]))
         after = predict_depth(m, x, cam)[0]
         torch.testing.assert_close(after, 1.7 * before, rtol=1e-5, atol=1e-6)
         assert m.model_config["canonical_focal"] == m.canonical_focal  # saved with the model

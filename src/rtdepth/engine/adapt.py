@@ -49,6 +49,7 @@ import torch
 from torch.utils.data import Dataset, Subset
 
 from ..data.camera import Camera, camera_from_K, make_camera
+from ..models.canonical import input_focal
 from ..utils import write_bytes_atomic, write_json_atomic
 
 __all__ = [
@@ -388,11 +389,6 @@ def probe_models(candidates: Sequence[str], dataset: Any, indices: Sequence[int]
 
 
 # --- 5. scale calibration -----------------------------------------------------------------------------------
-def input_focal_of(model: Any, fx: float, width: int) -> float:
-    """The recording's focal length at the model's input: ``fx · w / W``."""
-    return float(fx) * int(model.input_size[1]) / int(width)
-
-
 def calibrate_scale(model: Any, scale: float, focal_at_input: float) -> float:
     """Multiply every output of ``model`` by ``scale`` (exactly) by setting its canonical focal length:
     ``f_c ← f_c / s`` for a canonical-camera model, ``f_c = f_rec / s`` for a fixed-camera one (which then
@@ -732,7 +728,7 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
         shipped = load_model(best.name)
         model = load_model(best.name)
         scale = best.applied_scale
-        f_c = (calibrate_scale(model, scale, input_focal_of(model, rec.fx, rec.size[1])) if scale != 1.0
+        f_c = (calibrate_scale(model, scale, input_focal(rec.fx, rec.size[1], model.input_size[1])) if scale != 1.0
                else model.canonical_focal)
         run_dir.mkdir(parents=True, exist_ok=True)
         start_folder = model.save_pretrained(run_dir / "start")

@@ -176,7 +176,7 @@ def predict_depth(model: Any, images: torch.Tensor | Sequence[torch.Tensor],
         if focal_on:
             focal = torch.tensor([cams[i].focal(imgs[i].shape[-1]) * w / imgs[i].shape[-1] for i in rows],
                                  dtype=torch.float32, device=device)
-        pred = _run(model, torch.cat(xs), focal, tta)
+        pred = _run(model, xs[0] if len(xs) == 1 else torch.cat(xs), focal, tta)  # no copy for one image
         for k, i in enumerate(rows):
             out[i] = resize_depth(pred[k:k + 1], tuple(imgs[i].shape[-2:]))[0].cpu()
     return out  # type: ignore[return-value]

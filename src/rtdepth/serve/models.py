@@ -19,6 +19,7 @@ from typing import Any, Iterable, Mapping
 
 from ..deploy.artifact import read_artifact
 from ..deploy.auto import open_model
+from ..deploy.backends.onnxruntime import NO_SPIN
 from ..models.predict import uses_focal
 from ..engine.inference import load_any, native_size
 from ..models.assets import ASSETS, resolve_model_path
@@ -94,10 +95,10 @@ def _default_name(path: str) -> str:
     return p.stem if p.suffix else p.name
 
 
-#: ONNX Runtime's intra-op threads spin-wait after each run by default; between a service's requests that burns
-#: the cores the event loop, decoding and encoding need (2 threads, 5 ms between calls, on 2 shared EPYC cores:
-#: 31 ms of CPU per call spinning against 15 ms without; ``benchmarks/serve_overhead.py`` measures it)
-NO_SPIN = {"session.intra_op.allow_spinning": "0"}
+# ONNX Runtime's intra-op threads spin-wait after each run by default; between a service's requests that burns
+# the cores the event loop, decoding and encoding need (2 threads, 5 ms between calls, on 2 shared EPYC cores:
+# 31 ms of CPU per call spinning against 15 ms without; ``benchmarks/serve_overhead.py`` measures it): the
+# service opens every session with the deploy layer's NO_SPIN
 
 
 def load_model(obj: Any, backend: str | None = None, precision: str | None = None,

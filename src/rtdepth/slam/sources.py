@@ -24,7 +24,6 @@ import numpy as np
 import torch
 
 from ..data.camera import Camera, camera_from_K
-from ..deploy.backends.onnxruntime import NO_SPIN  # noqa: F401 - re-exported: the loop's no-spin option
 from ..models.predict import predict_depth
 
 SENSOR_NAMES = ("sensor", "gt")
@@ -96,7 +95,7 @@ def load_depth_source(spec: Any, *, backend: str = "auto", threads: int | None =
     model object. ``backend`` — the same word and meaning as ``rtdepth predict --backend``: a deploy backend
     (``torch``, ``onnxruntime``, ``openvino``) or ``auto`` (:func:`rtdepth.deploy.auto.select_runtime`, the fastest
     installed runtime whose depth stays within 1 % of the model's own); ONNX Runtime never spin-waits here
-    (:data:`NO_SPIN`). ``onnxruntime`` on a PyTorch model folder exports it to ONNX once (cached in
+    (``deploy.backends.onnxruntime.NO_SPIN``). ``onnxruntime`` on a PyTorch model folder exports it to ONNX once (cached in
     ``cache_dir``). ``runtime``: the former option (``auto``/``onnx`` → ``onnxruntime``, ``torch``)."""
     if runtime is not None:
         if runtime not in RUNTIME_ALIASES:
@@ -115,6 +114,7 @@ def load_depth_source(spec: Any, *, backend: str = "auto", threads: int | None =
         return _router(text.split(":", 1)[1] if ":" in text else "", backend, threads)
     from ..deploy import load_runtime
     from ..deploy.auto import select_runtime
+    from ..deploy.backends.onnxruntime import NO_SPIN
     from ..models.assets import resolve_model_path
 
     try:
