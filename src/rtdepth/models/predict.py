@@ -8,9 +8,9 @@ model on every path and the input resize exists once.
 A *model* here is anything with ``input_size = (H, W)`` that maps RGB ``[B,3,h,w]`` in [0, 1] to depth
 ``[B,1,h',w']`` when called: a ``DepthModel``, a deploy ``Runtime``, a ``Router``. For each image
 
-1. the image is resized bilinearly (``align_corners=False``) to the model's ``input_size`` — unless the model
-   declares ``resizes_input = True`` (foundation experts resize as their own processor does) or the caller
-   asks for ``resize=False`` (a fully convolutional model run at the image's own size);
+1. the image is resized bilinearly (``align_corners=False``) to the model's ``input_size`` — unless the caller
+   asks for ``resize=False`` (a fully convolutional model run at the image's own size; foundation experts'
+   ``predict`` does, since they resize as their own processor does);
 2. a model that uses the focal length (:func:`uses_focal`: a canonical-camera model, ``canonical_focal`` set,
    or one that declares ``uses_focal = True``, such as a router over canonical experts) is called as
    ``model(x, focal)`` with the camera's focal length *at the network input*,
@@ -159,7 +159,7 @@ def predict_depth(model: Any, images: torch.Tensor | Sequence[torch.Tensor],
     cams = _cameras(camera, len(imgs))
     device = model_device(model)
     focal_on = uses_focal(model)
-    own_size = bool(getattr(model, "resizes_input", False)) or not resize
+    own_size = not resize
     size = None if own_size else native_size(model)
     groups: dict[tuple[int, int], list[int]] = {}
     for i, img in enumerate(imgs):
