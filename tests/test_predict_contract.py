@@ -61,7 +61,8 @@ def test_the_focal_reaches_the_network_at_its_input_width(model, rgb):
     np.testing.assert_allclose(b, 2 * a, rtol=1e-5)  # 2× the focal length → 2× the depth
     # by hand: the network sees 96 px of width, so f_in = 300 · 96 / 200 = 144 and d = d_c · 144 / 250
     with torch.no_grad():
-        small = torch.nn.functional.interpolate(x[None], size=(64, 96), mode="bilinear", align_corners=False)
+        small = torch.nn.functional.interpolate(x[None], size=(64, 96), mode="bilinear", align_corners=False,
+                                                antialias=True)  # shrinking: antialiased, as in training
         d_c = model(small)  # no focal: canonical depth
         expected = torch.nn.functional.interpolate(d_c * (300.0 * 96 / 200 / F_C), size=(H, W), mode="bilinear",
                                                    align_corners=False)[0, 0].numpy()
@@ -147,7 +148,8 @@ def test_router_and_agents_tool_pass_the_focal_to_canonical_experts(model, rgb):
     for fx in (300.0, 600.0):
         cam = make_camera(fx=fx)
         # the router resizes to its own input (128 wide), the expert again to 96: the focal follows both
-        want = torch.nn.functional.interpolate(x[None], size=(96, 128), mode="bilinear", align_corners=False)
+        want = torch.nn.functional.interpolate(x[None], size=(96, 128), mode="bilinear", align_corners=False,
+                                               antialias=True)
         want = model.predict(want, fx=fx * 128 / W)[0, 0]
         want = torch.nn.functional.interpolate(want[None, None], size=(H, W), mode="bilinear",
                                                align_corners=False)[0, 0].numpy()

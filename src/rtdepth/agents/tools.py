@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from ..data.camera import Camera
+from ..models.predict import resize_image
 from ..perception import METHODS, QualityReport, assess, kind_names, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
@@ -117,9 +118,7 @@ def _tensor(rgb: np.ndarray) -> torch.Tensor:
 
 
 def _router_input(router: Router, x: torch.Tensor) -> torch.Tensor:
-    if tuple(x.shape[-2:]) != router.input_size:
-        x = torch.nn.functional.interpolate(x, size=router.input_size, mode="bilinear", align_corners=False)
-    return x
+    return resize_image(x, router.input_size)
 
 
 @torch.inference_mode()

@@ -31,10 +31,10 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from ..utils import atomic_path
+from ..models.predict import resize_image
 from .artifact import onnx_metadata
 
 DEFAULT_TOL = 1e-3
@@ -145,9 +145,7 @@ def verification_samples(size: tuple[int, int], n: int = DEFAULT_SAMPLES, data: 
         img = data[i]["image"]
         if not isinstance(img, torch.Tensor) or img.ndim != 3 or img.shape[0] != 3:
             raise ValueError(f"{source}: item {i} 'image' must be a [3,H,W] tensor")
-        if tuple(img.shape[-2:]) != (H, W):
-            img = F.interpolate(img[None].float(), size=(H, W), mode="bilinear", align_corners=False)[0]
-        imgs.append(img.float())
+        imgs.append(resize_image(img[None].float(), (H, W))[0])
     return imgs, f"{source}, {len(imgs)} items"
 
 
@@ -327,8 +325,7 @@ def verify_onnx(path: str | os.PathLike, model: nn.Module, samples: Any = None, 
         if not isinstance(img, torch.Tensor) or img.ndim != 3 or img.shape[0] != 3:
             raise ValueError(f"verification sample {i} must be a [3,H,W] tensor, got "
                              f"{tuple(img.shape) if isinstance(img, torch.Tensor) else type(img).__name__}")
-    xs = torch.stack([F.interpolate(im[None].float(), size=(H, W), mode="bilinear", align_corners=False)[0]
-                      if tuple(im.shape[-2:]) != (H, W) else im.float() for im in imgs])
+    xs = torch.stack([resize_image(im[None].float(), (H, W))[0] for im in imgs])
     # pad to a multiple of the static batch by repeating the last image
     n = xs.shape[0]
     if n % batch:

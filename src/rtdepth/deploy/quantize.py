@@ -31,9 +31,9 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..utils import atomic_path
+from ..models.predict import resize_image
 
 CALIBRATION_METHODS = ("minmax", "entropy", "percentile")
 DEFAULT_METHOD = "percentile"  # measured: keeps SPEED's REL best, lowest deviation (docs/BENCHMARKS.md)
@@ -160,10 +160,7 @@ def calibration_images(dataset: Any, size: tuple[int, int], n: int) -> tuple[np.
         if not isinstance(img, torch.Tensor) or img.ndim != 3 or img.shape[0] != 3:
             raise ValueError(f"calibration item {i}: 'image' must be a [3,H,W] tensor, got "
                              f"{tuple(img.shape) if isinstance(img, torch.Tensor) else type(img).__name__}")
-        x = img[None].float()
-        if tuple(x.shape[-2:]) != tuple(size):
-            x = F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=False)
-        images.append(x[0].numpy())
+        images.append(resize_image(img[None].float(), tuple(size))[0].numpy())
         names.append(str(s.get("meta", {}).get("name", f"#{i}")) if isinstance(s, dict) else f"#{i}")
     return np.stack(images).astype(np.float32), names
 

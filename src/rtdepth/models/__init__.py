@@ -2,7 +2,7 @@
 plug-ins (RASE-Net) and foundation experts (through ``transformers``)."""
 
 from .base import DepthModel
-from .predict import predict_batch, predict_depth, resize_depth
+from .predict import predict_batch, predict_depth, resize_depth, resize_image
 from .profile import count_macs, count_parameters
 from .registry import create_model, list_models, load_model, model_tags, register_model
 
@@ -25,4 +25,5 @@ __all__ = [
     "predict_batch",
     "predict_depth",
     "resize_depth",
+    "resize_image",
 ]

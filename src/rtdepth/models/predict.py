@@ -41,6 +41,16 @@ __all__ = ["TTA_MODES", "check_tta", "model_device", "native_size", "predict_bat
 TTA_MODES = (None, "none", "flip")
 
 
+def resize_image(image: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """RGB ``[B,3,H,W]`` → ``[B,3,h,w]``, bilinear, antialiased when it shrinks: the network's input as the
+    training pipeline makes it (:func:`rtdepth.engine.data.resize_sample`); the one input resize of predict."""
+    h, w = size
+    if tuple(image.shape[-2:]) == (h, w):
+        return image
+    return F.interpolate(image, size=(h, w), mode="bilinear", align_corners=False,
+                         antialias=h < image.shape[-2] or w < image.shape[-1])
+
+
 def resize_depth(depth: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """Resize depth ``[B,1,h,w]`` to ``size = (H, W)`` bilinearly (align_corners=False).
 
@@ -170,7 +180,7 @@ def predict_depth(model: Any, images: torch.Tensor | Sequence[torch.Tensor],
         for i in rows:
             x = imgs[i][None].to(device=device, dtype=torch.float32)
             if tuple(x.shape[-2:]) != (h, w):
-                x = F.interpolate(x, size=(h, w), mode="bilinear", align_corners=False)
+                x = resize_image(x, (h, w))
             xs.append(x)
         focal = None
         if focal_on:

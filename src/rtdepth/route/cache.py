@@ -23,10 +23,9 @@ from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import torch
-import torch.nn.functional as F
 
 from ..data.camera import assumed_camera
-from ..models import resize_depth
+from ..models import resize_depth, resize_image
 from ..utils import atomic_path
 from .grpo import EPS
 
@@ -160,8 +159,7 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
     def flush() -> None:
         if not pending:
             return
-        xs = [F.interpolate(s["image"][None].float(), size=input_size, mode="bilinear", align_corners=False)
-              for _, s in pending]
+        xs = [resize_image(s["image"][None].float(), input_size) for _, s in pending]
         x = torch.cat(xs)
         focal = sample_focals([s for _, s in pending], input_size[1])
         embs.append(embedder(x).float())

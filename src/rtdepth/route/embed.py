@@ -27,6 +27,8 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
+
+from ..models.predict import resize_image
 from torch import nn
 
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
@@ -89,9 +91,7 @@ class EncoderEmbedder(nn.Module):
     @torch.no_grad()
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         _check_image("EncoderEmbedder", image)
-        x = image.float()
-        if tuple(x.shape[-2:]) != self.input_size:
-            x = F.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
+        x = resize_image(image.float(), self.input_size)
         f = self._features(x).flatten(2)
         parts = [f.mean(2), f.std(2)]
         if self.image_stats:

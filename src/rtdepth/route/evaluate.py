@@ -24,10 +24,9 @@ from collections import defaultdict
 from typing import Any, Sequence
 
 import torch
-import torch.nn.functional as F
 
 from ..metrics import MetricAccumulator
-from ..models import resize_depth
+from ..models import resize_depth, resize_image
 from .cache import count_frames, iter_sources, sample_focals, valid_pixels
 from .grpo import lstsq_scale, rmse
 from .router import Router
@@ -66,8 +65,7 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
                 continue
             if domain not in domains:
                 domains.append(domain)
-            x = F.interpolate(s["image"][None].float(), size=router.input_size, mode="bilinear",
-                              align_corners=False)
+            x = resize_image(s["image"][None].float(), router.input_size)
             size = tuple(gt.shape[-2:])
             focal = sample_focals([s], router.input_size[1])
             preds, total = [], 0.0

@@ -22,7 +22,7 @@ import torch
 
 from ..engine.inference import load_any, native_size
 from ..models.assets import shipped_models, shipped_path
-from ..models.predict import uses_focal
+from ..models.predict import resize_image, uses_focal
 
 def asset_path(name: str) -> Path | None:
     """The folder of the shipped model ``name`` under ``rtdepth/assets/models/``, or ``None``."""
@@ -109,9 +109,7 @@ class Expert:
         its own input, ``f · w_in / W`` (the predict contract, :mod:`rtdepth.models.predict`)."""
         if self.backend is not None:
             self.model, self.backend = expert_runtime(self.model, self.backend, self.threads), None
-        x = image
-        if tuple(x.shape[-2:]) != self.input_size:
-            x = torch.nn.functional.interpolate(x, size=self.input_size, mode="bilinear", align_corners=False)
+        x = resize_image(image, self.input_size)
         if focal is not None and self.uses_focal:
             f = torch.as_tensor(focal, dtype=torch.float32, device=x.device).reshape(-1)
             out = self.model(x, f * (x.shape[-1] / image.shape[-1]))
