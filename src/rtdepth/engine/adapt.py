@@ -18,16 +18,26 @@ The steps, each a small function:
 5. :func:`calibrate_scale` — fold ``s`` into the model exactly: a canonical-camera model predicts
    ``d = d_c · f / f_c``, so ``f_c ← f_c / s`` multiplies every output by ``s`` (a fixed-camera model becomes a
    canonical one with ``f_c = f_rec / s``, ``f_rec`` the recording's focal length at the network input). The
-   fine-tune then starts metric for this sensor and spends its steps on structure.
-6. :func:`plan_steps` — the schedule from the time budget: seconds per step measured on the first steps
-   (:func:`time_steps`), the steps that fit what is left after the evaluations.
+   fine-tune then starts metric for this sensor and spends its steps on structure. Always applied: ``s`` is
+   the sensor's measurement, not a choice.
+6. the schedule from the time budget — the training gets what is left of ``--minutes`` after the evaluations
+   (``train.max_time_s``): no step starts that would end beyond it and the cosine decays over the fraction of
+   that time spent, so a change of load moves the step count, not the wall time. The seconds per step
+   measured on the first steps (:func:`time_steps`) only size the checkpoints and bound the steps
+   (:func:`plan_steps` × :data:`STEP_CAP_FACTOR`); ``--max-steps`` fixes the steps instead.
 7. :func:`train_recording` — :class:`~rtdepth.engine.trainer.Trainer` in the run folder ``OUT.run/``
    (config.yaml, log.csv, checkpoint.pt every few tens of seconds), so ``--resume`` continues an
-   interrupted run exactly.
-8. :func:`evaluate_frames` — held-out metrics of the start model as shipped, after the scale calibration,
-   after the fine-tune, and the flat baseline (each frame at its own ground-truth median: perfect scale, no
-   structure); the median ratio ``median(pred)/median(gt)`` says whether the output is metric.
-9. :func:`write_outputs` — ``OUT/`` (``save_pretrained`` + ``adapt.json``: provenance and metrics) and
+   interrupted run exactly (weights, optimiser, RNG and the training clock: it trains for the rest of the
+   time budget).
+8. :func:`training_scale` — the final calibration: the saved (EMA) weights' scale ``s'`` on
+   :data:`CALIBRATION_FRAMES` training frames, folded in with :func:`calibrate_scale` like the start's.
+   The fine-tune's loss (L1 in metres plus gradient terms, under focal zoom) has its own scale optimum, not
+   the per-frame median the sensor fixes; this makes the saved model metric on the frames it has.
+9. :func:`evaluate_frames` — held-out metrics of the start model as shipped, after the scale calibration,
+   after the fine-tune (before and after the final calibration), and the flat baseline (each frame at its
+   own ground-truth median: perfect scale, no structure); the median ratio ``median(pred)/median(gt)`` says
+   whether the output is metric.
+10. :func:`write_outputs` — ``OUT/`` (``save_pretrained`` + ``adapt.json``: provenance and metrics) and
    ``OUT/report.md`` with ``report.png`` (RGB | ground truth | before | after | error, held-out frames).
 
 :func:`adapt` runs them; :class:`AdaptError` is a refusal with a one-line message (exit 2 on the CLI).
@@ -63,6 +73,7 @@ __all__ = [
     "adapt",
     "calibrate_scale",
     "check_depth",
+    "training_scale",
     "detect_kind",
     "evaluate_frames",
     "open_recording",
@@ -79,10 +90,11 @@ MIN_TRAIN = 10
 MIN_HELD_OUT = 3
 PROBE_FRAMES = 8
 SECONDS_PER_CHECKPOINT = 30.0
-#: the scale is folded into the model only when the start model is off by more than this factor either way
-#: (within it, the fine-tune's own loss fixes the scale, and a scale measured on the training frames can
-#: be a few per cent off on the held-out part: the first 7-Scenes runs)
-CALIBRATE_BEYOND = 1.1
+#: training frames (evenly spread in time) the fine-tuned model's scale is measured on before it is saved
+CALIBRATION_FRAMES = 32
+#: with a time budget the step count is a bound, not the schedule: the run ends by time unless its steps get
+#: this many times faster than the ones measured at the start
+STEP_CAP_FACTOR = 4
 #: the fine-tuning recipe (issue 11/12's short fine-tunes on little real data: docs/REAL.md): dotted overrides
 #: of the run config. Focal-length zoom for the canonical camera, mild photometric jitter, frozen BatchNorm
 #: statistics (a few hundred frames of one room must not rewrite them), a moving average of the weights
@@ -305,19 +317,9 @@ class ProbeResult:
     seconds: float
 
     @property
-    def applied_scale(self) -> float:
-        """The factor :func:`calibrate_scale` will apply: ``scale`` beyond :data:`CALIBRATE_BEYOND`, else 1."""
-        return self.scale if needs_calibration(self.scale) else 1.0
-
-    @property
     def rank(self) -> float:
-        """What the start model is chosen by: the abs_rel with the scale that will be applied."""
-        return self.scaled_abs_rel if needs_calibration(self.scale) else self.abs_rel
-
-
-def needs_calibration(scale: float) -> bool:
-    """``|log s| > log CALIBRATE_BEYOND``: the start model is off by more than the factor the fine-tune fixes."""
-    return abs(math.log(scale)) > math.log(CALIBRATE_BEYOND)
+        """What the start model is chosen by: the abs_rel after the scale :func:`calibrate_scale` applies."""
+        return self.scaled_abs_rel
 
 
 def recording_scale(preds: Sequence[np.ndarray], gts: Sequence[np.ndarray], valids: Sequence[np.ndarray]) -> float:
@@ -405,6 +407,29 @@ def calibrate_scale(model: Any, scale: float, focal_at_input: float) -> float:
     return new
 
 
+def training_scale(model: Any, dataset: Any, indices: Sequence[int], progress: bool = True
+                   ) -> tuple[float, list[float]]:
+    """The scale that makes ``model`` metric on the training frames ``indices``: :func:`recording_scale` of
+    its predictions, and each frame's ratio ``median(pred)/median(gt)`` before it (nan without valid depth).
+
+    The fine-tune's output is not exactly metric on the frames it trained on: the weights are an average
+    that lags the last ones, the focal zoom trains on cameras the test never sees, BatchNorm keeps the
+    start's statistics. Folding this one factor into the model (:func:`calibrate_scale`) is the start's
+    calibration again, measured on the weights that are saved."""
+    from .progress import make_progress
+
+    preds, gts, valids, ratios = [], [], [], []
+    with make_progress(progress) as bar:
+        task = bar.add_task("scale on training frames", total=len(indices))
+        for i in indices:
+            sample = dataset[i]
+            p, g, v = _predict(model, sample), np.asarray(sample["depth"], dtype=np.float32)[0], _valid(sample)
+            preds.append(p), gts.append(g), valids.append(v)
+            ratios.append(float(np.median(p[v]) / np.median(g[v])) if v.any() else float("nan"))
+            bar.advance(task)
+    return recording_scale(preds, gts, valids), ratios
+
+
 # --- 6. the schedule ----------------------------------------------------------------------------------------
 def plan_steps(budget_s: float, elapsed_s: float, seconds_per_step: float, reserve_s: float,
                min_steps: int = 1) -> int:
@@ -420,8 +445,9 @@ def plan_steps(budget_s: float, elapsed_s: float, seconds_per_step: float, reser
 
 # --- 7. training --------------------------------------------------------------------------------------------
 def run_config(start_folder: Path, run_dir: Path, recording: Recording, steps: int, steps_per_epoch: int,
-               recipe: dict[str, Any]) -> Any:
-    """The run config: the recipe on top of the defaults, the calibrated start model, the step budget."""
+               recipe: dict[str, Any], max_time_s: float | None = None) -> Any:
+    """The run config: the recipe on top of the defaults, the calibrated start model, the step budget (with
+    ``max_time_s``, ``steps`` only bounds the run: it stops, and the schedule ends, on the training time)."""
     from .config import validate_config
 
     data: dict[str, Any] = {}
@@ -443,6 +469,7 @@ def run_config(start_folder: Path, run_dir: Path, recording: Recording, steps: i
     put("data.val_split", None)
     put("train.max_steps", int(steps))
     put("train.max_steps_per_epoch", int(steps_per_epoch))
+    put("train.max_time_s", None if max_time_s is None else float(max_time_s))
     put("out", str(run_dir))
     return validate_config(data, source="adapt")
 
@@ -547,6 +574,8 @@ class AdaptPlan:
     before: dict[str, dict[str, float]]
     seconds_before_training: float
     valid_fraction: float
+    train_budget_s: float | None  # seconds of training (the schedule's length); None: ``steps`` fixed
+    calibration_frames: list[int]  # training frames the final calibration measures the scale on
 
     def save(self, path: Path) -> None:
         write_json_atomic(path, asdict(self))
@@ -566,6 +595,7 @@ class AdaptResult:
     after: dict[str, float]
     seconds: float
     summary: dict[str, Any]
+    final: dict[str, Any]  # the final calibration: scale, frames, their ratios before it, held-out before it
 
 
 # --- 9. outputs ---------------------------------------------------------------------------------------------
@@ -597,14 +627,21 @@ def report_picture(kept: dict[int, dict[str, np.ndarray]], columns: Sequence[tup
 ROWS = (("flat", "flat at each frame's median (oracle scale, no structure)"),
         ("start", "start model as shipped"),
         ("calibrated", "start model × the recording's scale"),
-        ("adapted", "adapted"))
+        ("fine_tuned", "fine-tuned, before the final calibration"),
+        ("adapted", "adapted (fine-tuned × the final scale)"))
 
 
 def report_markdown(plan: AdaptPlan, after: dict[str, float], seconds: float, summary: dict[str, Any],
-                    picture: str | None) -> str:
+                    picture: str | None, final: dict[str, Any]) -> str:
     """``report.md``: the recording, the split, the choices, the held-out table and the picture."""
     rec = plan.recording
-    metrics = {**plan.before, "adapted": after}
+    metrics = {**plan.before, "fine_tuned": final["fine_tuned"], "adapted": after}
+    ratios = [r for r in final["ratios"] if math.isfinite(r)]
+    schedule = (f"{summary.get('steps', plan.steps)} steps of batch {plan.recipe['train.batch_size']} in "
+                f"{float(summary.get('train_time_s') or 0.0):.0f} s of training (budget "
+                f"{plan.train_budget_s:.0f} s of the command's {plan.budget_s / 60:.1f} min; "
+                f"{plan.seconds_per_step:.2f} s per step measured at the start)" if plan.train_budget_s is not None
+                else f"{summary.get('steps', plan.steps)} steps of batch {plan.recipe['train.batch_size']} (fixed)")
     lines = [
         "# rtdepth adapt report", "",
         f"Recording `{rec['root']}` (reader `{rec['kind']}`, {rec['frames']} frames, camera fx "
@@ -618,14 +655,14 @@ def report_markdown(plan: AdaptPlan, after: dict[str, float], seconds: float, su
         "| candidate | abs_rel unscaled | recording scale s | abs_rel × s |", "|---|---:|---:|---:|",
         *[f"| `{p['name']}`{' (chosen)' if p['name'] == plan.start else ''} | {p['abs_rel']:.3f} | "
           f"{p['scale']:.3f} | {p['scaled_abs_rel']:.3f} |" for p in plan.probe],
-        "", (f"Scale calibration: outputs × {plan.scale:.4f} (canonical focal length now {plan.canonical_focal:.2f} "
-             f"px at the network input)." if plan.scale != 1.0 else
-             f"Scale calibration: not needed (the start model is within ×{CALIBRATE_BEYOND} of the sensor's scale "
-             f"on the probe frames; the fine-tune fixes the rest)."), "",
+        "", f"Scale calibration: outputs × {plan.scale:.4f} (canonical focal length now {plan.canonical_focal:.2f} "
+            f"px at the network input).", "",
         "## Training", "",
-        f"{summary.get('steps', plan.steps)} steps of batch {plan.recipe['train.batch_size']} "
-        f"({plan.seconds_per_step:.2f} s per step measured; budget {plan.budget_s / 60:.1f} min), recipe: "
+        f"{schedule}, recipe: "
         + ", ".join(f"`{k}={v}`" for k, v in plan.recipe.items() if not k.startswith("train.num_workers")) + ".",
+        f"Final calibration on {len(final['frames'])} training frames: the fine-tuned model's median ratio "
+        f"pred/gt there was {float(np.median(ratios)) if ratios else float('nan'):.3f}; outputs × "
+        f"{final['scale']:.4f} (folded into the saved model's canonical focal length).",
         f"Whole command: {seconds:.0f} s wall.", "",
         "## Held-out frames (unscaled, metres from the recording's sensor)", "",
         "| predictor | abs_rel | rmse (m) | δ1 | median ratio pred/gt |", "|---|---:|---:|---:|---:|",
@@ -641,7 +678,7 @@ def report_markdown(plan: AdaptPlan, after: dict[str, float], seconds: float, su
 
 
 def write_outputs(out: Path, model: Any, plan: AdaptPlan, after: dict[str, float], seconds: float,
-                  summary: dict[str, Any], kept: dict[int, dict[str, np.ndarray]]) -> None:
+                  summary: dict[str, Any], kept: dict[int, dict[str, np.ndarray]], final: dict[str, Any]) -> None:
     """``OUT/`` = the model folder, ``adapt.json``, ``report.md`` and ``report.png``."""
     import cv2
 
@@ -651,8 +688,10 @@ def write_outputs(out: Path, model: Any, plan: AdaptPlan, after: dict[str, float
               "start": plan.start, "probe": plan.probe, "scale": plan.scale,
               "canonical_focal": plan.canonical_focal, "recipe": plan.recipe, "steps": summary.get("steps"),
               "seconds_per_step": plan.seconds_per_step, "train_seconds": summary.get("train_time_s"),
-              "seconds": seconds, "budget_s": plan.budget_s,
-              "held_out": {**plan.before, "adapted": after}, "run": str(run_dir_of(out))}
+              "train_budget_s": plan.train_budget_s, "seconds": seconds, "budget_s": plan.budget_s,
+              "final_calibration": {k: final[k] for k in ("scale", "frames", "ratios")},
+              "held_out": {**plan.before, "fine_tuned": final["fine_tuned"], "adapted": after},
+              "run": str(run_dir_of(out))}
     write_json_atomic(out / "adapt.json", record)
     picture = None
     if kept:
@@ -661,7 +700,7 @@ def write_outputs(out: Path, model: Any, plan: AdaptPlan, after: dict[str, float
         if ok:
             write_bytes_atomic(out / "report.png", buf.tobytes())
             picture = "report.png"
-    write_bytes_atomic(out / "report.md", report_markdown(plan, after, seconds, summary, picture).encode("utf-8"))
+    write_bytes_atomic(out / "report.md", report_markdown(plan, after, seconds, summary, picture, final).encode("utf-8"))
 
 
 def run_dir_of(out: Path) -> Path:
@@ -727,35 +766,42 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
 
         shipped = load_model(best.name)
         model = load_model(best.name)
-        scale = best.applied_scale
-        f_c = (calibrate_scale(model, scale, input_focal(rec.fx, rec.size[1], model.input_size[1])) if scale != 1.0
-               else model.canonical_focal)
+        scale = best.scale
+        f_c = calibrate_scale(model, scale, input_focal(rec.fx, rec.size[1], model.input_size[1]))
         run_dir.mkdir(parents=True, exist_ok=True)
         start_folder = model.save_pretrained(run_dir / "start")
+        t_eval = time.perf_counter()
         before, _ = evaluate_frames({"flat": flat_at_median, "start": _model_predictor(shipped),
                                      "calibrated": _model_predictor(shipped, scale)},
                                     rec.dataset, test_idx, progress, "held-out (before)")
-        t_eval = time.perf_counter() - t_start
+        seconds_per_frame = (time.perf_counter() - t_eval) / len(test_idx)  # read + two forward passes
+        calib_idx = _spread(train_idx, CALIBRATION_FRAMES)
         the_recipe = dict(RECIPE if recipe is None else recipe)
         train_set = Subset(rec.dataset, train_idx)
         cfg = run_config(start_folder, run_dir, rec, 1, 1, the_recipe)
         sps = time_steps(cfg, model, train_set)
         elapsed = time.perf_counter() - t_start
-        # reserve: the held-out evaluation again (one model instead of two plus the probe: under half of what
-        # they took together; 7-Scenes: 74 s before training, 18 s after) and the outputs
-        reserve = 0.4 * t_eval + 10.0
-        steps = int(max_steps) if max_steps is not None else plan_steps(60.0 * minutes, elapsed, sps, reserve)
+        # reserve: the final calibration and the held-out evaluation (one forward pass per frame where the
+        # measured figure paid two), the outputs, and the checkpoints the training clock does not count
+        reserve = seconds_per_frame * (len(test_idx) + len(calib_idx)) + 10.0
+        if max_steps is not None:
+            steps, train_budget = int(max_steps), None
+        else:
+            train_budget = max(sps, 0.98 * (60.0 * minutes - elapsed - reserve))
+            steps = plan_steps(train_budget, 0.0, sps, 0.0)
         per_epoch = (int(checkpoint_steps) if checkpoint_steps is not None
                      else max(1, min(steps, int(SECONDS_PER_CHECKPOINT // sps) or 1)))
-        cfg = run_config(start_folder, run_dir, rec, steps, per_epoch, the_recipe)
+        cap = steps if train_budget is None else STEP_CAP_FACTOR * steps
+        cfg = run_config(start_folder, run_dir, rec, cap, per_epoch, the_recipe, max_time_s=train_budget)
         plan = AdaptPlan(recording=rec.describe(), train_frames=train_idx, held_out_frames=test_idx, gap=gap,
                          start=best.name, probe=[asdict(p) for p in probe], scale=scale, canonical_focal=f_c,
                          recipe=the_recipe, budget_s=60.0 * minutes, seconds_per_step=sps, steps=steps,
                          steps_per_epoch=per_epoch, before=before, seconds_before_training=elapsed,
-                         valid_fraction=valid_fraction)
+                         valid_fraction=valid_fraction, train_budget_s=train_budget, calibration_frames=calib_idx)
         plan.save(plan_path)
-        log(f"{sps:.2f} s per step -> {steps} steps of batch {cfg.train.batch_size} "
-            f"(checkpoint every {per_epoch}); run folder {run_dir}")
+        log(f"{sps:.2f} s per step -> " + (f"{steps} steps" if train_budget is None else
+                                            f"{train_budget:.0f} s of training (~{steps} steps at that rate)")
+            + f" of batch {cfg.train.batch_size} (checkpoint every {per_epoch}); run folder {run_dir}")
         t_before = elapsed
     train_set = Subset(rec.dataset, plan.train_frames)
     resume = resume and (run_dir / "checkpoint.pt").is_file()  # interrupted before the first checkpoint: start it
@@ -765,22 +811,40 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
         log(f"interrupted: the last checkpoint is in {run_dir}; continue with rtdepth adapt "
             f"{plan.recording['root']} --out {out} --resume")
         raise
-    if summary["steps"] < plan.steps:
-        log(f"stopped after {summary['steps']} of {plan.steps} steps; continue with --resume")
+    if not summary["finished"]:
+        log(f"stopped after {summary['steps']} steps ({summary['train_time_s']:.0f} s of training); continue "
+            f"with --resume")
         return None
     from ..models import load_model
 
     adapted = load_model(run_dir / "model")
-    keep = _spread(plan.held_out_frames, 3)
     t_after = time.perf_counter()
-    after, kept = evaluate_frames({"adapted": _model_predictor(adapted)}, rec.dataset, plan.held_out_frames,
+    final_scale, train_ratios = training_scale(adapted, rec.dataset, plan.calibration_frames, progress)
+    calibrate_scale(adapted, final_scale, input_focal(plan.recording["camera"]["fx"],
+                                                      plan.recording["camera"]["size_hw"][1], adapted.input_size[1]))
+    keep = _spread(plan.held_out_frames, 3)
+    after, kept = evaluate_frames(_with_uncalibrated(adapted, final_scale), rec.dataset, plan.held_out_frames,
                                   progress, "held-out (after)", keep=keep)
     shipped = load_model(plan.start)
     for i in kept:  # the start model's view of the pictured frames
         kept[i]["start"] = _predict(shipped, rec.dataset[i])
     seconds = t_before + float(summary.get("train_time_s") or 0.0) + (time.perf_counter() - t_after)
-    write_outputs(out, adapted, plan, after["adapted"], seconds, summary, kept)
-    return AdaptResult(out, plan, after["adapted"], seconds, summary)
+    final = {"scale": final_scale, "frames": plan.calibration_frames, "ratios": train_ratios,
+             "fine_tuned": after["fine_tuned"]}
+    write_outputs(out, adapted, plan, after["adapted"], seconds, summary, kept, final)
+    return AdaptResult(out, plan, after["adapted"], seconds, summary, final)
+
+
+def _with_uncalibrated(model: Any, scale: float) -> dict[str, Callable[[dict[str, Any]], np.ndarray]]:
+    """Predictors ``adapted`` (``model``, calibrated) and ``fine_tuned`` (the same output ÷ ``scale``: the
+    fine-tune before its final calibration, exactly, without a second forward pass)."""
+    last: dict[str, np.ndarray] = {}
+
+    def adapted(sample: dict[str, Any]) -> np.ndarray:
+        last["depth"] = _predict(model, sample)
+        return last["depth"]
+
+    return {"adapted": adapted, "fine_tuned": lambda sample: last["depth"] / scale}
 
 
 def _plan_camera(plan: AdaptPlan) -> Camera | None:

@@ -186,6 +186,9 @@ class TrainConfig(Section):
     device: str = "auto"
     max_steps_per_epoch: int | None = Field(None, ge=1)
     max_steps: int | None = Field(None, ge=1)  # stop after this many steps; epochs = ceil(max_steps / per epoch)
+    # a budget in seconds of training (data + compute, summed over resumed sessions): no step starts that would end
+    # beyond it (the last step's time predicts the next), and cosine/poly decay over the fraction of it spent
+    max_time_s: float | None = Field(None, gt=0.0)
     tensorboard: bool = True
     save_last: bool = True
     drop_last: bool = True

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Callable, Iterable
 
 import torch
 from torch.optim.lr_scheduler import LambdaLR, LRScheduler, OneCycleLR
@@ -46,29 +46,38 @@ def build_optimizer(params: Iterable[torch.nn.Parameter] | torch.nn.Module, cfg:
 
 
 def build_scheduler(optimizer: torch.optim.Optimizer, cfg: SchedConfig, total_steps: int,
-                    steps_per_epoch: int) -> LRScheduler | None:
-    """A per-step scheduler over ``total_steps`` optimisation steps (``None`` for a constant lr)."""
+                    steps_per_epoch: int, progress: Callable[[int], float] | None = None) -> LRScheduler | None:
+    """A per-step scheduler over ``total_steps`` optimisation steps (``None`` for a constant lr).
+
+    ``progress`` maps the step count to the fraction ``t/T`` of the run done (default ``min(step, T) / T``):
+    a run that stops on a time budget passes the fraction of the time spent, so ``cosine`` and ``poly`` reach
+    ``min_lr`` when the time is up whatever the steps cost (``onecycle`` is defined over steps only)."""
     if total_steps < 1 or steps_per_epoch < 1:
         raise ValueError(f"sched: need at least one step (total_steps={total_steps}, "
                          f"steps_per_epoch={steps_per_epoch})")
     if cfg.name == "none":
         return None
     if cfg.name == "onecycle":
+        if progress is not None:
+            raise ValueError("sched.name=onecycle is defined over a step count; a time budget "
+                             "(train.max_time_s) needs cosine, poly, step or none")
         max_lr = [g["lr"] for g in optimizer.param_groups]
         return OneCycleLR(optimizer, max_lr=max_lr, total_steps=total_steps, pct_start=cfg.pct_start,
                           anneal_strategy=cfg.anneal, div_factor=cfg.div_factor,
                           final_div_factor=cfg.final_div_factor, cycle_momentum=False)
     base = optimizer.param_groups[0]["lr"]
     floor = cfg.min_lr / base
+
+    def done(step: int) -> float:
+        return min(1.0, max(0.0, progress(step))) if progress is not None else min(step, total_steps) / total_steps
+
     if cfg.name == "cosine":
         def factor(step: int) -> float:  # lr_t = min + (lr − min)·½(1 + cos(π t / T))
-            t = min(step, total_steps) / total_steps
-            return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * t))
+            return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * done(step)))
     elif cfg.name == "step":
         def factor(step: int) -> float:  # lr·γ^⌊epoch / step_epochs⌋
             return cfg.gamma ** ((step // steps_per_epoch) // cfg.step_epochs)
     else:  # poly
         def factor(step: int) -> float:  # min + (lr − min)·(1 − t/T)^p
-            t = min(step, total_steps) / total_steps
-            return floor + (1.0 - floor) * (1.0 - t) ** cfg.power
+            return floor + (1.0 - floor) * (1.0 - done(step)) ** cfg.power
     return LambdaLR(optimizer, factor)

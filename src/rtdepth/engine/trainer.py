@@ -261,7 +261,10 @@ class Trainer:
                                             find_unused_parameters=t.find_unused_parameters)
                     if self.dist.enabled else self.model)
         self.optimizer = build_optimizer(self.model, cfg.optim)
-        self.scheduler = build_scheduler(self.optimizer, cfg.sched, self.total_steps, self.steps_per_epoch)
+        self.train_time = 0.0  # seconds of data + compute, summed per step (and over resumed sessions)
+        self._last_step_s = 0.0  # this session's last step: what the next one is expected to cost
+        self.scheduler = build_scheduler(self.optimizer, cfg.sched, self.total_steps, self.steps_per_epoch,
+                                         progress=self.progress_at if t.max_time_s is not None else None)
         if self.device.type == "cuda" and t.amp:
             self.amp_dtype: torch.dtype | None = torch.float16 if t.amp_dtype == "float16" else torch.bfloat16
         elif self.device.type == "cpu" and t.cpu_bf16:
@@ -274,7 +277,6 @@ class Trainer:
         # --- state that a checkpoint restores -----------------------------------------------------------
         self.epoch = 0  # epochs completed
         self.step = 0   # optimisation steps completed
-        self.train_time = 0.0
         self.samples_seen = 0
         self.last_metrics: dict[str, Any] | None = None
         self.step_losses: list[float] = []  # this session's per-step (rank-averaged) losses
@@ -297,6 +299,25 @@ class Trainer:
         full = self.cfg.train.epochs * self.steps_per_epoch
         return min(full, self.cfg.train.max_steps) if self.cfg.train.max_steps is not None else full
 
+    def progress_at(self, step: int) -> float:
+        """The fraction of the run done after ``step`` steps: ``max(step / T, train_time / max_time_s)`` with a
+        time budget (the schedule's ``t/T``), else ``step / T``."""
+        done = min(step, self.total_steps) / self.total_steps
+        limit = self.cfg.train.max_time_s
+        return max(done, min(1.0, self.train_time / limit)) if limit is not None else done
+
+    @property
+    def out_of_time(self) -> bool:
+        """With ``train.max_time_s``: the next step, costing what the last one did, would end beyond the budget
+        (a session's first step always runs, so a resumed run that has time left makes progress)."""
+        limit = self.cfg.train.max_time_s
+        return limit is not None and self.train_time + self._last_step_s > limit
+
+    @property
+    def finished(self) -> bool:
+        """Every epoch (or ``max_steps``) trained, or the time budget spent."""
+        return self.epoch == self.cfg.train.epochs or self.step >= self.total_steps or self.out_of_time
+
     # --- the loop --------------------------------------------------------------------------------------
     def train(self, stop_after_epoch: int | None = None) -> dict[str, Any]:
         """Train up to ``train.epochs`` (or stop after epoch ``stop_after_epoch``, as an interruption would)."""
@@ -313,10 +334,12 @@ class Trainer:
                     if improved and self.files:
                         self.eval_model.save_pretrained(self.out / "model")
             for epoch in range(self.epoch, cfg.train.epochs):
+                if self.finished:  # a resumed run whose time budget was spent
+                    break
                 mean_loss = self.train_epoch(epoch)
                 self.epoch = epoch + 1
                 metrics = None
-                last = self.epoch == cfg.train.epochs
+                last = self.finished
                 if self.val_set is not None and (self.epoch % cfg.train.val_every == 0 or last):
                     metrics = self.validate()
                 improved = self.best.update(self.epoch, metrics) if metrics is not None else False
@@ -329,10 +352,10 @@ class Trainer:
                 elif self.files:
                     self._gather_rng()  # matches rank 0's all-gather inside save_checkpoint
                 barrier()
-                if stop_after_epoch is not None and self.epoch >= stop_after_epoch:
+                if last or (stop_after_epoch is not None and self.epoch >= stop_after_epoch):
                     break
             summary = self._summary()
-            if self.dist.is_main and self.files and self.epoch == cfg.train.epochs:
+            if self.dist.is_main and self.files and self.finished:
                 if self.best.epoch is None:  # never validated: the model is the last weights
                     self.eval_model.save_pretrained(self.out / "model")
                 if cfg.train.save_last:
@@ -361,6 +384,8 @@ class Trainer:
             task = bar.add_task(f"epoch {epoch + 1}/{t.epochs}", total=steps)
             it = iter(self.loader)
             for _ in range(steps):
+                if self.out_of_time:
+                    break
                 t0 = time.perf_counter()
                 batch = next(it)
                 t1 = time.perf_counter()
@@ -368,6 +393,8 @@ class Trainer:
                 t2 = time.perf_counter()
                 data_time += t1 - t0
                 compute_time += t2 - t1
+                self._last_step_s = t2 - t0
+                self.train_time += t2 - t0
                 self.step += 1
                 self.samples_seen += batch["image"].shape[0] * self.dist.world_size
                 self.step_losses.append(loss)
@@ -376,7 +403,6 @@ class Trainer:
                     self._log_step(epoch + 1, loss)
                 bar.update(task, advance=1, description=f"epoch {epoch + 1}/{t.epochs} loss {loss:.4f}")
             del it
-        self.train_time += data_time + compute_time
         self.epoch_stats.append({"epoch": epoch + 1, "data_time": data_time, "compute_time": compute_time,
                                  "steps": n, "samples": n * self.loader.batch_size * self.dist.world_size})
         return total / max(n, 1)
@@ -559,7 +585,7 @@ class Trainer:
 
     def _summary(self) -> dict[str, Any]:
         return {
-            "model": self.cfg.model.name, "epochs": self.epoch, "steps": self.step,
+            "model": self.cfg.model.name, "epochs": self.epoch, "steps": self.step, "finished": self.finished,
             "protocol": self.cfg.eval.protocol, "align": self.cfg.eval.align,
             "best": {**self.best.state_dict()},
             "final": {"epoch": self.epoch, "metrics": self.last_metrics},
