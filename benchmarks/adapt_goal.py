@@ -3,7 +3,9 @@
 For each recording, ``rtdepth adapt REC --out runs/adapt_goal/NAME --minutes M`` runs as its own process (the
 command a user types: the start model chosen by the probe, the recipe, the schedule from the budget), then
 the held-out figures are read from ``OUT/adapt.json``: the flat baseline (each frame at its own ground-truth
-median), the start model as shipped, the adapted model, its median ratio pred/gt and the wall time.
+median), the start model as shipped and × the probe's scale, the fine-tuned model before and after the final
+scale calibration, median ratios pred/gt (on the training frames the calibration measured, all and the last
+quarter in time, and on the held-out frames) and the wall time.
 
     OMP_NUM_THREADS=1 python benchmarks/adapt_goal.py                 # both recordings, 10 minutes each
     python benchmarks/adapt_goal.py --sets 7scenes --minutes 10
@@ -17,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -48,6 +52,7 @@ def run_one(name: str, minutes: float, out_root: Path) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "rtdepth.cli", "adapt", str(rec), "--out", str(out), "--minutes", str(minutes),
            "--no-progress", *extra]
     env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, text=True, capture_output=True)
     wall = time.perf_counter() - t0
@@ -57,7 +62,14 @@ def run_one(name: str, minutes: float, out_root: Path) -> dict[str, Any]:
     record = json.loads((out / "adapt.json").read_text())
     return {"name": name, "what": what, "recording": str(rec), "minutes": minutes, "wall_s": wall,
             "command": "rtdepth adapt " + " ".join(cmd[4:]),
-            "load_avg_1min_after": os.getloadavg()[0], "adapt": record}
+            "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0], "adapt": record}
+
+
+def train_ratios(a: dict[str, Any]) -> tuple[float, float]:
+    """The fine-tuned model's median ratio pred/gt on the calibration frames (training part, spread in time):
+    all of them and the last quarter (the training frames nearest the held-out part)."""
+    r = [x for x in a["final_calibration"]["ratios"] if math.isfinite(x)]
+    return statistics.median(r), statistics.median(r[-max(1, len(r) // 4):])
 
 
 def relative(command: str) -> str:
@@ -66,21 +78,28 @@ def relative(command: str) -> str:
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    rows = [BEGIN, "| recording | frames train / held out | start (probe) | steps | wall | flat | start | "
-            "start × calibration | **adapted** | median ratio pred/gt |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = [BEGIN, "| recording | frames train / held out | start (probe) | steps (training s) | wall | flat | start | "
+            "start × probe scale | fine-tuned | **adapted** (× final scale) | median ratio pred/gt: training frames "
+            "(all / last ¼), before the final scale | held out: fine-tuned → **adapted** |",
+            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         a = r["adapt"]
         h = a["held_out"]
         tr, ho = a["train_frames"], a["held_out_frames"]
-        rows.append(f"| {r['what']} | {tr[0]}–{tr[1]} / {ho[0]}–{ho[1]} | `{a['start']}` | {a['steps']} | "
-                    f"{r['wall_s']:.0f} s | {h['flat']['abs_rel']:.3f} | {h['start']['abs_rel']:.3f} | "
-                    f"{h['calibrated']['abs_rel']:.3f} (×{a['scale']:.3f}) | **{h['adapted']['abs_rel']:.3f}** | "
-                    f"{h['adapted']['median_ratio']:.3f} |")
+        every, last = train_ratios(a)
+        rows.append(f"| {r['what']} | {tr[0]}–{tr[1]} / {ho[0]}–{ho[1]} | `{a['start']}` | {a['steps']} "
+                    f"({a['train_seconds']:.0f} of {a['train_budget_s']:.0f} s) | {r['wall_s']:.0f} s | "
+                    f"{h['flat']['abs_rel']:.3f} | {h['start']['abs_rel']:.3f} | "
+                    f"{h['calibrated']['abs_rel']:.3f} (×{a['scale']:.3f}) | {h['fine_tuned']['abs_rel']:.3f} | "
+                    f"**{h['adapted']['abs_rel']:.3f}** (×{a['final_calibration']['scale']:.3f}) | "
+                    f"{every:.3f} / {last:.3f} | {h['fine_tuned']['median_ratio']:.3f} → "
+                    f"**{h['adapted']['median_ratio']:.3f}** |")
     rows.append("")
     rows.append("Held-out abs_rel, unscaled (metres from each recording's own sensor); flat = every pixel at the "
                 "frame's own ground-truth median. " + "; ".join(
                     f"{r['name']}: `{relative(r['command'])}`, budget {r['minutes']:g} min, load average "
-                    f"{r['load_avg_1min_after']:.1f} after the run" for r in results) + ".")
+                    f"{r.get('load_avg_1min_before', float('nan')):.1f} before and {r['load_avg_1min_after']:.1f} "
+                    f"after the run" for r in results) + ".")
     rows.append(END)
     return "\n".join(rows)
 

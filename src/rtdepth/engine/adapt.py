@@ -708,10 +708,6 @@ def run_dir_of(out: Path) -> Path:
 
 
 # --- the whole command -------------------------------------------------------------------------------------
-def _model_predictor(model: Any, scale: float = 1.0) -> Callable[[dict[str, Any]], np.ndarray]:
-    return lambda s: scale * _predict(model, s)
-
-
 def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, camera: Camera | None = None,
           depth_scale: float | None = None, minutes: float = 10.0, start: str | None = None,
           held_out: float = 0.25, gap: int = 5, resume: bool = False, progress: bool = True,
@@ -771,19 +767,19 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
         run_dir.mkdir(parents=True, exist_ok=True)
         start_folder = model.save_pretrained(run_dir / "start")
         t_eval = time.perf_counter()
-        before, _ = evaluate_frames({"flat": flat_at_median, "start": _model_predictor(shipped),
-                                     "calibrated": _model_predictor(shipped, scale)},
+        before, _ = evaluate_frames({"flat": flat_at_median, **_and_scaled(shipped, "start", "calibrated", scale)},
                                     rec.dataset, test_idx, progress, "held-out (before)")
-        seconds_per_frame = (time.perf_counter() - t_eval) / len(test_idx)  # read + two forward passes
+        seconds_per_frame = (time.perf_counter() - t_eval) / len(test_idx)  # a read and a forward pass
         calib_idx = _spread(train_idx, CALIBRATION_FRAMES)
         the_recipe = dict(RECIPE if recipe is None else recipe)
         train_set = Subset(rec.dataset, train_idx)
         cfg = run_config(start_folder, run_dir, rec, 1, 1, the_recipe)
         sps = time_steps(cfg, model, train_set)
         elapsed = time.perf_counter() - t_start
-        # reserve: the final calibration and the held-out evaluation (one forward pass per frame where the
-        # measured figure paid two), the outputs, and the checkpoints the training clock does not count
-        reserve = seconds_per_frame * (len(test_idx) + len(calib_idx)) + 10.0
+        # reserve: the final calibration and the held-out evaluation (a read and a forward pass per frame, as
+        # measured, with a quarter more for a change of load), the outputs, and the checkpoints the training
+        # clock does not count (2 % of it)
+        reserve = 1.25 * seconds_per_frame * (len(test_idx) + len(calib_idx) + 3) + 10.0
         if max_steps is not None:
             steps, train_budget = int(max_steps), None
         else:
@@ -823,7 +819,7 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
     calibrate_scale(adapted, final_scale, input_focal(plan.recording["camera"]["fx"],
                                                       plan.recording["camera"]["size_hw"][1], adapted.input_size[1]))
     keep = _spread(plan.held_out_frames, 3)
-    after, kept = evaluate_frames(_with_uncalibrated(adapted, final_scale), rec.dataset, plan.held_out_frames,
+    after, kept = evaluate_frames(_and_scaled(adapted, "adapted", "fine_tuned", 1.0 / final_scale), rec.dataset, plan.held_out_frames,
                                   progress, "held-out (after)", keep=keep)
     shipped = load_model(plan.start)
     for i in kept:  # the start model's view of the pictured frames
@@ -835,16 +831,17 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
     return AdaptResult(out, plan, after["adapted"], seconds, summary, final)
 
 
-def _with_uncalibrated(model: Any, scale: float) -> dict[str, Callable[[dict[str, Any]], np.ndarray]]:
-    """Predictors ``adapted`` (``model``, calibrated) and ``fine_tuned`` (the same output ÷ ``scale``: the
-    fine-tune before its final calibration, exactly, without a second forward pass)."""
+def _and_scaled(model: Any, name: str, scaled: str, factor: float) -> dict[str, Callable[[dict[str, Any]], np.ndarray]]:
+    """Predictors ``name`` (``model``) and ``scaled`` (its output × ``factor``, which is what a calibration by
+    ``factor`` predicts, exactly) for :func:`evaluate_frames`, with one forward pass per frame (it calls them in
+    this order)."""
     last: dict[str, np.ndarray] = {}
 
-    def adapted(sample: dict[str, Any]) -> np.ndarray:
+    def first(sample: dict[str, Any]) -> np.ndarray:
         last["depth"] = _predict(model, sample)
         return last["depth"]
 
-    return {"adapted": adapted, "fine_tuned": lambda sample: last["depth"] / scale}
+    return {name: first, scaled: lambda sample: factor * last["depth"]}
 
 
 def _plan_camera(plan: AdaptPlan) -> Camera | None:
