@@ -25,7 +25,7 @@ def adapt_command(
     cy: Optional[float] = typer.Option(None, "--cy", help="principal point y (default image centre)"),
     depth_scale: Optional[float] = typer.Option(None, "--depth-scale", help="depth PNG units per metre (frames: "
                                                                             "default 1000, tum: 5000)"),
-    minutes: float = typer.Option(10.0, "--minutes", help="wall-clock budget of the whole command"),
+    minutes: float = typer.Option(10.0, "--minutes", help="wall-clock budget of the whole command (the training gets what the evaluations leave)"),
     start: Optional[str] = typer.Option(None, "--start", help="start model (shipped name or folder): skip the "
                                                               "probe"),
     held_out: float = typer.Option(0.25, "--held-out", help="fraction of the recording, its last part in time, "
