@@ -177,6 +177,8 @@ def test_a_time_budget_run_resumes_exactly(recording, rendered, tmp_path, monkey
     resumed = _timed_trainer(recording, rendered, tmp_path / "b" / "run", budget=10.5, resume=True).train()
     assert resumed["finished"] and resumed["steps"] == straight["steps"] == 10
     assert resumed["train_time_s"] == pytest.approx(10.0)  # the clock of the first session is carried over
+    again = _timed_trainer(recording, rendered, tmp_path / "b" / "run", budget=10.5, resume=True).train()
+    assert again["steps"] == 10  # a spent budget stays spent: the checkpoint keeps the last step's time
     a, b = _losses(tmp_path / "a" / "run"), _losses(tmp_path / "b" / "run")
     assert [s for s, _ in b] == list(range(1, 11))
     np.testing.assert_allclose([v for _, v in b], [v for _, v in a], rtol=1e-5)

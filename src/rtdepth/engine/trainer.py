@@ -262,7 +262,7 @@ class Trainer:
                     if self.dist.enabled else self.model)
         self.optimizer = build_optimizer(self.model, cfg.optim)
         self.train_time = 0.0  # seconds of data + compute, summed per step (and over resumed sessions)
-        self._last_step_s = 0.0  # this session's last step: what the next one is expected to cost
+        self._last_step_s = 0.0  # the last step's seconds: what the next one is expected to cost
         self.scheduler = build_scheduler(self.optimizer, cfg.sched, self.total_steps, self.steps_per_epoch,
                                          progress=self.progress_at if t.max_time_s is not None else None)
         if self.device.type == "cuda" and t.amp:
@@ -309,7 +309,7 @@ class Trainer:
     @property
     def out_of_time(self) -> bool:
         """With ``train.max_time_s``: the next step, costing what the last one did, would end beyond the budget
-        (a session's first step always runs, so a resumed run that has time left makes progress)."""
+        (the checkpoint keeps the last step's time, so a resumed run decides as the uninterrupted one)."""
         limit = self.cfg.train.max_time_s
         return limit is not None and self.train_time + self._last_step_s > limit
 
@@ -479,7 +479,7 @@ class Trainer:
             "scheduler": self.scheduler.state_dict() if self.scheduler is not None else None,
             "scaler": self.scaler.state_dict(), "best": self.best.state_dict(), "rng": rng,
             "world_size": self.dist.world_size, "train_time": self.train_time, "samples_seen": self.samples_seen,
-            "last_metrics": self.last_metrics,
+            "last_step_s": self._last_step_s, "last_metrics": self.last_metrics,
             "ema": self.ema.state_dict() if self.ema is not None else None,
         }
         with atomic_path(path) as tmp:
@@ -519,6 +519,7 @@ class Trainer:
         self.best.load_state_dict(state["best"])
         self.epoch, self.step = int(state["epoch"]), int(state["step"])
         self.train_time, self.samples_seen = float(state["train_time"]), int(state["samples_seen"])
+        self._last_step_s = float(state.get("last_step_s", 0.0))  # the time budget decides as it would have
         self.last_metrics = state.get("last_metrics")
         rng = state["rng"]
         if len(rng) != self.dist.world_size and self.dist.is_main:
