@@ -80,7 +80,7 @@ def relative(command: str) -> str:
 def table(results: list[dict[str, Any]]) -> str:
     rows = [BEGIN, "| recording | frames train / held out | start (probe) | steps (training s) | wall | flat | start | "
             "start × probe scale | fine-tuned | **adapted** (× final scale) | median ratio pred/gt: training frames "
-            "(all / last ¼), before the final scale | held out: fine-tuned → **adapted** |",
+            "(all / last ¼), before the final scale | held out: start × probe scale → fine-tuned → **adapted** |",
             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         a = r["adapt"]
@@ -92,7 +92,7 @@ def table(results: list[dict[str, Any]]) -> str:
                     f"{h['flat']['abs_rel']:.3f} | {h['start']['abs_rel']:.3f} | "
                     f"{h['calibrated']['abs_rel']:.3f} (×{a['scale']:.3f}) | {h['fine_tuned']['abs_rel']:.3f} | "
                     f"**{h['adapted']['abs_rel']:.3f}** (×{a['final_calibration']['scale']:.3f}) | "
-                    f"{every:.3f} / {last:.3f} | {h['fine_tuned']['median_ratio']:.3f} → "
+                    f"{every:.3f} / {last:.3f} | {h['calibrated']['median_ratio']:.3f} → {h['fine_tuned']['median_ratio']:.3f} → "
                     f"**{h['adapted']['median_ratio']:.3f}** |")
     rows.append("")
     rows.append("Held-out abs_rel, unscaled (metres from each recording's own sensor); flat = every pixel at the "
