@@ -393,8 +393,11 @@ class Trainer:
                 t2 = time.perf_counter()
                 data_time += t1 - t0
                 compute_time += t2 - t1
-                self._last_step_s = t2 - t0
-                self.train_time += t2 - t0
+                step_s = t2 - t0
+                if t.max_time_s is not None and self.dist.enabled:  # one clock (rank 0's): the same stop and lr
+                    step_s = float(broadcast_object(step_s))
+                self._last_step_s = step_s
+                self.train_time += step_s
                 self.step += 1
                 self.samples_seen += batch["image"].shape[0] * self.dist.world_size
                 self.step_losses.append(loss)
