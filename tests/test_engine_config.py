@@ -194,3 +194,19 @@ def test_cosine_step_poly_values():
     lrs = _lrs(opt, build_scheduler(opt, SchedConfig(name="poly", power=2.0), 10, 5), 10)
     assert lrs[5] == pytest.approx(0.25) and lrs[9] == pytest.approx(0.01)
     assert build_scheduler(_opt(), SchedConfig(name="none"), 10, 5) is None
+
+
+def test_a_progress_function_drives_cosine_and_poly():
+    """``progress`` (a time budget's fraction spent) replaces ``step / T``; it is clipped to [0, 1]."""
+    def done(step: int) -> float:  # e.g. 0 s, half the budget, then past it
+        return (0.0, 0.5)[step] if step < 2 else 1.5
+
+    opt = _opt(lr=2.0)
+    lrs = _lrs(opt, build_scheduler(opt, SchedConfig(name="cosine", min_lr=0.0), 1000, 5, progress=done), 3)
+    assert lrs == pytest.approx([2.0, 1.0, 0.0], abs=1e-12)
+    opt = _opt(lr=1.0)
+    lrs = _lrs(opt, build_scheduler(opt, SchedConfig(name="poly", power=2.0, min_lr=0.1), 1000, 5,
+                                    progress=done), 3)
+    assert lrs == pytest.approx([1.0, 0.1 + 0.9 * 0.25, 0.1])
+    with pytest.raises(ValueError, match="onecycle"):
+        build_scheduler(_opt(), SchedConfig(name="onecycle"), 10, 5, progress=done)
