@@ -734,7 +734,8 @@ def adapt(recording: str | Path, out: str | Path, *, kind: str | None = None, ca
         from .config import load_config
 
         cfg = load_config(run_dir / "config.yaml")
-        log(f"resuming {run_dir} ({plan.steps} steps planned)")
+        log(f"resuming {run_dir} (" + (f"{plan.steps} steps planned)" if plan.train_budget_s is None else
+                                       f"{plan.train_budget_s:.0f} s of training planned)"))
         t_before = plan.seconds_before_training
     else:
         if (out / "adapt.json").is_file() or (run_dir / "checkpoint.pt").is_file():
