@@ -28,8 +28,10 @@ DOCS = REPO / "docs"
 RESULTS = REPO / "benchmarks" / "results"
 MODELS = REPO / "src" / "rtdepth" / "assets" / "models"
 
-__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "host", "host_line", "markers", "physical_cores", "publish",
-           "utc_now", "write_block", "write_named", "write_section"]
+SLAM_DATA = REPO / "data" / "slam_bench"
+
+__all__ = ["DOCS", "MODELS", "REPO", "RESULTS", "SLAM_DATA", "commands", "host", "host_line", "markers",
+           "physical_cores", "publish", "rendered_sequence", "utc_now", "write_block", "write_named", "write_section"]
 
 
 def physical_cores() -> int | None:
@@ -89,3 +91,27 @@ def publish(text: str, doc: Path | None, name: str) -> None:
     print(text)
     if doc is not None:
         write_named(doc, name, text)
+
+
+def rendered_sequence(kind: str, seed: int, frames: int, data: Path = SLAM_DATA) -> Path:
+    """The rendered SLAM test sequence ``DATA/KIND_sSEED_FRAMES`` (one sequence, 256×192), rendered once and
+    resumed when incomplete — the input of ``slam_tables.py``, ``slam_speed.py`` and ``slam_degraded.py``."""
+    from rtdepth.data.synthetic import render_dataset
+
+    out = data / f"{kind}_s{seed}_{frames}"
+    if not (out / "dataset.json").is_file() or len(list((out / "meta").glob("*.json"))) < frames:
+        render_dataset(out, scene=kind, sequences=1, frames=frames, size=(192, 256), seed=seed, progress=False,
+                       resume=True)
+    return out
+
+
+def commands(table: dict[str, Any], argv: list[str], default: str = "run") -> None:
+    """Run ``table[argv[0]](argv[1:])`` (``default`` without arguments); an unknown word exits with the choices.
+    A command that takes no arguments is called without them."""
+    import inspect
+
+    cmd = argv[0] if argv else default
+    if cmd not in table:
+        raise SystemExit(f"unknown command {cmd!r}: {' | '.join(table)}")
+    fn = table[cmd]
+    fn(argv[1:]) if inspect.signature(fn).parameters else fn()

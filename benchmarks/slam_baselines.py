@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -63,7 +62,7 @@ def static_errors(ref) -> dict:
 
 def run(seq: str, method: str) -> dict:
     from rtdepth.slam import VOConfig
-    from rtdepth.slam.run import SlamConfig, SlamRunner, run_slam
+    from rtdepth.slam.run import SlamConfig, run_slam
     from rtdepth.slam.sequence import open_sequence
 
     path, opts = SEQUENCES[seq]

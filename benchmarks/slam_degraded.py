@@ -30,6 +30,8 @@ import sys
 import time
 from pathlib import Path
 
+from common import commands, rendered_sequence
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 RESULTS = REPO / "benchmarks" / "results" / "slam_degraded"
@@ -51,10 +53,8 @@ def sequence(name: str):
 
     kind, opts, _ = SEQUENCES[name]
     if kind == "synth":
-        sys.path.insert(0, str(REPO / "benchmarks"))
-        from slam_tables import synth_input
 
-        return open_sequence(synth_input("indoor", 0, 60), **opts)
+        return open_sequence(rendered_sequence("indoor", 0, 60), **opts)
     seq = open_sequence(SHARED / "data" / "real" / "7scenes_400", **opts)
     seq.indices = seq.indices[320:360]
     return seq
@@ -200,11 +200,4 @@ def tables() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(REPO / "src"))
-    cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
-    if cmd == "run":
-        run(sys.argv[2:])
-    elif cmd == "tables":
-        tables()
-    else:
-        raise SystemExit(f"unknown command {cmd!r}: run | tables")
+    commands({"run": run, "tables": tables}, sys.argv[1:])

@@ -32,6 +32,18 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import cv2
+import torch
+
+from common import commands, rendered_sequence
+from rtdepth.deploy import load_runtime
+from rtdepth.deploy.backends.onnxruntime import NO_SPIN
+from rtdepth.slam import Trajectory
+from rtdepth.slam.sequence import open_sequence
+from rtdepth.slam.sources import ModelDepth, _export_once
+from rtdepth.utils import write_json_atomic
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "slam"
@@ -42,7 +54,6 @@ FRAMES = 40
 
 
 def machine() -> dict:
-    import cv2
 
     return {"cpu": platform.processor() or platform.machine(), "cores_visible": os.cpu_count(),
             "load_avg": [round(x, 1) for x in os.getloadavg()], "opencv_threads": cv2.getNumThreads(),
@@ -54,7 +65,7 @@ def med(values: list[float]) -> float:
 
 
 def depth_stage(frames: list, K) -> tuple[list[dict], dict]:
-    from rtdepth.slam.sources import _export_once, load_depth_source
+    from rtdepth.slam.sources import load_depth_source
 
     runtimes = {}
     for label, path in DEPTH_MODELS.items():
@@ -173,23 +184,19 @@ def loop(frames: list, seq, source, vo_cfg, voxel: float, fuse_every: int, pipel
             "tracked": s["tracked"], "ate_sim3": round(e, 4)}
 
 
-def main() -> None:
-    import cv2
-    import torch
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from slam_tables import synth_input
-
-    from rtdepth.slam import Trajectory
-    from rtdepth.slam.sequence import open_sequence
-    from rtdepth.utils import write_json_atomic
-
-    os.environ.setdefault("OMP_NUM_THREADS", "2")
-    torch.set_num_threads(2)
-    cv2.setNumThreads(2)
+def bench_frames(threads: int) -> tuple[dict, Any, list]:
+    """Set torch's and OpenCV's threads, record the machine and open the rendered indoor sequence's first
+    ``FRAMES`` frames: ``(machine at the start, the sequence, its frames)``."""
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
     start = machine()
-    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
-    frames = list(seq)
+    seq = open_sequence(rendered_sequence("indoor", 0, 60), max_frames=FRAMES)
+    return start, seq, list(seq)
+
+
+def main() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "2")
+    start, seq, frames = bench_frames(2)
     ref = Trajectory([f.timestamp for f in frames], [f.pose for f in frames])
     depth_rows, runtimes = depth_stage(frames, seq.K)
     speed = runtimes[("SPEED", "auto", 2)]
@@ -231,23 +238,7 @@ def main() -> None:
 def spin() -> None:
     """The sequential loop (fast VO, 4 cm TSDF every 2nd frame) with the depth runtime's threads spinning or
     not: ONNX Runtime 2 threads with its default spin-wait, 2 threads without, 1 thread; OpenVINO 2 threads."""
-    import cv2
-    import torch
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from slam_tables import synth_input
-
-    from rtdepth.deploy import load_runtime
-    from rtdepth.slam.sequence import open_sequence
-    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
-    from rtdepth.slam.sources import ModelDepth, _export_once
-    from rtdepth.utils import write_json_atomic
-
-    torch.set_num_threads(2)
-    cv2.setNumThreads(2)
-    start = machine()
-    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
-    frames = list(seq)
+    start, seq, frames = bench_frames(2)
     fast = vo_settings()["fast (ICP half size, 500 ORB, one-way)"]
     rows = []
     for model, path in DEPTH_MODELS.items():
@@ -275,24 +266,8 @@ def omp() -> None:
     """The loop (fast VO, 4 cm TSDF every 2nd frame; depth on ONNX Runtime, 1 thread, no spin-wait),
     sequential and pipelined, with torch and Open3D's OpenMP at ``OMP_NUM_THREADS`` threads — run it with 1
     and with 2 (``speed_omp1.json``, ``speed_omp2.json``)."""
-    import cv2
-    import torch
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from slam_tables import synth_input
-
-    from rtdepth.deploy import load_runtime
-    from rtdepth.slam.sequence import open_sequence
-    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
-    from rtdepth.slam.sources import ModelDepth, _export_once
-    from rtdepth.utils import write_json_atomic
-
     n = int(os.environ.get("OMP_NUM_THREADS", "1"))
-    torch.set_num_threads(n)
-    cv2.setNumThreads(n)
-    start = machine()
-    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
-    frames = list(seq)
+    start, seq, frames = bench_frames(n)
     fast = vo_settings()["fast (ICP half size, 500 ORB, one-way)"]
     rows = []
     for model, path in DEPTH_MODELS.items():
@@ -314,24 +289,7 @@ def stages() -> None:
     """Each stage alone, single-threaded (run with ``OMP_NUM_THREADS=1``), wall and CPU ms per frame: depth on
     ONNX Runtime (1 thread, no spin-wait) and OpenVINO (1 thread) for both models, the three VO settings on
     SPEED's depth, TSDF at 2 and 4 cm — nothing else runs in the process, so the CPU time is the stage's own."""
-    import cv2
-    import torch
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from slam_tables import synth_input
-
-    from rtdepth.deploy import load_runtime
-    from rtdepth.slam import Trajectory
-    from rtdepth.slam.sequence import open_sequence
-    from rtdepth.deploy.backends.onnxruntime import NO_SPIN
-    from rtdepth.slam.sources import ModelDepth, _export_once
-    from rtdepth.utils import write_json_atomic
-
-    torch.set_num_threads(1)
-    cv2.setNumThreads(1)
-    start = machine()
-    seq = open_sequence(synth_input("indoor", 0, 60), max_frames=FRAMES)
-    frames = list(seq)
+    start, seq, frames = bench_frames(1)
     ref = Trajectory([f.timestamp for f in frames], [f.pose for f in frames])
     depth_rows, speed_depths = [], None
     for model, path in DEPTH_MODELS.items():
@@ -361,6 +319,4 @@ def stages() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(REPO / "src"))
-    cmd = sys.argv[1] if len(sys.argv) > 1 else "all"
-    {"spin": spin, "omp": omp, "stages": stages, "all": main}[cmd]()
+    commands({"all": main, "spin": spin, "omp": omp, "stages": stages}, sys.argv[1:], default="all")

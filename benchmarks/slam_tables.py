@@ -20,10 +20,12 @@ import sys
 import time
 from pathlib import Path
 
+from common import SLAM_DATA, commands, rendered_sequence
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 RESULTS = REPO / "benchmarks" / "results" / "slam"
-DATA = REPO / "data" / "slam_bench"
+DATA = SLAM_DATA
 SPEED = REPO / "src" / "rtdepth" / "assets" / "models" / "speed_synth_indoor"
 DOC = REPO / "docs" / "SLAM.md"
 
@@ -50,16 +52,6 @@ RUNS = {"synth_indoor_s0": ("sensor", "speed"), "synth_indoor_s1": ("sensor", "s
         "tum_fr1_desk_fixture": ("sensor", "speed", "speed_real"),
         "7scenes_400": ("sensor", "speed_real", "speed"),
         "tum_fr3_cabinet_keyframes": ("sensor", "speed_real", "speed")}
-
-
-def synth_input(kind: str, seed: int, frames: int) -> Path:
-    from rtdepth.data.synthetic import render_dataset
-
-    out = DATA / f"{kind}_s{seed}_{frames}"
-    if not (out / "dataset.json").is_file() or len(list((out / "meta").glob("*.json"))) < frames:
-        render_dataset(out, scene=kind, sequences=1, frames=frames, size=(192, 256), seed=seed, progress=False,
-                       resume=True)
-    return out
 
 
 def machine() -> dict:
@@ -92,7 +84,7 @@ def one(name: str, source: str, inp: Path, opts: dict) -> None:
 
 
 def run(only: list[str]) -> None:
-    jobs = [(n, s, synth_input(*SYNTH[n]), {}) for n in SYNTH for s in RUNS[n]]
+    jobs = [(n, s, rendered_sequence(*SYNTH[n]), {}) for n in SYNTH for s in RUNS[n]]
     jobs += [(n, s, p, o) for n, (p, o) in REAL.items() if p.exists() for s in RUNS[n]]
     for n, s, p, o in jobs:
         if not only or n in only or f"{n}__{s}" in only:
@@ -246,11 +238,4 @@ def tables() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(REPO / "src"))
-    cmd = sys.argv[1] if len(sys.argv) > 1 else "run"
-    if cmd == "run":
-        run(sys.argv[2:])
-    elif cmd == "tables":
-        tables()
-    else:
-        raise SystemExit(f"unknown command {cmd!r}: run | tables")
+    commands({"run": run, "tables": tables}, sys.argv[1:])

@@ -10,6 +10,7 @@ from typing import Any, Optional
 import typer
 from rich.table import Table
 
+from . import options
 from .app import app
 
 
@@ -49,11 +50,9 @@ def eval_command(
     num_workers: int = typer.Option(0, "--num-workers", min=0, help="DataLoader worker processes"),
     min_depth: Optional[float] = typer.Option(None, "--min-depth", help="override the protocol's range"),
     max_depth: Optional[float] = typer.Option(None, "--max-depth"),
-    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
-                                                                  "fastest installed within 1 % of fp32, named)"),
-    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
-    tta: str = typer.Option("none", "--tta", help="test-time augmentation: none | flip (the mean of the prediction "
-                                                   "and the mirrored prediction of the mirrored image; 2 passes)"),
+    backend: Optional[str] = options.BACKEND,
+    precision: Optional[str] = options.PRECISION,
+    tta: str = options.TTA,
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Evaluate MODEL on a dataset; prints a table that names the protocol and the alignment.

@@ -12,6 +12,7 @@ from typing import List, Optional
 
 import typer
 
+from . import options
 from .app import app
 from .console import EXIT_SOME_FAILED, fail, info, warn
 
@@ -31,11 +32,9 @@ def predict_command(
     batch_size: int = typer.Option(4, "--batch-size", min=1),
     overwrite: bool = typer.Option(False, "--overwrite", help="recompute outputs even when they are up to date"),
     ply_stride: int = typer.Option(1, "--ply-stride", min=1, help="keep every k-th pixel in point clouds"),
-    backend: Optional[str] = typer.Option(None, "--backend", help="auto | torch | onnxruntime | openvino (auto: the "
-                                                                  "fastest installed within 1 % of fp32, named)"),
-    precision: Optional[str] = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (with --backend)"),
-    tta: str = typer.Option("none", "--tta", help="test-time augmentation: none | flip (the mean of the prediction "
-                                                   "and the mirrored prediction of the mirrored image; 2 passes)"),
+    backend: Optional[str] = options.BACKEND,
+    precision: Optional[str] = options.PRECISION,
+    tta: str = options.TTA,
     progress: bool = typer.Option(True, "--progress/--no-progress"),
 ) -> None:
     """Predict metric depth; writes NAME_color.png, NAME_depth.png (mm), NAME.npy, NAME.ply, predictions.json.
