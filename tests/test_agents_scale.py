@@ -65,6 +65,28 @@ def test_a_quality_change_must_hold_before_a_decision():
     assert SegmentRule(hold=1).reason(plan, "haze", 0) == "quality clean→haze"
 
 
+def test_a_falling_inlier_ratio_asks_for_a_decision_and_a_decision_restarts_the_reference():
+    rule = SegmentRule(every=0, hold=1, window=3, inlier_drop=0.6)
+    plan = Plan(None, "none", "a", 1.0, "clean")
+    rule.track(True, 0, 0)  # the first frame: no matches, no ratio
+    for inl in (80, 90, 70):  # reference: ratios 0.8, 0.9, 0.7 → median 0.8
+        rule.track(True, inl, 100)
+    assert rule.degraded() is None
+    for inl, matches in ((300, 600), (50, 100), (40, 100)):  # 0.5, 0.5, 0.4 → median 0.5 ≥ 0.6 · 0.8 = 0.48
+        rule.track(True, inl, matches)
+    assert rule.reason(plan, "clean", 7) is None
+    rule.track(True, 10, 100)  # the last three: 0.5, 0.4, 0.1 → median 0.4 < 0.48
+    assert rule.degraded() == (0.8, 0.4)
+    assert rule.reason(plan, "clean", 8) == "tracking degraded: inlier ratio 0.80 → 0.40"
+    rule.track(True, 10, 100)  # after the decision the plan's own frames are the new reference
+    assert rule.degraded() is None and rule.reason(plan, "clean", 9) is None
+    rule.track(False, 10, 100)  # a lost frame has no ratio
+    assert rule._ref == [0.1]
+    assert SegmentRule(inlier_drop=0.0, window=1).degraded() is None
+    with pytest.raises(ValueError, match="inlier_drop"):
+        SegmentRule(inlier_drop=1.0)
+
+
 def test_mild_jpeg_is_clean_and_lost_tracking_asks_for_a_decision():
     rule = SegmentRule(every=0, hold=1, lost=2, mild_jpeg=2)
     assert rule.quality_class("jpeg", 1) == "clean" and rule.quality_class("jpeg", 2) == "clean"

@@ -127,7 +127,8 @@ class Perceiver:
         else:
             self._apply(ctx, self.plan)
         if ctx.track is not None:
-            self.rule.track(bool(ctx.track[1].ok))
+            log = ctx.track[1]
+            self.rule.track(bool(log.ok), int(log.n_inliers), int(log.n_matches))
         total = (time.perf_counter() - t0) * 1e3
         rep = ctx.report
         rec = FrameRecord(frame.index, frame.name, rep.primary if rep else None, rep.severity if rep else None,
