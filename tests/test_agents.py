@@ -90,8 +90,10 @@ def server():
     httpd.server_close()
 
 
-def script_decision(s: Script, frame: int, degraded: str | None, restore_args: dict | str | None = None):
-    """The tool calls the embedded policy makes, as an LLM would send them (handoffs included)."""
+def script_decision(s: Script, frame: int, degraded: str | None, restore_args: dict | str | None = None,
+                    answer: dict | None = None):
+    """The tool calls the embedded policy makes, as an LLM would send them (handoffs included), and the final
+    answer ``answer`` (the plan as JSON; ``None``: a sentence, which is not a plan)."""
     s.add("transfer_to_assessor", thought="assess first")
     s.add("assess_quality", {"frame": frame})
     s.add("transfer_to_orchestrator")
@@ -103,7 +105,7 @@ def script_decision(s: Script, frame: int, degraded: str | None, restore_args: d
     s.add("transfer_to_estimator")
     s.add("estimate_depth", {"frame": frame, "expert": "auto"})
     s.add("transfer_to_orchestrator")
-    s.add(None, thought="plan ready")
+    s.add(None, thought=json.dumps(answer) if answer is not None else "plan ready")
 
 
 # -- frames ---------------------------------------------------------------------------------------
@@ -158,6 +160,11 @@ def _decisions(trace):
     return [r for r in trace.records if r["event"] == "decision"]
 
 
+def _answer(decision: dict) -> dict:
+    """The final answer that states a traced decision's plan."""
+    return {k: decision["plan"][k] for k in ("restore", "method", "expert", "scale", "quality")}
+
+
 # -- tests ----------------------------------------------------------------------------------------
 def test_embedded_plan_switches_at_the_quality_changes(embedded_run):
     p, trace = embedded_run
@@ -187,9 +194,9 @@ def test_embedded_plan_switches_at_the_quality_changes(embedded_run):
 
 def test_scripted_server_runs_the_tools_in_order_and_matches_the_embedded_plan(server, router, frames,
                                                                                embedded_run):
-    script_decision(server, 0, None)
-    script_decision(server, 2, "low_light")
-    script_decision(server, 4, None)
+    emb = _decisions(embedded_run[1])
+    for (frame, degraded), d in zip(((0, None), (2, "low_light"), (4, None)), emb):
+        script_decision(server, frame, degraded, answer=_answer(d))
     trace = TraceWriter()
     team = Team(trace, llm=(server.url, "fake-llama"), timeout_s=10)
     p = _run(router, frames, team, trace)
@@ -211,7 +218,7 @@ def test_scripted_server_runs_the_tools_in_order_and_matches_the_embedded_plan(s
 
 
 def test_malformed_unknown_and_timeout_fall_back_for_that_decision(server, router, frames, embedded_run):
-    script_decision(server, 0, None)
+    script_decision(server, 0, None, answer=_answer(_decisions(embedded_run[1])[0]))
     # frame 2: the Augmenter's call has arguments that are not JSON
     server.add("transfer_to_assessor")
     server.add("assess_quality", {"frame": 2})
@@ -235,6 +242,36 @@ def test_malformed_unknown_and_timeout_fall_back_for_that_decision(server, route
     assert [c for c in _tool_calls(trace, 2) if c[1] == "restore_image"] == [
         ("Augmenter", "restore_image", {"frame": 2, "degradation": "low_light", "method": "auto"})]
     assert len(p.records) == 6 and all(r.expert for r in p.records)
+
+
+def test_a_final_answer_that_is_not_the_tools_plan_falls_back(server, router, frames, embedded_run):
+    emb = _decisions(embedded_run[1])
+    wrong = {**_answer(emb[0]), "expert": "no_such_expert"}
+    script_decision(server, 0, None, answer=wrong)  # the tools' plan, then a final answer that misstates it
+    script_decision(server, 2, "low_light")  # a sentence, not the plan as JSON
+    script_decision(server, 4, None, answer=_answer(emb[2]))
+    trace = TraceWriter()
+    _run(router, frames, Team(trace, llm=(server.url, "fake"), timeout_s=10), trace)
+    dec = _decisions(trace)
+    assert [d["backend"] for d in dec] == ["embedded (fallback)", "embedded (fallback)", "llm:fake"]
+    reasons = [e["reason"] for e in trace.records if e["event"] == "team"] or \
+        [r for d in dec for r in d["plan"]["fallbacks"]]
+    assert any("expert 'no_such_expert'" in r for r in reasons), reasons
+    assert [Plan(**d["plan"]).key() for d in dec] == [Plan(**d["plan"]).key() for d in emb]
+    assert dec[2]["answer"] == _answer(emb[2])
+
+
+def test_answer_problem_by_hand():
+    from rtdepth.agents.plan import PlanAnswer, answer_problem
+
+    tools = dict(restore="haze", method="classical", expert="indoor", scale=2.0, quality="haze")
+    assert answer_problem(PlanAnswer(**tools), **tools) is None
+    assert answer_problem(PlanAnswer(**{**tools, "scale": 2.019}), **tools) is None  # within 1 %
+    assert "scale 2.03" in answer_problem(PlanAnswer(**{**tools, "scale": 2.03}), **tools)
+    assert "restore None (the tools: 'haze')" in answer_problem(PlanAnswer(**{**tools, "restore": None}), **tools)
+    clean = dict(tools, restore=None, method="none", quality="clean")
+    assert answer_problem(PlanAnswer(**{**clean, "method": "auto"}), **clean) is None  # no restore: no method
+    assert "not a plan" in answer_problem("the plan is fine", **tools)
 
 
 def test_timeout_falls_back_without_stalling_the_loop(server, router, frames):
@@ -279,7 +316,7 @@ def test_embedded_policy_reads_the_request_and_the_observations():
     assert next_action("orchestrator", h)[1:] == ("map_update", {"frame": 7})
     h.observations["map_update"] = {"fused": True}
     thought, call, _ = next_action("orchestrator", h)
-    assert call is None and json.loads(thought.split(": ", 1)[1]) == {
+    assert call is None and json.loads(thought) == {
         "restore": "haze", "method": "auto", "expert": "outdoor", "scale": 1.1, "quality": "haze"}
 
 

@@ -15,6 +15,8 @@ from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from pydantic import BaseModel
+
 
 @dataclass
 class Plan:
@@ -42,6 +44,32 @@ class Plan:
         d = asdict(self)
         d["scale"] = round(float(self.scale), 4)
         return d
+
+
+class PlanAnswer(BaseModel):
+    """The Orchestrator's final answer (the SDK's ``output_type``, a JSON object): the plan it states, which
+    must be the plan its tool calls made (:func:`answer_problem`)."""
+
+    restore: str | None
+    method: str
+    expert: str
+    scale: float
+    quality: str
+
+
+def answer_problem(answer: Any, restore: str | None, method: str, expert: str, scale: float,
+                   quality: str) -> str | None:
+    """Why the final ``answer`` cannot be the plan of record (``None``: it can): not a :class:`PlanAnswer`, or a
+    field that disagrees with what the tools did (``scale`` within 1 %)."""
+    if not isinstance(answer, PlanAnswer):
+        return f"the final answer is not a plan ({type(answer).__name__}: {str(answer)[:80]!r})"
+    told = {"restore": restore, "method": method if restore else None, "expert": expert, "quality": quality}
+    said = {"restore": answer.restore, "method": answer.method if answer.restore else None,
+            "expert": answer.expert, "quality": answer.quality}
+    wrong = [f"{k} {said[k]!r} (the tools: {told[k]!r})" for k in told if said[k] != told[k]]
+    if not (isinstance(answer.scale, (int, float)) and abs(answer.scale - scale) <= 0.01 * abs(scale)):
+        wrong.append(f"scale {answer.scale!r} (the tools: {scale:.4g})")
+    return f"the final answer disagrees with the tools: {', '.join(wrong)}" if wrong else None
 
 
 @dataclass

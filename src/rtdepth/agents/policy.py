@@ -47,7 +47,7 @@ def next_action(role: str, h: History) -> tuple[str, str | None, dict[str, Any]]
     r = h.observations.get("restore_image")
     plan = {"restore": r["restored"] if r else None, "method": r["method"] if r else "none",
             "expert": e["expert"], "scale": e["scale"], "quality": q["primary"]}
-    return "Plan for this segment: " + json.dumps(plan), None, {}
+    return json.dumps(plan), None, {}  # the final answer: the Orchestrator's output_type, PlanAnswer
 
 
 def response(thought: str, call: str | None, arguments: dict[str, Any]) -> Any:

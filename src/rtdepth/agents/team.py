@@ -18,7 +18,7 @@ from typing import Any
 from ..perception import kind_names
 from ._sdk import require_sdk
 from .backends import DecisionState, FallbackModel, llm_model
-from .plan import Plan
+from .plan import Plan, PlanAnswer, answer_problem
 from .policy import EmbeddedPolicyModel
 from .toolbox import ROLES, held_by, sdk_tools
 from .tools import FrameContext
@@ -33,7 +33,9 @@ def instructions() -> dict[str, str]:
             "frame index, why a decision is due and whether SLAM is on. First hand off to the Assessor to assess "
             "image quality. If the frame is degraded, hand off to the Augmenter to restore it. Then hand off to the "
             "Estimator for depth. If slam is true, call vo_step and then map_update for the frame. Finally answer "
-            "with the plan as one sentence. Use each tool once per decision; always pass the frame index given."),
+            "with the plan as JSON: restore (the degradation restored, or null), method, expert, scale and "
+            "quality, exactly as the tools returned them. Use each tool once per decision; always pass the frame "
+            "index given."),
         "assessor": ("You are the Assessor. Call assess_quality for the frame, then hand back to the Orchestrator."),
         "augmenter": (
             "You are the Augmenter. If assess_quality reported a degradation (primary is not 'clean'), call "
@@ -65,7 +67,7 @@ def build_agents(models: dict[str, Any], slam: bool, mapping: bool = True) -> An
         return [t[x.name] for x in held_by(role, slam, mapping)]
 
     orch = Agent(name="Orchestrator", instructions=text["orchestrator"], model=models["orchestrator"],
-                 tools=tools("orchestrator"))
+                 tools=tools("orchestrator"), output_type=PlanAnswer)
     orch.handoffs = [Agent(name=role.title(), instructions=text[role], model=models[role], tools=tools(role),
                            handoffs=[orch], handoff_description=HANDOFF_DESCRIPTIONS[role])
                      for role in SPECIALISTS]
@@ -112,14 +114,19 @@ class Team:
                                                        max_turns=self.max_turns, run_config=self.run_config))
 
     @staticmethod
-    def _complete(ctx: FrameContext, slam: bool) -> str | None:
+    def _complete(ctx: FrameContext, slam: bool, answer: Any) -> str | None:
+        """Why the decision is not a plan (``None``: it is): a tool not called, or a final answer that is not the
+        plan the tools made (:func:`~rtdepth.agents.plan.answer_problem`)."""
         if ctx.report is None:
             return "the frame was never assessed"
         if ctx.decision is None or ctx.depth is None:
             return "no depth was estimated"
         if slam and ctx.track is None:
             return "vo_step was not called"
-        return None
+        r = ctx.restored
+        return answer_problem(answer, r["degradation"] if r and r["method"] != "none" else None,
+                              r["method"] if r else "none", ctx.decision.expert, ctx.decision.scale,
+                              ctx.report.primary)
 
     def decide(self, ctx: FrameContext, reason: str) -> Plan:
         """Run the agents on the current frame; the frame's outputs are left in ``ctx``; the plan returned."""
@@ -132,7 +139,7 @@ class Team:
         final = None
         try:
             final = self._run(self.entry, ctx, request).final_output
-            missing = self._complete(ctx, self.slam)
+            missing = self._complete(ctx, self.slam, final)
         except Exception as err:  # noqa: BLE001 - the loop must go on; the reason is traced
             missing = f"{type(err).__name__}: {str(err)[:200]}"
         backend = self.backend if not self.state.events else "embedded (fallback)"
@@ -144,12 +151,14 @@ class Team:
             ctx.rgb, ctx.restored, ctx.decision, ctx.depth = ctx.frame.rgb, None, None, None
             final = self._run(self.embedded, ctx, request).final_output
             backend = "embedded (fallback)"
-        r = ctx.restored
-        plan = Plan(restore=r["degradation"] if r and r["method"] != "none" else None,
-                    method=r["method"] if r else "none", expert=ctx.decision.expert, scale=ctx.decision.scale,
-                    quality=ctx.report.primary, backend=backend, frame=frame,
+            problem = self._complete(ctx, self.slam, final)
+            if problem is not None:  # the embedded policy's own plan: a bug, not a server's misstep
+                raise RuntimeError(f"embedded policy, frame {frame}: {problem}")
+        # the final answer is the plan of record: checked against the tools' effects above
+        plan = Plan(restore=final.restore, method=final.method, expert=final.expert, scale=float(final.scale),
+                    quality=final.quality, backend=backend, frame=frame,
                     fallbacks=[e["reason"] for e in self.state.events])
         ms = (time.perf_counter() - t0) * 1e3
         self.trace.write("decision", reason=reason, plan=plan.to_dict(), backend=backend,
-                         answer=str(final)[:300] if final is not None else None, ms=round(ms, 2))
+                         answer=final.model_dump(), ms=round(ms, 2))
         return plan
