@@ -6,8 +6,10 @@ over the frame's valid pixels (gt inside the dataset's depth range)::
     n = #valid,  Σ E²,  Σ E·G,  Σ G²      ⇒   RMSE(s·E)² = (s²·ΣE² − 2s·ΣE·G + ΣG²) / n
 
 so Eq. (1) at any scale, Eq. (2)'s ``s_gt = ΣE·G / (ΣE² + ε)``, and the rank rewards by raw or by GT-scaled
-RMSE all come from four numbers. Frames go through the router's own path: resized to the router's input size
-(bilinear), embedded, each expert run at its native size and its prediction resized back to the frame's size.
+RMSE all come from four numbers. Beside them the cache keeps each raw prediction's mean absolute relative error
+``abs_rel = 1/n Σ |E − G| / G`` (``abs_rel [M, N]``; not a function of the four sums, so only at scale 1), for the
+ranking by abs_rel (``grpo.rank_by: abs_rel``). Frames go through the router's own path: resized to the router's input size
+(bilinear, antialiased when shrinking: ``models.resize_image``), embedded, each expert run at its native size and its prediction resized back to the frame's size.
 Each expert's median time per frame while caching is kept too (``costs``, for the optional cost-aware
 ranking of ``grpo.cost_weight``). The file (``torch.save``) records a key (experts, embedding, sources, size); a cache whose key differs is rebuilt.
 """
@@ -44,6 +46,8 @@ class FrameCache:
     key: dict[str, Any] = field(default_factory=dict)
     #: median time per frame of each expert while caching (ms), or None (older caches)
     costs: list[float] | None = None
+    #: ``[M, N]`` mean abs_rel of each raw prediction, or None (caches written before it existed)
+    abs_rel: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.emb.shape[0])
@@ -70,13 +74,14 @@ class FrameCache:
     def subset(self, index: torch.Tensor | Sequence[int]) -> "FrameCache":
         idx = torch.as_tensor(index, dtype=torch.long)
         return FrameCache(self.emb[idx], self.stats[idx], [self.names[i] for i in idx.tolist()],
-                          [self.domains[i] for i in idx.tolist()], list(self.experts), dict(self.key), self.costs)
+                          [self.domains[i] for i in idx.tolist()], list(self.experts), dict(self.key), self.costs,
+                          None if self.abs_rel is None else self.abs_rel[idx])
 
     def save(self, path: str | os.PathLike) -> None:
         with atomic_path(path) as tmp:
             torch.save({"version": CACHE_VERSION, "emb": self.emb, "stats": self.stats, "names": self.names,
                         "domains": self.domains, "experts": self.experts, "key": self.key,
-                        "costs": self.costs}, tmp)
+                        "costs": self.costs, "abs_rel": self.abs_rel}, tmp)
 
     @staticmethod
     def load(path: str | os.PathLike) -> "FrameCache":
@@ -85,7 +90,8 @@ class FrameCache:
         d = load_torch_file(path, "route cache")
         if not isinstance(d, dict) or d.get("version") != CACHE_VERSION:
             raise ValueError(f"{path}: not a route cache of version {CACHE_VERSION}")
-        return FrameCache(d["emb"], d["stats"], d["names"], d["domains"], d["experts"], d["key"], d.get("costs"))
+        return FrameCache(d["emb"], d["stats"], d["names"], d["domains"], d["experts"], d["key"], d.get("costs"),
+                          d.get("abs_rel"))
 
 
 def frame_stats(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -93,6 +99,12 @@ def frame_stats(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> to
     e, g = pred[valid].double(), gt[valid].double()
     return torch.stack([torch.tensor(float(valid.sum()), dtype=torch.float64), (e * e).sum(), (e * g).sum(),
                         (g * g).sum()])
+
+
+def frame_abs_rel(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> float:
+    """``1/n Σ |E − G| / G`` over ``valid`` (float64; NaN when no pixel is valid)."""
+    e, g = pred[valid].double(), gt[valid].double()
+    return float(((e - g).abs() / g).mean()) if e.numel() else float("nan")
 
 
 def valid_pixels(gt: torch.Tensor, meta: dict[str, Any]) -> torch.Tensor:
@@ -112,7 +124,7 @@ def iter_sources(sources: Sequence[Any]) -> Iterator[tuple[str, dict[str, Any]]]
             ds = load_dataset(kind, root, split=src.split, **dict(src.options))
         except (OSError, ValueError, TypeError) as err:
             raise ValueError(f"data source {src.data!r} (split {src.split!r}): {err}") from err
-        keep = list(range(0, len(ds), src.every))  # type: ignore[arg-type]
+        keep = list(range(getattr(src, "start", 0), len(ds), src.every))  # type: ignore[arg-type]
         if src.limit is not None:
             keep = keep[: src.limit]
         for i in keep:
@@ -125,7 +137,8 @@ def count_frames(sources: Sequence[Any]) -> int:
     total = 0
     for src in sources:
         kind, root = parse_data_spec(src.data)
-        n = len(range(0, len(load_dataset(kind, root, split=src.split, **dict(src.options))), src.every))
+        n = len(range(getattr(src, "start", 0), len(load_dataset(kind, root, split=src.split, **dict(src.options))),
+                      src.every))
         total += min(n, src.limit) if src.limit is not None else n
     return total
 
@@ -151,6 +164,7 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
 
     embs: list[torch.Tensor] = []
     stats: list[torch.Tensor] = []
+    absrel: list[list[float]] = []
     names: list[str] = []
     domains: list[str] = []
     pending: list[tuple[str, dict[str, Any]]] = []
@@ -171,8 +185,9 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
         for b, (domain, s) in enumerate(pending):
             gt = s["depth"].float()
             valid = valid_pixels(gt, s.get("meta", {}))
-            row = [frame_stats(resize_depth(p[b:b + 1], tuple(gt.shape[-2:]))[0], gt, valid) for p in preds]
-            stats.append(torch.stack(row))
+            full = [resize_depth(p[b:b + 1], tuple(gt.shape[-2:]))[0] for p in preds]
+            stats.append(torch.stack([frame_stats(p, gt, valid) for p in full]))
+            absrel.append([frame_abs_rel(p, gt, valid) for p in full])
             names.append(str(s.get("meta", {}).get("name", f"#{len(names)}")))
             domains.append(domain)
         pending.clear()
@@ -192,10 +207,11 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
     if not names:
         raise ValueError("route cache: the data sources hold no frames")
     st = torch.stack(stats)
+    ar = torch.tensor(absrel, dtype=torch.float64)
     empty = (st[..., 0] == 0).all(1)
     if bool(empty.any()):
         keep = (~empty).nonzero().flatten()
-        st = st[keep]
+        st, ar = st[keep], ar[keep]
         emb = torch.cat(embs)[keep]
         names = [names[i] for i in keep.tolist()]
         domains = [domains[i] for i in keep.tolist()]
@@ -203,7 +219,7 @@ def build_cache(experts: Sequence[Any], embedder: torch.nn.Module, sources: Sequ
         emb = torch.cat(embs)
     costs = [float(statistics.median(t)) for t in times]
     return FrameCache(emb, st, names, domains, [getattr(e, "name", str(i)) for i, e in enumerate(experts)],
-                      dict(key or {}), costs)
+                      dict(key or {}), costs, ar)
 
 
 def load_or_build(path: Path, key: dict[str, Any], build: Any) -> tuple[FrameCache, bool]:

@@ -8,6 +8,7 @@ Sections (unknown keys are errors that name the key)::
     data:      {train: [SOURCE, …], val: [SOURCE, …]}     SOURCE = {data: KIND:ROOT, split, domain, limit, every}
     grpo:      {epochs, batch_size, samples_per_frame, inner_steps, lr, weight_decay, clip_eps, rank_rewards,
                 rank_by, scale_weight, grad_clip}
+    router:    {default_expert: null | auto | NAME, margin: τ | [τ, …], scale: all | none | without_focal}
     seed, cache, out
 
 GRPO defaults are the paper's where it gives them (ε = 0.2, rewards 1.0 / 0.5 / 0.2, scale loss weight 1/N
@@ -70,12 +71,13 @@ class PolicyConfig(Section):
 
 class SourceConfig(Section):
     """Frames of one dataset: ``data`` is ``KIND:ROOT`` (a bare path = folder), ``split`` a split name or null
-    (every frame), ``domain`` the label reported in the routing tables, ``every`` keeps every k-th frame,
-    ``limit`` the first n kept."""
+    (every frame), ``domain`` the label reported in the routing tables, ``start`` skips the first frames,
+    ``every`` keeps every k-th frame from there, ``limit`` the first n kept (frames start, start + every, …)."""
 
     data: str
     split: str | None = None
     domain: str
+    start: int = Field(0, ge=0)
     every: int = Field(1, ge=1)
     limit: int | None = Field(None, ge=1)
     options: dict[str, Any] = Field(default_factory=dict)
@@ -103,7 +105,8 @@ class GRPOConfig(Section):
     clip_eps: float = Field(0.2, ge=0.0, lt=1.0)
     rank_rewards: list[float] = Field(default_factory=lambda: [1.0, 0.5, 0.2])
     # rank the experts by the RMSE of s_gt·D (the oracle's), of D as predicted, or of ŝ·D with the policy's scale
-    rank_by: Literal["gt_scaled", "raw", "policy_scaled"] = "gt_scaled"
+    # (or by the abs_rel of D as predicted, "abs_rel": the real-frame goal's metric; not in the paper)
+    rank_by: Literal["gt_scaled", "raw", "policy_scaled", "abs_rel"] = "gt_scaled"
     scale_weight: float = Field(1.0, ge=0.0)  # multiplies the 1/N Σ L_scale term of Eq. 8 (paper: 1)
     # Eq. 7's two candidates: "rollout" — s_current = π_old's scale (no gradient), s_new = π_new's; "perturbed" —
     # s_current = π_new's scale, s_new = s_current·exp(scale_noise·ξ), ξ ~ N(0, 1) drawn once per rollout
@@ -124,12 +127,35 @@ class GRPOConfig(Section):
         return v
 
 
+class RouterOptions(Section):
+    """How the trained router chooses (not in the paper; defaults = the paper's argmax with every scale):
+    ``default_expert`` (an expert name, or ``auto``: the expert with the best mean rank reward over the
+    training frames) with ``margin`` τ — the argmax replaces the default only when ``log π(a) − log π(d) ≥ τ``;
+    a list of margins is a choice made on the validation frames (lowest mean abs_rel of the chosen expert's
+    raw prediction; the first one without validation sources); ``scale``: apply the predicted scale to every
+    expert (``all``), to none, or only to experts without a focal-length input (``without_focal``: a
+    canonical-camera expert's metric scale comes from the camera)."""
+
+    default_expert: str | None = None
+    margin: float | list[float] = 0.0
+    scale: Literal["all", "none", "without_focal"] = "all"
+
+    @field_validator("margin")
+    @classmethod
+    def _margin(cls, v: float | list[float]) -> float | list[float]:
+        vals = v if isinstance(v, list) else [v]
+        if not vals or any(not m >= 0 for m in vals):
+            raise ValueError(f"margins must be >= 0 (and at least one), got {v}")
+        return v
+
+
 class RouteConfig(Section):
     experts: list[ExpertRef]
     embedding: EmbeddingConfig
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
     data: DataSection
     grpo: GRPOConfig = Field(default_factory=GRPOConfig)
+    router: RouterOptions = Field(default_factory=RouterOptions)
     seed: int = 0
     batch_size: int = Field(8, ge=1)  # frames per expert call while building the cache
     cache: str | None = None  # default: OUT/cache.pt

@@ -8,7 +8,13 @@ Methods, every one on every frame (metrics per image by :class:`rtdepth.metrics.
 * ``routed``: ``ŝ_a · D_a`` (clamped to the router's range) — what the router returns;
 * ``oracle``: per frame the expert with the lowest RMSE after its GT scale (Eq. 2), with that scale — it needs
   the ground truth, an upper bound for routing and scale;
-* ``run all, mean``: the mean of all experts' predictions (no scale).
+* ``run all, mean``: the mean of all experts' predictions (no scale);
+* ``oracle, abs_rel``: per frame the expert whose raw prediction has the lowest abs_rel, as predicted (the bound
+  of routing without scale, judged by the metric the real-frame goal uses; needs the ground truth);
+* ``flat at median``: every pixel at the frame's own ground-truth median (a constant-depth floor; needs GT).
+
+The router's choice is :meth:`Router.choose` (its default expert and margin, if any) and its scale
+:meth:`Router.expert_scales` (only the experts of ``scale_experts``).
 
 Time per frame (median over frames, batch 1, one process, interleaved on each frame): each expert alone; the
 router end to end (``router(x)``: embedding + policy + the chosen expert) measured by calling it; the policy
@@ -32,6 +38,7 @@ from .grpo import lstsq_scale, rmse
 from .router import Router
 
 ROUTED, NO_SCALE, ORACLE, MEAN = "routed", "routed, no scale", "oracle", "run all, mean"
+ORACLE_ABS_REL, FLAT = "oracle, abs_rel", "flat at median"
 
 
 def _ms(fn: Any) -> tuple[Any, float]:
@@ -46,7 +53,7 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
     from ..engine.progress import make_progress
 
     experts = router.expert_list
-    methods = [e.name for e in experts] + [NO_SCALE, ROUTED, ORACLE, MEAN]
+    methods = [e.name for e in experts] + [NO_SCALE, ROUTED, ORACLE, MEAN, ORACLE_ABS_REL, FLAT]
     accs: dict[tuple[str, str], MetricAccumulator] = {}
     times: dict[str, list[float]] = defaultdict(list)
     choice: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
@@ -81,8 +88,8 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
             times["policy"].append(t_pol)
             _, t_route = _ms(lambda: router(x, focal))
             times[ROUTED].append(t_route)
-            a = int(logits.argmax(1))
-            scale = float(sc[0, a])
+            a = int(router.choose(logits)[0])
+            scale = float(router.expert_scales(sc)[0, a])
             choice[domain][experts[a].name] += 1
             scales[f"{domain}/{experts[a].name}"].append(scale)
             times[NO_SCALE].append(t_route)
@@ -98,6 +105,10 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
             outs[ROUTED] = (scale * preds[a]).clamp(router.min_depth, router.max_depth)
             outs[ORACLE] = float(s_gt[k]) * preds[k]
             outs[MEAN] = stack.mean(0)
+            g_valid = gt[valid]
+            rel = torch.stack([((p[valid] - g_valid).abs() / g_valid).mean() for p in preds])
+            outs[ORACLE_ABS_REL] = preds[int(torch.nan_to_num(rel, nan=float("inf")).argmin())]
+            outs[FLAT] = torch.full_like(gt, float(g_valid.median()))
             name = str(meta.get("name", "frame"))
             for method, pred in outs.items():
                 key = (method, domain)
@@ -122,7 +133,8 @@ def compare(router: Router, sources: Sequence[Any], progress: bool = True) -> di
     med = {k: statistics.median(v) for k, v in times.items()}
     for method in methods:
         table[method]["time_ms"] = med.get(method)
-    table[ORACLE]["time_ms"] = None  # needs the ground truth
+    for method in (ORACLE, ORACLE_ABS_REL, FLAT):
+        table[method]["time_ms"] = None  # needs the ground truth
     expert_times = [med[e.name] for e in experts]
     return {
         "experts": [e.name for e in experts], "domains": domains, "methods": methods, "table": table,

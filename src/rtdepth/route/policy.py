@@ -69,3 +69,14 @@ class PolicyNet(nn.Module):
     def config(self) -> dict[str, Any]:
         return {"embed_dim": self.embed_dim, "num_experts": self.num_experts, "hidden": self.hidden,
                 "dropout": self.dropout}
+
+
+def choose_with_default(logits: torch.Tensor, default: int | None = None, margin: float = 0.0) -> torch.Tensor:
+    """The expert per frame ``[B]`` from logits ``[B, N]``: the argmax a, unless a ``default`` d is given and
+    ``log π(a|s) − log π(d|s) < margin`` (then d). ``default=None`` or ``margin=0`` is the plain argmax."""
+    a = logits.argmax(1)
+    if default is None:
+        return a
+    logp = torch.log_softmax(logits.double(), 1)
+    gap = logp.gather(1, a[:, None]).squeeze(1) - logp[:, default]
+    return torch.where(gap >= margin, a, torch.full_like(a, default))

@@ -13,6 +13,11 @@ A router folder::
     policy.safetensors    PolicyNet weights and embedding statistics
 
 Experts and the embedding model are stored as references (asset names or paths, see ``experts.py``), not copies.
+
+Two optional keys (not in the paper) make the choice conservative: ``default_expert`` d with a ``margin`` τ ≥ 0 —
+the policy's argmax a replaces d only when it is confidently better, ``log π(a|s) − log π(d|s) ≥ τ`` (τ = 0,
+or no default: plain argmax) — and ``scale_experts``, the experts whose predicted scale is applied (absent: all;
+the others return ``D_a`` as predicted, e.g. canonical-camera experts whose metric scale comes from the focal).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from ..models.predict import predict_batch
 from ..utils import atomic_path, write_json_atomic
 from .embed import build_embedder
 from .experts import Expert, asset_path, list_assets, load_expert
-from .policy import PolicyNet
+from .policy import PolicyNet, choose_with_default
 
 ROUTER_FILE = "router.json"
 POLICY_FILE = "policy.safetensors"
@@ -60,7 +65,8 @@ class Router(nn.Module):
 
     def __init__(self, experts: Sequence[Expert], embedder: nn.Module, policy: PolicyNet, *,
                  input_size: Sequence[int] | None = None, min_depth: float | None = None,
-                 max_depth: float | None = None, use_scale: bool = True) -> None:
+                 max_depth: float | None = None, use_scale: bool = True, default_expert: str | None = None,
+                 margin: float = 0.0, scale_experts: Sequence[str] | None = None) -> None:
         super().__init__()
         if len(experts) < 2:
             raise ValueError(f"Router: needs at least 2 experts, got {len(experts)}")
@@ -83,6 +89,16 @@ class Router(nn.Module):
         if not 0 < self.min_depth < self.max_depth:
             raise ValueError(f"Router: need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}")
         self.use_scale = bool(use_scale)
+        if default_expert is not None and default_expert not in names:
+            raise ValueError(f"Router: default_expert {default_expert!r} is not one of the experts {names}")
+        if not margin >= 0:
+            raise ValueError(f"Router: margin must be >= 0, got {margin}")
+        self.default_expert = default_expert
+        self.margin = float(margin)
+        unknown = sorted(set(scale_experts or ()) - set(names))
+        if unknown:
+            raise ValueError(f"Router: scale_experts {unknown} are not experts ({names})")
+        self.scale_experts = None if scale_experts is None else [n for n in names if n in set(scale_experts)]
         self.model_name = "router"
 
     # --- the public interface --------------------------------------------------------------------
@@ -100,18 +116,33 @@ class Router(nn.Module):
             raise ValueError(f"router: image must be [B,3,H,W] RGB, got shape {tuple(image.shape)}")
         return image.float()
 
+    def expert_scales(self, scales: torch.Tensor) -> torch.Tensor:
+        """The policy's scales ``[B, N]`` with those of experts outside ``scale_experts`` set to 1."""
+        if self.scale_experts is None:
+            return scales
+        keep = torch.tensor([n in self.scale_experts for n in self.experts], device=scales.device)
+        return torch.where(keep, scales, torch.ones_like(scales))
+
+    def choose(self, logits: torch.Tensor) -> torch.Tensor:
+        """The chosen expert per frame ``[B]`` from the policy's logits ``[B, N]``: the argmax a, unless a default
+        d is set and ``log π(a) − log π(d) < margin`` (then d)."""
+        d = None if self.default_expert is None else self.experts.index(self.default_expert)
+        return choose_with_default(logits, d, self.margin)
+
     @torch.no_grad()
     def policy_outputs(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(π(·|s) [B, N], scales [B, N])`` for RGB ``[B,3,H,W]``."""
+        """``(π(·|s) [B, N], scales [B, N])`` for RGB ``[B,3,H,W]`` (scales of experts outside
+        ``scale_experts`` are 1)."""
         image = self._check(image)
         logits, scales = self.policy(self.embedder(image))
-        return torch.softmax(logits, dim=1), scales
+        return torch.softmax(logits, dim=1), self.expert_scales(scales)
 
     @torch.no_grad()
     def decide(self, image: torch.Tensor) -> list[RouteDecision]:
-        """One :class:`RouteDecision` per frame: the most probable expert and its scale (1 without ``use_scale``)."""
+        """One :class:`RouteDecision` per frame: the chosen expert (:meth:`choose`) and its scale (1 without
+        ``use_scale``)."""
         probs, scales = self.policy_outputs(image)
-        idx = probs.argmax(1)
+        idx = self.choose(torch.log(probs.clamp_min(1e-30)))
         return [RouteDecision(self.expert_list[int(a)].name, int(a),
                               float(scales[b, a]) if self.use_scale else 1.0, [float(p) for p in probs[b]])
                 for b, a in enumerate(idx)]
@@ -179,17 +210,28 @@ class Router(nn.Module):
 
     def with_scale(self, use_scale: bool) -> "Router":
         """The same router sharing its modules, with the scale head on or off (off: routed = D_a)."""
+        return self.with_options(use_scale=use_scale)
+
+    def with_options(self, **options: Any) -> "Router":
+        """The same router sharing its modules, with some of ``use_scale``, ``default_expert``, ``margin``,
+        ``scale_experts`` replaced."""
+        kw = {"use_scale": self.use_scale, "default_expert": self.default_expert, "margin": self.margin,
+              "scale_experts": self.scale_experts, **options}
         r = Router(self.expert_list, self.embedder, self.policy, input_size=self.input_size,
-                   min_depth=self.min_depth, max_depth=self.max_depth, use_scale=use_scale)
+                   min_depth=self.min_depth, max_depth=self.max_depth, **kw)
         return r.eval()
 
     # --- persistence ------------------------------------------------------------------------------
     def config_json(self) -> dict[str, Any]:
-        return {"rtdepth_router": FORMAT_VERSION,
-                "experts": [{"name": e.name, "ref": e.ref} for e in self.expert_list],
-                "embedding": self.embedder.spec(), "policy": self.policy.config(),
-                "input_size": list(self.input_size), "min_depth": self.min_depth, "max_depth": self.max_depth,
-                "use_scale": self.use_scale}
+        cfg: dict[str, Any] = {
+            "rtdepth_router": FORMAT_VERSION, "experts": [{"name": e.name, "ref": e.ref} for e in self.expert_list],
+            "embedding": self.embedder.spec(), "policy": self.policy.config(), "input_size": list(self.input_size),
+            "min_depth": self.min_depth, "max_depth": self.max_depth, "use_scale": self.use_scale}
+        if self.default_expert is not None:
+            cfg.update(default_expert=self.default_expert, margin=self.margin)
+        if self.scale_experts is not None:
+            cfg["scale_experts"] = list(self.scale_experts)
+        return cfg
 
     def save_pretrained(self, directory: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
         """Write ``router.json`` (+ ``extra`` keys) and ``policy.safetensors`` into ``directory``."""
@@ -269,5 +311,7 @@ def load_router(path_or_name: str | os.PathLike, backend: str | None = None, thr
     except RuntimeError as err:
         raise ValueError(f"{weights}: does not match the policy of {folder / ROUTER_FILE} ({err})") from None
     router = Router(experts, embedder, policy, input_size=cfg.get("input_size"), min_depth=cfg.get("min_depth"),
-                    max_depth=cfg.get("max_depth"), use_scale=bool(cfg.get("use_scale", True)))
+                    max_depth=cfg.get("max_depth"), use_scale=bool(cfg.get("use_scale", True)),
+                    default_expert=cfg.get("default_expert"), margin=float(cfg.get("margin", 0.0)),
+                    scale_experts=cfg.get("scale_experts"))
     return router.eval()

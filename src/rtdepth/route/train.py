@@ -32,7 +32,7 @@ from .config import GRPOConfig, RouteConfig, route_config_dict, save_route_confi
 from .embed import build_embedder
 from .experts import load_expert
 from .grpo import normalize_rewards, policy_loss, probability_ratio, rank_rewards, scale_loss, total_loss
-from .policy import PolicyNet
+from .policy import PolicyNet, choose_with_default
 from .router import Router
 
 LOG_FIELDS = ("epoch", "reward", "policy_loss", "scale_loss", "total_loss", "agree", "val_rmse", "val_agree",
@@ -42,9 +42,13 @@ LOG_FIELDS = ("epoch", "reward", "policy_loss", "scale_loss", "total_loss", "agr
 def frame_rewards(cache: FrameCache, cfg: GRPOConfig, scales: torch.Tensor | None = None) -> torch.Tensor:
     """Rank rewards ``[M, N]`` of every expert on every cached frame, ranked by the RMSE of ``s·D_k`` with s the
     GT scale (``rank_by = gt_scaled``), 1 (``raw``), or the policy's own predicted scale (``policy_scaled``:
-    ``scales [M, N]``, required)."""
+    ``scales [M, N]``, required), or by the abs_rel of ``D_k`` as predicted (``abs_rel``)."""
     if cfg.rank_by == "gt_scaled":
         err = cache.rmse_scaled
+    elif cfg.rank_by == "abs_rel":
+        if cache.abs_rel is None:
+            raise ValueError("grpo.rank_by abs_rel needs per-frame abs_rel in the cache (rebuild it: delete the cache)")
+        err = torch.nan_to_num(cache.abs_rel, nan=float("inf"))
     elif cfg.rank_by == "raw":
         err = cache.rmse_raw
     else:
@@ -178,9 +182,55 @@ def _write_log(path: Path, log: list[dict[str, Any]]) -> None:
 
 def cache_key(cfg: RouteConfig, sources: Any, input_size: tuple[int, int]) -> dict[str, Any]:
     d = route_config_dict(cfg)
-    # "camera": 2 since the experts get each sample's focal length (the predict contract); caches of 1 did not
+    # "camera": 2 since the experts get each sample's focal length (the predict contract); caches of 1 did not.
+    # "resize": "antialias" since network inputs are shrunk with antialiasing (models.predict.resize_image);
+    # caches without the key fed aliased inputs and are rebuilt
     return {"experts": d["experts"], "embedding": d["embedding"], "sources": [s.model_dump(mode="json") for s in sources],
-            "input_size": list(input_size), "camera": 2}
+            "input_size": list(input_size), "camera": 2, "resize": "antialias"}
+
+
+def default_expert_index(train: FrameCache, cfg: GRPOConfig) -> int:
+    """The expert with the best mean rank reward over the training frames (ties: the first)."""
+    return int(frame_rewards(train, cfg).double().mean(0).argmax())
+
+
+def domain_mean(values: torch.Tensor, domains: list[str]) -> float:
+    """The mean over domains of each domain's mean of ``values [M]`` (every domain weighs the same)."""
+    groups = [[i for i, d in enumerate(domains) if d == dom] for dom in dict.fromkeys(domains)]
+    return float(sum(values[g].double().mean() for g in groups) / len(groups))
+
+
+@torch.no_grad()
+def choice_abs_rel(policy: PolicyNet, cache: FrameCache, default: int | None = None, margin: float = 0.0
+                   ) -> tuple[float, torch.Tensor]:
+    """``(domain-balanced mean abs_rel, choices [M])`` of the raw predictions the greedy policy picks on ``cache``
+    (with ``default``/``margin`` as :func:`choose_with_default`)."""
+    if cache.abs_rel is None:
+        raise ValueError("abs_rel of the chosen experts needs abs_rel in the cache (rebuild it)")
+    was = policy.training
+    policy.eval()
+    logits, _ = policy(cache.emb.float())
+    policy.train(was)
+    a = choose_with_default(logits, default, margin)
+    rel = torch.nan_to_num(cache.abs_rel, nan=0.0).gather(1, a[:, None]).squeeze(1)
+    return domain_mean(rel, cache.domains), a
+
+
+@torch.no_grad()
+def select_margin(policy: PolicyNet, val: FrameCache | None, default: int, margins: list[float]
+                  ) -> tuple[float, list[dict[str, float]]]:
+    """The margin of ``margins`` whose choices (:func:`choose_with_default`) have the lowest mean abs_rel of the
+    raw prediction on ``val`` (each validation domain weighing the same, :func:`domain_mean`; ties: the first
+    listed); without validation frames, the first margin. Returns (margin, [{margin, val_abs_rel,
+    default_share}, ...])."""
+    if val is None or not len(val) or len(margins) == 1:
+        return float(margins[0]), []
+    rows = []
+    for m in margins:
+        score, a = choice_abs_rel(policy, val, default, float(m))
+        rows.append({"margin": float(m), "val_abs_rel": score, "default_share": float((a == default).double().mean())})
+    best = min(rows, key=lambda r: r["val_abs_rel"])  # min keeps the first of equal values
+    return best["margin"], rows
 
 
 def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
@@ -201,6 +251,8 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
     names = [e.name for e in experts]
     if len(set(names)) != len(names):
         raise ValueError(f"experts: names must be unique, got {names} (give each a 'name')")
+    if cfg.router.default_expert not in (None, "auto", *names):
+        raise ValueError(f"router.default_expert {cfg.router.default_expert!r}: not 'auto' nor an expert ({names})")
     embedder = build_embedder(cfg.embedding.spec())
     input_size = max((e.input_size for e in experts), key=lambda s: s[0] * s[1])
     t0 = time.perf_counter()
@@ -234,8 +286,20 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
     t1 = time.perf_counter()
     result = train_policy(policy, train, cfg.grpo, cfg.seed, val, state, on_epoch)
     policy.load_state_dict(result["best_state"])
-    router = Router(experts, embedder, policy.eval(), input_size=input_size)
+    ro = cfg.router
+    default = margin = None
+    margins: list[dict[str, float]] = []
+    if ro.default_expert is not None:
+        d = default_expert_index(train, cfg.grpo) if ro.default_expert == "auto" else names.index(ro.default_expert)
+        margin, margins = select_margin(policy, val, d, ro.margin if isinstance(ro.margin, list) else [ro.margin])
+        default = names[d]
+        say(f"default expert {default}, margin {margin:g}")
+    scale_experts = None if ro.scale == "all" else [e.name for e in experts if ro.scale == "without_focal"
+                                                     and not e.uses_focal]
+    router = Router(experts, embedder, policy.eval(), input_size=input_size, use_scale=ro.scale != "none",
+                    default_expert=default, margin=margin or 0.0, scale_experts=scale_experts)
     summary = {"epochs": cfg.grpo.epochs, "best": result["best"], "train_frames": len(train),
+               "default_expert": default, "margin": margin, "margins": margins, "scale_experts": scale_experts,
                "val_frames": len(val) if val is not None else 0, "cache_s": cache_s,
                "grpo_s": time.perf_counter() - t1, "experts": names,
                "train_domains": sorted(set(train.domains)), "seed": cfg.seed}

@@ -137,12 +137,15 @@ class TumDataset(RGBDDataset):
         self._undistorters: dict[str, Any] = {}
         self.num_without_pose = 0
         self.items: list[TumFrame] = []
-        for seq_dir in self._sequence_dirs(split):
+        for seq_dir in self._sequence_dirs(split, associations):
             frames = self._frames(seq_dir, associations)
             self.num_without_pose += sum(f.pose is None for f in frames)
             self.items += [f for f in frames if f.pose is not None] if require_pose else frames
 
-    def _sequence_dirs(self, split: str | None) -> list[Path]:
+    def _sequence_dirs(self, split: str | None, associations: PathLike | None = None) -> list[Path]:
+        if split is None and associations is not None and not (self.root / "rgb.txt").is_file() \
+                and resolve_option_path(self.root, associations).is_file():
+            return [self.root]  # a folder with only an association file (e.g. an ORB-SLAM2 RGB-D recording)
         if split is not None:
             seq = self.root / split
             if not (seq / "rgb.txt").is_file():
