@@ -105,15 +105,19 @@ def main() -> None:
     ap.add_argument("--docs", type=Path, default=Path("docs/ROUTING.md"))
     ap.add_argument("--png", type=Path, default=Path("docs/route_grpo_curves.png"))
     ap.add_argument("--marker", default="route", help="docs section markers: <!-- MARKER:begin/end -->")
+    ap.add_argument("--domains", nargs="+", default=None, choices=[s.domain for s in TEST], metavar="DOMAIN",
+                    help=f"only these test domains ({', '.join(repr(s.domain) for s in TEST)}; default all)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    sources = [s for s in TEST if Path(s.data.split(":", 1)[1]).exists()]
+    sources = [s for s in TEST if Path(s.data.split(":", 1)[1]).exists()
+               and (args.domains is None or s.domain in args.domains)]
     router = load_router(args.router)
     result = compare(router, sources, progress=True)
     result["machine"] = host_line(1, "shared with other jobs")
     result["host"] = host(1)
     result["router"] = str(args.router)
-    result["command"] = f"python benchmarks/route_benchmark.py --router {args.router}"
+    result["command"] = f"python benchmarks/route_benchmark.py --router {args.router}" + (
+        " --domains " + " ".join(f"'{d}'" for d in args.domains) if args.domains else "")
     write_json_atomic(args.json, result)
     md = tables(result)
     print(md)
