@@ -168,3 +168,76 @@ def test_tum_reader_on_a_folder_with_only_an_association_file(tmp_path):
     assert ds[0].get("K") is None and ds[0]["meta"]["camera"] == "unknown"
     with pytest.raises(Exception, match="no rgb.txt"):
         load_dataset("tum", str(tmp_path))  # without the association file it is not a TUM sequence
+
+
+def test_scale_mode_by_hand_and_its_choice_on_validation():
+    from rtdepth.route.train import scale_mask, select_scale
+
+    assert scale_mask("all", [True, False]) == [True, True]
+    assert scale_mask("none", [True, False]) == [False, False]
+    assert scale_mask("without_focal", [True, False]) == [False, True]
+    # one frame per domain, 2 experts; (n, ΣE², ΣEG, ΣG²) with E = 1 everywhere, G = 2: RMSE(s) = |s − 2|
+    stats = torch.tensor([[[1.0, 1.0, 2.0, 4.0]] * 2] * 2, dtype=torch.float64)
+    val = FrameCache(torch.zeros(2, 2), stats, ["a", "b"], ["x", "y"], ["e0", "e1"])
+    policy = PolicyNet(2, 2, ())
+    with torch.no_grad():  # scales softplus⁻¹ → (1.5, 3.5) on every frame
+        policy.head.weight.zero_()
+        policy.head.bias[2:] = torch.tensor([math.log(math.expm1(1.5 - 1e-4)), math.log(math.expm1(3.5 - 1e-4))])
+    choices = torch.tensor([0, 1])  # frame a → e0 (scale 1.5: error 0.5), frame b → e1 (3.5: error 1.5)
+    mode, rows = select_scale(policy, val, choices, ["none", "without_focal", "all"], [True, False])
+    # none: |1 − 2| on both = 1; without_focal (e1 only scaled): (1 + 1.5) / 2; all: (0.5 + 1.5) / 2 = 1
+    assert [r["val_rmse"] for r in rows] == pytest.approx([1.0, 1.25, 1.0], rel=1e-6)
+    assert mode == "none"  # a tie with "all": the first listed
+    assert select_scale(policy, None, None, ["all", "none"], [True, False]) == ("all", [])
+    assert validate_route_config({"experts": ["a", "b"], "embedding": {"kind": "encoder", "model": "a"},
+                                  "data": {"train": [{"data": "x", "domain": "d"}]},
+                                  "router": {"scale": ["none", "all"]}}).router.scale == ["none", "all"]
+    with pytest.raises(ConfigError, match="scale"):
+        validate_route_config({"experts": ["a", "b"], "embedding": {"kind": "encoder", "model": "a"},
+                               "data": {"train": [{"data": "x", "domain": "d"}]}, "router": {"scale": []}})
+
+
+def test_route_train_with_router_options_writes_what_validation_chose(router, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from rtdepth.cli import app
+    from rtdepth.data.synthetic import render_dataset
+    from rtdepth.route.evaluate import FLAT, ORACLE_ABS_REL, compare
+    from rtdepth.route.train import choice_abs_rel, domain_mean, select_margin, select_scale
+
+    render_dataset(tmp_path / "indoor", "indoor", 1, 3, (48, 64), 5, split="test", progress=False)
+    render_dataset(tmp_path / "outdoor", "outdoor", 1, 3, (48, 64), 6, split="test", progress=False)
+    refs = [e.ref for e in router.expert_list]
+    cfg = {"experts": [{"ref": refs[0], "name": "near"}, {"ref": refs[1], "name": "far"}],
+           "embedding": {"kind": "encoder", "model": refs[1]}, "policy": {"hidden": [8]},
+           "data": {"train": [{"data": f"folder:{tmp_path / 'indoor'}", "domain": "indoor"},
+                              {"data": f"folder:{tmp_path / 'outdoor'}", "domain": "outdoor"}],
+                    "val": [{"data": f"folder:{tmp_path / 'outdoor'}", "domain": "outdoor", "start": 1}]},
+           "grpo": {"epochs": 2, "batch_size": 4, "rank_by": "abs_rel"},
+           "router": {"default_expert": "auto", "margin": [0.0, 0.3, 50.0], "scale": ["all", "none"]},
+           "out": str(tmp_path / "run")}
+    (tmp_path / "route.yaml").write_text(json.dumps(cfg))
+    res = CliRunner().invoke(app, ["route", "train", str(tmp_path / "route.yaml"), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    run = tmp_path / "run"
+    rj = json.loads((run / "model" / "router.json").read_text())
+    train, val = FrameCache.load(run / "cache.pt"), FrameCache.load(run / "cache_val.pt")
+    assert len(val) == 2 and val.abs_rel.shape == (2, 2)  # start 1: frames 1, 2 of 3
+    d = default_expert_index(train, GRPOConfig(rank_by="abs_rel"))
+    assert rj["default_expert"] == ["near", "far"][d]
+    r = load_router(run)
+    margin, rows = select_margin(r.policy, val, d, [0.0, 0.3, 50.0])
+    assert r.margin == pytest.approx(margin) and len(rows) == 3
+    assert rows[2]["default_share"] == 1.0  # margin 50: always the default
+    choices = choice_abs_rel(r.policy, val, d, margin)[1]
+    scale, _ = select_scale(r.policy, val, choices, ["all", "none"], [False, False])
+    assert r.use_scale == (scale != "none") and rj["training"]["scale"] == scale
+    # the evaluation's two ground-truth baselines: the per-frame best abs_rel is at most every expert's
+    out = compare(r, [SimpleNamespace(data=f"folder:{tmp_path / 'indoor'}", split=None, domain="in", start=0,
+                                      every=1, limit=None, options={})], progress=False)
+    t = out["table"]
+    assert t[ORACLE_ABS_REL]["all"]["abs_rel"] <= min(t["near"]["all"]["abs_rel"], t["far"]["all"]["abs_rel"]) + 1e-9
+    assert t[FLAT]["time_ms"] is None and t[FLAT]["all"]["frames"] == 3
+    assert domain_mean(torch.tensor([1.0, 3.0, 5.0]), ["a", "a", "b"]) == pytest.approx(3.5)

@@ -1,19 +1,11 @@
-# configs/route_real_prior.yaml with a different validation set: the RealSense sweep's intrinsics are unknown
-# (its SOURCE.md), so canonical-camera experts are scored there at an assumed focal length; here the real
-# validation frames are the last 19 of the 58 TUM fr3/cabinet key frames (known camera, no expert trained on it)
-# and the first 39 stay in the tables. Chosen after route_real_prior's test figures were seen (docs/ROUTING.md).
-# Train: `rtdepth route train configs/route_real_prior_fr3val.yaml`.
-# A router over the real-trained and the synthetic experts, trained on tables with real frames and choosing
-# conservatively (docs/ROUTING.md, "Routers with real-trained experts"; issue 27 §4):
-# - tables: rendered rooms / streets / degraded renders (their first 6 of 8 sequences; the last ones validate),
-#   TUM fr3/cabinet (58 key frames: a camera and scene no expert trained on) and 7-Scenes frames 0-299 (every 5th;
-#   speed_real_indoor's own training frames);
-# - experts ranked by the abs_rel of their prediction as it is (grpo.rank_by: abs_rel, the real-frame goal's metric);
-# - a default expert (the best mean rank reward over the training frames) that the policy's argmax replaces only
-#   with a log-probability margin, chosen on the validation frames (rendered hold-outs + the RealSense office
-#   sweep, validation only);
-# - the scale head only for experts without a focal input (canonical-camera experts are metric from the focal).
-# Data: `python benchmarks/route_data.py`. Train: `rtdepth route train configs/route_real_prior.yaml`.
+# configs/route_real_prior.yaml with another validation set (docs/ROUTING.md, "Routers with real-trained experts"):
+# the RealSense sweep's intrinsics are unknown (its SOURCE.md), so canonical-camera experts were scored there at an
+# assumed focal length; here the real validation frames are the last 19 of the 58 TUM fr3/cabinet key frames (a
+# known camera no expert trained on) and the first 39 stay in the tables, with the rendered hold-outs as before.
+# This change was made after route_real_prior's test figures had been seen. On these validation frames
+# benchmarks/route_select.py picks the paper's ranking (grpo.rank_by: gt_scaled) with all tables; the default
+# expert's margin and the scale mode (router.scale: a list) are chosen on them by the trainer.
+# Data: `python benchmarks/route_data.py`. Train: `rtdepth route train configs/route_real_prior_fr3val.yaml`.
 experts:
   - {ref: speed_synth_indoor, name: indoor}
   - {ref: speed_050_synth_outdoor, name: outdoor}
@@ -47,7 +39,7 @@ grpo:
   weight_decay: 1.0e-4
   clip_eps: 0.2
   rank_rewards: [1.0, 0.5, 0.2]
-  rank_by: abs_rel
+  rank_by: gt_scaled
   scale_weight: 1.0
   scale_candidate: perturbed
   scale_noise: 0.05
@@ -56,6 +48,6 @@ grpo:
 router:
   default_expert: auto
   margin: [0.0, 0.5, 1.0, 2.0, 4.0, 8.0]
-  scale: without_focal
+  scale: [none, without_focal, all]
 seed: 0
 out: runs/route_real_prior_fr3val

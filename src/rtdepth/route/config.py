@@ -127,6 +127,9 @@ class GRPOConfig(Section):
         return v
 
 
+ScaleMode = Literal["all", "none", "without_focal"]
+
+
 class RouterOptions(Section):
     """How the trained router chooses (not in the paper; defaults = the paper's argmax with every scale):
     ``default_expert`` (an expert name, or ``auto``: the expert with the best mean rank reward over the
@@ -134,11 +137,12 @@ class RouterOptions(Section):
     a list of margins is a choice made on the validation frames (lowest mean abs_rel of the chosen expert's
     raw prediction; the first one without validation sources); ``scale``: apply the predicted scale to every
     expert (``all``), to none, or only to experts without a focal-length input (``without_focal``: a
-    canonical-camera expert's metric scale comes from the camera)."""
+    canonical-camera expert's metric scale comes from the camera); a list of them is a choice made on the
+    validation frames (lowest RMSE of the chosen experts, each domain weighing the same)."""
 
     default_expert: str | None = None
     margin: float | list[float] = 0.0
-    scale: Literal["all", "none", "without_focal"] = "all"
+    scale: ScaleMode | list[ScaleMode] = "all"
 
     @field_validator("margin")
     @classmethod
@@ -146,6 +150,13 @@ class RouterOptions(Section):
         vals = v if isinstance(v, list) else [v]
         if not vals or any(not m >= 0 for m in vals):
             raise ValueError(f"margins must be >= 0 (and at least one), got {v}")
+        return v
+
+    @field_validator("scale")
+    @classmethod
+    def _scale(cls, v: Any) -> Any:
+        if isinstance(v, list) and not v:
+            raise ValueError("scale: give a mode or a non-empty list of modes")
         return v
 
 

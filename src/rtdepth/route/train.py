@@ -194,6 +194,32 @@ def default_expert_index(train: FrameCache, cfg: GRPOConfig) -> int:
     return int(frame_rewards(train, cfg).double().mean(0).argmax())
 
 
+def scale_mask(mode: str, uses_focal: list[bool]) -> list[bool]:
+    """Which experts' predicted scale is applied: ``all``, ``none``, or ``without_focal`` (experts whose metric
+    scale does not come from a focal-length input)."""
+    return [mode == "all" or (mode == "without_focal" and not f) for f in uses_focal]
+
+
+@torch.no_grad()
+def select_scale(policy: PolicyNet, val: FrameCache | None, choices: torch.Tensor | None, modes: list[str],
+                 uses_focal: list[bool]) -> tuple[str, list[dict[str, Any]]]:
+    """The scale mode of ``modes`` with the lowest RMSE of ``ŝ·D`` (closed form, :meth:`FrameCache.rmse_at`) of
+    the chosen experts ``choices [M]`` on ``val``, each domain weighing the same (ties: the first listed);
+    without validation frames, the first mode. Returns (mode, [{scale, val_rmse}, ...])."""
+    if val is None or not len(val) or len(modes) == 1 or choices is None:
+        return modes[0], []
+    was = policy.training
+    policy.eval()
+    scales = policy(val.emb.float())[1].double()
+    policy.train(was)
+    rows = []
+    for mode in modes:
+        keep = torch.tensor(scale_mask(mode, uses_focal))[None]
+        rm = val.rmse_at(torch.where(keep, scales, torch.ones_like(scales))).gather(1, choices[:, None]).squeeze(1)
+        rows.append({"scale": mode, "val_rmse": domain_mean(rm, val.domains)})
+    return min(rows, key=lambda r: r["val_rmse"])["scale"], rows
+
+
 def domain_mean(values: torch.Tensor, domains: list[str]) -> float:
     """The mean over domains of each domain's mean of ``values [M]`` (every domain weighs the same)."""
     groups = [[i for i, d in enumerate(domains) if d == dom] for dom in dict.fromkeys(domains)]
@@ -287,19 +313,26 @@ def train_router(cfg: RouteConfig, resume: bool = False, progress: bool = True,
     result = train_policy(policy, train, cfg.grpo, cfg.seed, val, state, on_epoch)
     policy.load_state_dict(result["best_state"])
     ro = cfg.router
-    default = margin = None
+    default = margin = d = None
     margins: list[dict[str, float]] = []
     if ro.default_expert is not None:
         d = default_expert_index(train, cfg.grpo) if ro.default_expert == "auto" else names.index(ro.default_expert)
         margin, margins = select_margin(policy, val, d, ro.margin if isinstance(ro.margin, list) else [ro.margin])
         default = names[d]
         say(f"default expert {default}, margin {margin:g}")
-    scale_experts = None if ro.scale == "all" else [e.name for e in experts if ro.scale == "without_focal"
-                                                     and not e.uses_focal]
-    router = Router(experts, embedder, policy.eval(), input_size=input_size, use_scale=ro.scale != "none",
+    modes = ro.scale if isinstance(ro.scale, list) else [ro.scale]
+    focal = [e.uses_focal for e in experts]
+    choices = choice_abs_rel(policy, val, d, margin or 0.0)[1] if val is not None and len(modes) > 1 else None
+    scale, scale_rows = select_scale(policy, val, choices, list(modes), focal)
+    if len(modes) > 1:
+        say(f"scale: {scale}")
+    mask = scale_mask(scale, focal)
+    scale_experts = None if scale == "all" else [n for n, k in zip(names, mask) if k]
+    router = Router(experts, embedder, policy.eval(), input_size=input_size, use_scale=scale != "none",
                     default_expert=default, margin=margin or 0.0, scale_experts=scale_experts)
     summary = {"epochs": cfg.grpo.epochs, "best": result["best"], "train_frames": len(train),
-               "default_expert": default, "margin": margin, "margins": margins, "scale_experts": scale_experts,
+               "default_expert": default, "margin": margin, "margins": margins, "scale": scale,
+               "scales": scale_rows, "scale_experts": scale_experts,
                "val_frames": len(val) if val is not None else 0, "cache_s": cache_s,
                "grpo_s": time.perf_counter() - t1, "experts": names,
                "train_domains": sorted(set(train.domains)), "seed": cfg.seed}
