@@ -90,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, res in results.items():
         t, domains, pools = res["table"], res["domains"], res["pools"]
         extra = (f"; default `{res['default_expert']}`, margin {res['margin']:g}" if res["default_expert"] else "")
-        extra += (f"; scale on {res['scale_experts']}" if res["scale_experts"] is not None else "")
+        se = res["scale_experts"]
+        extra += "" if se is None else (f"; scale on {', '.join(se)}" if se else "; no scale")
         lines += [f"`{Path(name).name}` (experts: {', '.join(res['experts'])}{extra})", "",
                   "| method | " + " | ".join(f"{d} ({t[ROUTED]['domains'][d]['frames']})" for d in domains)
                   + f" | {UNSEEN} | {ALL} |", "|---" * (len(domains) + 3) + "|"]
