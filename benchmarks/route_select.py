@@ -22,7 +22,6 @@ import sys
 from pathlib import Path
 
 import torch
-
 from common import RESULTS, host, host_line, publish
 
 SECTION = "route-select"
@@ -61,9 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from rtdepth.route.cache import FrameCache
     from rtdepth.route.config import load_route_config
-    from rtdepth.route.policy import PolicyNet
     from rtdepth.route.experts import load_expert
-    from rtdepth.route.train import choice_abs_rel, default_expert_index, domain_mean, select_margin, train_policy
+    from rtdepth.route.policy import PolicyNet
+    from rtdepth.route.train import (
+        choice_abs_rel,
+        default_expert_index,
+        domain_mean,
+        select_margin,
+        train_policy,
+    )
 
     cfg = load_route_config(args.run / "config.yaml")
     train = FrameCache.load(args.run / "cache.pt")

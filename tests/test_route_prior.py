@@ -6,25 +6,30 @@ with only an association file."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import torch
+from test_engine_support import write_folder_dataset
 
 from rtdepth.config import ConfigError
 from rtdepth.data.io import write_depth_png, write_rgb
 from rtdepth.data.readers import load_dataset
 from rtdepth.models import create_model
 from rtdepth.route import Router, load_router
-from rtdepth.route.cache import FrameCache, count_frames, frame_abs_rel, frame_stats, iter_sources
+from rtdepth.route.cache import (
+    FrameCache,
+    count_frames,
+    frame_abs_rel,
+    frame_stats,
+    iter_sources,
+)
 from rtdepth.route.config import GRPOConfig, validate_route_config
 from rtdepth.route.embed import EncoderEmbedder
 from rtdepth.route.experts import load_expert
 from rtdepth.route.policy import PolicyNet, choose_with_default
 from rtdepth.route.train import default_expert_index, frame_rewards, select_margin
-from test_engine_support import write_folder_dataset
 
 
 def test_choose_with_default_by_hand():
@@ -205,7 +210,12 @@ def test_route_train_with_router_options_writes_what_validation_chose(router, tm
     from rtdepth.cli import app
     from rtdepth.data.synthetic import render_dataset
     from rtdepth.route.evaluate import FLAT, ORACLE_ABS_REL, compare
-    from rtdepth.route.train import choice_abs_rel, domain_mean, select_margin, select_scale
+    from rtdepth.route.train import (
+        choice_abs_rel,
+        domain_mean,
+        select_margin,
+        select_scale,
+    )
 
     render_dataset(tmp_path / "indoor", "indoor", 1, 3, (48, 64), 5, split="test", progress=False)
     render_dataset(tmp_path / "outdoor", "outdoor", 1, 3, (48, 64), 6, split="test", progress=False)
