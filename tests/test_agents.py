@@ -366,7 +366,6 @@ def test_perceive_cli_bad_input_is_one_clear_error(tmp_path):
 
 
 def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendered, monkeypatch):
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.vo import VisualOdometry
 
@@ -381,7 +380,7 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
     from rtdepth.slam.sequence import open_sequence
 
     seq = open_sequence(rendered)
-    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     recs = [p.process(f) for f in frames[:3]]
@@ -393,7 +392,6 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
 def test_map_update_goes_through_the_runners_fusion_guard(router, frames, rendered, monkeypatch):
     """A frame the odometry 'tracks' 10 m away is not fused by the agents' ``map_update`` either (the SLAM
     runner's fusion guard: one code path), and the run's summary says why."""
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.sequence import open_sequence
     from rtdepth.slam.vo import TrackResult, VisualOdometry
@@ -411,7 +409,7 @@ def test_map_update_goes_through_the_runners_fusion_guard(router, frames, render
 
     monkeypatch.setattr(VisualOdometry, "track", track)
     seq = open_sequence(rendered)
-    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     for f in frames[:2]:
@@ -420,3 +418,56 @@ def test_map_update_goes_through_the_runners_fusion_guard(router, frames, render
     assert runner.logs[1].ok and not runner.logs[1].fused
     assert runner.logs[1].fusion_note.startswith("fusion skipped: jump of")
     assert runner.map.frames == 1 and runner.summary()["fusion_skipped"][0]["index"] == 1
+
+
+def _replayed_step(frames, depths, cfg, seq):
+    """``SlamRunner.step`` over ``frames`` with a depth source that replays ``depths`` (frame index → array)."""
+    from rtdepth.slam import SlamRunner
+    from rtdepth.slam.sources import DepthSource
+
+    class Replay(DepthSource):
+        name = "replay"
+
+        def __call__(self, rgb, frame):
+            return depths[frame.index]
+
+    runner = SlamRunner(seq.K, seq.size, Replay(), cfg, depth_range=seq.depth_range)
+    for f in frames:
+        runner.step(f)
+    return runner
+
+
+@pytest.mark.parametrize("team", [False, True], ids=["fixed", "agents"])
+def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs(router, frames, rendered, team):
+    """Round trip: the same frames (one unreadable, held-out views, TSDF fusion) and the same depth through the
+    agents' per-frame path (the runner's stages called by the tools) and through ``SlamRunner.step`` give the
+    same trajectory, frame logs, held-out views and map. With the agents the low-light frames 2-3 are
+    restored for the depth, and the odometry still sees the camera's frames, as ``step`` does."""
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(rendered)
+    run_frames = [dataclasses.replace(f, rgb=None, error="cannot decode") if f.index == 4 else f for f in frames]
+    cfg = SlamConfig(eval_every=3)
+    runner = SlamRunner(seq.K, seq.size, None, cfg, depth_range=seq.depth_range, depth_name="agents (routed)")
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True) if team else None, trace, SegmentRule(every=0, hold=1),
+                  slam=runner, fixed=None if team else "indoor")
+    depths = {}
+    for f in run_frames:
+        p.process(f)
+        if f.rgb is not None:
+            depths[f.index] = p.ctx.depth.copy()
+    if team:
+        assert [r.restored for r in p.records[2:4]] == ["low_light", "low_light"]
+    ref = _replayed_step(run_frames, depths, SlamConfig(eval_every=3), seq)
+
+    assert len(runner.trajectory) == len(ref.trajectory) == 6
+    assert np.allclose(runner.trajectory.poses, ref.trajectory.poses, atol=1e-9)
+    keep = lambda lg: {k: v for k, v in dataclasses.asdict(lg).items() if k not in ("ms", "restored")}  # noqa: E731
+    assert [keep(a) for a in runner.logs] == [keep(b) for b in ref.logs]
+    assert [lg.held_out for lg in runner.logs] == [False, True, False, False, False, False]  # 4: unreadable
+    assert runner.logs[4].reasons == ["unreadable frame"] and runner.logs[4].bad
+    assert [h["index"] for h in runner.held_out] == [h["index"] for h in ref.held_out] == [1]
+    assert runner.map.frames == ref.map.frames == sum(lg.fused for lg in ref.logs) > 0
+    assert runner.summary()["depth_source"] == "agents (routed)"

@@ -117,7 +117,6 @@ def test_re_deciding_mid_sequence_keeps_the_ate_and_depth_of_a_fixed_plan(tmp_pa
     without it (the router's scale per decision) the depth error jumps from the first re-decision on."""
     from rtdepth.agents.pipeline import Perceiver
     from rtdepth.agents.run import _finish_slam
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.agents.trace import TraceWriter
     from rtdepth.data.synthetic import render_dataset
     from rtdepth.route import load_router
@@ -130,7 +129,7 @@ def test_re_deciding_mid_sequence_keeps_the_ate_and_depth_of_a_fixed_plan(tmp_pa
 
     def run(team, fixed, map_scale=True):
         seq = open_sequence(root)
-        runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(map="none", eval_every=0),
+        runner = SlamRunner(seq.K, seq.size, None, SlamConfig(map="none", eval_every=0),
                             depth_range=seq.depth_range)
         kw = {} if map_scale else {"map_scale": None}
         p = Perceiver(router, team, TraceWriter(), SegmentRule(every=6, hold=1, lost=10**6), slam=runner,

@@ -196,7 +196,7 @@ def test_restore_runs_before_depth_and_odometry(indoor):
         rgb = f.rgb
         if i == 2:
             rgb = (degrade(f.rgb / 255.0, "noise", 3, seed=i) * 255).round().astype(np.uint8)
-        runner.track(rgb, f.depth, float(i), f.pose)
+        runner.step_arrays(rgb, f.depth, float(i), f.pose)
     assert all("restore" in lg.ms for lg in runner.logs)
     assert all(lg.restored for lg in runner.logs)  # each frame carries its assessed label
     assert runner.summary()["tracked"] == 4

@@ -21,8 +21,8 @@ from ..route import RouteDecision, Router
 from .plan import Plan, SegmentRule
 from .scale import MapScale
 from .team import Team
-from .tools import (FrameContext, assess_quality, choose_expert, estimate_depth, map_update, restore_image,
-                    run_expert, vo_step)
+from .tools import (FrameContext, assess_quality, choose_expert, end_frame, estimate_depth, map_update,
+                    restore_image, run_expert, vo_step)
 from .trace import TraceWriter
 
 STAGES = ("assess", "restore", "depth", "vo", "fusion")
@@ -92,7 +92,7 @@ class Perceiver:
         ctx.ms["depth"] = ctx.ms.get("depth", 0.0) + (time.perf_counter() - t0) * 1e3
         if self.slam is not None:
             vo_step(ctx, i)
-            if self.slam.map is not None:
+            if self.slam.mapping:
                 map_update(ctx, i)
 
     def process(self, frame: Any, report: Any = None) -> FrameRecord:
@@ -105,7 +105,7 @@ class Perceiver:
         self.trace.frame = frame.index
         if frame.rgb is None:
             if self.slam is not None:
-                self.slam.step(frame)  # the runner keeps the trajectory dense (predicted pose)
+                self.slam.step(frame)  # no depth is needed: the runner keeps the trajectory dense (predicted pose)
             rec = FrameRecord(frame.index, frame.name, None, None, None, None, None, None, {}, 0.0,
                               error=f"unreadable frame: {frame.error}")
             self.records.append(rec)
@@ -122,12 +122,14 @@ class Perceiver:
         if reason is not None:
             self.plan = self.team.decide(ctx, reason)
             self.plan.quality = quality  # the class the rule compares (mild JPEG is clean)
-            if self.slam is not None and not ctx.mapped and self.slam.map is not None and ctx.track is not None:
+            if self.slam is not None and not ctx.mapped and self.slam.mapping and ctx.tracked:
                 map_update(ctx, frame.index)
         else:
             self._apply(ctx, self.plan)
-        if ctx.track is not None:
-            self.rule.track(bool(ctx.track[1].ok))
+        ok = bool(ctx.track is not None and ctx.track.ok) if ctx.tracked else None
+        if ok is not None:
+            self.rule.track(ok)
+        end_frame(ctx)  # the SLAM runner's frame log
         total = (time.perf_counter() - t0) * 1e3
         rep = ctx.report
         rec = FrameRecord(frame.index, frame.name, rep.primary if rep else None, rep.severity if rep else None,
@@ -135,7 +137,7 @@ class Perceiver:
                           ctx.decision.expert if ctx.decision else None,
                           {k: round(v, 3) for k, v in ctx.ms.items()}, round(total, 3),
                           depth=depth_errors(ctx.depth, frame.depth) if ctx.depth is not None else None,
-                          ok=bool(ctx.track[1].ok) if ctx.track is not None else None)
+                          ok=ok)
         self.records.append(rec)
         return rec
 

@@ -101,25 +101,13 @@ def open_input(path: str | os.PathLike, *, size: tuple[int, int] | None = None, 
         raise
 
 
-def _ensure_valid_rotations(runner: Any) -> None:
-    """Project the odometry's and the reference's poses onto SO(3) (SVD) before evo checks them:
-    constant-velocity predictions over a run of lost frames compound round-off until evo rejects the
-    rotation, and the KinectFusion poses of 7-Scenes fail evo's check as they are; the correction is of the
-    order of that round-off."""
-    from ..slam.geometry import orthonormalize
-
-    vo = getattr(runner, "vo", None)
-    for T in [*getattr(vo, "_poses", []), *runner.ref_poses]:  # 7-Scenes' own poses are not exactly SO(3)
-        T[...] = orthonormalize(T)  # in place: the runner's lists hold these arrays
-
-
 def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str | None]:
     """``runner.finish(out)``; when the SLAM layer cannot finish (evo rejects a degenerate trajectory, e.g.
     every frame lost; an empty TSDF map cannot be meshed) the trajectory and the odometry summary are still
     written and the reason returned, so a perceive run never ends in a traceback."""
     from ..slam.trajectory import write_tum
 
-    _ensure_valid_rotations(runner)
+    runner.orthonormalize_poses()  # evo's SO(3) check (see the method)
     try:
         return runner.finish(out, input_name=name), None
     except Exception as err:  # noqa: BLE001 - reported in summary.json
@@ -127,8 +115,7 @@ def _finish_slam(runner: Any, out: Path, name: str) -> tuple[dict[str, Any], str
     out.mkdir(parents=True, exist_ok=True)
     if len(runner.trajectory):
         write_tum(out / "trajectory.txt", runner.trajectory)
-    runner.ref_poses, runner.ref_times = [], []  # the errors are what failed; the counts are still good
-    m = runner.summary()
+    m = runner.summary(errors=False)  # the errors are what failed; the counts are still good
     write_json_atomic(out / "metrics.json", {**m, "error": why})
     return m, why
 
@@ -194,13 +181,13 @@ def perceive(input: str | os.PathLike, out: str | os.PathLike, *, llm: tuple[str
     runner = None
     if slam:
         from ..slam.run import SlamConfig, SlamRunner
-        from .tools import given_depth_source
 
         cfg = SlamConfig(map=slam_map, odometry=odometry)
         cfg.vo.max_depth = min(cfg.vo.max_depth, float(seq.depth_range[1]) * 1.5)
-        runner = SlamRunner(seq.K, seq.size, given_depth_source(), cfg, depth_range=seq.depth_range)
+        # no depth source: the tools give the runner's stages the routed depth of each frame
+        runner = SlamRunner(seq.K, seq.size, None, cfg, depth_range=seq.depth_range, depth_name="agents (routed)")
     trace = TraceWriter(out / "trace.jsonl")
-    team = (Team(trace, slam=slam, llm=llm, timeout_s=timeout_s, mapping=runner is not None and runner.map is not None)
+    team = (Team(trace, slam=slam, llm=llm, timeout_s=timeout_s, mapping=runner is not None and runner.mapping)
             if fixed is None else None)
     p = Perceiver(rt, team, trace, SegmentRule(every=every, hold=hold), assessor=assessor, slam=runner, fixed=fixed,
                   camera=camera_from_K(seq.K))

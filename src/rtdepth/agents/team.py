@@ -117,7 +117,7 @@ class Team:
             return "the frame was never assessed"
         if ctx.decision is None or ctx.depth is None:
             return "no depth was estimated"
-        if slam and ctx.track is None:
+        if slam and not ctx.tracked:
             return "vo_step was not called"
         return None
 

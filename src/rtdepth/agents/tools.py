@@ -9,17 +9,19 @@ the model with a short JSON observation (never the arrays).
 - ``restore_image(frame, degradation, method)`` — :func:`rtdepth.perception.restore` for that kind;
 - ``estimate_depth(frame, expert)`` — the router: ``"auto"`` = its policy (:meth:`Router.decide`), or a
   named expert at the policy's scale for it; then :meth:`Router.run`;
-- ``vo_step(frame)`` — one :class:`rtdepth.slam.SlamRunner` odometry step on the restored frame and depth;
-- ``map_update(frame)`` — TSDF fusion of the frame at its estimated pose (held-out frames are not fused).
+- ``vo_step(frame)`` — the :class:`rtdepth.slam.SlamRunner` stages ``begin`` + ``track`` on the frame and depth;
+- ``map_update(frame)`` — the runner's ``integrate`` stage: TSDF fusion at the estimated pose (held-out frames
+  are not fused);
+
+:func:`end_frame` closes the frame with the runner's ``record`` stage (its frame log), so a frame the agents
+handle and a frame of ``SlamRunner.step`` leave the same log and pose.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -51,17 +53,26 @@ class FrameContext:
     restored: dict[str, Any] | None = None
     depth: np.ndarray | None = None
     decision: RouteDecision | None = None
-    track: Any = None
-    fused: bool = False
+    #: the SLAM runner's stages on this frame: tracked (``begin`` + ``track``/``lose`` ran), their result
+    #: (``None``: lost before the first pose), why it was lost, mapped (``integrate`` ran) and its outcome
+    tracked: bool = False
+    track: Any = None  # rtdepth.slam.vo.TrackResult or None
+    lost_reason: str | None = None
     mapped: bool = False
+    fused: bool = False
+    held: bool = False
+    fusion_note: str | None = None
     ms: dict[str, float] = field(default_factory=dict)
+    ms_runner: dict[str, float] = field(default_factory=dict)  # the runner's own stage times for its frame log
     calls: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
     def start(self, frame: Any) -> None:
         """A new frame: forget the previous frame's results."""
         self.frame, self.report, self.rgb, self.restored = frame, None, frame.rgb, None
-        self.depth, self.decision, self.track, self.fused, self.mapped = None, None, None, False, False
-        self.ms, self.calls = {}, []
+        self.depth, self.decision = None, None
+        self.tracked, self.track, self.lost_reason = False, None, None
+        self.mapped, self.fused, self.held, self.fusion_note = False, False, False, None
+        self.ms, self.ms_runner, self.calls = {}, {}, []
 
     def _check_frame(self, frame: int) -> None:
         if self.frame is None:
@@ -166,116 +177,69 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
 
 
 def vo_step(ctx: FrameContext, frame: int) -> dict[str, Any]:
-    """One odometry step on the restored frame with the estimated depth (``estimate_depth`` first)."""
+    """One odometry step on the frame with the estimated depth (``estimate_depth`` first)."""
     ctx._check_frame(frame)
     if ctx.slam is None:
         raise ToolError("SLAM is off for this run (perceive --slam turns it on)")
     if ctx.depth is None:
         raise ToolError("no depth for this frame yet: call estimate_depth first")
-    if ctx.track is None:
+    if not ctx.tracked:
         _track(ctx)
-    res, log = ctx.track
+    res = ctx.track
     ctx.calls.append(("vo_step", {"frame": int(frame)}))
-    return {"frame": ctx.frame.index, "ok": bool(log.ok), "keyframe": bool(log.keyframe),
-            "inliers": int(log.n_inliers), "reason": log.reason}
+    if res is None:
+        return {"frame": ctx.frame.index, "ok": False, "keyframe": False, "inliers": 0, "reason": ctx.lost_reason}
+    return {"frame": ctx.frame.index, "ok": bool(res.ok), "keyframe": bool(res.keyframe),
+            "inliers": int(res.n_inliers), "reason": res.reason}
 
 
 def _track(ctx: FrameContext) -> None:
-    """One SlamRunner step (odometry only) on the restored frame with the given depth; once per frame."""
+    """The SLAM runner's ``begin`` + ``track`` stages on the frame with the estimated depth; once per frame.
+    An odometry failure is the runner's ``lose`` (a lost frame at the predicted pose), not the end of the run."""
     t0 = time.perf_counter()
-    runner = ctx.slam
-    depth = ctx.depth
-    frame_r = dataclasses.replace(ctx.frame, rgb=ctx.rgb)
-    kept, runner.map = runner.map, None  # fusion is the map_update tool's job
+    runner, f = ctx.slam, ctx.frame
+    runner.begin(f)
+    ctx.tracked = True
     try:
-        res, log = _step(runner, frame_r, depth)
+        ctx.track = runner.track(f, ctx.frame.rgb, ctx.depth)
     except Exception as err:  # noqa: BLE001 - an odometry failure is a lost frame, not the end of the run
-        from ..slam.run import FrameLog
-
-        f = ctx.frame
-        reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
-        # lost at the constant-velocity prediction (the runner already recorded the reference pose)
-        res = runner.vo.skip(reason, f.timestamp) if runner.vo is not None else None
-        log = FrameLog(f.index, f.name, f.timestamp, False, False, 0, 0, reason, True, False, False, {})
-        runner.logs.append(log)
-    finally:
-        runner.map = kept
-    ctx.track = (res, log)
+        ctx.lost_reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
+        ctx.track = runner.lose(f, ctx.lost_reason)
+    else:
+        ctx.ms_runner["vo"] = ctx.track.ms
     _timed(ctx, "vo", t0)
-
-
-@lru_cache(maxsize=1)
-def _given_depth_class() -> type:
-    from ..slam.sources import DepthSource
-
-    class GivenDepth(DepthSource):
-        """The SLAM runner's depth source in ``perceive``: the depth this frame's tools already estimated."""
-
-        name = "agents (routed)"
-        needs_sensor = False
-
-        def __init__(self) -> None:
-            self.depth: np.ndarray | None = None
-
-        def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
-            if self.depth is None:
-                raise ValueError("no depth was estimated for this frame")
-            return self.depth
-
-    return GivenDepth
-
-
-def given_depth_source() -> Any:
-    """A ``rtdepth.slam`` depth source that returns the depth the tools estimated for the current frame."""
-    return _given_depth_class()()
-
-
-def _step(runner: Any, frame: Any, depth: np.ndarray) -> tuple[Any, Any]:
-    kept = runner.source
-    runner.source = kept if isinstance(kept, _given_depth_class()) else given_depth_source()
-    runner.source.depth = depth
-    try:
-        return runner.step(frame)
-    finally:
-        runner.source.depth = None
-        runner.source = kept
 
 
 def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
     """Fuse the frame into the TSDF map at its estimated pose (``vo_step`` first; held-out frames are kept
-    out of the map for the map-quality views)."""
+    out of the map for the map-quality views): the SLAM runner's ``integrate`` stage and its fusion guard."""
     ctx._check_frame(frame)
-    if ctx.slam is None or ctx.slam.map is None:
+    if ctx.slam is None or not ctx.slam.mapping:
         raise ToolError("there is no map in this run (perceive --slam turns it on)")
-    if ctx.track is None:
+    if not ctx.tracked:
         raise ToolError("the frame has no pose yet: call vo_step first")
-    res, log = ctx.track
-    runner = ctx.slam
-    c = runner.config
-    if ctx.mapped:  # idempotent: a repeated call does not fuse the frame twice
-        ctx.calls.append(("map_update", {"frame": int(frame)}))
-        return {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(log.held_out)}
-    ctx.mapped = True
-    held = c.eval_every >= 2 and log.index % c.eval_every == c.eval_every // 2
-    t0 = time.perf_counter()
-    if res is None:  # odometry failed on the very first frame: there is no pose to fuse at
-        held = False
-    elif held:
-        runner.held_out.append({"index": log.index, "name": log.name, "rgb": ctx.rgb,
-                                "depth_ref": ctx.frame.depth, "depth_used": ctx.depth,
-                                "pose": res.pose.copy(), "ok": res.ok})
-        log.held_out = True
-    elif res.ok and not getattr(res, "reliable", True):  # tracked, but a health check failed: not fused
-        log.fusion_note = "fusion skipped: unreliable step"
-    elif res.ok and log.index % c.fuse_every == 0:
-        log.fusion_note = runner.fuse(ctx.rgb, ctx.depth, res.pose, runner.prev_pose)  # the runner's guard
-        log.fused = ctx.fused = log.fusion_note is None
-    ms = _timed(ctx, "fusion", t0)
-    if log.fused:
-        log.ms["fusion"] = round(ms, 3)
+    if not ctx.mapped:  # idempotent: a repeated call does not fuse the frame twice
+        ctx.mapped = True
+        t0 = time.perf_counter()
+        ctx.fused, ctx.fusion_note, ctx.held = ctx.slam.integrate(ctx.frame, ctx.rgb, ctx.depth, ctx.track)
+        ms = _timed(ctx, "fusion", t0)
+        if ctx.fused:
+            ctx.ms_runner["fusion"] = ms
     ctx.calls.append(("map_update", {"frame": int(frame)}))
-    out = {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(held)}
-    return {**out, "reason": log.fusion_note} if log.fusion_note else out
+    out = {"frame": ctx.frame.index, "fused": bool(ctx.fused), "held_out": bool(ctx.held)}
+    return {**out, "reason": ctx.fusion_note} if ctx.fusion_note else out
+
+
+def end_frame(ctx: FrameContext) -> Any:
+    """Close the frame in the SLAM runner (its ``record`` stage: the frame's log) once it was tracked;
+    the log (``None``: SLAM off or the frame never tracked)."""
+    if ctx.slam is None or not ctx.tracked:
+        return None
+    ms = {k: ctx.ms[k] for k in ("restore", "depth") if k in ctx.ms}
+    r = ctx.restored
+    return ctx.slam.record(ctx.frame, ctx.track, held=ctx.slam.is_held_out(ctx.frame.index), fused=ctx.fused,
+                           note=ctx.fusion_note, ms={**ms, **ctx.ms_runner},
+                           restored=f"{r['degradation']}:{r['severity']}" if r else None, reason=ctx.lost_reason)
 
 
 # -- the observation the agents see --------------------------------------------------------------------

@@ -1,7 +1,9 @@
 """The SLAM driver: depth source → (restoration) → odometry → TSDF fusion, per frame, then errors, map,
 rendered views and a report.
 
-:class:`SlamRunner` is the per-frame API (``step(frame)``) that ``run_slam`` and the agents use;
+:class:`SlamRunner` is the per-frame API: ``step(frame)`` (what ``run_slam`` calls) composes the public stages
+``begin`` → ``restore`` → ``estimate_depth`` → ``track`` / ``lose`` → ``integrate`` → ``record``, which the agents'
+tools call one by one with their own depth;
 ``run_slam(input, depth, out)`` runs a whole sequence and writes ``OUT/``:
 
 - ``trajectory.txt`` (TUM format), ``groundtruth.txt`` (the reference, when the input has one);
@@ -130,19 +132,27 @@ class FrameLog:
 
 
 class SlamRunner:
-    """Per-frame SLAM: ``step(frame) -> (TrackResult | None, FrameLog)``; ``finish(out)`` writes the outputs."""
+    """Per-frame SLAM: ``step(frame) -> (TrackResult | None, FrameLog)``; ``finish(out)`` writes the outputs.
+
+    ``step`` is the composition of public stages a caller with its own depth (the agents) calls one by one:
+    ``held = begin(frame)`` → ``restore(rgb)`` → ``estimate_depth(rgb, frame)`` → ``track(frame, rgb, depth)``
+    (or ``lose(frame, reason)``) → ``integrate(frame, rgb, depth, result)`` → ``record(frame, result, ...)``.
+    ``depth=None``: no depth source, the caller gives the depth (``depth_name`` names it in the metrics)."""
 
     def __init__(self, K: np.ndarray, size: tuple[int, int], depth: DepthSource | Any = "sensor",
                  config: SlamConfig | None = None, depth_range: tuple[float, float] = (0.1, 10.0),
-                 restorer: Restorer | None = None, initial_pose: np.ndarray | None = None) -> None:
+                 restorer: Restorer | None = None, initial_pose: np.ndarray | None = None,
+                 depth_name: str | None = None) -> None:
         self.config = config or SlamConfig()
         if self.config.map == "gs":
             gs_unavailable()
         self.K = np.asarray(K, dtype=np.float64)
         self.size = tuple(size)
-        self.source = load_depth_source(depth)
+        #: ``None``: the caller gives each frame's depth to the stages (the agents' routed depth)
+        self.source = load_depth_source(depth) if depth is not None else None
         if hasattr(self.source, "bind_camera"):
             self.source.bind_camera(self.K)
+        self.depth_name = self.source.name if self.source is not None else (depth_name or "given per frame")
         self.restorer = restorer if restorer is not None else (Restorer() if self.config.restore else None)
         self.depth_range = depth_range
         self.vo: VisualOdometry | None = None
@@ -162,73 +172,121 @@ class SlamRunner:
         #: the odometry's pose before the last step (the fusion guard's reference for that step's pose)
         self.prev_pose: np.ndarray | None = None
 
+    @property
+    def mapping(self) -> bool:
+        """Whether this run fuses a map (``config.map`` is not ``none``)."""
+        return self.map is not None
+
     def _vo(self, frame: SlamFrame) -> VisualOdometry:
         if self.vo is None:
             init = self._initial_pose if self._initial_pose is not None else frame.pose
             self.vo = build_odometry(self.config.odometry, self.K, self.config.vo, init)
         return self.vo
 
-    def step(self, frame: SlamFrame) -> tuple[TrackResult | None, FrameLog]:
-        """Process one frame: restore (optional), depth, odometry, fusion (unless held out)."""
-        ms: dict[str, float] = {}
+    # -- the stages of one frame (``step`` composes them; the agents' tools call them one by one) ----------
+    def is_held_out(self, index: int) -> bool:
+        """Whether frame ``index`` is a held-out view (every ``eval_every``-th, offset by half of it)."""
         c = self.config
-        held = c.eval_every >= 2 and frame.index % c.eval_every == c.eval_every // 2
+        return c.eval_every >= 2 and index % c.eval_every == c.eval_every // 2
+
+    def begin(self, frame: SlamFrame) -> bool:
+        """Start ``frame``: record its reference pose (when it has one); return whether it is held out."""
         if frame.pose is not None:
             self.ref_times.append(frame.timestamp)
             self.ref_poses.append(frame.pose)
-        if frame.rgb is None:
-            # keep the trajectory dense: the unreadable frame gets the predicted pose
-            res = self.vo.skip(f"unreadable frame: {frame.error}", frame.timestamp) if self.vo is not None else None
-            log = FrameLog(frame.index, frame.name, frame.timestamp, False, False, 0, 0,
-                           f"unreadable frame: {frame.error}", True, False, False, ms,
-                           reasons=[Reason.UNREADABLE.value])
-            self.logs.append(log)
-            return res, log
-        rgb = frame.rgb
-        restored = None
-        if self.restorer is not None:
-            t = time.perf_counter()
-            rgb, restored = self.restorer(rgb)
-            ms["restore"] = (time.perf_counter() - t) * 1e3
-        t = time.perf_counter()
+        return self.is_held_out(frame.index)
+
+    def restore(self, rgb: np.ndarray) -> tuple[np.ndarray, str | None]:
+        """The frame after the runner's restorer (``--restore``) and its label; unchanged without one."""
+        return self.restorer(rgb) if self.restorer is not None else (rgb, None)
+
+    def estimate_depth(self, rgb: np.ndarray, frame: SlamFrame) -> np.ndarray:
+        """Metric depth ``[H,W]`` of ``rgb`` from the runner's depth source (errors name the source)."""
+        if self.source is None:
+            raise ValueError("this runner has no depth source: the caller gives each frame's depth")
         try:
-            depth = self.source(rgb, frame)
+            return self.source(rgb, frame)
         except ValueError as err:
             raise ValueError(f"depth source {self.source.name}: {err}") from None
-        ms["depth"] = (time.perf_counter() - t) * 1e3
+
+    def track(self, frame: SlamFrame, rgb: np.ndarray, depth: np.ndarray) -> TrackResult:
+        """One odometry step on ``rgb`` and ``depth``; the pose before it is kept as :attr:`prev_pose` (the
+        fusion guard's reference for this frame)."""
         vo = self._vo(frame)
-        prev = vo.last_pose
-        self.prev_pose = prev
-        res = vo.track(rgb, depth, frame.timestamp)
-        ms["vo"] = res.ms
-        fused = False
-        note = None
-        if self.map is not None:
-            if held:
-                ref = frame.depth if frame.depth is not None else None
-                self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": ref,
-                                      "depth_used": depth, "pose": res.pose.copy(), "ok": res.ok})
-            elif res.ok and res.reliable and frame.index % c.fuse_every == 0:
-                t = time.perf_counter()
-                note = self.fuse(rgb, depth, res.pose, prev)
-                if note is None:
-                    ms["fusion"] = (time.perf_counter() - t) * 1e3
-                    fused = True
-        bad = not res.ok and any(r in BAD_INPUT for r in res.reasons)
-        if res.ok and not res.reliable and self.map is not None and not held:
+        self.prev_pose = vo.last_pose
+        return vo.track(rgb, depth, frame.timestamp)
+
+    def lose(self, frame: SlamFrame, reason: str) -> TrackResult | None:
+        """A frame that cannot be tracked (unreadable, or the odometry failed on it): lost at the odometry's
+        constant-velocity prediction, so the trajectory stays dense (``None`` before the first frame)."""
+        return self.vo.skip(reason, frame.timestamp) if self.vo is not None else None
+
+    def integrate(self, frame: SlamFrame, rgb: np.ndarray, depth: np.ndarray, result: TrackResult | None
+                  ) -> tuple[bool, str | None, bool]:
+        """Map the tracked frame: ``(fused, note, held)``. A held-out frame is kept for the map-quality views
+        (not fused); a reliable tracked frame (every ``fuse_every``-th) goes through :meth:`fuse` and its guard;
+        ``note`` says why a tracked frame was not fused. Nothing happens without a map or a result."""
+        held = self.is_held_out(frame.index)
+        if self.map is None or result is None:
+            return False, None, held
+        fused, note = False, None
+        if held:
+            self.held_out.append({"index": frame.index, "name": frame.name, "rgb": rgb, "depth_ref": frame.depth,
+                                  "depth_used": depth, "pose": result.pose.copy(), "ok": result.ok})
+        elif result.ok and result.reliable and frame.index % self.config.fuse_every == 0:
+            note = self.fuse(rgb, depth, result.pose, self.prev_pose)
+            fused = note is None
+        elif result.ok and not result.reliable:
             note = "fusion skipped: unreliable step"
-        log = FrameLog(frame.index, frame.name, frame.timestamp, res.ok, res.keyframe, res.n_matches,
-                       res.n_inliers, res.reason, bad, held, fused, {k: round(v, 3) for k, v in ms.items()},
-                       restored, note, [r.value for r in res.reasons], res.ok and res.reliable,
-                       round(res.confidence, 4), res.checks)
+        return fused, note, held
+
+    def record(self, frame: SlamFrame, result: TrackResult | None, *, held: bool = False, fused: bool = False,
+               note: str | None = None, ms: dict[str, float] | None = None, restored: str | None = None,
+               reason: str | None = None) -> FrameLog:
+        """The frame's :class:`FrameLog` from its stages' outcomes, appended to :attr:`logs`. ``result``
+        ``None`` (no odometry yet) is a lost, bad frame with ``reason``."""
+        ms = {k: round(v, 3) for k, v in (ms or {}).items()}
+        if result is None:
+            log = FrameLog(frame.index, frame.name, frame.timestamp, False, False, 0, 0, reason, True, False, False,
+                           ms, restored, note, reasons=[Reason.UNREADABLE.value])
+        else:
+            bad = not result.ok and any(r in BAD_INPUT for r in result.reasons)
+            log = FrameLog(frame.index, frame.name, frame.timestamp, result.ok, result.keyframe, result.n_matches,
+                           result.n_inliers, result.reason, bad, held, fused, ms, restored, note,
+                           [r.value for r in result.reasons], result.ok and result.reliable,
+                           round(result.confidence, 4), result.checks)
         self.logs.append(log)
-        return res, log
+        return log
+
+    def step(self, frame: SlamFrame) -> tuple[TrackResult | None, FrameLog]:
+        """Process one frame: :meth:`begin`, :meth:`restore` (optional), :meth:`estimate_depth`, :meth:`track`,
+        :meth:`integrate` (unless held out), :meth:`record`; an unreadable frame is :meth:`lose`."""
+        ms: dict[str, float] = {}
+        held = self.begin(frame)
+        if frame.rgb is None:
+            reason = f"unreadable frame: {frame.error}"
+            return (res := self.lose(frame, reason)), self.record(frame, res, ms=ms, reason=reason)
+        rgb, restored = frame.rgb, None
+        if self.restorer is not None:
+            t = time.perf_counter()
+            rgb, restored = self.restore(rgb)
+            ms["restore"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        depth = self.estimate_depth(rgb, frame)
+        ms["depth"] = (time.perf_counter() - t) * 1e3
+        res = self.track(frame, rgb, depth)
+        ms["vo"] = res.ms
+        t = time.perf_counter()
+        fused, note, held = self.integrate(frame, rgb, depth, res)
+        if fused:
+            ms["fusion"] = (time.perf_counter() - t) * 1e3
+        return res, self.record(frame, res, held=held, fused=fused, note=note, ms=ms, restored=restored)
 
     def fuse(self, rgb: np.ndarray, depth: np.ndarray, pose: np.ndarray, prev_pose: np.ndarray | None
              ) -> str | None:
         """Integrate a tracked frame into the map at ``pose`` unless the fusion guard (:func:`fusion_check`
         against ``prev_pose``, ``config.fuse_max_step``) refuses; returns the refusal's reason (``None``: fused).
-        The one place a frame enters the map — the agents' ``map_update`` tool goes through it too."""
+        The one place a frame enters the map (:meth:`integrate` calls it)."""
         c = self.config
         max_t = c.fuse_max_step[0] if c.fuse_max_step[0] is not None else self.map.depth_trunc / 4
         note = fusion_check(prev_pose, pose, max_t, c.fuse_max_step[1])
@@ -236,14 +294,24 @@ class SlamRunner:
             self.map.integrate(rgb, depth, pose)
         return note
 
-    def track(self, rgb: np.ndarray | None, depth: np.ndarray | None = None, timestamp: float | None = None,
-              pose: np.ndarray | None = None, name: str | None = None) -> tuple[TrackResult | None, FrameLog]:
+    def step_arrays(self, rgb: np.ndarray | None, depth: np.ndarray | None = None, timestamp: float | None = None,
+                    pose: np.ndarray | None = None, name: str | None = None) -> tuple[TrackResult | None, FrameLog]:
         """:meth:`step` on arrays: uint8 RGB, the sensor depth (or ``None`` with a model source), the timestamp
         (default: the frame number) and the ground-truth pose when known."""
         k = len(self.logs)
         ts = float(k if timestamp is None else timestamp)
         return self.step(SlamFrame(k, ts, rgb, depth, pose, name or f"frame{k:06d}",
                                    error=None if rgb is not None else "no image"))
+
+    def orthonormalize_poses(self) -> None:
+        """Project the odometry's and the reference's poses onto SO(3) (SVD), in place, before evo checks them:
+        constant-velocity predictions over a run of lost frames compound round-off until evo rejects the
+        rotation, and the KinectFusion poses of 7-Scenes fail evo's check as they are; the correction is of
+        the order of that round-off."""
+        from .geometry import orthonormalize
+
+        for T in [*getattr(self.vo, "_poses", []), *self.ref_poses]:
+            T[...] = orthonormalize(T)  # in place: the odometry's and the runner's lists hold these arrays
 
     # -- results ---------------------------------------------------------------------------------------
     @property
@@ -256,8 +324,8 @@ class SlamRunner:
             return None
         return Trajectory(np.asarray(self.ref_times), np.asarray(self.ref_poses))
 
-    def summary(self) -> dict[str, Any]:
-        """Counts, per-stage median ms/frame and trajectory errors (when a reference exists)."""
+    def summary(self, errors: bool = True) -> dict[str, Any]:
+        """Counts, per-stage median ms/frame and trajectory errors (when a reference exists and ``errors``)."""
         logs = self.logs
         stages: dict[str, float] = {}
         for key in ("restore", "depth", "vo", "fusion"):
@@ -281,14 +349,14 @@ class SlamRunner:
             "health": run_status([asdict(lg) for lg in logs], self.config.vo.health),
             "ms_per_frame_total_median": round(statistics.median(per_frame), 3) if per_frame else None,
             "fps_median": round(1e3 / statistics.median(per_frame), 2) if per_frame and statistics.median(per_frame) > 0 else None,
-            "depth_source": self.source.name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
+            "depth_source": self.depth_name, "K": self.K.tolist(), "size": [self.size[1], self.size[0]],
             "vo_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.config.vo).items()},
         }
         if not self.config.vo.health.enabled:  # the verdict then rests on lost frames alone
             out["health"]["checks_off"] = True
         ref = self.reference
         est = self.trajectory
-        if ref is not None and len(est) >= 3:
+        if errors and ref is not None and len(est) >= 3:
             try:
                 out["errors"] = trajectory_errors(est, ref)
             except Exception as err:  # noqa: BLE001 - evo's GeometryException (degenerate Umeyama), sync, linalg:
