@@ -33,6 +33,33 @@ def test_the_first_decision_fixes_the_scale_and_a_new_expert_is_tied_to_the_map(
     assert ms.changes == []
 
 
+def test_a_restoration_change_is_tied_to_the_map_like_an_expert_change():
+    """The same expert on the restored frame sees another image, so its raw depth differs (here 2.5 m against
+    2.0 m): a new restoration is a new depth key, tied so the map's depth stays 3.0 m; a known key keeps its scale."""
+    from rtdepth.agents.scale import depth_key, split_key
+
+    raw = {"a": 2.0, "a+haze/auto": 2.5, "a+low_light/auto": 4.0}
+    calls = []
+
+    def depth_of(key, scale):
+        calls.append(key)
+        return np.full((4, 5), raw[key] * scale)
+
+    ms = MapScale(window=3, tolerance=0.3)
+    assert ms.apply(_decision("a", 1.5), depth_of, 0, key="a").scale == pytest.approx(1.5)
+    haze = depth_key("a", ("haze", "auto"))
+    assert haze == "a+haze/auto" and split_key(haze) == ("a", ("haze", "auto")) and split_key("a") == ("a", None)
+    low = depth_key("a", ("low_light", "auto"))
+    assert ms.apply(_decision("a", 1.5), depth_of, 5, key=low).scale == pytest.approx(3.0 / 4.0)
+    calls.clear()
+    d = ms.apply(_decision("a", 1.5), depth_of, 10, key=haze)  # the router's 1.5 would give 3.75 m
+    # tied to the expert on the camera's frame, not to the current plan's (low-light) restoration
+    assert d.scale == pytest.approx(3.0 / 2.5) and calls == ["a", haze]
+    assert ms.current == haze and ms.apply(_decision("a", 1.5), depth_of, 20, key="a").scale == pytest.approx(1.5)
+    assert len(calls) == 2 and ms.changes == []  # a known key is not tied again
+    assert ms.evidence == [1.0, 1.0]  # only the decisions on the camera's frame are evidence
+
+
 def test_the_map_rescales_only_on_sustained_evidence():
     ms = MapScale(window=3, tolerance=0.3)
     ms.apply(_decision("a", 1.0), _depth_of, frame=0)

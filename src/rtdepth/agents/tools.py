@@ -32,6 +32,7 @@ from ..models.predict import resize_image
 from ..perception import METHODS, QualityReport, assess, kind_names, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
+from .scale import depth_key, split_key
 
 
 class ToolError(ValueError):
@@ -108,20 +109,32 @@ def restore_image(ctx: FrameContext, frame: int, degradation: str, method: str =
         raise ToolError(f"degradation must be one of {list(kind_names())}, got {degradation!r}")
     if method not in METHODS:
         raise ToolError(f"method must be one of {list(METHODS)}, got {method!r}")
+    t0 = time.perf_counter()
+    src = ctx.frame.rgb
+    ctx.rgb, severity = _restored(ctx, degradation, method)
+    ms = _timed(ctx, "restore", t0)
+    change = float(np.abs(ctx.rgb.astype(np.float32) - src.astype(np.float32)).mean() / 255.0)
+    ctx.restored = {"degradation": degradation, "method": method, "severity": severity}
+    ctx.calls.append(("restore_image", {"frame": int(frame), "degradation": degradation, "method": method}))
+    return {"frame": ctx.frame.index, "restored": degradation, "method": method, "severity": severity,
+            "mean_abs_change": round(change, 4), "ms": round(ms, 1)}
+
+
+def _restored(ctx: FrameContext, degradation: str, method: str) -> tuple[np.ndarray, int]:
+    """The camera's frame restored as ``degradation`` with ``method`` and the severity used (the assessed one
+    when the assessment names that kind, else the assessed severity or 3); no side effect on ``ctx``."""
     rep = ctx.report
     if rep is None or rep.primary != degradation:
         sev = rep.severity if rep is not None and rep.severity > 0 else 3
         rep = QualityReport(score=1.0 - sev / 5.0, probs=one_hot(degradation), primary=degradation,
                             severity=sev, source="plan")
-    t0 = time.perf_counter()
-    src = ctx.frame.rgb
-    ctx.rgb = restore(src, rep, method=method)
-    ms = _timed(ctx, "restore", t0)
-    change = float(np.abs(ctx.rgb.astype(np.float32) - src.astype(np.float32)).mean() / 255.0)
-    ctx.restored = {"degradation": degradation, "method": method, "severity": rep.severity}
-    ctx.calls.append(("restore_image", {"frame": int(frame), "degradation": degradation, "method": method}))
-    return {"frame": ctx.frame.index, "restored": degradation, "method": method, "severity": rep.severity,
-            "mean_abs_change": round(change, 4), "ms": round(ms, 1)}
+    return restore(ctx.frame.rgb, rep, method=method), rep.severity
+
+
+def restoration_of(ctx: FrameContext) -> tuple[str, str] | None:
+    """The frame's restoration as ``(degradation, method)`` (``None``: the camera's frame as it is)."""
+    r = ctx.restored
+    return (r["degradation"], r["method"]) if r and r["method"] != "none" else None
 
 
 def _tensor(rgb: np.ndarray) -> torch.Tensor:
@@ -161,12 +174,18 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
     ctx._check_frame(frame)
     t0 = time.perf_counter()
     ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
-    if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert is tied to it
-        def depth_of(name: str, scale: float) -> np.ndarray:
-            d = RouteDecision(name, ctx.router.experts.index(name), scale, [])
-            return run_expert(ctx.router, ctx.rgb, d, ctx.camera)
+    if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert + restoration is tied to it
+        current = restoration_of(ctx)
 
-        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index)
+        def depth_of(key: str, scale: float) -> np.ndarray:  # this frame's depth as the plan of ``key`` gives it
+            name, restoration = split_key(key)
+            rgb = (ctx.rgb if restoration == current else ctx.frame.rgb if restoration is None
+                   else _restored(ctx, *restoration)[0])
+            return run_expert(ctx.router, rgb, RouteDecision(name, ctx.router.experts.index(name), scale, []),
+                              ctx.camera)
+
+        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index,
+                                           key=depth_key(ctx.decision.expert, current))
     ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
     ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))
