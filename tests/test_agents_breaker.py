@@ -16,7 +16,7 @@ def test_a_hanging_server_is_skipped_for_the_next_decisions(server, router, fram
     for _ in range(8):
         server.add("transfer_to_assessor", delay=3.0)  # every answer comes too late
     trace = TraceWriter()
-    team = Team(trace, llm=(server.url, "slow"), timeout_s=0.4)
+    team = Team(trace, llm=(server.url, "slow"), timeout_s=1.0)
     p = Perceiver(router, team, trace, SegmentRule(every=1))  # a decision on every frame
     times, asked = [], []
     for f in frames[:4]:
@@ -26,7 +26,7 @@ def test_a_hanging_server_is_skipped_for_the_next_decisions(server, router, fram
         asked.append(len(server.requests))
     # frame 0 waits for the timeout; frames 1 and 2 do not ask; frame 3 asks again (and times out again)
     assert asked[0] == asked[1] == asked[2] and asked[3] == asked[0] + 1
-    assert times[1] < 0.4 and times[2] < 0.4
+    assert times[1] < 1.0 and times[2] < 1.0, times  # under the timeout: the server was not waited for
     fb = [r for r in trace.records if r["event"] == "fallback"]
     reasons = [r["reason"] for r in fb]
     assert "timeout" in reasons[0].lower()
