@@ -442,7 +442,9 @@ def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs
     """Round trip: the same frames (one unreadable, held-out views, TSDF fusion) and the same depth through the
     agents' per-frame path (the runner's stages called by the tools) and through ``SlamRunner.step`` give the
     same trajectory, frame logs, held-out views and map. With the agents the low-light frames 2-3 are
-    restored for the depth, and the odometry still sees the camera's frames, as ``step`` does."""
+    restored for the depth, and the odometry still sees the camera's frames, as ``step`` does (one scale per
+    decision here: with ``MapScale`` the plan switch at frame 2 re-anchors the odometry, which ``step`` —
+    one depth source — never does; ``test_slam.py`` tests the re-anchoring)."""
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.sequence import open_sequence
 
@@ -452,7 +454,7 @@ def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs
     runner = SlamRunner(seq.K, seq.size, None, cfg, depth_range=seq.depth_range, depth_name="agents (routed)")
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True) if team else None, trace, SegmentRule(every=0, hold=1),
-                  slam=runner, fixed=None if team else "indoor")
+                  slam=runner, fixed=None if team else "indoor", map_scale=None)
     depths = {}
     for f in run_frames:
         p.process(f)
@@ -471,3 +473,47 @@ def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs
     assert [h["index"] for h in runner.held_out] == [h["index"] for h in ref.held_out] == [1]
     assert runner.map.frames == ref.map.frames == sum(lg.fused for lg in ref.logs) > 0
     assert runner.summary()["depth_source"] == "agents (routed)"
+
+
+def test_a_plan_switch_tracks_with_the_previous_plans_depth_and_reanchors(router, frames, rendered):
+    """With the map's scale (the default), the decision at frame 2 (restore low light) changes the depth key:
+    the tools hand the odometry the camera's frame and the previous plan's depth of it (the same expert and
+    scale on the unrestored frame) as the reference, and the frame becomes the keyframe with the restored
+    depth."""
+    from rtdepth.agents.tools import run_expert
+    from rtdepth.route import RouteDecision
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(rendered)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(map="none", eval_every=0), depth_range=seq.depth_range)
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True, mapping=False), trace, SegmentRule(every=0, hold=1), slam=runner)
+    refs, depths = [], []
+    dim = [f if f.index not in (2, 3) else dataclasses.replace(  # darker frames (severity 4) have too few
+        f, rgb=to_uint8(degrade(g.rgb, "low_light", 2, seed=f.index)))  # features to track on at all
+        for f, g in zip(frames[:4], open_sequence(rendered))]
+    frames = dim
+    for f in frames:
+        p.process(f)
+        refs.append(p.ctx.reference)
+        depths.append(p.ctx.depth)
+    assert [r.decision for r in p.records] == ["start", None, "quality clean→low_light", None]
+    assert refs[0] is None and refs[1] is None and refs[3] is None and refs[2][0] is frames[2].rgb
+    k = router.experts.index(p.records[0].expert)
+    before = run_expert(router, frames[2].rgb, RouteDecision(p.records[0].expert, k, p.map_scale.scales[
+        p.records[0].expert], []), p.camera)
+    assert np.array_equal(refs[2][1], before)  # the unrestored frame at the first plan's scale
+    assert not np.array_equal(refs[2][1], depths[2])  # the restored frame's depth, which the odometry keeps
+    from rtdepth.slam.geometry import sample_depth
+    from rtdepth.slam.vo import clean_depth
+
+    assert runner.logs[2].ok and runner.logs[2].keyframe
+    kf = [k for k in runner.vo.keyframes if k.index == 2][-1]  # re-anchored: its points lie on the new depth
+
+    def z(d):
+        return sample_depth(clean_depth(d, runner.config.vo.min_depth, runner.config.vo.max_depth), kf.uv)
+
+    has = np.isfinite(kf.points[:, 2])
+    assert has.sum() > 20 and np.allclose(kf.points[has, 2], z(depths[2])[has])
+    assert not np.allclose(kf.points[has, 2], z(refs[2][1])[has])

@@ -221,3 +221,34 @@ def test_sevenscenes_end_to_end(real_fixtures, tmp_path):
                        max_frames=20)
     assert metrics["tracked"] >= 18
     assert metrics["errors"]["ate_se3"]["rmse"] < 0.05
+
+
+def test_a_depth_source_switch_is_tracked_with_the_old_depth_and_reanchored(indoor):
+    """The depth source changes at frame 6 (the same scene in other units: ×1.25). Tracked with the new depth
+    against the old keyframe, frame 6 fails the depth-scale check; tracked through ``SlamRunner.track`` with
+    the old source's depth as its ``reference`` it is reliable, exact, becomes the keyframe with the new depth,
+    and the frames after it move in the new units (steps ×1.25) and stay reliable."""
+    from rtdepth.slam.geometry import inverse
+    from rtdepth.slam.health import Reason
+
+    def run(reanchor: bool):
+        runner = SlamRunner(indoor[0].K, (192, 256), None, SlamConfig(map="none", eval_every=0))
+        out = []
+        for i, g in enumerate(indoor):
+            f = SlamFrame(i, float(i), g.rgb, g.depth, g.pose, f"f{i}")
+            runner.begin(f)
+            ref = (f.rgb, f.depth) if reanchor and i == 6 else None
+            out.append(runner.track(f, f.rgb, f.depth * (1.25 if i >= 6 else 1.0), reference=ref))
+        return runner, out
+
+    _, plain = run(False)
+    assert Reason.SCALE_DRIFT in plain[6].reasons and not plain[6].reliable
+    runner, res = run(True)
+    assert all(r.ok and r.reliable for r in res), [(r.index, r.reason) for r in res if not r.reliable]
+    assert res[6].keyframe and runner.vo.keyframe.index >= 6
+    est, gt = runner.trajectory.poses, [f.pose for f in indoor]
+    assert np.linalg.norm(est[6][:3, 3] - gt[6][:3, 3]) < ATE_BOUND
+    for k in range(8, N_FRAMES):
+        step_est = np.linalg.norm((inverse(est[6]) @ est[k])[:3, 3])
+        step_gt = np.linalg.norm((inverse(gt[6]) @ gt[k])[:3, 3])
+        assert step_est == pytest.approx(1.25 * step_gt, rel=0.05)

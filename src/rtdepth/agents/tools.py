@@ -9,7 +9,9 @@ the model with a short JSON observation (never the arrays).
 - ``restore_image(frame, degradation, method)`` — :func:`rtdepth.perception.restore` for that kind;
 - ``estimate_depth(frame, expert)`` — the router: ``"auto"`` = its policy (:meth:`Router.decide`), or a
   named expert at the policy's scale for it; then :meth:`Router.run`;
-- ``vo_step(frame)`` — the :class:`rtdepth.slam.SlamRunner` stages ``begin`` + ``track`` on the frame and depth;
+- ``vo_step(frame)`` — the :class:`rtdepth.slam.SlamRunner` stages ``begin`` + ``track`` on the camera's frame
+  and the estimated depth; a plan switch is tracked with the previous plan's depth, then re-anchored (the
+  odometry never compares one plan's depth with another's);
 - ``map_update(frame)`` — the runner's ``integrate`` stage: TSDF fusion at the estimated pose (held-out frames
   are not fused);
 
@@ -53,6 +55,9 @@ class FrameContext:
     rgb: np.ndarray | None = None  # the frame after restoration (uint8 [H,W,3])
     restored: dict[str, Any] | None = None
     depth: np.ndarray | None = None
+    #: ``(camera image, depth by the previous plan)`` when this frame's decision changed the depth key (expert
+    #: or restoration): the odometry tracks the switch with them and re-anchors on this plan's ``depth``
+    reference: tuple[np.ndarray, np.ndarray] | None = None
     decision: RouteDecision | None = None
     #: the SLAM runner's stages on this frame: tracked (``begin`` + ``track``/``lose`` ran), their result
     #: (``None``: lost before the first pose), why it was lost, mapped (``integrate`` ran) and its outcome
@@ -70,7 +75,7 @@ class FrameContext:
     def start(self, frame: Any) -> None:
         """A new frame: forget the previous frame's results."""
         self.frame, self.report, self.rgb, self.restored = frame, None, frame.rgb, None
-        self.depth, self.decision = None, None
+        self.depth, self.reference, self.decision = None, None, None
         self.tracked, self.track, self.lost_reason = False, None, None
         self.mapped, self.fused, self.held, self.fusion_note = False, False, False, None
         self.ms, self.ms_runner, self.calls = {}, {}, []
@@ -176,16 +181,29 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
     ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
     if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert + restoration is tied to it
         current = restoration_of(ctx)
+        images: dict[Any, np.ndarray] = {current: ctx.rgb, None: ctx.frame.rgb}
+        seen: dict[tuple[str, float], np.ndarray] = {}
+
+        def image_of(key: str) -> np.ndarray:  # this frame as the plan of ``key`` restores it
+            restoration = split_key(key)[1]
+            if restoration not in images:
+                images[restoration] = _restored(ctx, *restoration)[0]
+            return images[restoration]
 
         def depth_of(key: str, scale: float) -> np.ndarray:  # this frame's depth as the plan of ``key`` gives it
-            name, restoration = split_key(key)
-            rgb = (ctx.rgb if restoration == current else ctx.frame.rgb if restoration is None
-                   else _restored(ctx, *restoration)[0])
-            return run_expert(ctx.router, rgb, RouteDecision(name, ctx.router.experts.index(name), scale, []),
-                              ctx.camera)
+            if (key, scale) not in seen:
+                name = split_key(key)[0]
+                seen[key, scale] = run_expert(ctx.router, image_of(key),
+                                              RouteDecision(name, ctx.router.experts.index(name), scale, []),
+                                              ctx.camera)
+            return seen[key, scale]
 
-        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index,
-                                           key=depth_key(ctx.decision.expert, current))
+        key = depth_key(ctx.decision.expert, current)
+        before = ctx.map_scale.current
+        old = ctx.map_scale.scales.get(before) if before is not None else None
+        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index, key=key)
+        # a plan switch: the odometry's keyframe holds the previous plan's image and depth (FrameContext.reference)
+        ctx.reference = (ctx.frame.rgb, depth_of(before, old)) if old is not None and before != key else None
     ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
     ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))
@@ -196,7 +214,8 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
 
 
 def vo_step(ctx: FrameContext, frame: int) -> dict[str, Any]:
-    """One odometry step on the frame with the estimated depth (``estimate_depth`` first)."""
+    """One odometry step on the camera's frame with the estimated depth (``estimate_depth`` first); on a plan
+    switch it is tracked with the previous plan's depth and re-anchored (``FrameContext.reference``)."""
     ctx._check_frame(frame)
     if ctx.slam is None:
         raise ToolError("SLAM is off for this run (perceive --slam turns it on)")
@@ -220,7 +239,9 @@ def _track(ctx: FrameContext) -> None:
     runner.begin(f)
     ctx.tracked = True
     try:
-        ctx.track = runner.track(f, ctx.frame.rgb, ctx.depth)
+        # the odometry sees the camera's frame: a restoration changes the photometry at each plan switch
+        # (tracking the restored frames lost 2 of 40 real 7-Scenes frames, 3 with the re-anchoring)
+        ctx.track = runner.track(f, ctx.frame.rgb, ctx.depth, ctx.reference)
     except Exception as err:  # noqa: BLE001 - an odometry failure is a lost frame, not the end of the run
         ctx.lost_reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
         ctx.track = runner.lose(f, ctx.lost_reason)

@@ -209,12 +209,21 @@ class SlamRunner:
         except ValueError as err:
             raise ValueError(f"depth source {self.source.name}: {err}") from None
 
-    def track(self, frame: SlamFrame, rgb: np.ndarray, depth: np.ndarray) -> TrackResult:
+    def track(self, frame: SlamFrame, rgb: np.ndarray, depth: np.ndarray,
+              reference: tuple[np.ndarray, np.ndarray] | None = None) -> TrackResult:
         """One odometry step on ``rgb`` and ``depth``; the pose before it is kept as :attr:`prev_pose` (the
-        fusion guard's reference for this frame)."""
+        fusion guard's reference for this frame). ``reference``: ``(rgb, depth)`` of this frame from the
+        *previous* source when the source changes on it (the agents' plan switch: another restoration or expert)
+        — the step is tracked with them, consistent with the keyframe, and the frame becomes the keyframe with
+        ``rgb`` and ``depth`` (the odometry's ``reanchor``, when the back-end has one)."""
         vo = self._vo(frame)
         self.prev_pose = vo.last_pose
-        return vo.track(rgb, depth, frame.timestamp)
+        if reference is None:
+            return vo.track(rgb, depth, frame.timestamp)
+        res = vo.track(*reference, frame.timestamp)
+        if res.ok and hasattr(vo, "reanchor"):
+            vo.reanchor(rgb, depth)
+        return res
 
     def lose(self, frame: SlamFrame, reason: str) -> TrackResult | None:
         """A frame that cannot be tracked (unreadable, or the odometry failed on it): lost at the odometry's

@@ -257,6 +257,33 @@ class VisualOdometry:
         self._poses.append(res.pose.copy())
         return res
 
+    def reanchor(self, rgb: np.ndarray, depth: np.ndarray) -> bool:
+        """Make the last tracked frame the keyframe, with ``rgb`` and ``depth`` in place of the image and depth
+        it was tracked with.
+
+        For a change of source between two frames (the agents' plan switch: another restoration or expert):
+        the step is tracked with the old source's image and depth, consistent with the keyframe's, and the
+        frames after it are tracked against this frame as the new source gives it — never one source's image or
+        depth against the other's. ``False`` (nothing changed) when the last frame was not tracked."""
+        if not self.results or not self.results[-1].ok or self._cur is None:
+            return False
+        c = self.config
+        check_frame(rgb, depth, self._size)
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        depth = clean_depth(depth, c.min_depth, c.max_depth)
+        kps, desc = self.orb.detectAndCompute(gray, None)
+        if desc is None:
+            uv, desc = np.zeros((0, 2)), np.zeros((0, 32), np.uint8)
+        else:
+            uv = np.array([k.pt for k in kps], dtype=np.float64)
+        res = self.results[-1]
+        if self.keyframe is not None and self.keyframe.index == res.index:  # it is the keyframe already
+            self.keyframes.pop()
+        self._new_keyframe(res.index, self._poses[-1], gray, depth, uv, desc)
+        self._cur = (gray, depth)
+        res.keyframe = True
+        return True
+
     def skip(self, reason: str, timestamp: float | None = None) -> TrackResult:
         """Record a frame that could not be read at all: lost, at the constant-velocity prediction."""
         res = self._lost(reason, kind=Reason.UNREADABLE)
