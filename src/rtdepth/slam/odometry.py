@@ -7,7 +7,9 @@ tracker, and a one-line ``description``. The tracker has the interface of
 - ``track(rgb, depth, timestamp) -> TrackResult`` — one step (pose, ok, inliers, the
   :class:`~rtdepth.slam.health.Reason` values, reliability and confidence);
 - ``skip(reason, timestamp) -> TrackResult`` — a frame that cannot be tracked (unreadable);
-- ``last_pose`` (4×4 camera-to-world of the last step) and ``trajectory``.
+- ``last_pose`` (4×4 camera-to-world of the last step) and ``trajectory``;
+- optional ``reanchor(rgb, depth) -> bool`` — make the last tracked frame the keyframe with this image and depth
+  (a change of depth source, ``SlamRunner.track(..., reference=...)``; without it the step is only tracked).
 
 Shipped back-ends, variants of the ORB + PnP tracker as data: ``orb_icp`` (the default: ORB + PnP RANSAC, Open3D
 ICP refinement, degeneracy-aware dense fallback, health checks), ``orb_pnp`` (the same without the refinement:
