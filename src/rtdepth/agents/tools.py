@@ -58,6 +58,9 @@ class FrameContext:
     #: ``(camera image, depth by the previous plan)`` when this frame's decision changed the depth key (expert
     #: or restoration): the odometry tracks the switch with them and re-anchors on this plan's ``depth``
     reference: tuple[np.ndarray, np.ndarray] | None = None
+    #: the map's depth key and its scale before this frame's first ``estimate_depth`` (the plan the odometry's
+    #: keyframe was tracked with; a repeated call in the frame compares against it, not against itself)
+    before: tuple[str | None, float | None] | None = None
     decision: RouteDecision | None = None
     #: the SLAM runner's stages on this frame: tracked (``begin`` + ``track``/``lose`` ran), their result
     #: (``None``: lost before the first pose), why it was lost, mapped (``integrate`` ran) and its outcome
@@ -75,7 +78,7 @@ class FrameContext:
     def start(self, frame: Any) -> None:
         """A new frame: forget the previous frame's results."""
         self.frame, self.report, self.rgb, self.restored = frame, None, frame.rgb, None
-        self.depth, self.reference, self.decision = None, None, None
+        self.depth, self.reference, self.before, self.decision = None, None, None, None
         self.tracked, self.track, self.lost_reason = False, None, None
         self.mapped, self.fused, self.held, self.fusion_note = False, False, False, None
         self.ms, self.ms_runner, self.calls = {}, {}, []
@@ -199,10 +202,12 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
             return seen[key, scale]
 
         key = depth_key(ctx.decision.expert, current)
-        before = ctx.map_scale.current
-        old = ctx.map_scale.scales.get(before) if before is not None else None
+        if ctx.before is None:
+            was = ctx.map_scale.current
+            ctx.before = (was, ctx.map_scale.scales.get(was) if was is not None else None)
+        before, old = ctx.before
         ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index, key=key)
-        # a plan switch: the odometry's keyframe holds the previous plan's image and depth (FrameContext.reference)
+        # a plan switch: the odometry's keyframe holds the previous plan's depth (see FrameContext.reference)
         ctx.reference = (ctx.frame.rgb, depth_of(before, old)) if old is not None and before != key else None
     ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
@@ -276,7 +281,7 @@ def end_frame(ctx: FrameContext) -> Any:
     if ctx.slam is None or not ctx.tracked:
         return None
     ms = {k: ctx.ms[k] for k in ("restore", "depth") if k in ctx.ms}
-    r = ctx.restored
+    r = ctx.restored if restoration_of(ctx) is not None else None
     return ctx.slam.record(ctx.frame, ctx.track, held=ctx.slam.is_held_out(ctx.frame.index), fused=ctx.fused,
                            note=ctx.fusion_note, ms={**ms, **ctx.ms_runner},
                            restored=f"{r['degradation']}:{r['severity']}" if r else None, reason=ctx.lost_reason)
