@@ -1,7 +1,7 @@
 """Evidence for the agents' pipeline (docs/AGENTS.md): the plan switches where conditions change, and the
 agents' plan against a fixed plan (no restoration, one expert) in depth error and ATE.
 
-    python benchmarks/agents_pipeline.py [--runs synthetic,real] [--work /tmp/rtdepth_agents_bench] [--out benchmarks/results]
+    python benchmarks/agents_pipeline.py [--runs synthetic,real,real_clean] [--work /tmp/rtdepth_agents_bench] [--out benchmarks/results]
 
 Sequences (conditions change mid-way with ``rtdepth.perception.degrade``, severity 3, seed = frame index;
 haze uses the frame's own depth as the scattering model's depth):
@@ -9,7 +9,9 @@ haze uses the frame's own depth as the scattering model's depth):
 - ``synthetic``: an indoor sequence rendered with ``render_dataset(scene="indoor", frames=40, size=(192, 256),
   seed=3)``; frames 0-9 clean, 10-19 low light, 20-29 haze, 30-39 clean;
 - ``real``: 7-Scenes (``../shared/data/real/7scenes_400``) frames 300 to 300 + ``--real-frames`` (held out
-  from the perception models' training, which used frames 0-299) at 320x240, in the same four segments.
+  from the perception models' training, which used frames 0-299) at 320x240, in the same four segments;
+- ``real_clean``: the same 7-Scenes frames without degradation (issue 27 §2: on clean real frames the agents'
+  plan must match the fixed plan's abs_rel and ATE).
 
 Each sequence runs through ``rtdepth.agents.run.perceive`` with ``slam=True`` and no map (odometry and ATE
 only: with a fixed plan the odometry can diverge on the degraded frames, and fusing a diverged trajectory
@@ -122,13 +124,13 @@ def run_one(name: str, seq, kinds: list[str], work: Path, fixed: str | None) -> 
 def tables(results: dict) -> str:
     """The Markdown tables of docs/AGENTS.md from ``agents.json``."""
     lines = []
-    for name in ("synthetic", "real"):
+    for name in ("synthetic", "real", "real_clean"):
         res = results.get(name)
         if not res:
             continue
         segs = list(res["runs"][0]["segments"])
         lines += [f"#### {name}: {res['sequence']} ({res['frames']} frames, {res['size'][1]}x{res['size'][0]}, "
-                  f"severity {res['severity']})", "",
+                  (f"severity {res['severity']})" if name != "real_clean" else "no degradation)"), "",
                   "Decisions of the agents' run (frame: reason → plan):", ""]
         lines += [f"- {d['frame']}: {d['reason']} → {d['plan']}" for d in res["runs"][0]["decisions"]]
         lines += ["", "| plan | " + " | ".join(f"abs_rel {s}" for s in segs) + " | abs_rel all | δ1 all | tracked "
@@ -173,11 +175,11 @@ def main() -> None:
     results = json.loads(path.read_text()) if path.is_file() else {}
     results["machine"] = {**host(1), "note": "shared machine; timings are medians of one run each"}
     for name in args.runs.split(","):
-        if name == "real" and not REAL.is_dir():
+        if name.startswith("real") and not REAL.is_dir():
             print(f"skipping real: {REAL} not found")
             continue
         seq = open_synthetic(args.work) if name == "synthetic" else open_real(args.real_frames)
-        kinds = schedule(len(seq))
+        kinds = ["clean"] * len(seq) if name == "real_clean" else schedule(len(seq))
         res = {"sequence": str(seq.name), "frames": len(seq), "size": list(seq.size), "severity": SEVERITY,
                "schedule": {k: kinds.count(k) for k in dict.fromkeys(kinds)}, "runs": []}
         for fixed in (None, *[e for e in args.fixed.split(",") if e]):
