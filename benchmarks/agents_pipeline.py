@@ -130,7 +130,7 @@ def tables(results: dict) -> str:
             continue
         segs = list(res["runs"][0]["segments"])
         lines += [f"#### {name}: {res['sequence']} ({res['frames']} frames, {res['size'][1]}x{res['size'][0]}, "
-                  (f"severity {res['severity']})" if name != "real_clean" else "no degradation)"), "",
+                  + (f"severity {res['severity']})" if name != "real_clean" else "no degradation)"), "",
                   "Decisions of the agents' run (frame: reason → plan):", ""]
         lines += [f"- {d['frame']}: {d['reason']} → {d['plan']}" for d in res["runs"][0]["decisions"]]
         lines += ["", "| plan | " + " | ".join(f"abs_rel {s}" for s in segs) + " | abs_rel all | δ1 all | tracked "
