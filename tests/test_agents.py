@@ -466,7 +466,9 @@ def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs
 
     assert len(runner.trajectory) == len(ref.trajectory) == 6
     assert np.allclose(runner.trajectory.poses, ref.trajectory.poses, atol=1e-9)
-    keep = lambda lg: {k: v for k, v in dataclasses.asdict(lg).items() if k not in ("ms", "restored")}  # noqa: E731
+    def keep(lg):  # the stage times differ run to run; ``step`` has no restorer here
+        return {k: v for k, v in dataclasses.asdict(lg).items() if k not in ("ms", "restored")}
+
     assert [keep(a) for a in runner.logs] == [keep(b) for b in ref.logs]
     assert [lg.held_out for lg in runner.logs] == [False, True, False, False, False, False]  # 4: unreadable
     assert runner.logs[4].reasons == ["unreadable frame"] and runner.logs[4].bad
