@@ -403,7 +403,6 @@ def test_perceive_cli_bad_input_is_one_clear_error(tmp_path):
 
 
 def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendered, monkeypatch):
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.vo import VisualOdometry
 
@@ -418,7 +417,7 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
     from rtdepth.slam.sequence import open_sequence
 
     seq = open_sequence(rendered)
-    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     recs = [p.process(f) for f in frames[:3]]
@@ -430,7 +429,6 @@ def test_an_odometry_failure_is_a_lost_frame_not_a_crash(router, frames, rendere
 def test_map_update_goes_through_the_runners_fusion_guard(router, frames, rendered, monkeypatch):
     """A frame the odometry 'tracks' 10 m away is not fused by the agents' ``map_update`` either (the SLAM
     runner's fusion guard: one code path), and the run's summary says why."""
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.slam import SlamConfig, SlamRunner
     from rtdepth.slam.sequence import open_sequence
     from rtdepth.slam.vo import TrackResult, VisualOdometry
@@ -448,7 +446,7 @@ def test_map_update_goes_through_the_runners_fusion_guard(router, frames, render
 
     monkeypatch.setattr(VisualOdometry, "track", track)
     seq = open_sequence(rendered)
-    runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(eval_every=0), depth_range=seq.depth_range)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(eval_every=0), depth_range=seq.depth_range)
     trace = TraceWriter()
     p = Perceiver(router, Team(trace, slam=True), trace, SegmentRule(every=0, hold=1), slam=runner)
     for f in frames[:2]:
@@ -457,3 +455,104 @@ def test_map_update_goes_through_the_runners_fusion_guard(router, frames, render
     assert runner.logs[1].ok and not runner.logs[1].fused
     assert runner.logs[1].fusion_note.startswith("fusion skipped: jump of")
     assert runner.map.frames == 1 and runner.summary()["fusion_skipped"][0]["index"] == 1
+
+
+def _replayed_step(frames, depths, cfg, seq):
+    """``SlamRunner.step`` over ``frames`` with a depth source that replays ``depths`` (frame index → array)."""
+    from rtdepth.slam import SlamRunner
+    from rtdepth.slam.sources import DepthSource
+
+    class Replay(DepthSource):
+        name = "replay"
+
+        def __call__(self, rgb, frame):
+            return depths[frame.index]
+
+    runner = SlamRunner(seq.K, seq.size, Replay(), cfg, depth_range=seq.depth_range)
+    for f in frames:
+        runner.step(f)
+    return runner
+
+
+@pytest.mark.parametrize("team", [False, True], ids=["fixed", "agents"])
+def test_the_agents_frame_path_and_slam_runner_step_give_the_same_poses_and_logs(router, frames, rendered, team):
+    """Round trip: the same frames (one unreadable, held-out views, TSDF fusion) and the same depth through the
+    agents' per-frame path (the runner's stages called by the tools) and through ``SlamRunner.step`` give the
+    same trajectory, frame logs, held-out views and map. With the agents the low-light frames 2-3 are
+    restored for the depth, and the odometry still sees the camera's frames, as ``step`` does (one scale per
+    decision here: with ``MapScale`` the plan switch at frame 2 re-anchors the odometry, which ``step`` —
+    one depth source — never does; ``test_slam.py`` tests the re-anchoring)."""
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(rendered)
+    run_frames = [dataclasses.replace(f, rgb=None, error="cannot decode") if f.index == 4 else f for f in frames]
+    cfg = SlamConfig(eval_every=3)
+    runner = SlamRunner(seq.K, seq.size, None, cfg, depth_range=seq.depth_range, depth_name="agents (routed)")
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True) if team else None, trace, SegmentRule(every=0, hold=1),
+                  slam=runner, fixed=None if team else "indoor", map_scale=None)
+    depths = {}
+    for f in run_frames:
+        p.process(f)
+        if f.rgb is not None:
+            depths[f.index] = p.ctx.depth.copy()
+    if team:
+        assert [r.restored for r in p.records[2:4]] == ["low_light", "low_light"]
+    ref = _replayed_step(run_frames, depths, SlamConfig(eval_every=3), seq)
+
+    assert len(runner.trajectory) == len(ref.trajectory) == 6
+    assert np.allclose(runner.trajectory.poses, ref.trajectory.poses, atol=1e-9)
+    def keep(lg):  # the stage times differ run to run; ``step`` has no restorer here
+        return {k: v for k, v in dataclasses.asdict(lg).items() if k not in ("ms", "restored")}
+
+    assert [keep(a) for a in runner.logs] == [keep(b) for b in ref.logs]
+    assert [lg.held_out for lg in runner.logs] == [False, True, False, False, False, False]  # 4: unreadable
+    assert runner.logs[4].reasons == ["unreadable frame"] and runner.logs[4].bad
+    assert [h["index"] for h in runner.held_out] == [h["index"] for h in ref.held_out] == [1]
+    assert runner.map.frames == ref.map.frames == sum(lg.fused for lg in ref.logs) > 0
+    assert runner.summary()["depth_source"] == "agents (routed)"
+
+
+def test_a_plan_switch_tracks_with_the_previous_plans_depth_and_reanchors(router, frames, rendered):
+    """With the map's scale (the default), the decision at frame 2 (restore low light) changes the depth key:
+    the tools hand the odometry the camera's frame and the previous plan's depth of it (the same expert and
+    scale on the unrestored frame) as the reference, and the frame becomes the keyframe with the restored
+    depth."""
+    from rtdepth.agents.tools import run_expert
+    from rtdepth.route import RouteDecision
+    from rtdepth.slam import SlamConfig, SlamRunner
+    from rtdepth.slam.sequence import open_sequence
+
+    seq = open_sequence(rendered)
+    runner = SlamRunner(seq.K, seq.size, None, SlamConfig(map="none", eval_every=0), depth_range=seq.depth_range)
+    trace = TraceWriter()
+    p = Perceiver(router, Team(trace, slam=True, mapping=False), trace, SegmentRule(every=0, hold=1), slam=runner)
+    refs, depths = [], []
+    dim = [f if f.index not in (2, 3) else dataclasses.replace(  # darker frames (severity 4) have too few
+        f, rgb=to_uint8(degrade(g.rgb, "low_light", 2, seed=f.index)))  # features to track on at all
+        for f, g in zip(frames[:4], open_sequence(rendered))]
+    frames = dim
+    for f in frames:
+        p.process(f)
+        refs.append(p.ctx.reference)
+        depths.append(p.ctx.depth)
+    assert [r.decision for r in p.records] == ["start", None, "quality clean→low_light", None]
+    assert refs[0] is None and refs[1] is None and refs[3] is None and refs[2][0] is frames[2].rgb
+    k = router.experts.index(p.records[0].expert)
+    before = run_expert(router, frames[2].rgb, RouteDecision(p.records[0].expert, k, p.map_scale.scales[
+        p.records[0].expert], []), p.camera)
+    assert np.array_equal(refs[2][1], before)  # the unrestored frame at the first plan's scale
+    assert not np.array_equal(refs[2][1], depths[2])  # the restored frame's depth, which the odometry keeps
+    from rtdepth.slam.geometry import sample_depth
+    from rtdepth.slam.vo import clean_depth
+
+    assert runner.logs[2].ok and runner.logs[2].keyframe
+    kf = [k for k in runner.vo.keyframes if k.index == 2][-1]  # re-anchored: its points lie on the new depth
+
+    def z(d):
+        return sample_depth(clean_depth(d, runner.config.vo.min_depth, runner.config.vo.max_depth), kf.uv)
+
+    has = np.isfinite(kf.points[:, 2])
+    assert has.sum() > 20 and np.allclose(kf.points[has, 2], z(depths[2])[has])
+    assert not np.allclose(kf.points[has, 2], z(refs[2][1])[has])

@@ -121,7 +121,7 @@ class Team:
             return "the frame was never assessed"
         if ctx.decision is None or ctx.depth is None:
             return "no depth was estimated"
-        if slam and ctx.track is None:
+        if slam and not ctx.tracked:
             return "vo_step was not called"
         r = ctx.restored
         return answer_problem(answer, r["degradation"] if r and r["method"] != "none" else None,
