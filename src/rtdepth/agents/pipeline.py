@@ -126,12 +126,11 @@ class Perceiver:
                 map_update(ctx, frame.index)
         else:
             self._apply(ctx, self.plan)
-        if ctx.tracked:  # the odometry's state: lost frames and the inlier ratio feed the segment rule
+        ok = bool(ctx.track is not None and ctx.track.ok) if ctx.tracked else None
+        if ok is not None:  # the odometry's state: lost frames and the inlier ratio feed the segment rule
             res = ctx.track
-            if res is None:
-                self.rule.track(False)
-            else:
-                self.rule.track(bool(res.ok), int(res.n_inliers), int(res.n_matches))
+            self.rule.track(ok, int(res.n_inliers) if res is not None else 0,
+                            int(res.n_matches) if res is not None else 0)
         end_frame(ctx)  # the SLAM runner's frame log
         total = (time.perf_counter() - t0) * 1e3
         rep = ctx.report
