@@ -100,6 +100,8 @@ class MixConfig(Section):
     options: dict[str, Any] = Field(default_factory=dict)
     synthetic: SyntheticConfig | None = None
     repeat: int = Field(1, ge=1)
+    # false: this source's depth is not used; its frames are learned from train.teacher alone (RGB without GT)
+    ground_truth: bool = True
 
 
 class DataConfig(Section):
@@ -194,6 +196,10 @@ class TrainConfig(Section):
     # θ̄ ← β_t θ̄ + (1 − β_t) θ after every step, β_t = min(ema, (1 + t) / (10 + t)); None: off
     ema: float | None = Field(None, gt=0.0, lt=1.0)
     find_unused_parameters: bool = False  # DDP: set for models with parameters unused in some steps
+    # distillation (rtdepth.engine.distill): a depth model (shipped name, model or run folder) labels every training
+    # batch through the predict contract with each sample's K; loss = w·L(pred, teacher) + (1 − w)·L(pred, GT)
+    teacher: str | None = None
+    teacher_weight: float = Field(0.5, ge=0.0, le=1.0)
 
     @field_validator("device")
     @classmethod
@@ -229,6 +235,10 @@ class RunConfig(Section):
         m = self.train.best_metric
         if m in HIGHER_IS_BETTER and self.train.best_mode == "min":
             raise ValueError(f"train.best_mode: {m} is higher-is-better; set train.best_mode=max")
+        no_gt = [i for i, mix in enumerate(self.data.mix) if not mix.ground_truth]
+        if no_gt and self.train.teacher is None:
+            raise ValueError(f"data.mix[{no_gt[0]}].ground_truth: false needs train.teacher (a source without ground "
+                             f"truth is learned from the teacher's depth only)")
         return self
 
 

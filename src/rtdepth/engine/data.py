@@ -23,7 +23,7 @@ from ..data.sample import crop_sample, sample_name
 from ..utils import parse_size
 from .config import DataConfig, MixConfig, SyntheticConfig
 
-__all__ = ["FitDataset", "MixedDataset", "build_train_dataset", "collate_samples", "crop_sample", "fit_train_dataset",
+__all__ = ["FitDataset", "MixedDataset", "WithoutGroundTruth", "build_train_dataset", "collate_samples", "crop_sample", "fit_train_dataset",
            "open_mix", "open_split", "prepare_data", "resize_sample", "valid_mask"]
 
 STACK_KEYS = ("image", "depth", "instances", "K", "pose")
@@ -152,6 +152,27 @@ def open_split(cfg: DataConfig, split: str | None) -> Dataset:
         raise ValueError(f"data.options {cfg.options} do not fit the {cfg.kind!r} reader: {err}") from err
 
 
+class WithoutGroundTruth(Dataset):
+    """``base`` with every depth pixel set to 0 (invalid): RGB frames a run learns from its teacher only
+    (``data.mix[i].ground_truth: false``, :mod:`rtdepth.engine.distill`); ``set_epoch`` is forwarded."""
+
+    def __init__(self, base: Dataset) -> None:
+        self.base = base
+
+    def set_epoch(self, epoch: int) -> None:
+        if hasattr(self.base, "set_epoch"):
+            self.base.set_epoch(epoch)
+
+    def __len__(self) -> int:
+        return len(self.base)  # type: ignore[arg-type]
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        sample = dict(self.base[index])
+        sample["depth"] = torch.zeros_like(sample["depth"])
+        sample["meta"] = {**sample.get("meta", {}), "ground_truth": False}
+        return sample
+
+
 class MixedDataset(ConcatDataset):
     """Concatenated training sources that forward ``set_epoch`` to each (their augmentation and crops)."""
 
@@ -191,7 +212,8 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
     """The training split (and every ``cfg.mix`` source), augmented (``cfg.augment``), fitted to ``size = (H, W)``.
 
     Each source keeps its own samples' intrinsics and depth range (``meta``), so the canonical-camera
-    transform and the valid mask apply per sample; a source with ``repeat = r`` appears r times per epoch.
+    transform and the valid mask apply per sample; a source with ``repeat = r`` appears r times per epoch, one
+    with ``ground_truth: false`` without its depth (:class:`WithoutGroundTruth`).
     """
     ds: Dataset = open_split(cfg, cfg.train_split)
     if len(ds) == 0:  # type: ignore[arg-type]
@@ -202,5 +224,7 @@ def build_train_dataset(cfg: DataConfig, size: tuple[int, int], seed: int) -> Da
     parts: list[Dataset] = [main]
     for i, mix in enumerate(cfg.mix):
         part = fit_train_dataset(open_mix(mix, f"data.mix[{i}]"), cfg, size, seed + 1 + i)
+        if not mix.ground_truth:
+            part = WithoutGroundTruth(part)
         parts += [part] * mix.repeat
     return MixedDataset(parts)

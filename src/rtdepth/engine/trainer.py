@@ -17,6 +17,9 @@ With ``train.ema`` the loop keeps an exponential moving average of the weights a
 validation, the best/last models and ``metrics.json`` then describe the average, which smooths the step-to-step
 noise of the last weights (not a slow drift: docs/BENCHMARKS.md). The checkpoint holds both.
 
+With ``train.teacher`` a frozen depth model labels every batch and the loss mixes its depth with the ground
+truth (:mod:`rtdepth.engine.distill`).
+
 The run folder: ``config.yaml`` (resolved), ``log.csv``, ``tb/`` (TensorBoard, when installed),
 ``checkpoint.pt``, ``model/`` (best weights, ``save_pretrained``), ``last/`` and ``metrics.json``.
 
@@ -46,6 +49,7 @@ from .config import RunConfig, config_to_dict, save_config
 from .data import build_train_dataset, collate_samples, fit_train_dataset, open_split, prepare_data, valid_mask
 from .distributed import DistInfo, all_reduce_mean, barrier, broadcast_object, init_distributed
 from .evaluate import evaluate
+from .distill import Teacher, distill_loss, teacher_mask
 from .finetune import init_model_spec, load_init_weights, median_depth
 from .optim import build_optimizer, build_scheduler
 from .progress import console, make_progress
@@ -229,6 +233,7 @@ class Trainer:
         if t.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.ema = build_ema(self.model, t.ema) if t.ema is not None else None
+        self.teacher = Teacher(t.teacher, self.device) if t.teacher is not None else None
         self.val_set = open_split(cfg.data, cfg.data.val_split) if cfg.data.val_split else None
         if t.batch_size % self.dist.world_size:
             raise ValueError(f"train.batch_size={t.batch_size} is not divisible by the {self.dist.world_size} "
@@ -394,7 +399,12 @@ class Trainer:
         with torch.autocast(self.device.type, dtype=self.amp_dtype or torch.float32,
                             enabled=self.amp_dtype is not None):
             pred = self.net(image) if focal is None else self.net(image, focal)
-        loss = self.loss_fn(pred.float(), depth, mask)
+        if self.teacher is None:
+            loss = self.loss_fn(pred.float(), depth, mask)
+        else:
+            target = self.teacher(image, batch.get("K"))
+            loss = distill_loss(self.loss_fn, pred.float(), depth, mask, target, teacher_mask(target, batch["meta"]),
+                                self.cfg.train.teacher_weight)
         if not torch.isfinite(loss) and not self.scaler.is_enabled():
             names = [m.get("name") for m in batch["meta"]]
             raise FloatingPointError(f"non-finite loss {loss.item()} at epoch {self.epoch + 1}, step "
@@ -567,6 +577,7 @@ class Trainer:
             "samples_per_s": self.samples_seen / self.train_time if self.train_time > 0 else None,
             "world_size": self.dist.world_size, "device": str(self.device),
             "init": self.cfg.model.init, "init_depth": self.init_depth,
+            "teacher": self.teacher.describe() | {"weight": self.cfg.train.teacher_weight} if self.teacher else None,
         }
 
 
