@@ -56,6 +56,29 @@ class FramesDataset(torch.utils.data.Dataset):
         return make_sample(bgr[..., ::-1].copy(), raw.astype(np.float32) / self.scale, meta, K=K)
 
 
+#: the RealSense office sweep (validation only: no licence, never a test table): intrinsics were not recorded, so
+#: a D435's typical colour camera at 640×480 is assumed (its SOURCE.md); depth in mm, far sensor noise masked
+REALSENSE_VAL = {"root": REAL / "realsense_office_val", "K": (615.0, 615.0, 320.0, 240.0), "depth_scale": 1000.0,
+                 "max_depth": 10.0}
+
+
+def realsense_val() -> FramesDataset:
+    """The 65 pairs of ``realsense_office_val/associations.txt`` (``t rgb/NAME t depths/NAME`` lines) with the
+    assumed camera :data:`REALSENSE_VAL`: for selecting models only (it is never a test set here)."""
+    root = Path(REALSENSE_VAL["root"])
+    lines = (root / "associations.txt").read_text().split("\n")
+    pairs = []
+    for number, line in enumerate(lines, 1):
+        fields = line.split()
+        if not fields or fields[0].startswith("#"):
+            continue
+        if len(fields) != 4:
+            raise ValueError(f"{root / 'associations.txt'}:{number}: expected 't rgb t depth', got {line!r}")
+        pairs.append((root / fields[1], root / fields[3]))
+    return FramesDataset("realsense_office_val", pairs, REALSENSE_VAL["K"], REALSENSE_VAL["depth_scale"],
+                         REALSENSE_VAL["max_depth"])
+
+
 def real_sets() -> dict[str, tuple[str, Any]]:
     """name → (scene kind, dataset); sets whose files are absent are left out (and reported)."""
     sets: dict[str, tuple[str, Any]] = {}

@@ -54,13 +54,17 @@ class ModelConfig(Section):
     ``init``: a model folder or a run folder to fine-tune (``rtdepth.engine.finetune``): ``name`` defaults to
     the source's, ``options`` are the source's with these on top; the output range must stay the source's.
     ``init_depth`` (without ``init``): the head's bias starts so that the network outputs the training set's
-    median depth (``data``), the range's median (``range``) or this many metres.
+    median depth (``data``), the range's median (``range``) or this many metres. ``init_encoder`` (without
+    ``init``): copy a FastDepth's MobileNet encoder in where the shapes allow (:mod:`rtdepth.models.transfer`).
     """
 
     name: str = "speed"
     options: dict[str, Any] = Field(default_factory=dict)
     init: str | None = None
     init_depth: Literal["data", "range"] | float = "data"
+    # a FastDepth (shipped name, model or run folder) whose MobileNet encoder starts this model's where the
+    # shapes allow (rtdepth.models.transfer; the report lands in metrics.json); not with ``init``
+    init_encoder: str | None = None
 
     @field_validator("init_depth")
     @classmethod
@@ -68,6 +72,12 @@ class ModelConfig(Section):
         if isinstance(v, float) and not v > 0:
             raise ValueError(f"must be data, range or a positive depth in metres, got {v}")
         return v
+
+    @model_validator(mode="after")
+    def _one_start(self) -> "ModelConfig":
+        if self.init is not None and self.init_encoder is not None:
+            raise ValueError("give model.init (the whole model) or model.init_encoder (its encoder), not both")
+        return self
 
 
 class SyntheticConfig(Section):

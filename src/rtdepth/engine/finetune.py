@@ -88,6 +88,18 @@ def load_init_weights(model: Any, folder: Path) -> None:
                          f"fit the model to train ({model.model_name}, {model.model_config}): {detail}") from err
 
 
+def load_init_encoder(model: Any, spec: str, verbose: bool = False) -> dict[str, Any]:
+    """``model.init_encoder``: copy the MobileNet encoder of the FastDepth ``spec`` (a shipped name, model or run
+    folder) into ``model`` where the shapes allow; returns the report (``ValueError`` when nothing fits)."""
+    from ..models import load_model
+    from ..models.transfer import transfer_encoder
+
+    report = transfer_encoder(load_model(resolve_init_path(spec)), model)
+    if verbose:
+        print("\n".join(report.lines()[:1] + [line for line in report.lines()[1:] if "loaded" in line]))
+    return report.as_dict()
+
+
 def median_depth(dataset: Dataset, max_samples: int = 64, indices: Sequence[int] | None = None) -> float:
     """Median of the valid ground-truth depths (``min_depth ≤ d ≤ max_depth`` of each sample, ``d > 0``) over
     up to ``max_samples`` evenly spaced samples of ``dataset``; ``ValueError`` when none is valid."""

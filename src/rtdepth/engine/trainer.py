@@ -50,7 +50,7 @@ from .data import build_train_dataset, collate_samples, fit_train_dataset, open_
 from .distributed import DistInfo, all_reduce_mean, barrier, broadcast_object, init_distributed
 from .evaluate import evaluate
 from .distill import Teacher, distill_loss, teacher_mask
-from .finetune import init_model_spec, load_init_weights, median_depth
+from .finetune import init_model_spec, load_init_encoder, load_init_weights, median_depth
 from .optim import build_optimizer, build_scheduler
 from .progress import console, make_progress
 
@@ -222,7 +222,10 @@ class Trainer:
                 raise ValueError("train_set: the dataset is empty")
             self.train_set = fit_train_dataset(train_set, cfg.data, size, seed=t.seed)
         self.init_depth: float | None = None
+        self.encoder_transfer: dict[str, Any] | None = None
         if not resume and model is None:
+            if cfg.model.init_encoder is not None:
+                self.encoder_transfer = load_init_encoder(self.model, cfg.model.init_encoder, self.verbose)
             if init_folder is not None:
                 load_init_weights(self.model, init_folder)
             elif cfg.model.init_depth != "range":
@@ -576,7 +579,7 @@ class Trainer:
             "train_time_s": self.train_time, "samples_seen": self.samples_seen,
             "samples_per_s": self.samples_seen / self.train_time if self.train_time > 0 else None,
             "world_size": self.dist.world_size, "device": str(self.device),
-            "init": self.cfg.model.init, "init_depth": self.init_depth,
+            "init": self.cfg.model.init, "init_depth": self.init_depth, "init_encoder": self.encoder_transfer,
             "teacher": self.teacher.describe() | {"weight": self.cfg.train.teacher_weight} if self.teacher else None,
         }
 
