@@ -37,7 +37,19 @@ from rtdepth.utils import write_json_atomic
 
 OUT = REPO / "benchmarks" / "results" / "real_zero_shot.json"
 #: the shipped depth models measured by default (the assets folder also holds routers and perception models)
-DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "speed_synth_outdoor", "speed_050_synth_outdoor")
+DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "fastdepth_nyu", "fastdepth_nyu_metric",
+                  "speed_synth_outdoor", "speed_050_synth_outdoor")
+
+
+def constant_depth(info: dict[str, Any], model: Any) -> float | None:
+    """The constant baseline's depth: the training set's median (``training.json``), else the geometric mean of
+    a trained range (``min_depth`` ≥ 0.1 m: e.g. 0.5–80 m → 6.3 m); None for an imported model whose range is
+    no training range (``fastdepth_nyu``'s 1 mm is its ReLU's stand-in) and whose training median is unknown."""
+    if info.get("train_median_depth") is not None:
+        return float(info["train_median_depth"])
+    if model.min_depth >= 0.1:
+        return float((model.min_depth * model.max_depth) ** 0.5)
+    return None
 
 
 def model_info(folder: Path) -> dict[str, Any]:
@@ -53,8 +65,7 @@ def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
         model = load_any(folder)
         info = model_info(folder)
         scene = info.get("scene_kind", "outdoor" if model.max_depth > 20 else "indoor")
-        # the constant baseline: the training set's median depth, else the range's geometric mean
-        median = float(info.get("train_median_depth", (model.min_depth * model.max_depth) ** 0.5))
+        median = constant_depth(info, model)
         train_fx = info.get("train_camera_fx_over_width")
         train_focal = (float(train_fx) * model.input_size[1]
                        if model.canonical_focal is not None and train_fx is not None else None)
@@ -64,7 +75,9 @@ def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
             if kind != scene:
                 continue
             t0 = time.perf_counter()
-            cell = set_metrics(model, ds, median, train_focal)
+            cell = set_metrics(model, ds, 1.0 if median is None else median, train_focal)
+            if median is None:
+                del cell["constant"]  # no training median to put every pixel at
             cell["seen_in_training"] = name in info.get("real_sets_seen", [])
             cell["wall_s"] = round(time.perf_counter() - t0, 1)
             row["sets"][name] = cell
@@ -76,19 +89,20 @@ def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
 def markdown(results: dict[str, Any]) -> str:
     lines = []
     for name, row in results["models"].items():
+        const = row["train_median_depth"]
         lines.append(f"**{name}** (canonical focal {row['canonical_focal']}, constant baseline "
-                     f"{row['train_median_depth']:.2f} m)\n")
+                     + (f"{const:.2f} m)\n" if const is not None else "– : training median unknown)\n"))
         has_wo = any("without_canonical" in c for c in row["sets"].values())
         head = ("| real set | frames | abs_rel | RMSE (m) | δ1 | median-scaled abs_rel / δ1 | constant abs_rel / δ1 |"
                 " flat at each frame's median abs_rel / δ1 |")
         head += " without canonical abs_rel / δ1 |" if has_wo else ""
         lines += [head, "|" + "---|" * (head.count("|") - 1)]
         for s, c in row["sets"].items():
-            m, ms, k, o = c["model"], c["median_scaled"], c["constant"], c.get("oracle_constant")
+            m, ms, k, o = c["model"], c["median_scaled"], c.get("constant"), c.get("oracle_constant")
             seen = (" (**in its training data**: not zero-shot)" if c.get("seen_in_training")
                     else " (its scene: frames not trained on)" if s == "7scenes_val" else "")
             cells = [f"{s}{seen}", str(m["count"]), f"{m['abs_rel']:.3f}", f"{m['rmse']:.3f}", f"{m['d1']:.3f}",
-                     f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}",
+                     f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}" if k else "–",
                      f"{o['abs_rel']:.3f} / {o['d1']:.3f}" if o else "–"]
             if has_wo:
                 w = c.get("without_canonical")
