@@ -14,7 +14,7 @@ Real sets (``../shared/data/real`` and ``../shared/fixtures/real``; absent ones 
 fr3/cabinet key frames, TUM fr1/desk (fixture), NYU-like (5 frames, probably NYU v2 raw), NYU v2 (1 fixture
 frame), ICL-NUIM (5 photoreal synthetic frames) and KITTI (1 fixture frame, for the outdoor model).
 
-    python benchmarks/real_zero_shot.py            # the shipped depth models → benchmarks/results/real_zero_shot.json
+    python benchmarks/real_zero_shot.py            # every shipped depth model → benchmarks/results/real_zero_shot.json
     python benchmarks/real_zero_shot.py --markdown # also rewrite the tables in docs/REAL.md
 """
 
@@ -33,12 +33,18 @@ from common import MODELS, REPO, host, host_line
 from real_data import real_sets, set_metrics, write_doc
 
 from rtdepth.engine.inference import load_any
+from rtdepth.models.assets import shipped_models
 from rtdepth.utils import write_json_atomic
 
 OUT = REPO / "benchmarks" / "results" / "real_zero_shot.json"
-#: the shipped depth models measured by default (the assets folder also holds routers and perception models)
-DEFAULT_MODELS = ("speed_synth_indoor", "speed_real_indoor", "fastdepth_nyu", "fastdepth_nyu_metric",
-                  "speed_synth_outdoor", "speed_050_synth_outdoor")
+#: the models measured by default: every shipped depth model (the assets folder also holds routers and perception
+#: models), indoor ones first in this order, then the rest by name
+FIRST = ("speed_synth_indoor", "speed_real_indoor", "fastdepth_nyu", "fastdepth_nyu_metric")
+
+
+def default_models() -> list[str]:
+    names = shipped_models("depth")
+    return [n for n in FIRST if n in names] + [n for n in names if n not in FIRST]
 
 
 def constant_depth(info: dict[str, Any], model: Any) -> float | None:
@@ -114,14 +120,14 @@ def markdown(results: dict[str, Any]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("models", nargs="*", type=Path, help="model folders (default: DEFAULT_MODELS)")
+    ap.add_argument("models", nargs="*", type=Path, help="model folders (default: every shipped depth model)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", action="store_true", help="rewrite the tables in docs/REAL.md")
     ap.add_argument("--sets", nargs="*", default=None, help="only these real sets (default: all)")
     ap.add_argument("--update", action="store_true", help="keep the other models already in --out (add or replace these)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    models = args.models or [MODELS / n for n in DEFAULT_MODELS if (MODELS / n / "config.json").is_file()]
+    models = args.models or [MODELS / n for n in default_models()]
     results = run(models, args.sets)
     if args.update and args.out.is_file():
         old = json.loads(args.out.read_text())
