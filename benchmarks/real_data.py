@@ -62,10 +62,10 @@ REALSENSE_VAL = {"root": REAL / "realsense_office_val", "K": (615.0, 615.0, 320.
                  "max_depth": 10.0}
 
 
-def realsense_val() -> FramesDataset:
+def realsense_val(root: Path | None = None) -> FramesDataset:
     """The 65 pairs of ``realsense_office_val/associations.txt`` (``t rgb/NAME t depths/NAME`` lines) with the
     assumed camera :data:`REALSENSE_VAL`: for selecting models only (it is never a test set here)."""
-    root = Path(REALSENSE_VAL["root"])
+    root = Path(REALSENSE_VAL["root"] if root is None else root)
     lines = (root / "associations.txt").read_text().split("\n")
     pairs = []
     for number, line in enumerate(lines, 1):

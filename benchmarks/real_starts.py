@@ -136,6 +136,8 @@ def markdown(result: dict[str, Any]) -> str:
     for name, r in rows.items():
         lines.append(f"| {name} | " + " | ".join(
             f"{_pair(r['sets'][s]['model'])} ({_pair(r['sets'][s]['median_scaled'])})" for s in sets) + " |")
+    if result.get("command"):
+        lines += ["", f"(`{result['command']}`; {result.get('machine', '')}; raw: `benchmarks/results/real_starts.json`.)"]
     return "\n".join(lines) + "\n"
 
 
