@@ -75,8 +75,10 @@ def run(models: list[Path], only: list[str] | None = None) -> dict[str, Any]:
         train_fx = info.get("train_camera_fx_over_width")
         train_focal = (float(train_fx) * model.input_size[1]
                        if model.canonical_focal is not None and train_fx is not None else None)
+        # 7-Scenes frames 320-399 are the validation split of a model trained on frames 0-299: its scene
+        own_scene = "7scenes" in json.dumps(info.get("real_data", "")) or "7scenes" in json.dumps(info.get("config", {}))
         row: dict[str, Any] = {"scene_kind": scene, "canonical_focal": model.canonical_focal,
-                               "train_median_depth": median, "sets": {}}
+                               "train_median_depth": median, "trained_on_7scenes": own_scene, "sets": {}}
         for name, (kind, ds) in sets.items():
             if kind != scene:
                 continue
@@ -106,7 +108,8 @@ def markdown(results: dict[str, Any]) -> str:
         for s, c in row["sets"].items():
             m, ms, k, o = c["model"], c["median_scaled"], c.get("constant"), c.get("oracle_constant")
             seen = (" (**in its training data**: not zero-shot)" if c.get("seen_in_training")
-                    else " (its scene: frames not trained on)" if s == "7scenes_val" else "")
+                    else " (its scene: frames not trained on)" if s == "7scenes_val" and row.get("trained_on_7scenes")
+                    else "")
             cells = [f"{s}{seen}", str(m["count"]), f"{m['abs_rel']:.3f}", f"{m['rmse']:.3f}", f"{m['d1']:.3f}",
                      f"{ms['abs_rel']:.3f} / {ms['d1']:.3f}", f"{k['abs_rel']:.3f} / {k['d1']:.3f}" if k else "–",
                      f"{o['abs_rel']:.3f} / {o['d1']:.3f}" if o else "–"]
