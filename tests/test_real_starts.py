@@ -38,6 +38,22 @@ def test_model_init_takes_the_shipped_nyu_fastdepth_by_name(root, tmp_path, name
                                    f"out={tmp_path / 'x'}"]), progress=False)
 
 
+def test_a_fastdepth_config_fine_tunes_the_nyu_network_once_it_names_it(root, tmp_path):
+    """configs/fastdepth_synth.yaml names the unpruned ``fastdepth`` with a 0.1–10 m range: ``model.init`` keeps the
+    source's architecture and output, so the config's name and range must give way, and the errors say how."""
+    cfg_path = Path(__file__).resolve().parents[1] / "src" / "rtdepth" / "configs" / "fastdepth_synth.yaml"
+    run = [f"data.root={root}", "data.synthetic=null", "train.num_workers=0", "train.max_steps=1",
+           "data.val_split=null", "train.tensorboard=false", "train.batch_size=2", f"out={tmp_path / 'fd'}"]
+    with pytest.raises(ValueError, match=r"model.name is 'fastdepth' \(.*set model.name=fastdepth_nyu"):
+        Trainer(load_config(cfg_path, [*run, "model.init=fastdepth_nyu"]), progress=False)
+    with pytest.raises(ValueError, match=r"outputs min_depth=0.001, the model to train min_depth=0.1; .*drop model.options.min_depth"):
+        Trainer(load_config(cfg_path, [*run, "model.init=fastdepth_nyu", "model.name=fastdepth_nyu"]), progress=False)
+    trainer = Trainer(load_config(cfg_path, [*run, "model.init=fastdepth_nyu", "model.name=fastdepth_nyu",
+                                             "model.options={}"]), progress=False, verbose=False)
+    assert trainer.model.max_depth == pytest.approx(18.283) and trainer.cfg.optim.name == "sgd"
+    trainer.train()
+
+
 def test_speed_050_takes_the_stem_and_block_1_depthwise_exactly():
     src = load_model("fastdepth_nyu").eval()
     dst = create_model("speed_050").eval()

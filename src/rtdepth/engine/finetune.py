@@ -79,7 +79,9 @@ def load_init_weights(model: Any, folder: Path) -> None:
     for key in OUTPUT_OPTIONS:
         mine, theirs = getattr(model, key), getattr(source, key)
         if _differs(mine, theirs):
-            raise ValueError(f"model.init: {folder} outputs {key}={theirs!r}, the model to train {key}={mine!r}")
+            raise ValueError(f"model.init: {folder} outputs {key}={theirs!r}, the model to train {key}={mine!r}; "
+                             f"fine-tuning keeps the output range (drop model.options.{key}, or train from scratch "
+                             f"without model.init)")
     try:
         model.load_state_dict(source.state_dict(), strict=True)
     except RuntimeError as err:
