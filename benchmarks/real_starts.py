@@ -28,9 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from real_data import real_sets, realsense_val, set_metrics, write_doc
-
 from common import RESULTS, host, host_line
+from real_data import real_sets, realsense_val, set_metrics, write_doc
 
 from rtdepth.engine.inference import load_any
 from rtdepth.models.assets import shipped_path
@@ -57,7 +56,8 @@ def run_info(run: Path) -> dict[str, Any]:
     """Steps, training time and the picked validation row of a run folder."""
     import csv
 
-    rows = [r for r in csv.DictReader(open(run / "log.csv", newline="")) if r["phase"] == "val"]
+    with open(run / "log.csv", newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["phase"] == "val"]
     curve = [{"step": int(r["step"]), "abs_rel": round(float(r["val_abs_rel"]), 4)} for r in rows]
     metrics = json.loads((run / "metrics.json").read_text()) if (run / "metrics.json").is_file() else {}
     return {"val_curve": curve, "picked": min(curve, key=lambda r: r["abs_rel"]) if curve else None,
@@ -114,8 +114,8 @@ def markdown(result: dict[str, Any]) -> str:
     rows = result["rows"]
     first = next(iter(rows.values()))
     lines = [f"Selection, RealSense office sweep ({result['val_frames']} frames, assumed fx 615; validation only):",
-             "", "| model | steps | training time (s) | picked on 7-Scenes val (abs_rel, step) | val abs_rel / δ1 | "
-             "val median-scaled abs_rel / δ1 |", "|---|---|---|---|---|---|"]
+             "", ("| model | steps | training time (s) | picked on 7-Scenes val (abs_rel, step) | val abs_rel / δ1 | "
+                  "val median-scaled abs_rel / δ1 |"), "|---|---|---|---|---|---|"]
     lines.append(f"| flat at each frame's median | — | — | — | — | {_pair(first[VAL]['oracle_constant'])} |")
     for name, r in rows.items():
         p = r.get("picked")
@@ -125,8 +125,8 @@ def markdown(result: dict[str, Any]) -> str:
     d = result.get("decision")
     if d and d.get("selected"):
         verdict = "ships" if d["ships"] else "does not ship"
-        lines += ["", f"Rule: `{d['selected']}` has the lowest validation abs_rel ({d['val_abs_rel']:.3f}); the bar is "
-                      f"`{d['bar']}`'s {d['bar_abs_rel']:.3f} − {d['margin']:.2f}: it **{verdict}**."]
+        lines += ["", (f"Rule: `{d['selected']}` has the lowest validation abs_rel ({d['val_abs_rel']:.3f}); the bar "
+                       f"is `{d['bar']}`'s {d['bar_abs_rel']:.3f} − {d['margin']:.2f}: it **{verdict}**.")]
     sets = list(first["sets"])
     head = "| model | " + " | ".join(f"{s} ({result['sets'][s]}) abs_rel / δ1 (median-scaled)" for s in sets) + " |"
     lines += ["", "Zero-shot on the other cameras (unscaled; median-scaled in brackets):", "", head,

@@ -44,7 +44,7 @@ from torch import nn
 from .base import DepthModel
 from .profile import count_parameters
 
-__all__ = ["MOBILENET_MAPS", "TransferReport", "transfer_encoder", "mobilenet_source_layers"]
+__all__ = ["MOBILENET_MAPS", "TransferReport", "mobilenet_source_layers", "transfer_encoder"]
 
 #: target class name → {FastDepth encoder layer index → the target's module path for MobileNet layer i}
 MOBILENET_MAPS: dict[str, dict[int, str]] = {
@@ -73,8 +73,8 @@ class TransferReport:
 
     def lines(self) -> list[str]:
         share = self.parameters_loaded / max(self.parameters_target, 1)
-        out = [f"encoder transfer {self.source} → {self.target}: {len(self.loaded)} conv(s) loaded, "
-               f"{self.parameters_loaded:,} of {self.parameters_target:,} parameters ({100 * share:.2f} %)"]
+        out = [(f"encoder transfer {self.source} → {self.target}: {len(self.loaded)} conv(s) loaded, "
+                f"{self.parameters_loaded:,} of {self.parameters_target:,} parameters ({100 * share:.2f} %)")]
         out += [f"  loaded  {r['source']} → {r['target']} {r['shape']}" for r in self.loaded]
         out += [f"  skipped {r['source']} {r['source_shape']} → {r['target']} {r['target_shape']} ({r['reason']})"
                 for r in self.skipped]
