@@ -79,13 +79,27 @@ def load_init_weights(model: Any, folder: Path) -> None:
     for key in OUTPUT_OPTIONS:
         mine, theirs = getattr(model, key), getattr(source, key)
         if _differs(mine, theirs):
-            raise ValueError(f"model.init: {folder} outputs {key}={theirs!r}, the model to train {key}={mine!r}")
+            raise ValueError(f"model.init: {folder} outputs {key}={theirs!r}, the model to train {key}={mine!r}; "
+                             f"fine-tuning keeps the output range (drop model.options.{key}, or train from scratch "
+                             f"without model.init)")
     try:
         model.load_state_dict(source.state_dict(), strict=True)
     except RuntimeError as err:
         detail = " ".join(str(err).split("\n")[1:3]).strip()
         raise ValueError(f"model.init: the weights of {folder} ({source.model_name}, {source.model_config}) do not "
                          f"fit the model to train ({model.model_name}, {model.model_config}): {detail}") from err
+
+
+def load_init_encoder(model: Any, spec: str, verbose: bool = False) -> dict[str, Any]:
+    """``model.init_encoder``: copy the MobileNet encoder of the FastDepth ``spec`` (a shipped name, model or run
+    folder) into ``model`` where the shapes allow; returns the report (``ValueError`` when nothing fits)."""
+    from ..models import load_model
+    from ..models.transfer import transfer_encoder
+
+    report = transfer_encoder(load_model(resolve_init_path(spec)), model)
+    if verbose:
+        print("\n".join(report.lines()[:1] + [line for line in report.lines()[1:] if "loaded" in line]))
+    return report.as_dict()
 
 
 def median_depth(dataset: Dataset, max_samples: int = 64, indices: Sequence[int] | None = None) -> float:
