@@ -33,6 +33,33 @@ def test_the_first_decision_fixes_the_scale_and_a_new_expert_is_tied_to_the_map(
     assert ms.changes == []
 
 
+def test_a_restoration_change_is_tied_to_the_map_like_an_expert_change():
+    """The same expert on the restored frame sees another image, so its raw depth differs (here 2.5 m against
+    2.0 m): a new restoration is a new depth key, tied so the map's depth stays 3.0 m; a known key keeps its scale."""
+    from rtdepth.agents.scale import depth_key, split_key
+
+    raw = {"a": 2.0, "a+haze/auto": 2.5, "a+low_light/auto": 4.0}
+    calls = []
+
+    def depth_of(key, scale):
+        calls.append(key)
+        return np.full((4, 5), raw[key] * scale)
+
+    ms = MapScale(window=3, tolerance=0.3)
+    assert ms.apply(_decision("a", 1.5), depth_of, 0, key="a").scale == pytest.approx(1.5)
+    haze = depth_key("a", ("haze", "auto"))
+    assert haze == "a+haze/auto" and split_key(haze) == ("a", ("haze", "auto")) and split_key("a") == ("a", None)
+    low = depth_key("a", ("low_light", "auto"))
+    assert ms.apply(_decision("a", 1.5), depth_of, 5, key=low).scale == pytest.approx(3.0 / 4.0)
+    calls.clear()
+    d = ms.apply(_decision("a", 1.5), depth_of, 10, key=haze)  # the router's 1.5 would give 3.75 m
+    # tied to the expert on the camera's frame, not to the current plan's (low-light) restoration
+    assert d.scale == pytest.approx(3.0 / 2.5) and calls == ["a", haze]
+    assert ms.current == haze and ms.apply(_decision("a", 1.5), depth_of, 20, key="a").scale == pytest.approx(1.5)
+    assert len(calls) == 2 and ms.changes == []  # a known key is not tied again
+    assert ms.evidence == [1.0, 1.0]  # only the decisions on the camera's frame are evidence
+
+
 def test_the_map_rescales_only_on_sustained_evidence():
     ms = MapScale(window=3, tolerance=0.3)
     ms.apply(_decision("a", 1.0), _depth_of, frame=0)
@@ -63,6 +90,28 @@ def test_a_quality_change_must_hold_before_a_decision():
     reasons = [rule.reason(plan, q, i) for i, q in enumerate(seq)]
     assert reasons == [None, None, None, None, "quality clean→haze", None]
     assert SegmentRule(hold=1).reason(plan, "haze", 0) == "quality clean→haze"
+
+
+def test_a_falling_inlier_ratio_asks_for_a_decision_and_a_decision_restarts_the_reference():
+    rule = SegmentRule(every=0, hold=1, window=3, inlier_drop=0.6)
+    plan = Plan(None, "none", "a", 1.0, "clean")
+    rule.track(True, 0, 0)  # the first frame: no matches, no ratio
+    for inl in (80, 90, 70):  # reference: ratios 0.8, 0.9, 0.7 → median 0.8
+        rule.track(True, inl, 100)
+    assert rule.degraded() is None
+    for inl, matches in ((300, 600), (50, 100), (40, 100)):  # 0.5, 0.5, 0.4 → median 0.5 ≥ 0.6 · 0.8 = 0.48
+        rule.track(True, inl, matches)
+    assert rule.reason(plan, "clean", 7) is None
+    rule.track(True, 10, 100)  # the last three: 0.5, 0.4, 0.1 → median 0.4 < 0.48
+    assert rule.degraded() == (0.8, 0.4)
+    assert rule.reason(plan, "clean", 8) == "tracking degraded: inlier ratio 0.80 → 0.40"
+    rule.track(True, 10, 100)  # after the decision the plan's own frames are the new reference
+    assert rule.degraded() is None and rule.reason(plan, "clean", 9) is None
+    rule.track(False, 10, 100)  # a lost frame has no ratio
+    assert rule._ref == [0.1]
+    assert SegmentRule(inlier_drop=0.0, window=1).degraded() is None
+    with pytest.raises(ValueError, match="inlier_drop"):
+        SegmentRule(inlier_drop=1.0)
 
 
 def test_mild_jpeg_is_clean_and_lost_tracking_asks_for_a_decision():
@@ -117,7 +166,6 @@ def test_re_deciding_mid_sequence_keeps_the_ate_and_depth_of_a_fixed_plan(tmp_pa
     without it (the router's scale per decision) the depth error jumps from the first re-decision on."""
     from rtdepth.agents.pipeline import Perceiver
     from rtdepth.agents.run import _finish_slam
-    from rtdepth.agents.tools import given_depth_source
     from rtdepth.agents.trace import TraceWriter
     from rtdepth.data.synthetic import render_dataset
     from rtdepth.route import load_router
@@ -130,7 +178,7 @@ def test_re_deciding_mid_sequence_keeps_the_ate_and_depth_of_a_fixed_plan(tmp_pa
 
     def run(team, fixed, map_scale=True):
         seq = open_sequence(root)
-        runner = SlamRunner(seq.K, seq.size, given_depth_source(), SlamConfig(map="none", eval_every=0),
+        runner = SlamRunner(seq.K, seq.size, None, SlamConfig(map="none", eval_every=0),
                             depth_range=seq.depth_range)
         kw = {} if map_scale else {"map_scale": None}
         p = Perceiver(router, team, TraceWriter(), SegmentRule(every=6, hold=1, lost=10**6), slam=runner,

@@ -9,17 +9,21 @@ the model with a short JSON observation (never the arrays).
 - ``restore_image(frame, degradation, method)`` — :func:`rtdepth.perception.restore` for that kind;
 - ``estimate_depth(frame, expert)`` — the router: ``"auto"`` = its policy (:meth:`Router.decide`), or a
   named expert at the policy's scale for it; then :meth:`Router.run`;
-- ``vo_step(frame)`` — one :class:`rtdepth.slam.SlamRunner` odometry step on the restored frame and depth;
-- ``map_update(frame)`` — TSDF fusion of the frame at its estimated pose (held-out frames are not fused).
+- ``vo_step(frame)`` — the :class:`rtdepth.slam.SlamRunner` stages ``begin`` + ``track`` on the camera's frame
+  and the estimated depth; a plan switch is tracked with the previous plan's depth, then re-anchored (the
+  odometry never compares one plan's depth with another's);
+- ``map_update(frame)`` — the runner's ``integrate`` stage: TSDF fusion at the estimated pose (held-out frames
+  are not fused);
+
+:func:`end_frame` closes the frame with the runner's ``record`` stage (its frame log), so a frame the agents
+handle and a frame of ``SlamRunner.step`` leave the same log and pose.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -30,6 +34,7 @@ from ..models.predict import resize_image
 from ..perception import METHODS, QualityReport, assess, kind_names, restore
 from ..perception.report import one_hot
 from ..route import RouteDecision, Router
+from .scale import depth_key, split_key
 
 
 class ToolError(ValueError):
@@ -50,18 +55,33 @@ class FrameContext:
     rgb: np.ndarray | None = None  # the frame after restoration (uint8 [H,W,3])
     restored: dict[str, Any] | None = None
     depth: np.ndarray | None = None
+    #: ``(camera image, depth by the previous plan)`` when this frame's decision changed the depth key (expert
+    #: or restoration): the odometry tracks the switch with them and re-anchors on this plan's ``depth``
+    reference: tuple[np.ndarray, np.ndarray] | None = None
+    #: the map's depth key and its scale before this frame's first ``estimate_depth`` (the plan the odometry's
+    #: keyframe was tracked with; a repeated call in the frame compares against it, not against itself)
+    before: tuple[str | None, float | None] | None = None
     decision: RouteDecision | None = None
-    track: Any = None
-    fused: bool = False
+    #: the SLAM runner's stages on this frame: tracked (``begin`` + ``track``/``lose`` ran), their result
+    #: (``None``: lost before the first pose), why it was lost, mapped (``integrate`` ran) and its outcome
+    tracked: bool = False
+    track: Any = None  # rtdepth.slam.vo.TrackResult or None
+    lost_reason: str | None = None
     mapped: bool = False
+    fused: bool = False
+    held: bool = False
+    fusion_note: str | None = None
     ms: dict[str, float] = field(default_factory=dict)
+    ms_runner: dict[str, float] = field(default_factory=dict)  # the runner's own stage times for its frame log
     calls: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
     def start(self, frame: Any) -> None:
         """A new frame: forget the previous frame's results."""
         self.frame, self.report, self.rgb, self.restored = frame, None, frame.rgb, None
-        self.depth, self.decision, self.track, self.fused, self.mapped = None, None, None, False, False
-        self.ms, self.calls = {}, []
+        self.depth, self.reference, self.before, self.decision = None, None, None, None
+        self.tracked, self.track, self.lost_reason = False, None, None
+        self.mapped, self.fused, self.held, self.fusion_note = False, False, False, None
+        self.ms, self.ms_runner, self.calls = {}, {}, []
 
     def _check_frame(self, frame: int) -> None:
         if self.frame is None:
@@ -97,20 +117,32 @@ def restore_image(ctx: FrameContext, frame: int, degradation: str, method: str =
         raise ToolError(f"degradation must be one of {list(kind_names())}, got {degradation!r}")
     if method not in METHODS:
         raise ToolError(f"method must be one of {list(METHODS)}, got {method!r}")
+    t0 = time.perf_counter()
+    src = ctx.frame.rgb
+    ctx.rgb, severity = _restored(ctx, degradation, method)
+    ms = _timed(ctx, "restore", t0)
+    change = float(np.abs(ctx.rgb.astype(np.float32) - src.astype(np.float32)).mean() / 255.0)
+    ctx.restored = {"degradation": degradation, "method": method, "severity": severity}
+    ctx.calls.append(("restore_image", {"frame": int(frame), "degradation": degradation, "method": method}))
+    return {"frame": ctx.frame.index, "restored": degradation, "method": method, "severity": severity,
+            "mean_abs_change": round(change, 4), "ms": round(ms, 1)}
+
+
+def _restored(ctx: FrameContext, degradation: str, method: str) -> tuple[np.ndarray, int]:
+    """The camera's frame restored as ``degradation`` with ``method`` and the severity used (the assessed one
+    when the assessment names that kind, else the assessed severity or 3); no side effect on ``ctx``."""
     rep = ctx.report
     if rep is None or rep.primary != degradation:
         sev = rep.severity if rep is not None and rep.severity > 0 else 3
         rep = QualityReport(score=1.0 - sev / 5.0, probs=one_hot(degradation), primary=degradation,
                             severity=sev, source="plan")
-    t0 = time.perf_counter()
-    src = ctx.frame.rgb
-    ctx.rgb = restore(src, rep, method=method)
-    ms = _timed(ctx, "restore", t0)
-    change = float(np.abs(ctx.rgb.astype(np.float32) - src.astype(np.float32)).mean() / 255.0)
-    ctx.restored = {"degradation": degradation, "method": method, "severity": rep.severity}
-    ctx.calls.append(("restore_image", {"frame": int(frame), "degradation": degradation, "method": method}))
-    return {"frame": ctx.frame.index, "restored": degradation, "method": method, "severity": rep.severity,
-            "mean_abs_change": round(change, 4), "ms": round(ms, 1)}
+    return restore(ctx.frame.rgb, rep, method=method), rep.severity
+
+
+def restoration_of(ctx: FrameContext) -> tuple[str, str] | None:
+    """The frame's restoration as ``(degradation, method)`` (``None``: the camera's frame as it is)."""
+    r = ctx.restored
+    return (r["degradation"], r["method"]) if r and r["method"] != "none" else None
 
 
 def _tensor(rgb: np.ndarray) -> torch.Tensor:
@@ -150,12 +182,33 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
     ctx._check_frame(frame)
     t0 = time.perf_counter()
     ctx.decision = choose_expert(ctx.router, ctx.rgb, expert)
-    if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert is tied to it
-        def depth_of(name: str, scale: float) -> np.ndarray:
-            d = RouteDecision(name, ctx.router.experts.index(name), scale, [])
-            return run_expert(ctx.router, ctx.rgb, d, ctx.camera)
+    if ctx.map_scale is not None:  # the map keeps one scale: the decision's expert + restoration is tied to it
+        current = restoration_of(ctx)
+        images: dict[Any, np.ndarray] = {current: ctx.rgb, None: ctx.frame.rgb}
+        seen: dict[tuple[str, float], np.ndarray] = {}
 
-        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index)
+        def image_of(key: str) -> np.ndarray:  # this frame as the plan of ``key`` restores it
+            restoration = split_key(key)[1]
+            if restoration not in images:
+                images[restoration] = _restored(ctx, *restoration)[0]
+            return images[restoration]
+
+        def depth_of(key: str, scale: float) -> np.ndarray:  # this frame's depth as the plan of ``key`` gives it
+            if (key, scale) not in seen:
+                name = split_key(key)[0]
+                seen[key, scale] = run_expert(ctx.router, image_of(key),
+                                              RouteDecision(name, ctx.router.experts.index(name), scale, []),
+                                              ctx.camera)
+            return seen[key, scale]
+
+        key = depth_key(ctx.decision.expert, current)
+        if ctx.before is None:
+            was = ctx.map_scale.current
+            ctx.before = (was, ctx.map_scale.scales.get(was) if was is not None else None)
+        before, old = ctx.before
+        ctx.decision = ctx.map_scale.apply(ctx.decision, depth_of, ctx.frame.index, key=key)
+        # a plan switch: the odometry's keyframe holds the previous plan's depth (see FrameContext.reference)
+        ctx.reference = (ctx.frame.rgb, depth_of(before, old)) if old is not None and before != key else None
     ctx.depth = run_expert(ctx.router, ctx.rgb, ctx.decision, ctx.camera)
     ms = _timed(ctx, "depth", t0)
     ctx.calls.append(("estimate_depth", {"frame": int(frame), "expert": expert}))
@@ -166,116 +219,72 @@ def estimate_depth(ctx: FrameContext, frame: int, expert: str = "auto") -> dict[
 
 
 def vo_step(ctx: FrameContext, frame: int) -> dict[str, Any]:
-    """One odometry step on the restored frame with the estimated depth (``estimate_depth`` first)."""
+    """One odometry step on the camera's frame with the estimated depth (``estimate_depth`` first); on a plan
+    switch it is tracked with the previous plan's depth and re-anchored (``FrameContext.reference``)."""
     ctx._check_frame(frame)
     if ctx.slam is None:
         raise ToolError("SLAM is off for this run (perceive --slam turns it on)")
     if ctx.depth is None:
         raise ToolError("no depth for this frame yet: call estimate_depth first")
-    if ctx.track is None:
+    if not ctx.tracked:
         _track(ctx)
-    res, log = ctx.track
+    res = ctx.track
     ctx.calls.append(("vo_step", {"frame": int(frame)}))
-    return {"frame": ctx.frame.index, "ok": bool(log.ok), "keyframe": bool(log.keyframe),
-            "inliers": int(log.n_inliers), "reason": log.reason}
+    if res is None:
+        return {"frame": ctx.frame.index, "ok": False, "keyframe": False, "inliers": 0, "reason": ctx.lost_reason}
+    return {"frame": ctx.frame.index, "ok": bool(res.ok), "keyframe": bool(res.keyframe),
+            "inliers": int(res.n_inliers), "reason": res.reason}
 
 
 def _track(ctx: FrameContext) -> None:
-    """One SlamRunner step (odometry only) on the restored frame with the given depth; once per frame."""
+    """The SLAM runner's ``begin`` + ``track`` stages on the frame with the estimated depth; once per frame.
+    An odometry failure is the runner's ``lose`` (a lost frame at the predicted pose), not the end of the run."""
     t0 = time.perf_counter()
-    runner = ctx.slam
-    depth = ctx.depth
-    frame_r = dataclasses.replace(ctx.frame, rgb=ctx.rgb)
-    kept, runner.map = runner.map, None  # fusion is the map_update tool's job
+    runner, f = ctx.slam, ctx.frame
+    runner.begin(f)
+    ctx.tracked = True
     try:
-        res, log = _step(runner, frame_r, depth)
+        # the odometry sees the camera's frame: a restoration changes the photometry at each plan switch
+        # (tracking the restored frames lost 2 of 40 real 7-Scenes frames, 3 with the re-anchoring)
+        ctx.track = runner.track(f, ctx.frame.rgb, ctx.depth, ctx.reference)
     except Exception as err:  # noqa: BLE001 - an odometry failure is a lost frame, not the end of the run
-        from ..slam.run import FrameLog
-
-        f = ctx.frame
-        reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
-        # lost at the constant-velocity prediction (the runner already recorded the reference pose)
-        res = runner.vo.skip(reason, f.timestamp) if runner.vo is not None else None
-        log = FrameLog(f.index, f.name, f.timestamp, False, False, 0, 0, reason, True, False, False, {})
-        runner.logs.append(log)
-    finally:
-        runner.map = kept
-    ctx.track = (res, log)
+        ctx.lost_reason = f"odometry failed: {type(err).__name__}: {str(err)[:200]}"
+        ctx.track = runner.lose(f, ctx.lost_reason)
+    else:
+        ctx.ms_runner["vo"] = ctx.track.ms
     _timed(ctx, "vo", t0)
-
-
-@lru_cache(maxsize=1)
-def _given_depth_class() -> type:
-    from ..slam.sources import DepthSource
-
-    class GivenDepth(DepthSource):
-        """The SLAM runner's depth source in ``perceive``: the depth this frame's tools already estimated."""
-
-        name = "agents (routed)"
-        needs_sensor = False
-
-        def __init__(self) -> None:
-            self.depth: np.ndarray | None = None
-
-        def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
-            if self.depth is None:
-                raise ValueError("no depth was estimated for this frame")
-            return self.depth
-
-    return GivenDepth
-
-
-def given_depth_source() -> Any:
-    """A ``rtdepth.slam`` depth source that returns the depth the tools estimated for the current frame."""
-    return _given_depth_class()()
-
-
-def _step(runner: Any, frame: Any, depth: np.ndarray) -> tuple[Any, Any]:
-    kept = runner.source
-    runner.source = kept if isinstance(kept, _given_depth_class()) else given_depth_source()
-    runner.source.depth = depth
-    try:
-        return runner.step(frame)
-    finally:
-        runner.source.depth = None
-        runner.source = kept
 
 
 def map_update(ctx: FrameContext, frame: int) -> dict[str, Any]:
     """Fuse the frame into the TSDF map at its estimated pose (``vo_step`` first; held-out frames are kept
-    out of the map for the map-quality views)."""
+    out of the map for the map-quality views): the SLAM runner's ``integrate`` stage and its fusion guard."""
     ctx._check_frame(frame)
-    if ctx.slam is None or ctx.slam.map is None:
+    if ctx.slam is None or not ctx.slam.mapping:
         raise ToolError("there is no map in this run (perceive --slam turns it on)")
-    if ctx.track is None:
+    if not ctx.tracked:
         raise ToolError("the frame has no pose yet: call vo_step first")
-    res, log = ctx.track
-    runner = ctx.slam
-    c = runner.config
-    if ctx.mapped:  # idempotent: a repeated call does not fuse the frame twice
-        ctx.calls.append(("map_update", {"frame": int(frame)}))
-        return {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(log.held_out)}
-    ctx.mapped = True
-    held = c.eval_every >= 2 and log.index % c.eval_every == c.eval_every // 2
-    t0 = time.perf_counter()
-    if res is None:  # odometry failed on the very first frame: there is no pose to fuse at
-        held = False
-    elif held:
-        runner.held_out.append({"index": log.index, "name": log.name, "rgb": ctx.rgb,
-                                "depth_ref": ctx.frame.depth, "depth_used": ctx.depth,
-                                "pose": res.pose.copy(), "ok": res.ok})
-        log.held_out = True
-    elif res.ok and not getattr(res, "reliable", True):  # tracked, but a health check failed: not fused
-        log.fusion_note = "fusion skipped: unreliable step"
-    elif res.ok and log.index % c.fuse_every == 0:
-        log.fusion_note = runner.fuse(ctx.rgb, ctx.depth, res.pose, runner.prev_pose)  # the runner's guard
-        log.fused = ctx.fused = log.fusion_note is None
-    ms = _timed(ctx, "fusion", t0)
-    if log.fused:
-        log.ms["fusion"] = round(ms, 3)
+    if not ctx.mapped:  # idempotent: a repeated call does not fuse the frame twice
+        ctx.mapped = True
+        t0 = time.perf_counter()
+        ctx.fused, ctx.fusion_note, ctx.held = ctx.slam.integrate(ctx.frame, ctx.rgb, ctx.depth, ctx.track)
+        ms = _timed(ctx, "fusion", t0)
+        if ctx.fused:
+            ctx.ms_runner["fusion"] = ms
     ctx.calls.append(("map_update", {"frame": int(frame)}))
-    out = {"frame": ctx.frame.index, "fused": bool(log.fused), "held_out": bool(held)}
-    return {**out, "reason": log.fusion_note} if log.fusion_note else out
+    out = {"frame": ctx.frame.index, "fused": bool(ctx.fused), "held_out": bool(ctx.held)}
+    return {**out, "reason": ctx.fusion_note} if ctx.fusion_note else out
+
+
+def end_frame(ctx: FrameContext) -> Any:
+    """Close the frame in the SLAM runner (its ``record`` stage: the frame's log) once it was tracked;
+    the log (``None``: SLAM off or the frame never tracked)."""
+    if ctx.slam is None or not ctx.tracked:
+        return None
+    ms = {k: ctx.ms[k] for k in ("restore", "depth") if k in ctx.ms}
+    r = ctx.restored if restoration_of(ctx) is not None else None
+    return ctx.slam.record(ctx.frame, ctx.track, held=ctx.slam.is_held_out(ctx.frame.index), fused=ctx.fused,
+                           note=ctx.fusion_note, ms={**ms, **ctx.ms_runner},
+                           restored=f"{r['degradation']}:{r['severity']}" if r else None, reason=ctx.lost_reason)
 
 
 # -- the observation the agents see --------------------------------------------------------------------
