@@ -26,6 +26,7 @@ ws_client = pytest.importorskip("websockets.sync.client", reason="websockets (uv
 from rtdepth.engine.colormap import colorize  # noqa: E402
 from rtdepth.engine.inference import infer_images, load_any  # noqa: E402
 from rtdepth.engine.ply import read_ply  # noqa: E402
+from rtdepth.models.predict import predict_depth  # noqa: E402
 from rtdepth.serve import ServeConfig, ServerThread, create_app  # noqa: E402
 from rtdepth.serve.server import bind_socket  # noqa: E402
 
@@ -473,6 +474,10 @@ def test_optional_perception_and_router_panels(png, image):
             assert x.ndim == 4 and x.shape[1] == 3 and float(x.max()) <= 1.0
             return [Decision("speed", 0, 1.0)]
 
+        def predict_decided(self, x, decisions, camera=None):
+            assert decisions == [Decision("speed", 0, 1.0)]
+            return torch.stack(predict_depth(self.inner, list(x), camera))
+
     app = create_app([("router", Router())], LIMITS, Extras(assess=assess, restore=restore))
     with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
         caps = c.get("/v1/models").json()
@@ -689,3 +694,91 @@ def test_served_on_onnxruntime_matches_torch(png, reference):
             json.loads(ws.recv())
             streamed = np.load(io.BytesIO(ws.recv()))
         np.testing.assert_allclose(streamed, depth, rtol=1e-6)
+
+
+ROUTER = "router_indoor_outdoor_fast"
+
+
+@pytest.fixture(scope="module")
+def router():
+    return load_any(ROUTER)
+
+
+def test_router_decides_once_and_runs_the_decision_it_reports(router, png, image):
+    """A router's policy runs once per request (REST and stream), and the depth is the one of the decision the
+    response reports: a spy replaces ``decide`` with a decision the policy would not make (expert ``outdoor``
+    at scale 0.5), and the served depth equals ``predict_decided`` of exactly that decision in-process."""
+    from rtdepth.data.camera import make_camera
+    from rtdepth.route.router import RouteDecision
+
+    forced = RouteDecision("outdoor", 1, 0.5, [0.2, 0.5, 0.3])
+    assert router.decide(torch.from_numpy(image).permute(2, 0, 1)[None].float() / 255.0)[0] != forced
+    calls = []
+
+    def spy(x):
+        calls.append(tuple(x.shape))
+        return [forced]
+
+    router.decide = spy  # an instance attribute: route()/forward() would call it too
+    try:
+        x = torch.from_numpy(image).permute(2, 0, 1).float()[None] / 255.0
+        app = create_app([("r", router)], LIMITS)
+        with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+            body = c.post("/v1/depth", params={"format": "json", "fov": 70}, content=png).json()
+            assert calls == [(1, 3, 100, 150)]
+            assert body["route"] == forced.to_dict() and json.loads(
+                c.post("/v1/depth", content=png).headers["x-route"]) == forced.to_dict()
+            assert len(calls) == 2
+            r = c.post("/v1/depth", params={"format": "npy", "fov": 70}, content=png)
+            assert len(calls) == 3
+            want = router.predict_decided(x, [forced], make_camera(fov=70.0))[0, 0].numpy()
+            np.testing.assert_allclose(np.load(io.BytesIO(r.content)), want, rtol=1e-6, atol=1e-6)
+            with ws_client.connect(url.replace("http", "ws") + "/v1/stream?temporal=off", max_size=None) as ws:
+                json.loads(ws.recv())
+                ws.send(png)
+                meta = json.loads(ws.recv())
+                streamed = np.load(io.BytesIO(ws.recv()))
+            assert len(calls) == 4 and meta["route"] == forced.to_dict()
+            np.testing.assert_allclose(streamed, router.predict_decided(x, [forced])[0, 0].numpy(),
+                                       rtol=1e-6, atol=1e-6)
+    finally:
+        del router.decide
+
+
+def test_router_experts_get_the_service_backend_precision_and_threads(router, monkeypatch):
+    """``--backend/--precision/--threads`` reach every expert of a router (converted at start-up), and
+    /v1/models says what each runs on."""
+    from rtdepth.serve import models as served_models
+
+    seen = []
+
+    def fake_runtime(model, backend, threads=None, precision=None):
+        seen.append((backend, threads, precision))
+        return model
+
+    monkeypatch.setattr(served_models, "expert_runtime", fake_runtime)
+    served_models.load_model(ROUTER, "openvino", "int8", 3)
+    assert seen == [("openvino", 3, "int8")] * 3
+
+
+def test_router_served_on_onnxruntime(router, png, image):
+    """``backend="onnxruntime", threads=1`` on a router: each expert is an ONNX Runtime session with 1 thread
+    and no spin-wait, /v1/models says so, and the depth is PyTorch's within 1 %."""
+    pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
+    app = create_app([f"r={ROUTER}"], ServeConfig(backend="onnxruntime", threads=1))
+    routed = app.state.models.get("r").model
+    for e in routed.expert_list:
+        assert (e.model.backend, e.model.threads, e.model.precision) == ("onnxruntime", 1, "fp32"), e.name
+        entry = e.model.session.get_session_options().get_session_config_entry("session.intra_op.allow_spinning")
+        assert entry == "0", e.name
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        info = c.get("/v1/models").json()["models"][0]
+        assert info["backend"] == "onnxruntime" and info["runtime"].startswith("router: experts indoor on onnxruntime")
+        assert [r["backend"] for r in info["expert_runtimes"]] == ["onnxruntime"] * 3
+        body = c.post("/v1/depth", params={"format": "json"}, content=png).json()
+        depth = np.load(io.BytesIO(c.post("/v1/depth", params={"format": "npy"}, content=png).content))
+    x = torch.from_numpy(image).permute(2, 0, 1).float()[None] / 255.0
+    (decision,) = router.decide(x)
+    assert body["route"]["expert"] == decision.expert
+    want = router.predict_decided(x, [decision])[0, 0].numpy()
+    assert float(np.mean(np.abs(depth - want) / want)) < 0.01

@@ -52,10 +52,11 @@ def resolve_ref(ref: str | os.PathLike, base: Path | None = None) -> Path:
 EXPERT_BACKENDS = (None, "auto", "torch", "onnxruntime", "openvino")
 
 
-def expert_runtime(model: Any, backend: str | None, threads: int | None = None) -> Any:
+def expert_runtime(model: Any, backend: str | None, threads: int | None = None, precision: str | None = None) -> Any:
     """``model`` on a deploy runtime: ``onnxruntime`` (exported once, verified, intra-op threads not spinning),
     ``openvino``/``torch``, or ``auto`` (:func:`rtdepth.deploy.auto.select_runtime`: the fastest installed within
-    1 % of the model's own depth); ``None`` or a model that is already a runtime: unchanged."""
+    1 % of the model's own depth), at ``precision`` (None: fp32; a backend refuses what it cannot run); ``None``
+    or a model that is already a runtime: unchanged."""
     if backend not in EXPERT_BACKENDS:
         raise ValueError(f"backend must be one of {[b for b in EXPERT_BACKENDS if b]}, got {backend!r}")
     if backend is None or not isinstance(model, torch.nn.Module):
@@ -65,8 +66,8 @@ def expert_runtime(model: Any, backend: str | None, threads: int | None = None) 
     from ..deploy.backends.onnxruntime import NO_SPIN
 
     if backend == "onnxruntime":
-        return load_runtime(model, backend="onnxruntime", threads=threads, session_config=NO_SPIN)
-    return select_runtime(model, backend=backend, threads=threads)[0]
+        return load_runtime(model, backend="onnxruntime", threads=threads, precision=precision, session_config=NO_SPIN)
+    return select_runtime(model, backend=backend, precision=precision, threads=threads, session_config=NO_SPIN)[0]
 
 
 @dataclass

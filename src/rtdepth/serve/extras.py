@@ -2,7 +2,8 @@
 
 The calls follow those layers' documented signatures: ``rtdepth.perception.assess(rgb uint8 [H,W,3]) ->
 QualityReport`` (with ``to_dict``), ``rtdepth.perception.restore(rgb, report=None) -> rgb``, and
-``router.decide(image [B,3,H,W] in [0,1]) -> [RouteDecision]`` on a model ``load_any`` returned.
+``router.decide(image [B,3,H,W] in [0,1]) -> [RouteDecision]`` and ``router.predict_decided(image, decisions,
+camera)`` on a model ``load_any`` returned (one decision per request: the one reported is the one run).
 
 ``rtdepth.perception`` and ``rtdepth.route`` ship in the same package, so they are imported directly; their
 functions are called defensively (a failure becomes a message in the response, never a failed depth request).
@@ -71,8 +72,10 @@ def _to_rgb(img: Any, like: np.ndarray) -> np.ndarray:
 
 
 def is_router(model: Any) -> bool:
-    """A :class:`rtdepth.route.Router`, or any model that offers ``decide`` (the router's documented call)."""
-    return isinstance(model, Router) or callable(getattr(model, "decide", None))
+    """A :class:`rtdepth.route.Router`, or any model that offers the router's documented calls: ``decide`` and
+    ``predict_decided(image, decisions, camera)`` (the depth with the experts those decisions chose)."""
+    return isinstance(model, Router) or (callable(getattr(model, "decide", None))
+                                         and callable(getattr(model, "predict_decided", None)))
 
 
 class Extras:
@@ -121,17 +124,18 @@ class Extras:
             return rgb, f"restore failed: {type(err).__name__}: {err}"
 
     @staticmethod
-    def decide(model: Any, rgb: np.ndarray) -> dict[str, Any] | None:
-        """A router's decision for the frame (``router.decide(image [1,3,H,W] in [0,1])``: the chosen expert,
-        its scale and probabilities), or ``None`` for a plain model."""
+    def decide(model: Any, image: torch.Tensor) -> tuple[Any, dict[str, Any] | None]:
+        """A router's decision for the frame ``image`` (``[3,H,W]`` in [0, 1]; ``router.decide`` takes it as
+        ``[1,3,H,W]``): ``(decision, its JSON)`` — the decision is what the request then runs
+        (:meth:`rtdepth.route.Router.predict_decided`), so the expert reported is the expert used.
+        ``(None, None)`` for a plain model, ``(None, {"error": ...})`` when deciding failed."""
         if not is_router(model):
-            return None
-        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div(255.0)[None]
+            return None, None
         try:
-            decision = model.decide(x)
+            decision = model.decide(image[None])
         except Exception as err:  # noqa: BLE001
-            return {"error": f"router.decide failed: {type(err).__name__}: {err}"}
+            return None, {"error": f"router.decide failed: {type(err).__name__}: {err}"}
         if isinstance(decision, (list, tuple)) and len(decision) == 1:
             decision = decision[0]
         data = jsonable(decision)
-        return data if isinstance(data, dict) else {"expert": data}
+        return decision, data if isinstance(data, dict) else {"expert": data}

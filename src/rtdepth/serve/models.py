@@ -21,6 +21,7 @@ from ..deploy.artifact import read_artifact
 from ..deploy.auto import open_model
 from ..deploy.backends.onnxruntime import NO_SPIN
 from ..models.predict import uses_focal
+from ..route.experts import expert_runtime
 from ..engine.inference import load_any, native_size
 from ..models.assets import ASSETS, resolve_model_path
 from .errors import ServeError
@@ -70,6 +71,12 @@ class ServedModel:
                                 "camera": "canonical" if uses_focal(m) else "fixed"}
         if is_router(m) and isinstance(getattr(m, "experts", None), list):
             info["experts"] = list(m.experts)  # in the order of the route panel's probabilities
+        if is_router(m) and isinstance(getattr(m, "expert_list", None), list):  # what each expert runs on
+            runs = [{"name": e.name, "backend": getattr(e.model, "backend", None) or "torch",
+                     "precision": getattr(e.model, "precision", None) or "fp32"} for e in m.expert_list]
+            info["expert_runtimes"] = runs
+            if len({(r["backend"], r["precision"]) for r in runs}) == 1:
+                info["backend"], info["precision"] = runs[0]["backend"], runs[0]["precision"]
         for key in ("min_depth", "max_depth"):
             value = getattr(m, key, None)
             if value is None:
@@ -111,8 +118,26 @@ def load_model(obj: Any, backend: str | None = None, precision: str | None = Non
             return open_model(obj, "onnxruntime", threads=threads, session_config=NO_SPIN)
         return load_any(obj), None
     if _is_router(obj):
-        return load_any(obj), f"router: its experts run as the router configures them (backend {backend} not applied)"
+        return router_on_backend(obj, backend, precision, threads)
     return open_model(obj, backend, precision, threads, session_config=NO_SPIN)
+
+
+def router_on_backend(obj: Any, backend: str, precision: str | None = None,
+                      threads: int | None = None) -> tuple[Any, str]:
+    """A router (folder, shipped name, or a loaded one) with every expert on ``backend`` at ``precision`` with
+    ``threads`` (:func:`rtdepth.route.experts.expert_runtime`, as ``rtdepth perceive --backend`` runs them),
+    converted now rather than on an expert's first pick, so no request pays an export and a failure stops the
+    start-up; the embedder and the policy stay in PyTorch. Returns ``(router, sentence naming the runtimes)``."""
+    router = obj if is_router(obj) else load_any(obj)
+    experts = getattr(router, "expert_list", None)
+    if not isinstance(experts, list):
+        raise ValueError(f"{type(router).__name__}: a router without an expert list cannot run on backend "
+                         f"{backend}")
+    for e in experts:
+        e.model = expert_runtime(e.model, backend, threads, precision)
+    runs = ", ".join(f"{e.name} on {getattr(e.model, 'name', type(e.model).__name__)} "
+                     f"({getattr(e.model, 'precision', 'fp32')})" for e in experts)
+    return router, f"router: experts {runs}; embedder and policy in PyTorch"
 
 
 def _is_onnx(obj: Any) -> bool:

@@ -1,4 +1,4 @@
-"""One prediction in a worker thread (decode → assess/restore → route → infer → statistics) and its headers.
+"""One prediction in a worker thread (decode → assess/restore → route once → infer → statistics) and its headers.
 
 Everything a request computes runs in one hop to the pool's thread (:func:`run_prediction`), so the event loop
 only parses, admits and writes; the depth statistics (headers, JSON) are computed there once per request.
@@ -53,11 +53,19 @@ def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float
         raise ServeError(422, "intrinsics: " + err.with_names(lambda name: name)) from None
 
 
+def image_tensor(rgb: np.ndarray) -> torch.Tensor:
+    """uint8 ``[H,W,3]`` → float ``[3,H,W]`` in [0, 1], contiguous (the runtimes' ``forward`` then copies nothing)."""
+    return torch.from_numpy(rgb).permute(2, 0, 1).contiguous().float().div_(255.0)
+
+
 def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
                    assess: bool, restore: bool, stream: StreamPredictor | None = None,
                    camera: Camera | None = None) -> Prediction:
-    """Decode, assess/restore when asked, route when the model is a router, infer (worker thread) through the
-    predict contract with ``camera`` (the stream's own camera when ``stream`` is given; None: the assumed one)."""
+    """Decode, assess/restore when asked, infer (worker thread) through the predict contract with ``camera``
+    (the stream's own camera when ``stream`` is given, its filter applied after; None: the assumed one).
+
+    A router decides once (:meth:`Extras.decide`) and runs the experts of that decision
+    (``predict_decided``): the route reported is the route used, and the policy does not run twice."""
     t0 = time.perf_counter()
     rgb = decode_image(data, name, config)
     t1 = time.perf_counter()
@@ -66,13 +74,16 @@ def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeCon
     if restore:
         rgb, error = extras.restore(rgb, report)
         restored = error or "yes"
-    route = extras.decide(served.model, rgb)
+    image = image_tensor(rgb)
+    decision, route = extras.decide(served.model, image)
     t2 = time.perf_counter()
+    cam = stream.camera if stream is not None else camera
+    if decision is not None:
+        depth = served.model.predict_decided(image[None], [decision], cam)[0, 0].numpy()
+    else:  # a plain model (or a router whose decide failed: it then decides inside its own predict)
+        depth = predict_depth(served.model, [image], cam)[0][0].numpy()
     if stream is not None:
-        depth = stream(rgb)
-    else:
-        image = torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
-        depth = predict_depth(served.model, [image], camera)[0][0].numpy()
+        depth = stream.filter(depth, rgb)
     t3 = time.perf_counter()
     return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored, depth_stats(depth))
 
