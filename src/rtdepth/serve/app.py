@@ -25,6 +25,7 @@ from fastapi.staticfiles import StaticFiles
 
 from .. import __version__
 from .config import ServeConfig
+from .deps import ServiceState
 from .errors import ServeError
 from .extras import Extras
 from .models import ModelSet
@@ -54,6 +55,7 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None, extras
                   description="Real-time monocular metric depth: REST, WebSocket and a web page.")
     app.state.models, app.state.config, app.state.pool = models, config, pool
     app.state.extras = extras or Extras()
+    app.state.service = ServiceState(models, config, pool, app.state.extras)  # what the routes' `Service` reads
     app.add_exception_handler(ServeError, _serve_error)
     for router in ROUTERS:
         app.include_router(router)

@@ -23,7 +23,10 @@ from ..engine.predict import DEPTH_PNG_SCALE
 FORMATS = ("png16", "npy", "color", "json")
 #: zlib level of the service's PNGs (lossless at every level; 1 is the fastest that still compresses well)
 PNG_LEVEL = 1
-_PNG = [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL]
+#: each row stored as its difference from the row above (PNG filter "Up") instead of libpng's per-row choice
+#: among all five filters: smooth depth deflates as well or better and the trial filtering is saved
+_PNG = [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL,
+        *((cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP) if hasattr(cv2, "IMWRITE_PNG_FILTER") else ())]
 MEDIA_TYPES = {"png16": "image/png", "npy": "application/x-npy", "color": "image/png",
                "json": "application/json", "ply": "application/x-ply"}
 
@@ -73,9 +76,10 @@ def depth_stats(depth: np.ndarray) -> dict[str, Any]:
     if d.dtype not in (np.float32, np.float64):
         d = d.astype(np.float64)
     valid = np.isfinite(d) & (d > 0)
-    v = np.sort(d[valid], axis=None)
+    n = int(np.count_nonzero(valid))
+    v = np.sort(d if n == d.size else d[valid], axis=None)  # a model's depth is usually valid everywhere: no gather
     stats: dict[str, Any] = {"width": int(d.shape[1]), "height": int(d.shape[0]), "units": "m",
-                             "valid_fraction": float(valid.mean()) if d.size else 0.0}
+                             "valid_fraction": n / d.size if d.size else 0.0}
     if v.size:
         p2, p50, p98 = percentiles(v, (2, 50, 98))
         stats.update(min=float(v[0]), max=float(v[-1]), mean=float(v.mean(dtype=np.float64)), median=p50,

@@ -10,7 +10,7 @@ import asyncio
 import json
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 import torch
@@ -26,8 +26,10 @@ from .errors import ServeError, bad_request
 from .extras import Extras
 from .images import decode_image
 from .models import ServedModel
-from .pool import InferencePool
 from .upload import read_upload
+
+if TYPE_CHECKING:
+    from .deps import ServiceState
 
 
 @dataclass
@@ -42,6 +44,7 @@ class Prediction:
     route: dict[str, Any] | None = None
     restored: str | None = None  # None: not asked; "yes"; or the error message
     stats: dict[str, Any] = field(default_factory=dict)  # depth_stats(depth), computed once in the worker
+    encoded: Any = None  # what the request's ``encode`` made of it (the response body), in the worker too
 
 
 def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float | None, fov: float | None) -> Camera:
@@ -54,15 +57,17 @@ def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float
 
 
 def image_tensor(rgb: np.ndarray) -> torch.Tensor:
-    """uint8 ``[H,W,3]`` → float ``[3,H,W]`` in [0, 1], contiguous (the runtimes' ``forward`` then copies nothing)."""
-    return torch.from_numpy(rgb).permute(2, 0, 1).contiguous().float().div_(255.0)
+    """uint8 ``[H,W,3]`` → float ``[3,H,W]`` in [0, 1] (a view of the pixels' layout, converted once; made once
+    per request and used by the router's decision and the prediction alike)."""
+    return torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
 
 
 def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,
                    assess: bool, restore: bool, stream: StreamPredictor | None = None,
-                   camera: Camera | None = None) -> Prediction:
+                   camera: Camera | None = None, encode: Callable[[Prediction], Any] | None = None) -> Prediction:
     """Decode, assess/restore when asked, infer (worker thread) through the predict contract with ``camera``
-    (the stream's own camera when ``stream`` is given, its filter applied after; None: the assumed one).
+    (the stream's own camera when ``stream`` is given, its filter applied after; None: the assumed one), then
+    ``encode`` the result (the response body: PNG, .npy, PLY), so that the event loop only moves bytes.
 
     A router decides once (:meth:`Extras.decide`) and runs the experts of that decision
     (``predict_decided``): the route reported is the route used, and the policy does not run twice."""
@@ -85,19 +90,25 @@ def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeCon
     if stream is not None:
         depth = stream.filter(depth, rgb)
     t3 = time.perf_counter()
-    return Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored, depth_stats(depth))
+    pred = Prediction(rgb, depth, (t1 - t0) * 1e3, (t3 - t2) * 1e3, quality, route, restored, depth_stats(depth))
+    if encode is not None:
+        pred.encoded = encode(pred)
+    return pred
 
 
-async def predict_request(request: Request, served: ServedModel, config: ServeConfig, pool: InferencePool,
-                          extras: Extras, assess: bool, restore: bool, camera: Camera) -> Prediction:
-    """Admit (503 when full), read the body (408 when too slow), run :func:`run_prediction` on the pool."""
+async def predict_request(request: Request, served: ServedModel, service: ServiceState, assess: bool, restore: bool,
+                          camera: Camera, encode: Callable[[Prediction], Any] | None = None) -> Prediction:
+    """Admit (503 when full), read the body (408 when too slow), run :func:`run_prediction` (and ``encode``)
+    on the pool; ``service``: the :class:`rtdepth.serve.deps.ServiceState` (config, pool, panels)."""
+    config, pool, extras = service.config, service.pool, service.extras
     check_extras(extras, assess, restore)
     async with pool.admit():
         try:
             data, name = await asyncio.wait_for(read_upload(request, config), config.upload_timeout)
         except asyncio.TimeoutError:
             raise ServeError(408, f"body: upload not received within {config.upload_timeout:g} s") from None
-        return await pool.run(run_prediction, served, data, name, config, extras, assess, restore, None, camera)
+        return await pool.run(run_prediction, served, data, name, config, extras, assess, restore, None, camera,
+                              encode)
 
 
 def check_extras(extras: Extras, assess: bool, restore: bool) -> None:

@@ -109,13 +109,15 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
                     raise too_large(f"frame {frame}: {len(data)} bytes exceed the limit of "
                                     f"{config.max_upload_bytes} bytes")
                 async with pool.admit():
+                    output = OUTPUTS[settings["output"]]
                     pred = await pool.run(run_prediction, served, data, f"frame {frame}", config, extras,
-                                          settings["assess"], settings["restore"], predictor)
+                                          settings["assess"], settings["restore"], predictor, None,
+                                          lambda p: output(p.depth))  # encoded in the worker thread
             except ServeError as err:
                 await ws.send_json({"type": "error", "frame": frame, "status": err.status, "message": err.message})
                 frame += 1
                 continue
-            payload = OUTPUTS[settings["output"]](pred.depth)
+            payload = pred.encoded
             await ws.send_json({"type": "depth", "frame": frame, "model": served.name,
                                 "latency_ms": (time.perf_counter() - t_start) * 1e3,
                                 "inference_ms": pred.inference_ms, "decode_ms": pred.decode_ms,

@@ -7,13 +7,14 @@ from typing import Any
 from fastapi import APIRouter
 
 from ... import __version__
-from ..deps import Models, Pool
+from ..deps import Service
 
 router = APIRouter(tags=["service"])
 
 
 @router.get("/healthz")
-async def healthz(models: Models, pool: Pool) -> dict[str, Any]:
+async def healthz(service: Service) -> dict[str, Any]:
     """Liveness and the pool's load (requests in flight, running, waiting, served, rejected)."""
-    return {"status": "shutting down" if pool.closed else "ok", "version": __version__, "models": models.names(),
-            "pool": pool.stats()}
+    pool = service.pool
+    return {"status": "shutting down" if pool.closed else "ok", "version": __version__,
+            "models": service.models.names(), "pool": pool.stats()}

@@ -10,15 +10,16 @@ from fastapi import APIRouter
 from ... import __version__
 from ...engine.colormap import COLORMAPS, apply_colormap
 from ...engine.temporal import TEMPORAL_MODES
-from ..deps import Config, Models, Panels
+from ..deps import Service
 
 router = APIRouter(tags=["models"])
 
 
 @router.get("/v1/models")
-async def list_models(models: Models, config: Config, extras: Panels) -> dict[str, Any]:
+async def list_models(service: Service) -> dict[str, Any]:
     """The models this service holds (the first is the default; ``source`` is a shipped name or a file/folder
     name, never a server path), the runtime each runs on, the optional panels and the limits."""
+    models, config, extras = service.models, service.config, service.extras
     return {"models": models.describe(), "default": models.default, "capabilities": extras.capabilities(),
             "temporal_modes": list(TEMPORAL_MODES), "version": __version__,
             "limits": {"max_upload_bytes": config.max_upload_bytes, "max_pixels": config.max_pixels,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, WebSocket
 
-from ..deps import Config, Models, Panels, Pool
+from ..deps import Service
 from ..origin import origin_allowed
 from ..stream import stream_frames
 
@@ -16,9 +16,9 @@ router = APIRouter()
 
 
 @router.websocket("/v1/stream")
-async def stream(ws: WebSocket, models: Models, config: Config, pool: Pool, extras: Panels) -> None:
+async def stream(ws: WebSocket, service: Service) -> None:
     """Frames in (binary), JSON + depth (.npy) out per frame; settings as query string or text messages."""
-    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), config.allow_origins):
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"), service.config.allow_origins):
         await ws.close(code=1008)  # before accept: the server answers the handshake with 403
         return
-    await stream_frames(ws, models, config, pool, extras)
+    await stream_frames(ws, service.models, service.config, service.pool, service.extras)
