@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -30,20 +29,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from common import DOCS, REPO, RESULTS, host, host_line, publish
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "benchmarks"))
 MODEL = "speed_synth_indoor"
-BEGIN, END = "<!-- serve_overhead:start -->", "<!-- serve_overhead:end -->"
-
-
-def _cpu() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        name = next(ln.split(":", 1)[1].strip() for ln in out.splitlines() if ln.startswith("Model name"))
-    except (OSError, StopIteration, subprocess.SubprocessError):
-        name = platform.processor() or platform.machine()
-    return f"{name}, {os.cpu_count()} cores (shared with other jobs)"
+SECTION = "serve_overhead"  # the generated section of docs/SERVE.md (common.publish)
 
 
 def _start_server(backend: str, threads: int) -> tuple[subprocess.Popen, str]:
@@ -104,6 +93,7 @@ def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: i
     from rtdepth.deploy.bench import build_runtime
     from rtdepth.models.assets import resolve_model_path
 
+    load0 = os.getloadavg()[0]
     rt = build_runtime(resolve_model_path(MODEL), threads=threads, backend=backend)
     x = torch.rand(1, 3, *rt.input_size, generator=torch.Generator().manual_seed(0))  # as time_runtime
     proc, url = _start_server(backend, threads)
@@ -142,7 +132,7 @@ def measure(backend: str, threads: int, formats: list[str], body: bytes, runs: i
                      "server_decode_p50_ms": float(np.median(service[f]["decode"])), "pairs": len(b),
                      "bench_cpu_ms": bench_cpu[f] / len(b) * 1e3, "server_cpu_ms": server_cpu[f] / len(b) * 1e3})
     return {"backend": backend, "threads": threads, "runtime": runtime, "bench_runtime": rt.name, "rows": rows,
-            "load_average_1min": os.getloadavg()[0]}
+            "load_average_1min": [load0, os.getloadavg()[0]]}
 
 
 def spin_check(threads: int = 2, calls: int = 40, gap_s: float = 0.005) -> dict:
@@ -176,34 +166,110 @@ def spin_check(threads: int = 2, calls: int = 40, gap_s: float = 0.005) -> dict:
                for name, v in out.items()}}
 
 
-def section(results: list[dict], command: str, cpu: str, spin: dict | None = None) -> str:
-    lines = [BEGIN, "",
-             f"Measured by `{command}` on {cpu}; server and `bench` with {results[0]['threads']} intra-op "
+def _median_ms(fn, runs: int) -> float:
+    for _ in range(10):
+        fn()
+    ts = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts) * 1e3)
+
+
+def stage_check(body: bytes, runs: int = 300) -> dict:
+    """Medians (ms, one thread, in this process) of what a request computes besides the model: the upload's
+    decode (header probe + pixels; the same frame as JPEG), the statistics, the predict contract's glue
+    around an instant stand-in model (a constant 64×48 map: the network's output size), the encodings, and
+    ``run_prediction`` of the stand-in (all of the worker thread's part of a request but the model)."""
+    import torch
+
+    from rtdepth.data.camera import assumed_camera
+    from rtdepth.models.predict import predict_depth
+    from rtdepth.serve.config import ServeConfig
+    from rtdepth.serve.encode import color_bytes, depth_stats, npy_bytes, png16_bytes
+    from rtdepth.serve.extras import Extras
+    from rtdepth.serve.images import decode_image, probe
+    from rtdepth.serve.models import ServedModel, load_model
+    from rtdepth.serve.predict import image_tensor, run_prediction
+
+    class Instant(torch.nn.Module):
+        input_size = (192, 256)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.full((x.shape[0], 1, 48, 64), 2.0)
+
+    torch.set_num_threads(1)
+    config, extras, camera = ServeConfig(), Extras(), assumed_camera()
+    rgb = decode_image(body, "upload", config)
+    jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
+    model, _ = load_model(MODEL, "onnxruntime", threads=1)
+    depth = predict_depth(model, [image_tensor(rgb)], camera)[0][0].numpy()  # a real depth map to encode
+    model.close()
+    instant = ServedModel("instant", Instant(), "instant")
+    out = {"decode_png_ms": _median_ms(lambda: decode_image(body, "upload", config), runs),
+           "probe_ms": _median_ms(lambda: probe(body, "upload", config), runs),
+           "decode_jpeg_ms": _median_ms(lambda: decode_image(jpeg, "upload", config), runs),
+           "tensor_ms": _median_ms(lambda: image_tensor(rgb), runs),
+           "glue_ms": _median_ms(lambda: predict_depth(instant.model, [image_tensor(rgb)], camera), runs),
+           "stats_ms": _median_ms(lambda: depth_stats(depth), runs),
+           "png16_ms": _median_ms(lambda: png16_bytes(depth), runs),
+           "npy_ms": _median_ms(lambda: npy_bytes(depth), runs),
+           "color_ms": _median_ms(lambda: color_bytes(depth), runs),
+           "worker_instant_ms": _median_ms(lambda: run_prediction(instant, body, "upload", config, extras, False,
+                                                                   False, None, camera), runs)}
+    out.update(png16_bytes=len(png16_bytes(depth)), npy_bytes=len(npy_bytes(depth)),
+               color_bytes=len(color_bytes(depth)), jpeg_upload_bytes=len(jpeg), png_upload_bytes=len(body),
+               runs=runs)
+    return out
+
+
+def section(results: list[dict], command: str, machine: str, spin: dict | None = None,
+            stages: dict | None = None) -> str:
+    loads = [v for r in results for v in r["load_average_1min"]]
+    lines = [f"Measured by `{command}` on {machine}; server and `bench` with {results[0]['threads']} intra-op "
              f"thread(s), model `{MODEL}` at its native 256×192 (a 256×192 PNG upload), one client posting "
-             f"sequentially over HTTP on 127.0.0.1; medians of {results[0]['rows'][0]['pairs']} pairs "
-             f"(load average {max(r['load_average_1min'] for r in results):.1f} at the end). *bench*: "
+             f"sequentially over HTTP on 127.0.0.1; medians of {results[0]['rows'][0]['pairs']} pairs; the 1-minute "
+             f"load average of the shared machine went from {min(loads):.1f} to {max(loads):.1f} during the run "
+             f"(other jobs on the 2 cores), which moves the wall-clock columns but not the CPU ones. *bench*: "
              f"`rtdepth bench {MODEL} --backend B --threads T` (runtime.forward alone), one call before each "
-             f"request; *added*: the median of the per-pair differences; CPU per call: the bench process's CPU time per "
-             f"`forward` and the server process's (all threads, `/proc/PID/stat`, 10 ms ticks summed over "
-             f"the requests) per request — what the machine's load does not change; *service*: the client's send-to-last-byte time of "
-             f"`POST /v1/depth` (upload, decode, inference, statistics, encoding, HTTP).", "",
+             f"request; *added*: the median of the per-pair differences; *service*: the client's send-to-last-byte "
+             f"time of `POST /v1/depth` (upload, decode, inference, statistics, encoding, HTTP); *CPU per call*: the "
+             f"bench process's CPU time per `forward` and the server process's (all threads, `/proc/PID/stat`, "
+             f"10 ms ticks summed over the requests) per request, and what the service adds, also as a share of "
+             f"bench's — the load-robust columns.",
+             "",
              "| backend | format | bench p50 (ms) | service p50 (ms) | added (ms) | added / bench | "
-             "in the server: decode / inference / total (ms) | CPU per call: bench / server process (ms) |",
-             "|---|---|---:|---:|---:|---:|---|---|"]
+             "in the server: decode / inference / total (ms) | CPU per call: bench / server (ms) | "
+             "CPU added (ms) | CPU added / bench |",
+             "|---|---|---:|---:|---:|---:|---|---|---:|---:|"]
     for r in results:
         for row in r["rows"]:
+            cpu_added = row["server_cpu_ms"] - row["bench_cpu_ms"]
             lines.append(f"| {r['backend']} | {row['format']} | {row['bench_p50_ms']:.1f} | {row['service_p50_ms']:.1f} "
                          f"| {row['overhead_ms']:.1f} | {row['ratio']:+.0%} | {row['server_decode_p50_ms']:.1f} / "
                          f"{row['server_inference_p50_ms']:.1f} / {row['server_p50_ms']:.1f} | {row['bench_cpu_ms']:.1f} / "
-                         f"{row['server_cpu_ms']:.1f} |")
+                         f"{row['server_cpu_ms']:.1f} | {cpu_added:+.1f} | {cpu_added / row['bench_cpu_ms']:+.0%} |")
     if spin is not None:
         lines += ["", f"ONNX Runtime's intra-op spin-waiting ({spin['threads']} threads, {spin['gap_ms']:.0f} ms "
                       f"idle between {spin['calls']} calls, in one process): spinning "
                       f"{spin['spin']['wall_p50_ms']:.1f} ms wall p50 and {spin['spin']['cpu_ms_per_call']:.1f} ms "
                       f"CPU per call; without (`session.intra_op.allow_spinning=0`, what the service sets) "
                       f"{spin['no spin']['wall_p50_ms']:.1f} ms and {spin['no spin']['cpu_ms_per_call']:.1f} ms."]
-    lines += ["", END]
-    return "\n".join(lines) + "\n"
+    if stages is not None:
+        st = stages
+        lines += ["", f"What a request computes besides the model (medians of {st['runs']} calls in one process, "
+                      f"one thread): the upload's decode {st['decode_png_ms']:.2f} ms (PNG, {st['png_upload_bytes']} "
+                      f"bytes; of it the header probe {st['probe_ms']:.2f} ms; the same frame as a "
+                      f"{st['jpeg_upload_bytes']}-byte JPEG {st['decode_jpeg_ms']:.2f} ms), the input tensor "
+                      f"{st['tensor_ms']:.2f} ms, the predict contract's glue around an instant model (the "
+                      f"64×48 output resized to the image) {st['glue_ms']:.2f} ms, the statistics "
+                      f"{st['stats_ms']:.2f} ms, the encoding: png16 {st['png16_ms']:.2f} ms "
+                      f"({st['png16_bytes'] / 1024:.1f} KiB), npy {st['npy_ms']:.2f} ms "
+                      f"({st['npy_bytes'] / 1024:.1f} KiB), colour {st['color_ms']:.2f} ms "
+                      f"({st['color_bytes'] / 1024:.1f} KiB); the worker's whole part of a request with an instant "
+                      f"model (`run_prediction`, npy not encoded) {st['worker_instant_ms']:.2f} ms."]
+    return "\n".join(lines)
 
 
 def main() -> int:
@@ -212,13 +278,12 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--formats", default="png16,npy")
     ap.add_argument("--runs", type=int, default=100, help="pairs (bench call + request) per format")
-    ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "serve_overhead.json")
-    ap.add_argument("--doc", type=Path, default=REPO / "docs" / "SERVE.md")
+    ap.add_argument("--json", type=Path, default=RESULTS / "serve_overhead.json")
+    ap.add_argument("--doc", type=Path, default=DOCS / "SERVE.md")
     ap.add_argument("--no-doc", action="store_true", help="print the table only")
     ap.add_argument("--no-spin-check", action="store_true", help="skip the ONNX Runtime spin-wait comparison")
+    ap.add_argument("--no-stages", action="store_true", help="skip the in-process timings of the request's stages")
     args = ap.parse_args()
-    from doc_sections import write_section
-
     from rtdepth.data.synthetic import SequenceRenderer
     from rtdepth.utils import write_json_atomic
 
@@ -234,14 +299,13 @@ def main() -> int:
             print(f"{backend} {row['format']}: bench {row['bench_p50_ms']:.1f} ms, service {row['service_p50_ms']:.1f} ms "
                   f"(+{row['overhead_ms']:.1f} ms, {row['ratio']:+.0%})", file=sys.stderr)
     spin = None if args.no_spin_check else spin_check()
+    stages = None if args.no_stages else stage_check(body)
     command = "python benchmarks/serve_overhead.py" + ("".join(f" {a}" for a in sys.argv[1:]))
-    cpu = _cpu()
-    write_json_atomic(args.json, {"command": command, "cpu": cpu, "model": MODEL, "upload_bytes": len(body),
-                                  "results": results, "spin_check": spin})
-    text = section(results, command, cpu, spin)
-    print(text)
-    if not args.no_doc:
-        write_section(args.doc, text, BEGIN, END, before="## Python")
+    machine = host_line(args.threads)
+    write_json_atomic(args.json, {"command": command, "host": host(args.threads), "model": MODEL,
+                                  "upload_bytes": len(body), "results": results, "spin_check": spin,
+                                  "stages": stages})
+    publish(section(results, command, machine, spin, stages), None if args.no_doc else args.doc, SECTION)
     return 0
 
 

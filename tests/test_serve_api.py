@@ -657,6 +657,28 @@ def test_websocket_origin_check():
         ServeConfig(allow_origins=("localhost:3000",))
 
 
+def test_rest_origin_check(png):
+    """A foreign page's POST (a CORS simple request: multipart or a raw image body, no preflight) is refused
+    with 403 before the body is read — nothing is predicted; the page itself, the allow-list and clients that
+    send no Origin are served; reads (GET) stay open."""
+    app = create_app([f"speed={MODEL}"], ServeConfig(allow_origins=("http://localhost:3000",)))
+    with ServerThread(app) as url, httpx.Client(base_url=url, timeout=60) as c:
+        host = url.removeprefix("http://")
+        for origin in ("http://evil.example", f"http://{host}.evil.example", "null", "http://localhost:3001"):
+            for path in ("/v1/depth", "/v1/pointcloud"):
+                r = c.post(path, files={"file": ("a.png", png, "image/png")}, headers={"Origin": origin})
+                assert r.status_code == 403 and repr(origin) in r.json()["detail"], (origin, path, r.text)
+            r = c.post("/v1/depth", content=png, headers={"Origin": origin, "content-type": "image/png"})
+            assert r.status_code == 403, origin
+        assert c.get("/healthz").json()["pool"]["served"] == 0  # refused before the pool
+        for origin in (None, url, "http://localhost:3000", "HTTP://LOCALHOST:3000"):
+            r = c.post("/v1/depth", params={"format": "json"}, content=png,
+                       headers={"content-type": "image/png", **({"Origin": origin} if origin else {})})
+            assert r.status_code == 200, (origin, r.text)
+        assert c.get("/healthz").json()["pool"]["served"] == 4
+        assert c.get("/v1/models", headers={"Origin": "http://evil.example"}).status_code == 200
+
+
 def test_cli_backend_and_origin_options_are_checked():
     from typer.testing import CliRunner
 

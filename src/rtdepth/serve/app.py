@@ -5,8 +5,8 @@
 - ``POST /v1/pointcloud`` — the same input → coloured binary PLY (intrinsics ``fx, fy, cx, cy`` or ``fov``;
   without them a 60° horizontal field of view is assumed and the response says so);
 - ``GET /v1/models``, ``GET /v1/colormaps``, ``GET /healthz``;
-- ``WS /v1/stream`` — binary frames in, per frame a JSON message and the depth out (:mod:`.stream`); a browser
-  page from a foreign origin is refused (:mod:`.origin`);
+- ``WS /v1/stream`` — binary frames in, per frame a JSON message and the depth out (:mod:`.stream`);
+- a browser page from a foreign origin may neither open the WebSocket nor POST (403, :mod:`.origin`);
 - ``GET /`` — the page (static files in ``rtdepth/serve/static``), ``/docs`` — OpenAPI.
 
 Each route lives in its own module under :mod:`.routes` (one ``APIRouter`` each); what they share — the model
@@ -29,6 +29,7 @@ from .deps import ServiceState
 from .errors import ServeError
 from .extras import Extras
 from .models import ModelSet
+from .origin import OriginGuard
 from .pool import InferencePool
 from .routes import ROUTERS
 from .routes.page import STATIC
@@ -60,4 +61,5 @@ def create_app(models: ModelSet | Any, config: ServeConfig | None = None, extras
     for router in ROUTERS:
         app.include_router(router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(OriginGuard, allow=config.allow_origins)  # a foreign page's POST: 403, nothing predicted
     return app
