@@ -35,7 +35,9 @@ MODEL = "speed_synth_indoor"
 SECTION = "serve_overhead"  # the generated section of docs/SERVE.md (common.publish)
 
 
-def _start_server(backend: str, threads: int) -> tuple[subprocess.Popen, str]:
+def _start_server(backend: str | None, threads: int) -> tuple[subprocess.Popen, str]:
+    """``rtdepth serve MODEL --backend B --threads T`` on a free port (``backend=None``: the service around an
+    instant model, :func:`instant_server`) in a subprocess; ``(process, url)`` once ``/healthz`` answers."""
     import httpx
 
     from rtdepth.serve.server import bind_socket
@@ -45,8 +47,11 @@ def _start_server(backend: str, threads: int) -> tuple[subprocess.Popen, str]:
     sock.close()
     env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
            "OMP_NUM_THREADS": str(threads)}
-    cmd = [sys.executable, "-m", "rtdepth.cli", "serve", MODEL, "--port", str(port), "--backend", backend,
-           "--threads", str(threads), "--log-level", "warning"]
+    if backend is None:
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--instant-server", str(port)]
+    else:
+        cmd = [sys.executable, "-m", "rtdepth.cli", "serve", MODEL, "--port", str(port), "--backend", backend,
+               "--threads", str(threads), "--log-level", "warning"]
     proc = subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE)
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 300
@@ -166,22 +171,78 @@ def spin_check(threads: int = 2, calls: int = 40, gap_s: float = 0.005) -> dict:
                for name, v in out.items()}}
 
 
+def _instant_model():
+    """A stand-in that costs nothing: a constant depth at the network's output size (64×48 for 256×192)."""
+    import torch
+
+    class Instant(torch.nn.Module):
+        input_size = (192, 256)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.full((x.shape[0], 1, 48, 64), 2.0)
+
+    return Instant().eval()
+
+
+def instant_server(port: int) -> None:
+    """The service (``serve_forever``, as ``rtdepth serve`` runs it) around an instant model: what a request
+    costs the server when the model costs nothing."""
+    from rtdepth.serve import ServeConfig, create_app, serve_forever
+
+    config = ServeConfig()
+    serve_forever(create_app([("instant", _instant_model())], config), config, "127.0.0.1", port,
+                  log_level="warning")
+
+
+def floor_check(body: bytes, formats: list[str], runs: int) -> dict:
+    """Server CPU per request (``/proc/PID/stat``) and the client's wall p50 of the service around an instant
+    model (:func:`instant_server`), for ``GET /healthz`` and ``POST /v1/depth?format=F``."""
+    import httpx
+
+    proc, url = _start_server(None, 1)
+    out: dict[str, dict[str, float]] = {}
+    try:
+        with httpx.Client(base_url=url, timeout=60) as c:
+            calls = {"healthz": lambda: c.get("/healthz")}
+            for f in formats:
+                calls[f] = (lambda f=f: c.post("/v1/depth", params={"format": f}, content=body,
+                                               headers={"content-type": "image/png"}))
+            for name, call in calls.items():
+                for _ in range(10):
+                    call()
+                ts, c0 = [], _cpu_s(proc.pid)
+                for _ in range(runs):
+                    t = time.perf_counter()
+                    r = call()
+                    _ = r.content
+                    ts.append((time.perf_counter() - t) * 1e3)
+                    if r.status_code != 200:
+                        raise RuntimeError(f"instant service {name}: {r.status_code} {r.text[:200]}")
+                out[name] = {"server_cpu_ms": (_cpu_s(proc.pid) - c0) / runs * 1e3,
+                             "client_p50_ms": float(np.median(ts))}
+    finally:
+        proc.terminate()
+        proc.wait(30)
+    return {"runs": runs, **out}
+
+
 def _median_ms(fn, runs: int) -> float:
+    """Median CPU time of ``fn()`` in this thread (``time.thread_time``: what other jobs' load does not add)."""
     for _ in range(10):
         fn()
     ts = []
     for _ in range(runs):
-        t = time.perf_counter()
+        t = time.thread_time()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(time.thread_time() - t)
     return float(np.median(ts) * 1e3)
 
 
 def stage_check(body: bytes, runs: int = 300) -> dict:
-    """Medians (ms, one thread, in this process) of what a request computes besides the model: the upload's
-    decode (header probe + pixels; the same frame as JPEG), the statistics, the predict contract's glue
-    around an instant stand-in model (a constant 64×48 map: the network's output size), the encodings, and
-    ``run_prediction`` of the stand-in (all of the worker thread's part of a request but the model)."""
+    """Median CPU times (ms, one thread, in this process) of what a request computes besides the model: the
+    upload's decode (header probe + pixels; the same frame as JPEG), the statistics, the predict contract's
+    glue around an instant stand-in model (:func:`_instant_model`), the encodings, and ``run_prediction`` of
+    the stand-in (all of the worker thread's part of a request but the model)."""
     import torch
 
     from rtdepth.data.camera import assumed_camera
@@ -193,12 +254,6 @@ def stage_check(body: bytes, runs: int = 300) -> dict:
     from rtdepth.serve.models import ServedModel, load_model
     from rtdepth.serve.predict import image_tensor, run_prediction
 
-    class Instant(torch.nn.Module):
-        input_size = (192, 256)
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            return torch.full((x.shape[0], 1, 48, 64), 2.0)
-
     torch.set_num_threads(1)
     config, extras, camera = ServeConfig(), Extras(), assumed_camera()
     rgb = decode_image(body, "upload", config)
@@ -206,7 +261,7 @@ def stage_check(body: bytes, runs: int = 300) -> dict:
     model, _ = load_model(MODEL, "onnxruntime", threads=1)
     depth = predict_depth(model, [image_tensor(rgb)], camera)[0][0].numpy()  # a real depth map to encode
     model.close()
-    instant = ServedModel("instant", Instant(), "instant")
+    instant = ServedModel("instant", _instant_model(), "instant")
     out = {"decode_png_ms": _median_ms(lambda: decode_image(body, "upload", config), runs),
            "probe_ms": _median_ms(lambda: probe(body, "upload", config), runs),
            "decode_jpeg_ms": _median_ms(lambda: decode_image(jpeg, "upload", config), runs),
@@ -225,7 +280,7 @@ def stage_check(body: bytes, runs: int = 300) -> dict:
 
 
 def section(results: list[dict], command: str, machine: str, spin: dict | None = None,
-            stages: dict | None = None) -> str:
+            stages: dict | None = None, floor: dict | None = None) -> str:
     loads = [v for r in results for v in r["load_average_1min"]]
     lines = [f"Measured by `{command}` on {machine}; server and `bench` with {results[0]['threads']} intra-op "
              f"thread(s), model `{MODEL}` at its native 256×192 (a 256×192 PNG upload), one client posting "
@@ -233,7 +288,9 @@ def section(results: list[dict], command: str, machine: str, spin: dict | None =
              f"load average of the shared machine went from {min(loads):.1f} to {max(loads):.1f} during the run "
              f"(other jobs on the 2 cores), which moves the wall-clock columns but not the CPU ones. *bench*: "
              f"`rtdepth bench {MODEL} --backend B --threads T` (runtime.forward alone), one call before each "
-             f"request; *added*: the median of the per-pair differences; *service*: the client's send-to-last-byte "
+             f"request, in this script's process, which like the server keeps freed memory (`rtdepth.serve.heap`: "
+             f"without it glibc's page faults add to a PyTorch forward, by the allocator's history); *added*: the "
+             f"median of the per-pair differences; *service*: the client's send-to-last-byte "
              f"time of `POST /v1/depth` (upload, decode, inference, statistics, encoding, HTTP); *CPU per call*: the "
              f"bench process's CPU time per `forward` and the server process's (all threads, `/proc/PID/stat`, "
              f"10 ms ticks summed over the requests) per request, and what the service adds, also as a share of "
@@ -256,10 +313,19 @@ def section(results: list[dict], command: str, machine: str, spin: dict | None =
                       f"{spin['spin']['wall_p50_ms']:.1f} ms wall p50 and {spin['spin']['cpu_ms_per_call']:.1f} ms "
                       f"CPU per call; without (`session.intra_op.allow_spinning=0`, what the service sets) "
                       f"{spin['no spin']['wall_p50_ms']:.1f} ms and {spin['no spin']['cpu_ms_per_call']:.1f} ms."]
+    if floor is not None:
+        fl = floor
+        formats = [k for k in fl if k not in ("runs", "healthz")]
+        lines += ["", f"The service around an instant model (a constant depth map, so the server's CPU is the "
+                      f"service's own; {fl['runs']} requests each): server CPU per request "
+                      + ", ".join(f"`{f}` {fl[f]['server_cpu_ms']:.2f} ms" for f in formats)
+                      + f", `GET /healthz` {fl['healthz']['server_cpu_ms']:.2f} ms; client p50 "
+                      + ", ".join(f"`{f}` {fl[f]['client_p50_ms']:.2f} ms" for f in formats)
+                      + f", `/healthz` {fl['healthz']['client_p50_ms']:.2f} ms."]
     if stages is not None:
         st = stages
-        lines += ["", f"What a request computes besides the model (medians of {st['runs']} calls in one process, "
-                      f"one thread): the upload's decode {st['decode_png_ms']:.2f} ms (PNG, {st['png_upload_bytes']} "
+        lines += ["", f"What a request computes besides the model (median CPU times of {st['runs']} calls in one "
+                      f"process, one thread): the upload's decode {st['decode_png_ms']:.2f} ms (PNG, {st['png_upload_bytes']} "
                       f"bytes; of it the header probe {st['probe_ms']:.2f} ms; the same frame as a "
                       f"{st['jpeg_upload_bytes']}-byte JPEG {st['decode_jpeg_ms']:.2f} ms), the input tensor "
                       f"{st['tensor_ms']:.2f} ms, the predict contract's glue around an instant model (the "
@@ -282,10 +348,19 @@ def main() -> int:
     ap.add_argument("--doc", type=Path, default=DOCS / "SERVE.md")
     ap.add_argument("--no-doc", action="store_true", help="print the table only")
     ap.add_argument("--no-spin-check", action="store_true", help="skip the ONNX Runtime spin-wait comparison")
-    ap.add_argument("--no-stages", action="store_true", help="skip the in-process timings of the request's stages")
+    ap.add_argument("--no-stages", action="store_true", help="skip the in-process timings of the request's stages "
+                    "and the service around an instant model")
+    ap.add_argument("--instant-server", type=int, metavar="PORT", help=argparse.SUPPRESS)  # floor_check's server
     args = ap.parse_args()
+    if args.instant_server is not None:
+        instant_server(args.instant_server)
+        return 0
     from rtdepth.data.synthetic import SequenceRenderer
+    from rtdepth.serve.heap import keep_freed_memory
     from rtdepth.utils import write_json_atomic
+
+    keep_freed_memory()  # as the server does: the bench side then pays no page faults either (glibc's defaults
+    # cost a PyTorch forward ~4000 of them, depending on the allocator's history), so the baseline is its best
 
     frame = SequenceRenderer("indoor", 4, (192, 256), seed=5).frame(1)
     ok, buf = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
@@ -300,12 +375,13 @@ def main() -> int:
                   f"(+{row['overhead_ms']:.1f} ms, {row['ratio']:+.0%})", file=sys.stderr)
     spin = None if args.no_spin_check else spin_check()
     stages = None if args.no_stages else stage_check(body)
+    floor = None if args.no_stages else floor_check(body, formats, 3 * args.runs)
     command = "python benchmarks/serve_overhead.py" + ("".join(f" {a}" for a in sys.argv[1:]))
     machine = host_line(args.threads)
     write_json_atomic(args.json, {"command": command, "host": host(args.threads), "model": MODEL,
                                   "upload_bytes": len(body), "results": results, "spin_check": spin,
-                                  "stages": stages})
-    publish(section(results, command, machine, spin, stages), None if args.no_doc else args.doc, SECTION)
+                                  "stages": stages, "instant_service": floor})
+    publish(section(results, command, machine, spin, stages, floor), None if args.no_doc else args.doc, SECTION)
     return 0
 
 

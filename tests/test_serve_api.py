@@ -804,3 +804,36 @@ def test_router_served_on_onnxruntime(router, png, image):
     assert body["route"]["expert"] == decision.expert
     want = router.predict_decided(x, [decision])[0, 0].numpy()
     assert float(np.mean(np.abs(depth - want) / want)) < 0.01
+
+
+_FAULTS = """
+import resource, statistics, sys, torch
+from concurrent.futures import ThreadPoolExecutor
+from rtdepth.engine.inference import load_any
+from rtdepth.serve.heap import keep_freed_memory
+applied = keep_freed_memory() if sys.argv[1] == "kept" else None
+torch.set_num_threads(1)
+model, x = load_any(sys.argv[2]).eval(), torch.rand(1, 3, 192, 256)
+def faults():
+    out = []
+    with torch.no_grad():
+        for _ in range(11):
+            f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+            model(x)
+            out.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+    return statistics.median(out[3:])  # after the heap has grown to the forward's high-water mark
+print(applied, ThreadPoolExecutor(1).submit(faults).result())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt (Linux)")
+def test_served_forward_reuses_freed_memory():
+    """After ``keep_freed_memory`` (what ``rtdepth serve`` and ServerThread do first) a PyTorch forward on a
+    worker thread touches no fresh pages: a median below 50 minor page faults per forward (glibc's defaults
+    gave ~4000 here: its activations were unmapped on free and faulted in again on the next request)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "OMP_NUM_THREADS": "1"}
+    res = subprocess.run([sys.executable, "-c", _FAULTS, "kept", str(MODEL)], capture_output=True, text=True,
+                         env=env, timeout=300)  # a fresh process: the allocator's state is the test's own
+    assert res.returncode == 0, res.stderr[-2000:]
+    applied, faults = res.stdout.split()
+    assert applied == "True" and float(faults) < 50, res.stdout

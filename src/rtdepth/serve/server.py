@@ -1,8 +1,9 @@
 """Running the app under uvicorn: in the foreground (``rtdepth serve``) or in a thread (tests, benchmarks).
 
-uvicorn handles SIGINT/SIGTERM gracefully: it stops accepting connections, lets requests in flight finish
-(up to ``ServeConfig.shutdown_timeout`` seconds), closes open WebSockets with 1012, then runs the app's
-shutdown, which waits for the inference threads.
+Both first set the process's allocator to keep freed memory (:mod:`.heap`: a served forward otherwise
+page-faults on fresh memory every request). uvicorn handles SIGINT/SIGTERM gracefully: it stops accepting
+connections, lets requests in flight finish (up to ``ServeConfig.shutdown_timeout`` seconds), closes open
+WebSockets with 1012, then runs the app's shutdown, which waits for the inference threads.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any, Iterator
 import uvicorn
 
 from .config import ServeConfig
+from .heap import keep_freed_memory
 
 
 def bind_socket(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
@@ -61,7 +63,9 @@ def make_server(app: Any, config: ServeConfig, log_level: str = "warning") -> uv
 
 def serve_forever(app: Any, config: ServeConfig, host: str = "127.0.0.1", port: int = 8000,
                   log_level: str = "info") -> None:
-    """Serve ``app`` on ``host:port`` until SIGINT/SIGTERM."""
+    """Serve ``app`` on ``host:port`` until SIGINT/SIGTERM (the process keeps the memory requests free for
+    the next ones: :func:`rtdepth.serve.heap.keep_freed_memory`)."""
+    keep_freed_memory()
     sock = bind_socket(host, port)
     make_server(app, config, log_level).run(sockets=[sock])
 
@@ -82,6 +86,7 @@ class ServerThread:
         return f"http://{self.host}:{self.port}"
 
     def start(self, timeout: float = 30.0) -> str:
+        keep_freed_memory()  # as serve_forever: a process that serves keeps freed memory for the next request
         self.thread.start()
         deadline = time.monotonic() + timeout
         while not self.server.started:

@@ -112,7 +112,7 @@ async def stream_frames(ws: WebSocket, models: ModelSet, config: ServeConfig, po
                     output = OUTPUTS[settings["output"]]
                     pred = await pool.run(run_prediction, served, data, f"frame {frame}", config, extras,
                                           settings["assess"], settings["restore"], predictor, None,
-                                          lambda p: output(p.depth))  # encoded in the worker thread
+                                          lambda p, out=output: out(p.depth))  # encoded in the worker
             except ServeError as err:
                 await ws.send_json({"type": "error", "frame": frame, "status": err.status, "message": err.message})
                 frame += 1
