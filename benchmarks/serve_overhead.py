@@ -241,8 +241,9 @@ def _median_ms(fn, runs: int) -> float:
 def stage_check(body: bytes, runs: int = 300) -> dict:
     """Median CPU times (ms, one thread, in this process) of what a request computes besides the model: the
     upload's decode (header probe + pixels; the same frame as JPEG), the statistics, the predict contract's
-    glue around an instant stand-in model (:func:`_instant_model`), the encodings, and ``run_prediction`` of
-    the stand-in (all of the worker thread's part of a request but the model)."""
+    glue around an instant stand-in model (:func:`_instant_model`), the encodings, ``run_prediction`` of the
+    stand-in (all of the worker thread's part of a request but the model), and ``run_prediction`` of the
+    ONNX Runtime model beside its ``forward`` alone."""
     import torch
 
     from rtdepth.data.camera import assumed_camera
@@ -260,6 +261,11 @@ def stage_check(body: bytes, runs: int = 300) -> dict:
     jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))[1].tobytes()
     model, _ = load_model(MODEL, "onnxruntime", threads=1)
     depth = predict_depth(model, [image_tensor(rgb)], camera)[0][0].numpy()  # a real depth map to encode
+    served = ServedModel("model", model, MODEL)
+    x = torch.rand(1, 3, *model.input_size, generator=torch.Generator().manual_seed(0))
+    with_model = {"forward_ms": _median_ms(lambda: model.forward(x), runs // 3),
+                  "worker_model_ms": _median_ms(lambda: run_prediction(served, body, "upload", config, extras, False,
+                                                                       False, None, camera), runs // 3)}
     model.close()
     instant = ServedModel("instant", _instant_model(), "instant")
     out = {"decode_png_ms": _median_ms(lambda: decode_image(body, "upload", config), runs),
@@ -273,7 +279,7 @@ def stage_check(body: bytes, runs: int = 300) -> dict:
            "color_ms": _median_ms(lambda: color_bytes(depth), runs),
            "worker_instant_ms": _median_ms(lambda: run_prediction(instant, body, "upload", config, extras, False,
                                                                    False, None, camera), runs)}
-    out.update(png16_bytes=len(png16_bytes(depth)), npy_bytes=len(npy_bytes(depth)),
+    out.update(with_model, png16_bytes=len(png16_bytes(depth)), npy_bytes=len(npy_bytes(depth)),
                color_bytes=len(color_bytes(depth)), jpeg_upload_bytes=len(jpeg), png_upload_bytes=len(body),
                runs=runs)
     return out
@@ -334,7 +340,10 @@ def section(results: list[dict], command: str, machine: str, spin: dict | None =
                       f"({st['png16_bytes'] / 1024:.1f} KiB), npy {st['npy_ms']:.2f} ms "
                       f"({st['npy_bytes'] / 1024:.1f} KiB), colour {st['color_ms']:.2f} ms "
                       f"({st['color_bytes'] / 1024:.1f} KiB); the worker's whole part of a request with an instant "
-                      f"model (`run_prediction`, npy not encoded) {st['worker_instant_ms']:.2f} ms."]
+                      f"model (`run_prediction`, npy not encoded) {st['worker_instant_ms']:.2f} ms; with the ONNX "
+                      f"Runtime model {st['worker_model_ms']:.2f} ms against {st['forward_ms']:.2f} ms for its "
+                      f"`forward` alone, i.e. {st['worker_model_ms'] - st['forward_ms']:.2f} ms besides the model "
+                      f"(the model between a request's decode and statistics runs slower than back to back)."]
     return "\n".join(lines)
 
 
