@@ -35,9 +35,10 @@ MODEL = "speed_synth_indoor"
 SECTION = "serve_overhead"  # the generated section of docs/SERVE.md (common.publish)
 
 
-def _start_server(backend: str | None, threads: int) -> tuple[subprocess.Popen, str]:
+def _start_server(backend: str | None, threads: int, src: Path | None = None) -> tuple[subprocess.Popen, str]:
     """``rtdepth serve MODEL --backend B --threads T`` on a free port (``backend=None``: the service around an
-    instant model, :func:`instant_server`) in a subprocess; ``(process, url)`` once ``/healthz`` answers."""
+    instant model, :func:`instant_server`) in a subprocess, the package from ``src`` (default: this checkout's
+    ``src/``); ``(process, url)`` once ``/healthz`` answers."""
     import httpx
 
     from rtdepth.serve.server import bind_socket
@@ -45,8 +46,8 @@ def _start_server(backend: str | None, threads: int) -> tuple[subprocess.Popen, 
     sock = bind_socket("127.0.0.1", 0)
     port = sock.getsockname()[1]
     sock.close()
-    env = {**os.environ, "PYTHONPATH": str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
-           "OMP_NUM_THREADS": str(threads)}
+    env = {**os.environ, "PYTHONPATH": str(src) if src is not None else
+           str(REPO / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""), "OMP_NUM_THREADS": str(threads)}
     if backend is None:
         cmd = [sys.executable, str(Path(__file__).resolve()), "--instant-server", str(port)]
     else:
@@ -194,36 +195,49 @@ def instant_server(port: int) -> None:
                   log_level="warning")
 
 
-def floor_check(body: bytes, formats: list[str], runs: int) -> dict:
+def floor_check(body: bytes, formats: list[str], runs: int, compare: Path | None = None) -> dict:
     """Server CPU per request (``/proc/PID/stat``) and the client's wall p50 of the service around an instant
-    model (:func:`instant_server`), for ``GET /healthz`` and ``POST /v1/depth?format=F``."""
+    model (:func:`instant_server`), for ``GET /healthz`` and ``POST /v1/depth?format=F``; with ``compare`` (the
+    ``src/`` of another checkout, e.g. the code before a change) the same service of that code too, the two
+    asked in turn request by request, so the machine's load falls on both alike."""
     import httpx
 
-    proc, url = _start_server(None, 1)
-    out: dict[str, dict[str, float]] = {}
+    trees = {"this": None, **({"compare": compare} if compare is not None else {})}
+    servers = {label: _start_server(None, 1, src) for label, src in trees.items()}
+    out: dict[str, dict[str, dict[str, float]]] = {label: {} for label in trees}
+    clients = {label: httpx.Client(base_url=url, timeout=60) for label, (_, url) in servers.items()}
     try:
-        with httpx.Client(base_url=url, timeout=60) as c:
-            calls = {"healthz": lambda: c.get("/healthz")}
-            for f in formats:
-                calls[f] = (lambda f=f: c.post("/v1/depth", params={"format": f}, content=body,
-                                               headers={"content-type": "image/png"}))
-            for name, call in calls.items():
+        for name in ["healthz", *formats]:
+            def call(c: httpx.Client, name: str = name) -> httpx.Response:
+                if name == "healthz":
+                    return c.get("/healthz")
+                return c.post("/v1/depth", params={"format": name}, content=body,
+                              headers={"content-type": "image/png"})
+
+            cpu = dict.fromkeys(trees, 0.0)
+            wall: dict[str, list[float]] = {label: [] for label in trees}
+            for label in trees:
                 for _ in range(10):
-                    call()
-                ts, c0 = [], _cpu_s(proc.pid)
-                for _ in range(runs):
-                    t = time.perf_counter()
-                    r = call()
+                    call(clients[label])
+            for _ in range(runs):
+                for label, (proc, _) in servers.items():
+                    c0, t = _cpu_s(proc.pid), time.perf_counter()
+                    r = call(clients[label])
                     _ = r.content
-                    ts.append((time.perf_counter() - t) * 1e3)
+                    wall[label].append((time.perf_counter() - t) * 1e3)
+                    cpu[label] += _cpu_s(proc.pid) - c0
                     if r.status_code != 200:
-                        raise RuntimeError(f"instant service {name}: {r.status_code} {r.text[:200]}")
-                out[name] = {"server_cpu_ms": (_cpu_s(proc.pid) - c0) / runs * 1e3,
-                             "client_p50_ms": float(np.median(ts))}
+                        raise RuntimeError(f"instant service ({label}) {name}: {r.status_code} {r.text[:200]}")
+            for label in trees:
+                out[label][name] = {"server_cpu_ms": cpu[label] / runs * 1e3,
+                                    "client_p50_ms": float(np.median(wall[label]))}
     finally:
-        proc.terminate()
-        proc.wait(30)
-    return {"runs": runs, **out}
+        for c in clients.values():
+            c.close()
+        for proc, _ in servers.values():
+            proc.terminate()
+            proc.wait(30)
+    return {"runs": runs, "compare_src": None if compare is None else str(compare), **out}
 
 
 def _median_ms(fn, runs: int) -> float:
@@ -321,13 +335,18 @@ def section(results: list[dict], command: str, machine: str, spin: dict | None =
                       f"{spin['no spin']['wall_p50_ms']:.1f} ms and {spin['no spin']['cpu_ms_per_call']:.1f} ms."]
     if floor is not None:
         fl = floor
-        formats = [k for k in fl if k not in ("runs", "healthz")]
+        names = [k for k in fl["this"] if k != "healthz"]
+
+        def cpu_line(label: str) -> str:
+            return (", ".join(f"`{f}` {fl[label][f]['server_cpu_ms']:.2f} ms" for f in names)
+                    + f", `GET /healthz` {fl[label]['healthz']['server_cpu_ms']:.2f} ms")
+
         lines += ["", f"The service around an instant model (a constant depth map, so the server's CPU is the "
-                      f"service's own; {fl['runs']} requests each): server CPU per request "
-                      + ", ".join(f"`{f}` {fl[f]['server_cpu_ms']:.2f} ms" for f in formats)
-                      + f", `GET /healthz` {fl['healthz']['server_cpu_ms']:.2f} ms; client p50 "
-                      + ", ".join(f"`{f}` {fl[f]['client_p50_ms']:.2f} ms" for f in formats)
-                      + f", `/healthz` {fl['healthz']['client_p50_ms']:.2f} ms."]
+                      f"service's own; {fl['runs']} requests each): server CPU per request {cpu_line('this')}; "
+                      f"client p50 " + ", ".join(f"`{f}` {fl['this'][f]['client_p50_ms']:.2f} ms" for f in names)
+                      + f", `/healthz` {fl['this']['healthz']['client_p50_ms']:.2f} ms."
+                      + (f" The same service of the code before (`--compare-src`, asked in turn with this one, "
+                         f"request by request): {cpu_line('compare')}." if "compare" in fl else "")]
     if stages is not None:
         st = stages
         lines += ["", f"What a request computes besides the model (median CPU times of {st['runs']} calls in one "
@@ -359,6 +378,8 @@ def main() -> int:
     ap.add_argument("--no-spin-check", action="store_true", help="skip the ONNX Runtime spin-wait comparison")
     ap.add_argument("--no-stages", action="store_true", help="skip the in-process timings of the request's stages "
                     "and the service around an instant model")
+    ap.add_argument("--compare-src", type=Path, help="the src/ of another checkout (e.g. before a change): its "
+                    "instant-model service is measured in turn with this one")
     ap.add_argument("--instant-server", type=int, metavar="PORT", help=argparse.SUPPRESS)  # floor_check's server
     args = ap.parse_args()
     if args.instant_server is not None:
@@ -384,7 +405,7 @@ def main() -> int:
                   f"(+{row['overhead_ms']:.1f} ms, {row['ratio']:+.0%})", file=sys.stderr)
     spin = None if args.no_spin_check else spin_check()
     stages = None if args.no_stages else stage_check(body)
-    floor = None if args.no_stages else floor_check(body, formats, 3 * args.runs)
+    floor = None if args.no_stages else floor_check(body, formats, 3 * args.runs, args.compare_src)
     command = "python benchmarks/serve_overhead.py" + ("".join(f" {a}" for a in sys.argv[1:]))
     machine = host_line(args.threads)
     write_json_atomic(args.json, {"command": command, "host": host(args.threads), "model": MODEL,
