@@ -21,7 +21,7 @@ from ..route import RouteDecision, Router
 from .plan import Plan, SegmentRule
 from .scale import MapScale
 from .team import Team
-from .tools import (FrameContext, assess_quality, choose_expert, end_frame, estimate_depth, map_update,
+from .tools import (FrameContext, assess_quality, choose_expert, end_frame, map_update,
                     restore_image, run_expert, vo_step)
 from .trace import TraceWriter
 

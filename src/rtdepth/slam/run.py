@@ -36,7 +36,7 @@ import numpy as np
 
 from ..utils import atomic_path, write_json_atomic
 from .errors import trajectory_errors
-from .health import BAD_INPUT, HealthConfig, Reason, run_status
+from .health import BAD_INPUT, Reason, run_status
 from .sequence import FrameSequence, SlamFrame, open_sequence
 from .sources import DepthSource, Restorer, load_depth_source
 from .trajectory import Trajectory, write_tum
