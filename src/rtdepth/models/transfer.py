@@ -30,7 +30,7 @@ What a copied convolution becomes (exact up to the differences named here):
 
 Measured shapes (``python -m rtdepth.models.transfer`` prints them; docs/REAL.md "Encoder transfer"): from
 ``fastdepth_nyu`` (widths 16, 56, 88, 120, …) ``speed_050`` (16, 32, 64, 64, …) takes the stem and block 1's
-depthwise conv (592 parameters); ``speed`` (32, 64, …) takes nothing.
+depthwise conv (640 parameters, the BatchNorms included); ``speed`` (32, 64, …) takes nothing.
 """
 
 from __future__ import annotations
