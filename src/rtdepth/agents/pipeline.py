@@ -126,11 +126,12 @@ class Perceiver:
                 map_update(ctx, frame.index)
         else:
             self._apply(ctx, self.plan)
-        ok = bool(ctx.track is not None and ctx.track.ok) if ctx.tracked else None
-        if ok is not None:  # the odometry's state: lost frames and the inlier ratio feed the segment rule
-            res = ctx.track
-            self.rule.track(ok, int(res.n_inliers) if res is not None else 0,
-                            int(res.n_matches) if res is not None else 0)
+        res = ctx.track
+        ok = bool(res is not None and res.ok) if ctx.tracked else None
+        if ok:  # the odometry's state: lost frames and the inlier ratio feed the segment rule
+            self.rule.track(True, int(res.n_inliers), int(res.n_matches))
+        elif ok is not None:
+            self.rule.track(False)
         end_frame(ctx)  # the SLAM runner's frame log
         total = (time.perf_counter() - t0) * 1e3
         rep = ctx.report

@@ -21,7 +21,7 @@ from .backends import DecisionState, FallbackModel, llm_model
 from .plan import Plan, PlanAnswer, answer_problem
 from .policy import EmbeddedPolicyModel
 from .toolbox import ROLES, held_by, sdk_tools
-from .tools import FrameContext
+from .tools import FrameContext, restoration_of
 from .trace import TraceHooks, TraceWriter
 
 
@@ -123,10 +123,9 @@ class Team:
             return "no depth was estimated"
         if slam and not ctx.tracked:
             return "vo_step was not called"
-        r = ctx.restored
-        return answer_problem(answer, r["degradation"] if r and r["method"] != "none" else None,
-                              r["method"] if r else "none", ctx.decision.expert, ctx.decision.scale,
-                              ctx.report.primary)
+        restore = restoration_of(ctx)
+        return answer_problem(answer, restore[0] if restore else None, restore[1] if restore else "none",
+                              ctx.decision.expert, ctx.decision.scale, ctx.report.primary)
 
     def decide(self, ctx: FrameContext, reason: str) -> Plan:
         """Run the agents on the current frame; the frame's outputs are left in ``ctx``; the plan returned."""
