@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from . import options
 from .app import app
 from .console import EXIT_USAGE, fail, info
 
@@ -20,9 +21,9 @@ def adapt_command(
                                                             "detected from the layout)"),
     fx: Optional[float] = typer.Option(None, "--fx", help="focal length x, pixels of the recording's frames "
                                                           "(required when the reader has no intrinsics)"),
-    fy: Optional[float] = typer.Option(None, "--fy", help="focal length y (default fx)"),
-    cx: Optional[float] = typer.Option(None, "--cx", help="principal point x (default image centre)"),
-    cy: Optional[float] = typer.Option(None, "--cy", help="principal point y (default image centre)"),
+    fy: Optional[float] = options.FY,
+    cx: Optional[float] = options.CX,
+    cy: Optional[float] = options.CY,
     depth_scale: Optional[float] = typer.Option(None, "--depth-scale", help="depth PNG units per metre (frames: "
                                                                             "default 1000, tum: 5000)"),
     minutes: float = typer.Option(10.0, "--minutes", help="wall-clock budget of the whole command (the training gets what the evaluations leave)"),

@@ -12,3 +12,7 @@ PRECISION = typer.Option(None, "--precision", help="fp32 | bf16 | fp16 | int8 (w
 #: ``--tta``: :func:`rtdepth.models.predict.check_tta`'s choices
 TTA = typer.Option("none", "--tta", help="test-time augmentation: none | flip (the mean of the prediction and "
                                          "the mirrored prediction of the mirrored image; 2 passes)")
+#: the camera options beside a command's own ``--fx`` (predict, adapt)
+FY = typer.Option(None, "--fy", help="focal length y (default fx)")
+CX = typer.Option(None, "--cx", help="principal point x (default image centre)")
+CY = typer.Option(None, "--cy", help="principal point y (default image centre)")
