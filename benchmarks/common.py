@@ -106,12 +106,8 @@ def rendered_sequence(kind: str, seed: int, frames: int, data: Path = SLAM_DATA)
 
 
 def commands(table: dict[str, Any], argv: list[str], default: str = "run") -> None:
-    """Run ``table[argv[0]](argv[1:])`` (``default`` without arguments); an unknown word exits with the choices.
-    A command that takes no arguments is called without them."""
-    import inspect
-
+    """Run ``table[argv[0]]()`` (``default`` without arguments); an unknown word exits with the choices."""
     cmd = argv[0] if argv else default
     if cmd not in table:
         raise SystemExit(f"unknown command {cmd!r}: {' | '.join(table)}")
-    fn = table[cmd]
-    fn(argv[1:]) if inspect.signature(fn).parameters else fn()
+    table[cmd]()

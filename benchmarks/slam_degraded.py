@@ -200,4 +200,4 @@ def tables() -> None:
 
 
 if __name__ == "__main__":
-    commands({"run": run, "tables": tables}, sys.argv[1:])
+    commands({"run": lambda: run(sys.argv[2:]), "tables": tables}, sys.argv[1:])
