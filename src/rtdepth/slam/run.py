@@ -271,7 +271,7 @@ class SlamRunner:
         """Process one frame: :meth:`begin`, :meth:`restore` (optional), :meth:`estimate_depth`, :meth:`track`,
         :meth:`integrate` (unless held out), :meth:`record`; an unreadable frame is :meth:`lose`."""
         ms: dict[str, float] = {}
-        held = self.begin(frame)
+        self.begin(frame)  # held out or not, integrate says (an unreadable frame is never held out)
         if frame.rgb is None:
             reason = f"unreadable frame: {frame.error}"
             return (res := self.lose(frame, reason)), self.record(frame, res, ms=ms, reason=reason)
