@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from ..data.camera import Camera
+from ..data.sample import image_tensor
 from ..models.predict import resize_image
 from ..perception import METHODS, QualityReport, assess, kind_names, restore
 from ..perception.report import one_hot
@@ -146,7 +147,7 @@ def restoration_of(ctx: FrameContext) -> tuple[str, str] | None:
 
 
 def _tensor(rgb: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float().div_(255.0)
+    return image_tensor(rgb)[None]
 
 
 def _router_input(router: Router, x: torch.Tensor) -> torch.Tensor:

@@ -35,6 +35,12 @@ def sanitize_depth(depth: np.ndarray) -> np.ndarray:
     return depth
 
 
+def image_tensor(rgb: np.ndarray) -> torch.Tensor:
+    """uint8 RGB ``[H,W,3]`` → float ``[3,H,W]`` in [0, 1]: the contract's image from a decoded frame (any
+    strides: a flipped or cropped view is made contiguous first)."""
+    return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+
+
 def make_sample(
     image: np.ndarray,
     depth: np.ndarray,

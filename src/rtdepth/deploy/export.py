@@ -34,6 +34,7 @@ import torch
 from torch import nn
 
 from ..utils import atomic_path
+from ..data.sample import image_tensor
 from ..models.predict import resize_image
 from .artifact import onnx_metadata
 
@@ -128,8 +129,7 @@ def verification_samples(size: tuple[int, int], n: int = DEFAULT_SAMPLES, data: 
         from ..data.synthetic import render_sequence
 
         scene = scene or ("indoor" if max_depth is None or max_depth <= 10.0 else "outdoor")
-        imgs = [torch.from_numpy(np.ascontiguousarray(f.rgb)).permute(2, 0, 1).float() / 255.0
-                for f in render_sequence(scene, frames=n, size=(H, W), seed=seed)]
+        imgs = [image_tensor(f.rgb) for f in render_sequence(scene, frames=n, size=(H, W), seed=seed)]
         return imgs, f"synthetic:{scene} seed {seed}, {n} frames"
     source = "dataset"
     if isinstance(data, (str, os.PathLike)):

@@ -37,6 +37,7 @@ from rich.markup import escape
 
 from ..data.camera import DEFAULT_FOV, Camera, make_camera
 from ..data.io import DataError, reset_conversion_notices, write_depth_png, write_rgb
+from ..data.sample import image_tensor
 from ..utils import OptionError, atomic_path
 from .colormap import COLORMAPS, colorize
 from ..models.predict import uses_focal
@@ -148,7 +149,7 @@ def _save_npy(path: Path, depth: np.ndarray) -> None:
 def _with_tensors(frames: Iterator[FrameItem]) -> Iterator[tuple[FrameItem, torch.Tensor | None]]:
     """Pair each decoded frame with its float ``[3,H,W]`` tensor in [0, 1] (the model's input)."""
     for f in frames:
-        yield f, (None if f.rgb is None else torch.from_numpy(f.rgb).permute(2, 0, 1).float().div_(255.0))
+        yield f, (None if f.rgb is None else image_tensor(f.rgb))
 
 
 @dataclass

@@ -26,9 +26,9 @@ from typing import Any, Iterator
 
 import cv2
 import numpy as np
-import torch
 
 from ..data.camera import Camera
+from ..data.sample import image_tensor
 from ..models.predict import predict_depth
 
 TEMPORAL_MODES = ("off", "ema", "flow")
@@ -143,7 +143,7 @@ class StreamPredictor:
         """The model's depth ``[H,W]`` (metres, at the frame's size) for a uint8 RGB frame, unfiltered."""
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
             raise ValueError(f"frame must be uint8 [H,W,3] RGB, got {rgb.dtype} {rgb.shape}")
-        image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+        image = image_tensor(rgb)
         return predict_depth(self.model, [image], self.camera)[0][0].numpy()
 
     def __call__(self, rgb: np.ndarray) -> np.ndarray:

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
-import torch
 from fastapi import Request
 
 from ..data.camera import Camera, make_camera
+from ..data.sample import image_tensor
 from ..engine.temporal import StreamPredictor
 from ..models.predict import predict_depth
 from ..utils import OptionError
@@ -54,12 +54,6 @@ def parse_camera(fx: float | None, fy: float | None, cx: float | None, cy: float
         return make_camera(fx, fy, cx, cy, fov)
     except OptionError as err:
         raise ServeError(422, "intrinsics: " + err.with_names(lambda name: name)) from None
-
-
-def image_tensor(rgb: np.ndarray) -> torch.Tensor:
-    """uint8 ``[H,W,3]`` → float ``[3,H,W]`` in [0, 1] (a view of the pixels' layout, converted once; made once
-    per request and used by the router's decision and the prediction alike)."""
-    return torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
 
 
 def run_prediction(served: ServedModel, data: bytes, name: str, config: ServeConfig, extras: Extras,

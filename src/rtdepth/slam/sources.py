@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from ..data.camera import Camera, camera_from_K
+from ..data.sample import image_tensor
 from ..models.predict import predict_depth
 
 SENSOR_NAMES = ("sensor", "gt")
@@ -77,7 +78,7 @@ class ModelDepth(DepthSource):
 
     @torch.inference_mode()
     def __call__(self, rgb: np.ndarray, frame: Any) -> np.ndarray:
-        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+        x = image_tensor(rgb)
         # the predict contract: a canonical-camera model maps its output to metres with the frames' focal length
         d = predict_depth(self.model, [x], self.camera)[0]
         d = d.float().numpy().reshape(rgb.shape[:2])
